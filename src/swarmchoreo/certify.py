@@ -1,0 +1,151 @@
+"""Certified extrema of sampled signals: continuous-time guarantees from samples and Lipschitz bounds.
+
+Every safety figure swarmchoreo reports (minimum separation, peak speed, box margin, ...) is a
+minimum over a time window of some scalar signal ``f_p(t)`` per item ``p`` (a drone pair, a drone and
+axis, ...). Sampling alone proves nothing between samples; with a bound ``L_p >= |f_p'(t)|`` it does:
+on an interval ``[a, b]`` with samples ``f(a)``, ``f(b)``,
+
+    min_{t in [a, b]} f(t) >= (f(a) + f(b)) / 2 - L (b - a) / 2.
+
+:func:`certified_minimum` starts from a uniform grid and bisects only the intervals whose bound could
+still hide a smaller value than the best sample (branch and bound), so the returned ``lower_bound``
+is a proof, and it is within ``tolerance`` of the sampled minimum unless ``max_rounds`` ran out.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
+
+Signal = Callable[[NDArray[np.intp], NDArray[np.float64]], NDArray[np.float64]]
+
+
+@dataclass(frozen=True)
+class CertifiedMinimum:
+    """Result of :func:`certified_minimum`.
+
+    ``lower_bound`` is proven: ``f_p(t) >= lower_bound`` for every item and every t in the window.
+    ``value`` is the smallest sampled value (so the true minimum lies in ``[lower_bound, value]``),
+    reached by item ``item`` at time ``time``. ``item_minimum`` (P,) is the smallest sampled value
+    per item. ``evaluations`` counts signal evaluations.
+    """
+
+    lower_bound: float
+    value: float
+    item: int
+    time: float
+    item_minimum: NDArray[np.float64]
+    evaluations: int
+
+    def proves_at_least(self, threshold: float) -> bool:
+        """True when the minimum is proven to be at least ``threshold``."""
+        return self.lower_bound >= threshold
+
+
+def certified_minimum(
+    func: Signal,
+    lipschitz: ArrayLike,
+    *,
+    start: float,
+    end: float,
+    initial_samples: int = 64,
+    tolerance: float = 1e-4,
+    threshold: float | None = None,
+    max_rounds: int = 60,
+    chunk: int = 2_000_000,
+) -> CertifiedMinimum:
+    """Certified minimum over ``[start, end]`` of the signals ``f_p``, ``p = 0..P-1``.
+
+    ``func(items, t)`` evaluates ``f_items[k](t[k])`` for paired (K,) arrays. ``lipschitz`` (P,)
+    bounds ``|f_p'|`` on the window. Intervals are refined while their bound is below
+    ``min(best sample, threshold) - tolerance``; when ``threshold`` is given, intervals already
+    proven above it are left alone (cheaper when only "is it at least threshold?" matters).
+    """
+    lip = np.asarray(lipschitz, dtype=float).ravel()
+    n_items = lip.size
+    if n_items == 0:
+        return CertifiedMinimum(np.inf, np.inf, -1, float(start), np.zeros(0), 0)
+    if not np.all(np.isfinite(lip)) or np.any(lip < 0):
+        raise ValueError("Lipschitz bounds must be finite and non-negative")
+    if not end > start:
+        raise ValueError(f"empty window [{start}, {end}]")
+    s = max(int(initial_samples), 2)
+    grid = np.linspace(start, end, s)
+
+    # Initial grid, evaluated in chunks of items to bound memory.
+    values = np.empty((n_items, s))
+    per = max(1, chunk // s)
+    for lo in range(0, n_items, per):
+        hi = min(n_items, lo + per)
+        items = np.repeat(np.arange(lo, hi, dtype=np.intp), s)
+        values[lo:hi] = func(items, np.tile(grid, hi - lo)).reshape(hi - lo, s)
+    evaluations = n_items * s
+    item_min = values.min(axis=1)
+    best_item = int(np.argmin(item_min))
+    best_k = int(np.argmin(values[best_item]))
+    best_value = float(values[best_item, best_k])
+    best_time = float(grid[best_k])
+
+    # Intervals: (item, a, b, fa, fb).
+    it = np.repeat(np.arange(n_items, dtype=np.intp), s - 1)
+    a = np.tile(grid[:-1], n_items)
+    b = np.tile(grid[1:], n_items)
+    fa = values[:, :-1].ravel()
+    fb = values[:, 1:].ravel()
+    del values
+    proven = np.inf  # lower bound over intervals dropped from refinement
+    for _ in range(max_rounds + 1):
+        bound = 0.5 * (fa + fb) - lip[it] * 0.5 * (b - a)
+        target = best_value - tolerance if threshold is None else min(best_value - tolerance, threshold)
+        live = bound < target
+        if np.any(~live):
+            proven = min(proven, float(bound[~live].min()))
+        if not np.any(live) or _ == max_rounds:
+            if np.any(live):
+                proven = min(proven, float(bound[live].min()))
+            break
+        it, a, b, fa, fb = it[live], a[live], b[live], fa[live], fb[live]
+        mid = 0.5 * (a + b)
+        fm = func(it, mid)
+        evaluations += it.size
+        np.minimum.at(item_min, it, fm)
+        k = int(np.argmin(fm))
+        if fm[k] < best_value:
+            best_value, best_time, best_item = float(fm[k]), float(mid[k]), int(it[k])
+        it = np.concatenate([it, it])
+        a, b = np.concatenate([a, mid]), np.concatenate([mid, b])
+        fa, fb = np.concatenate([fa, fm]), np.concatenate([fm, fb])
+    lower = min(proven, best_value)
+    return CertifiedMinimum(float(lower), best_value, best_item, best_time, item_min, int(evaluations))
+
+
+def overlapping_pairs(lo: ArrayLike, hi: ArrayLike, margin: ArrayLike) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """All pairs ``i < j`` whose boxes ``[lo, hi]`` (N, 3), each grown by ``margin / 2`` (3,) on
+    every side, overlap: the pairs that might come within ``margin`` of each other on every axis.
+
+    Boxes are scaled by ``1 / margin`` so the test becomes unit-margin; a KD-tree on box centres
+    with radius ``1 + 2 * max half-diagonal`` finds the candidates, then the exact box test filters.
+    """
+    lo_a = np.asarray(lo, dtype=float)
+    hi_a = np.asarray(hi, dtype=float)
+    m = np.asarray(margin, dtype=float)
+    n = lo_a.shape[0]
+    if n < 2:
+        empty = np.zeros(0, dtype=np.intp)
+        return empty, empty
+    lo_s, hi_s = lo_a / m, hi_a / m
+    centre = 0.5 * (lo_s + hi_s)
+    half = 0.5 * (hi_s - lo_s)
+    reach = 1.0 + 2.0 * float(np.max(half))
+    if reach * 4 > float(np.max(np.ptp(centre, axis=0))) or n <= 64:
+        i, j = np.triu_indices(n, k=1)
+    else:
+        pairs = cKDTree(centre).query_pairs(r=reach * np.sqrt(3.0), p=2.0, output_type="ndarray")
+        i, j = pairs[:, 0], pairs[:, 1]
+    gap = np.abs(centre[i] - centre[j]) - half[i] - half[j]
+    keep = np.all(gap < 1.0, axis=1)
+    return i[keep].astype(np.intp), j[keep].astype(np.intp)

@@ -1,0 +1,121 @@
+"""Flight limits and the collision ellipsoid.
+
+Conventions (used everywhere in swarmchoreo): SI units; the collision model is the axis-aligned
+ellipsoid of Preiss et al. (2017): with ``E = diag(rx, ry, rz)`` two drones at ``p_i`` and ``p_j`` are
+separated iff ``||E^-1 (p_i - p_j)||_2 >= 1``. The radii are therefore minimum centre distances along
+each axis, and a separation of ``s`` "ellipsoid units" means ``||E^-1 (p_i - p_j)|| = s``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from swarmchoreo.errors import LimitsError
+
+GRAVITY = 9.81
+"""Standard gravity used for tilt and thrust figures, m/s^2."""
+
+
+def _vec3(value: ArrayLike, name: str, *, positive: bool = False) -> tuple[float, float, float]:
+    arr = np.asarray(value, dtype=float)
+    if arr.shape != (3,):
+        raise LimitsError(f"{name} must have 3 components, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise LimitsError(f"{name} must be finite, got {arr.tolist()}")
+    if positive and np.any(arr <= 0):
+        raise LimitsError(f"{name} must be positive, got {arr.tolist()}")
+    return (float(arr[0]), float(arr[1]), float(arr[2]))
+
+
+def _positive(value: float | None, name: str) -> float | None:
+    if value is None:
+        return None
+    v = float(value)
+    if not math.isfinite(v) or v <= 0:
+        raise LimitsError(f"{name} must be a positive finite number, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class Ellipsoid:
+    """Collision ellipsoid ``E = diag(radii)`` (metres): minimum centre distance along x, y, z."""
+
+    radii: tuple[float, float, float]
+
+    def __init__(self, radii: ArrayLike) -> None:
+        object.__setattr__(self, "radii", _vec3(radii, "Ellipsoid radii", positive=True))
+
+    @property
+    def inverse(self) -> NDArray[np.float64]:
+        """``E^-1`` as a (3,) scale vector."""
+        return 1.0 / np.asarray(self.radii)
+
+    def separation(self, delta: ArrayLike) -> NDArray[np.float64]:
+        """``||E^-1 delta||`` over the last axis of ``delta`` (..., 3) in ellipsoid units."""
+        d = np.asarray(delta, dtype=float)
+        return np.linalg.norm(d * self.inverse, axis=-1)
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Flight space box and dynamic limits.
+
+    ``box_min``/``box_max`` bound every drone's position (m); ``max_velocity`` (m/s) and
+    ``max_acceleration`` (m/s^2) bound the norms of velocity and acceleration. ``max_tilt_deg``
+    optionally bounds the angle between ``a + g e_z`` and vertical that a quadrotor needs to follow
+    the trajectory. ``mass`` (kg) and ``max_thrust`` (N, the whole vehicle) optionally bound the
+    collective thrust ``m ||a + g e_z||``; by default they describe a Crazyflie 2.x class vehicle.
+    """
+
+    box_min: tuple[float, float, float]
+    box_max: tuple[float, float, float]
+    max_velocity: float
+    max_acceleration: float
+    max_tilt_deg: float | None = None
+    mass: float = 0.034
+    max_thrust: float | None = None
+
+    def __init__(
+        self,
+        box_min: ArrayLike,
+        box_max: ArrayLike,
+        max_velocity: float,
+        max_acceleration: float,
+        max_tilt_deg: float | None = None,
+        mass: float = 0.034,
+        max_thrust: float | None = None,
+    ) -> None:
+        lo = _vec3(box_min, "box_min")
+        hi = _vec3(box_max, "box_max")
+        if any(a >= b for a, b in zip(lo, hi, strict=True)):
+            raise LimitsError(f"box_min {list(lo)} must be below box_max {list(hi)} on every axis")
+        vmax = _positive(max_velocity, "max_velocity")
+        amax = _positive(max_acceleration, "max_acceleration")
+        tilt = _positive(max_tilt_deg, "max_tilt_deg")
+        if tilt is not None and tilt >= 90:
+            raise LimitsError(f"max_tilt_deg must be below 90 degrees, got {tilt}")
+        m = _positive(mass, "mass")
+        thrust = _positive(max_thrust, "max_thrust")
+        if thrust is not None and m is not None and thrust <= m * GRAVITY:
+            raise LimitsError(
+                f"max_thrust {thrust} N cannot hover a {m} kg vehicle (needs more than {m * GRAVITY:.3f} N)"
+            )
+        object.__setattr__(self, "box_min", lo)
+        object.__setattr__(self, "box_max", hi)
+        object.__setattr__(self, "max_velocity", vmax)
+        object.__setattr__(self, "max_acceleration", amax)
+        object.__setattr__(self, "max_tilt_deg", tilt)
+        object.__setattr__(self, "mass", m)
+        object.__setattr__(self, "max_thrust", thrust)
+
+    @property
+    def lower(self) -> NDArray[np.float64]:
+        return np.asarray(self.box_min)
+
+    @property
+    def upper(self) -> NDArray[np.float64]:
+        return np.asarray(self.box_max)

@@ -1,0 +1,168 @@
+"""Continuous-time checks of primitives and the certified-minimum machinery behind them."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+import swarmchoreo as sc
+from swarmchoreo.certify import certified_minimum, overlapping_pairs
+from swarmchoreo.primitives.checks import check_primitive
+
+LIMITS = sc.Limits(box_min=(-3, -3, 0), box_max=(3, 3, 3), max_velocity=4.0, max_acceleration=15.0)
+ELL = sc.Ellipsoid((0.2, 0.2, 0.4))
+
+
+def dense_figures(mp: sc.MotionPrimitive, n: int = 20001) -> dict[str, float]:
+    t = np.linspace(mp.start, mp.end, n)
+    p = mp.evaluate(t)
+    i, j = np.triu_indices(mp.n_drones, 1)
+    sep = np.linalg.norm((p[:, i] - p[:, j]) / np.array(ELL.radii), axis=-1)
+    v = np.linalg.norm(mp.evaluate(t, 1), axis=-1)
+    a2 = mp.evaluate(t, 2)
+    tilt = np.degrees(np.arctan2(np.hypot(a2[..., 0], a2[..., 1]), a2[..., 2] + 9.81))
+    margin = min(np.min(p - LIMITS.lower), np.min(LIMITS.upper - p))
+    return dict(
+        sep=float(sep.min()),
+        speed=float(v.max()),
+        acc=float(np.linalg.norm(a2, axis=-1).max()),
+        tilt=float(tilt.max()),
+        margin=float(margin),
+    )
+
+
+def test_certified_minimum_is_a_proof_and_tight() -> None:
+    # f_p(t) = 1 + cos(w_p t + phase_p): exact minimum 0 where reached, Lipschitz w_p.
+    w = np.array([1.0, 7.0, 20.0])
+    ph = np.array([0.3, 1.0, 2.0])
+
+    def f(items: np.ndarray, t: np.ndarray) -> np.ndarray:
+        return 1.0 + np.cos(w[items] * t + ph[items])
+
+    res = certified_minimum(f, w, start=0.0, end=1.0, initial_samples=5, tolerance=1e-6)
+    exact = 0.0  # w = 20 covers a whole period of the cosine inside [0, 1]
+    assert res.lower_bound <= exact + 1e-12
+    assert res.value >= exact - 1e-12
+    assert res.value - res.lower_bound <= 1e-6 + 1e-12
+
+
+def test_certified_minimum_with_threshold_stops_early() -> None:
+    def f(items: np.ndarray, t: np.ndarray) -> np.ndarray:
+        return 5.0 + np.sin(t)
+
+    full = certified_minimum(f, [1.0], start=0, end=10, initial_samples=8, tolerance=1e-8)
+    quick = certified_minimum(f, [1.0], start=0, end=10, initial_samples=8, tolerance=1e-8, threshold=1.0)
+    assert quick.proves_at_least(1.0) and full.proves_at_least(3.99)
+    assert quick.evaluations < full.evaluations
+
+
+def test_overlapping_pairs_matches_brute_force() -> None:
+    rng = np.random.default_rng(0)
+    c = rng.uniform(-20, 20, size=(400, 3))
+    half = rng.uniform(0, 0.5, size=(400, 3))
+    margin = np.array([0.3, 0.3, 0.8])
+    i, j = overlapping_pairs(c - half, c + half, margin)
+    bi, bj = np.triu_indices(400, 1)
+    gap = np.abs(c[bi] - c[bj]) - half[bi] - half[bj]
+    keep = np.all(gap < margin, axis=1)
+    assert set(zip(i.tolist(), j.tolist(), strict=True)) == set(zip(bi[keep].tolist(), bj[keep].tolist(), strict=True))
+
+
+def test_colliding_wave_is_flagged() -> None:
+    pts = np.array([[0.0, 0.0, 1.0], [0.5, 0.0, 1.0]])
+    # Drones 0.5 m apart oscillating in x in antiphase (mode (1,1) changes sign across the middle).
+    mp = sc.MotionPrimitive(
+        pts,
+        center=pts,
+        sin_amplitudes=np.array([[[0.2, 0, 0], [-0.2, 0, 0]]]),
+        cos_amplitudes=np.zeros((1, 2, 3)),
+        frequencies=[2.0],
+        start=0.0,
+        end=5.0,
+    )
+    res = check_primitive(mp, limits=LIMITS, collision=ELL)
+    assert not res.safe
+    assert res.closest_pair == (0, 1)
+    # Closest approach 0.5 - 0.4 = 0.1 m in x, i.e. 0.5 ellipsoid radii, at sin(2t) = 1.
+    assert res.min_separation_sampled == pytest.approx(0.5, abs=1e-4)
+    assert math.sin(2 * res.closest_time) == pytest.approx(1.0, abs=1e-3)  # type: ignore[operator]
+    assert any("closer than the collision ellipsoid" in v for v in res.violations)
+
+
+def test_box_and_dynamic_limits_are_flagged() -> None:
+    pts = np.array([[2.5, 0.0, 1.0]])
+    mp = sc.MotionPrimitive(
+        pts,
+        center=pts,
+        sin_amplitudes=np.array([[[0.8, 0, 0]]]),
+        cos_amplitudes=np.zeros((1, 1, 3)),
+        frequencies=[6.0],
+        start=0.0,
+        end=3.0,
+    )
+    res = check_primitive(mp, limits=LIMITS, collision=ELL)
+    assert res.box_margin == pytest.approx(-0.3, abs=1e-3)
+    assert res.peak_speed == pytest.approx(4.8, abs=1e-3)
+    assert res.peak_acceleration == pytest.approx(28.8, abs=1e-2)
+    text = " ".join(res.violations)
+    assert "leaves the flight space above the x limit" in text and "max_velocity" in text and "max_acceleration" in text
+
+
+def test_tilt_and_thrust_of_horizontal_circle() -> None:
+    # A circle of radius r at rate w needs |a| = r w^2 horizontally: tilt atan(r w^2 / g).
+    r, w = 0.5, 3.0
+    mp = sc.rigid_rotation(np.array([[r, 0.0, 0.0]]), origin=(0, 0, 1), angular_rate=w, start=0, end=4)
+    res = check_primitive(mp, limits=LIMITS, collision=ELL)
+    assert res.peak_tilt_deg == pytest.approx(math.degrees(math.atan2(r * w * w, 9.81)), abs=1e-3)
+    assert res.peak_thrust == pytest.approx(LIMITS.mass * math.hypot(r * w * w, 9.81), rel=1e-4)
+    assert res.safe
+
+
+amplitudes = st.floats(-0.4, 0.4, allow_nan=False)
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    seed=st.integers(0, 2**31 - 1),
+    n=st.integers(2, 7),
+    m=st.integers(1, 3),
+    scale=st.floats(0.05, 0.6),
+    duration=st.floats(0.5, 8.0),
+)
+def test_checks_are_consistent_with_dense_sampling(seed: int, n: int, m: int, scale: float, duration: float) -> None:
+    rng = np.random.default_rng(seed)
+    pts = rng.uniform(-1.5, 1.5, size=(n, 3)) + np.array([0, 0, 1.5])
+    mp = sc.MotionPrimitive(
+        pts,
+        center=pts,
+        sin_amplitudes=scale * rng.normal(size=(m, n, 3)),
+        cos_amplitudes=scale * rng.normal(size=(m, n, 3)),
+        frequencies=rng.uniform(0.3, 6.0, size=m),
+        start=1.0,
+        end=1.0 + duration,
+    )
+    res = check_primitive(mp, limits=LIMITS, collision=ELL)
+    dense = dense_figures(mp)
+    # Certified bounds bracket the dense samples (dense samples cannot beat a proof) ...
+    assert res.min_separation <= dense["sep"] + 1e-9 or res.min_separation >= 3.0
+    assert res.peak_speed >= dense["speed"] - 1e-9
+    assert res.peak_acceleration >= dense["acc"] - 1e-9
+    if not any("cannot be bounded" in v for v in res.violations):
+        assert res.peak_tilt_deg >= dense["tilt"] - 1e-6
+    assert res.box_margin <= dense["margin"] + 1e-9
+    # ... and are tight (within the refinement tolerance plus the dense grid's own sampling error).
+    assert res.peak_speed <= dense["speed"] + 1e-3
+    assert res.box_margin >= dense["margin"] - 1e-3
+    if dense["sep"] < 2.5:
+        assert res.min_separation >= dense["sep"] - 1e-2
+    # The verdict agrees with the dense figures wherever they are not borderline.
+    clearly_bad = dense["sep"] < 0.99 or dense["speed"] > 4.01 or dense["acc"] > 15.01 or dense["margin"] < -0.01
+    clearly_good = dense["sep"] > 1.01 and dense["speed"] < 3.99 and dense["acc"] < 14.99 and dense["margin"] > 0.01
+    if clearly_bad:
+        assert not res.safe
+    if clearly_good:
+        assert all("cannot be bounded" in v for v in res.violations), res.violations
