@@ -3,9 +3,16 @@
 Every safety figure swarmchoreo reports (minimum separation, peak speed, box margin, ...) is a
 minimum over a time window of some scalar signal ``f_p(t)`` per item ``p`` (a drone pair, a drone and
 axis, ...). Sampling alone proves nothing between samples; with a bound ``L_p >= |f_p'(t)|`` it does:
-on an interval ``[a, b]`` with samples ``f(a)``, ``f(b)``,
+on an interval ``[a, b]`` of width ``h`` with samples ``f(a)``, ``f(b)``,
 
-    min_{t in [a, b]} f(t) >= (f(a) + f(b)) / 2 - L (b - a) / 2.
+    min_{t in [a, b]} f(t) >= (f(a) + f(b)) / 2 - L h / 2,
+
+and with a curvature bound ``M_p >= |f_p''(t)|`` also (the linear interpolant minus its error)
+
+    min_{t in [a, b]} f(t) >= min(f(a), f(b)) - M h^2 / 8.
+
+The first converges linearly as intervals shrink, the second quadratically, so flat minima (a
+rotation's constant speed) are proven in a few bisections.
 
 :func:`certified_minimum` starts from a uniform grid and bisects only the intervals whose bound could
 still hide a smaller value than the best sample (branch and bound), so the returned ``lower_bound``
@@ -50,6 +57,7 @@ def certified_minimum(
     func: Signal,
     lipschitz: ArrayLike,
     *,
+    curvature: ArrayLike | None = None,
     start: float,
     end: float,
     initial_samples: int = 64,
@@ -61,7 +69,8 @@ def certified_minimum(
     """Certified minimum over ``[start, end]`` of the signals ``f_p``, ``p = 0..P-1``.
 
     ``func(items, t)`` evaluates ``f_items[k](t[k])`` for paired (K,) arrays. ``lipschitz`` (P,)
-    bounds ``|f_p'|`` on the window. Intervals are refined while their bound is below
+    bounds ``|f_p'|`` on the window and the optional ``curvature`` (P,) bounds ``|f_p''|``.
+    Intervals are refined while their bound is below
     ``min(best sample, threshold) - tolerance``; when ``threshold`` is given, intervals already
     proven above it are left alone (cheaper when only "is it at least threshold?" matters).
     """
@@ -69,8 +78,11 @@ def certified_minimum(
     n_items = lip.size
     if n_items == 0:
         return CertifiedMinimum(np.inf, np.inf, -1, float(start), np.zeros(0), 0)
+    curv = None if curvature is None else np.broadcast_to(np.asarray(curvature, dtype=float).ravel(), lip.shape)
     if not np.all(np.isfinite(lip)) or np.any(lip < 0):
         raise ValueError("Lipschitz bounds must be finite and non-negative")
+    if curv is not None and (not np.all(np.isfinite(curv)) or np.any(curv < 0)):
+        raise ValueError("curvature bounds must be finite and non-negative")
     if not end > start:
         raise ValueError(f"empty window [{start}, {end}]")
     s = max(int(initial_samples), 2)
@@ -99,7 +111,10 @@ def certified_minimum(
     del values
     proven = np.inf  # lower bound over intervals dropped from refinement
     for _ in range(max_rounds + 1):
-        bound = 0.5 * (fa + fb) - lip[it] * 0.5 * (b - a)
+        h = b - a
+        bound = 0.5 * (fa + fb) - lip[it] * 0.5 * h
+        if curv is not None:
+            bound = np.maximum(bound, np.minimum(fa, fb) - curv[it] * (h * h / 8.0))
         target = best_value - tolerance if threshold is None else min(best_value - tolerance, threshold)
         live = bound < target
         if np.any(~live):

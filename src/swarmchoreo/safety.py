@@ -36,6 +36,12 @@ SEPARATION_REPORT_CAP = 3.0
 the reported minimum separation is exact below this value and means "at least this" at it."""
 
 
+BOX_TOLERANCE = 1e-6
+"""Metres a proven box margin may fall below zero and still pass: a drone resting exactly on the
+floor of the box (a home position at z = box_min) touches the wall, which bisection can only prove
+up to a tolerance."""
+
+
 class BoundedTrajectory(Protocol):
     """What :func:`check_trajectory` needs of a trajectory of N drones on ``[start, end]``."""
 
@@ -102,36 +108,60 @@ class TrajectoryCheck:
         return not self.violations
 
 
-def _peak(traj: BoundedTrajectory, signal_deriv: int, lipschitz: FloatArray, transform, tolerance: float):  # type: ignore[no-untyped-def]
+def _squared_peak(traj: BoundedTrajectory, k: int, offset: FloatArray | None = None) -> tuple[float, float, int, float]:
+    """Certified ``max_n max_t ||x_n^(k)(t) + offset||`` via ``f = -||.||^2``, whose derivative is at most
+    ``2 X Y`` and second derivative at most ``2 (Y^2 + X Z)`` with ``X, Y, Z`` the norm bounds of the
+    k-th, (k+1)-th and (k+2)-th derivatives (``offset`` adds its norm to ``X``).
+
+    Returns (upper bound, sampled maximum, drone, time)."""
     drones = np.arange(traj.n_drones, dtype=np.intp)
+    shift = np.zeros(3) if offset is None else np.asarray(offset, dtype=float)
+    x = traj.norm_bound(k) + float(np.linalg.norm(shift))
+    y, z = traj.norm_bound(k + 1), traj.norm_bound(k + 2)
 
     def f(items: NDArray[np.intp], t: FloatArray) -> FloatArray:
-        return -np.asarray(transform(traj.sample(t, drones[items], signal_deriv)))
+        v = traj.sample(t, drones[items], k) + shift
+        return -np.einsum("ij,ij->i", v, v)
 
-    return certified_minimum(
-        f, lipschitz, start=traj.start, end=traj.end, initial_samples=traj.suggested_samples(), tolerance=tolerance
+    res = certified_minimum(
+        f,
+        2 * x * y,
+        curvature=2 * (y * y + x * z),
+        start=traj.start,
+        end=traj.end,
+        initial_samples=traj.suggested_samples(),
+        tolerance=1e-6 * max(1.0, float(np.max(x)) ** 2),
     )
-
-
-def _norm(x: FloatArray) -> FloatArray:
-    return np.asarray(np.linalg.norm(x, axis=1))
+    return math.sqrt(max(0.0, -res.lower_bound)), math.sqrt(max(0.0, -res.value)), res.item, res.time
 
 
 def separation_check(traj: BoundedTrajectory, collision: Ellipsoid, *, tolerance: float = 1e-4):  # type: ignore[no-untyped-def]
-    """Certified minimum separation over candidate pairs: ``(CertifiedMinimum | None, i, j)``."""
+    """Certified minimum of ``||E^-1 (x_i - x_j)||^2`` over candidate pairs: ``(CertifiedMinimum | None, i, j)``.
+
+    Per pair, with ``D``, ``V``, ``A`` bounds of the scaled relative position, velocity and
+    acceleration norms: ``|f'| <= 2 D V`` and ``|f''| <= 2 (V^2 + D A)``."""
     inv = collision.inverse
     lo, hi = traj.position_bounds()
     i, j = overlapping_pairs(lo, hi, SEPARATION_REPORT_CAP * np.asarray(collision.radii))
     if i.size == 0:
         return None, i, j
-    lip = traj.relative_norm_bound(1, i, j, scale=inv)
+    reach = np.maximum(hi[i] - lo[j], hi[j] - lo[i])
+    dist = np.linalg.norm(reach * inv, axis=1)
+    vel = traj.relative_norm_bound(1, i, j, scale=inv)
+    acc = traj.relative_norm_bound(2, i, j, scale=inv)
 
     def f(items: NDArray[np.intp], t: FloatArray) -> FloatArray:
-        d = traj.sample(t, i[items]) - traj.sample(t, j[items])
-        return np.asarray(np.linalg.norm(d * inv, axis=1))
+        d = (traj.sample(t, i[items]) - traj.sample(t, j[items])) * inv
+        return np.einsum("ij,ij->i", d, d)
 
     res = certified_minimum(
-        f, lip, start=traj.start, end=traj.end, initial_samples=traj.suggested_samples(), tolerance=tolerance
+        f,
+        2 * dist * vel,
+        curvature=2 * (vel * vel + dist * acc),
+        start=traj.start,
+        end=traj.end,
+        initial_samples=traj.suggested_samples(),
+        tolerance=tolerance,
     )
     return res, i, j
 
@@ -146,46 +176,45 @@ def check_trajectory(traj: BoundedTrajectory, *, limits: Limits, collision: Elli
     closest: tuple[int, int] | None = None
     closest_time: float | None = None
     if sep is not None:
-        min_sep, min_sep_sampled = min(sep.lower_bound, SEPARATION_REPORT_CAP), min(sep.value, SEPARATION_REPORT_CAP)
+        lower, sampled = math.sqrt(max(sep.lower_bound, 0.0)), math.sqrt(sep.value)
+        min_sep, min_sep_sampled = min(lower, SEPARATION_REPORT_CAP), min(sampled, SEPARATION_REPORT_CAP)
         closest, closest_time = (int(pi[sep.item]), int(pj[sep.item])), sep.time
-        if sep.value < 1.0:
+        if sampled < 1.0:
             bad = np.flatnonzero(sep.item_minimum < 1.0)
             out.append(
                 Violation(
                     "separation",
                     closest,
                     sep.time,
-                    sep.value,
+                    sampled,
                     1.0,
                     f"{bad.size} drone pair(s) closer than the collision ellipsoid; worst: drones {closest[0]} and "
-                    f"{closest[1]} at t={sep.time:.3f} s (separation {sep.value:.3f} < 1)",
+                    f"{closest[1]} at t={sep.time:.3f} s (separation {sampled:.3f} < 1)",
                 )
             )
-        elif sep.lower_bound < 1.0:
+        elif lower < 1.0:
             out.append(
                 Violation(
                     "unproven-separation",
                     closest,
                     sep.time,
-                    sep.lower_bound,
+                    lower,
                     1.0,
-                    f"separation not proven: sampled minimum {sep.value:.4f}, "
-                    f"certified bound {sep.lower_bound:.4f} < 1",
+                    f"separation not proven: sampled minimum {sampled:.4f}, certified bound {lower:.4f} < 1",
                 )
             )
 
-    speed = _peak(traj, 1, traj.norm_bound(2), _norm, 1e-4)
-    acc = _peak(traj, 2, traj.norm_bound(3), _norm, 1e-4)
-    peak_v, peak_a = -speed.lower_bound, -acc.lower_bound
+    peak_v, v_sampled, v_drone, v_time = _squared_peak(traj, 1)
+    peak_a, a_sampled, a_drone, a_time = _squared_peak(traj, 2)
     if peak_v > limits.max_velocity:
         out.append(
             Violation(
                 "speed",
-                (speed.item,),
-                speed.time,
+                (v_drone,),
+                v_time,
                 peak_v,
                 limits.max_velocity,
-                f"drone {speed.item} reaches {-speed.value:.3f} m/s at t={speed.time:.3f} s "
+                f"drone {v_drone} reaches {v_sampled:.3f} m/s at t={v_time:.3f} s "
                 f"(max_velocity {limits.max_velocity:g} m/s)",
             )
         )
@@ -193,46 +222,57 @@ def check_trajectory(traj: BoundedTrajectory, *, limits: Limits, collision: Elli
         out.append(
             Violation(
                 "acceleration",
-                (acc.item,),
-                acc.time,
+                (a_drone,),
+                a_time,
                 peak_a,
                 limits.max_acceleration,
-                f"drone {acc.item} reaches {-acc.value:.3f} m/s^2 at t={acc.time:.3f} s "
+                f"drone {a_drone} reaches {a_sampled:.3f} m/s^2 at t={a_time:.3f} s "
                 f"(max_acceleration {limits.max_acceleration:g} m/s^2)",
             )
         )
 
-    # Thrust and tilt from w = a + g e_z, whose derivative is the jerk.
+    # Thrust and tilt from w = a + g e_z (its derivatives are the jerk and the snap).
     gvec = np.array([0.0, 0.0, GRAVITY])
-    jerk = traj.norm_bound(3)
-    thrust = _peak(traj, 2, jerk, lambda a: _norm(a + gvec), 1e-4)
-    peak_thrust = limits.mass * -thrust.lower_bound
+    w_max, w_sampled, w_drone, w_time = _squared_peak(traj, 2, offset=gvec)
+    peak_thrust = limits.mass * w_max
     if limits.max_thrust is not None and peak_thrust > limits.max_thrust:
         out.append(
             Violation(
                 "thrust",
-                (thrust.item,),
-                thrust.time,
+                (w_drone,),
+                w_time,
                 peak_thrust,
                 limits.max_thrust,
-                f"drone {thrust.item} needs {limits.mass * -thrust.value:.3f} N at t={thrust.time:.3f} s "
+                f"drone {w_drone} needs {limits.mass * w_sampled:.3f} N at t={w_time:.3f} s "
                 f"(max_thrust {limits.max_thrust:g} N)",
             )
         )
 
-    def tilt_of(a: FloatArray) -> FloatArray:
-        w = a + gvec
-        return np.asarray(np.arctan2(np.hypot(w[:, 0], w[:, 1]), w[:, 2]))
-
+    # Tilt = acos(u_z) with u = w / |w|: |u'| <= J / |w| and |u''| <= S / |w| + 3 J^2 / |w|^2.
     floor = GRAVITY - peak_a
+    drones = np.arange(n, dtype=np.intp)
     if floor > 0.05 * GRAVITY:
-        tilt = _peak(traj, 2, jerk / floor, tilt_of, 1e-6)
-        peak_tilt = math.degrees(-tilt.lower_bound)
+        jerk, snap = traj.norm_bound(3), traj.norm_bound(4)
+
+        def cos_tilt(items: NDArray[np.intp], t: FloatArray) -> FloatArray:
+            w = traj.sample(t, drones[items], 2) + gvec
+            return np.asarray(w[:, 2] / np.linalg.norm(w, axis=1))
+
+        tilt = certified_minimum(
+            cos_tilt,
+            jerk / floor,
+            curvature=snap / floor + 3 * (jerk / floor) ** 2,
+            start=traj.start,
+            end=traj.end,
+            initial_samples=traj.suggested_samples(),
+            tolerance=1e-7,
+        )
+        peak_tilt = math.degrees(math.acos(float(np.clip(tilt.lower_bound, -1.0, 1.0))))
         tilt_drone, tilt_time = tilt.item, tilt.time
     else:
         t = np.linspace(traj.start, traj.end, 20 * traj.suggested_samples())
-        drones = np.arange(n, dtype=np.intp)
-        tilts = np.stack([tilt_of(traj.sample(np.full(n, tv), drones, 2)) for tv in t])
+        w = traj.sample(np.repeat(t, n), np.tile(drones, t.size), 2).reshape(t.size, n, 3) + gvec
+        tilts = np.arctan2(np.hypot(w[..., 0], w[..., 1]), w[..., 2])
         k = np.unravel_index(int(np.argmax(tilts)), tilts.shape)
         peak_tilt, tilt_drone, tilt_time = math.degrees(float(tilts[k])), int(k[1]), float(t[k[0]])
         out.append(
@@ -258,8 +298,7 @@ def check_trajectory(traj: BoundedTrajectory, *, limits: Limits, collision: Elli
             )
         )
 
-    # Box: items (drone, axis, side); f = distance to that wall.
-    drones = np.arange(n, dtype=np.intp)
+    # Box: items (drone, axis, side); f = distance to that wall, |f'| <= axis speed, |f''| <= axis acc.
     item_drone = np.repeat(drones, 6)
     item_axis = np.tile(np.repeat(np.arange(3), 2), n)
     item_upper = np.tile(np.array([False, True] * 3), n)
@@ -270,14 +309,14 @@ def check_trajectory(traj: BoundedTrajectory, *, limits: Limits, collision: Elli
         x = traj.sample(t, item_drone[items])[np.arange(items.size), ax]
         return np.where(item_upper[items], hi[ax] - x, x - lo[ax])
 
-    speed_axis = traj.axis_bounds(1)
     box = certified_minimum(
         wall,
-        speed_axis[item_drone, item_axis],
+        traj.axis_bounds(1)[item_drone, item_axis],
+        curvature=traj.axis_bounds(2)[item_drone, item_axis],
         start=traj.start,
         end=traj.end,
         initial_samples=traj.suggested_samples(),
-        tolerance=1e-5,
+        tolerance=BOX_TOLERANCE / 10,
     )
     if box.value < 0:
         d, ax = int(item_drone[box.item]), "xyz"[int(item_axis[box.item])]
@@ -292,7 +331,7 @@ def check_trajectory(traj: BoundedTrajectory, *, limits: Limits, collision: Elli
                 f"drone {d} leaves the flight space {side} the {ax} limit by {-box.value:.3f} m at t={box.time:.3f} s",
             )
         )
-    elif box.lower_bound < 0:
+    elif box.lower_bound < -BOX_TOLERANCE:
         out.append(
             Violation(
                 "unproven-box",

@@ -104,6 +104,13 @@ class MotionPrimitive:
     def __setattr__(self, key: str, value: Any) -> None:
         raise AttributeError("MotionPrimitive is immutable; use replace() to derive a new one")
 
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        # Pickle through the constructor (process pools, Dask): it re-validates and freezes.
+        return (_restore, (self._arguments(),))
+
+    def _arguments(self) -> dict[str, Any]:
+        return {name: getattr(self, name) for name in self.__slots__}
+
     def __repr__(self) -> str:
         return (
             f"MotionPrimitive(name={self.name!r}, drones={self.n_drones}, modes={self.n_modes}, "
@@ -125,10 +132,9 @@ class MotionPrimitive:
 
     def replace(self, **changes: Any) -> MotionPrimitive:
         """A copy with some constructor arguments changed (e.g. ``start``/``end``)."""
-        args: dict[str, Any] = {name: getattr(self, name) for name in self.__slots__}
+        args = self._arguments()
         args.update(changes)
-        points = args.pop("points")
-        return MotionPrimitive(points, **args)
+        return _restore(args)
 
     # -- evaluation --------------------------------------------------------------------------------
     def _trig(self, t: FloatArray, derivative: int) -> tuple[FloatArray, FloatArray]:
@@ -228,6 +234,11 @@ class MotionPrimitive:
         b = (self.cos_amplitudes[:, ii] - self.cos_amplitudes[:, jj]) * s
         per_mode = np.sqrt(np.sum(a**2 + b**2, axis=-1))
         return np.asarray(np.tensordot(self.frequencies**k, per_mode, axes=(0, 0)))
+
+
+def _restore(args: dict[str, Any]) -> MotionPrimitive:
+    args = dict(args)
+    return MotionPrimitive(args.pop("points"), **args)
 
 
 def _check_derivative(derivative: int) -> int:

@@ -1,0 +1,331 @@
+"""Whole-show safety proof, independent of the planner.
+
+:func:`verify_choreography` checks every segment of a :class:`~swarmchoreo.choreography.Choreography`
+with :func:`swarmchoreo.safety.check_trajectory` (continuous time: certified lower bounds of the
+pairwise separation and the box margin, certified upper bounds of speed, acceleration, tilt and
+thrust — see :mod:`swarmchoreo.safety` for how), and the continuity of derivatives 0..4 at every
+segment boundary. Drone ids in the report are show drone ids.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from swarmchoreo.safety import SEPARATION_REPORT_CAP, TrajectoryCheck, Violation, check_trajectory
+
+if TYPE_CHECKING:
+    from swarmchoreo.choreography import Choreography
+
+FloatArray = NDArray[np.float64]
+
+CONTINUITY_TOLERANCE = 1e-9
+"""Largest relative jump of derivatives 0..4 accepted at a segment boundary."""
+
+
+class BernsteinBounds:
+    """Convex-hull bounds of a Bernstein polynomial swarm trajectory (the protocol of
+    :class:`swarmchoreo.safety.BoundedTrajectory`): each derivative's curve lies in the convex hull
+    of its control points, so per-axis extremes and norms of control points bound it for all t."""
+
+    def __init__(self, trajectory: Any) -> None:
+        self._traj = trajectory
+        self.start = float(trajectory.start)
+        self.end = float(trajectory.end)
+        self.n_drones = int(trajectory.n_drones)
+        self._cache: dict[int, FloatArray] = {}
+
+    def _cp(self, k: int) -> FloatArray:
+        if k not in self._cache:
+            self._cache[k] = np.asarray(
+                self._traj.control_points if k == 0 else self._traj.derivative_control_points(k)
+            )
+        return self._cache[k]
+
+    def sample(self, t: ArrayLike, drones: ArrayLike, derivative: int = 0) -> FloatArray:
+        return np.asarray(self._traj.sample(t, drones, derivative))
+
+    def position_bounds(self) -> tuple[FloatArray, FloatArray]:
+        cp = self._cp(0)
+        return cp.min(axis=1), cp.max(axis=1)
+
+    def axis_bounds(self, derivative: int) -> FloatArray:
+        return np.asarray(np.abs(self._cp(derivative)).max(axis=1))
+
+    def norm_bound(
+        self, derivative: int, drones: ArrayLike | None = None, scale: ArrayLike | None = None
+    ) -> FloatArray:
+        cp = self._cp(derivative)
+        if drones is not None:
+            cp = cp[np.asarray(drones, dtype=np.intp)]
+        s = np.ones(3) if scale is None else np.asarray(scale, dtype=float)
+        return np.asarray(np.linalg.norm(cp * s, axis=2).max(axis=1))
+
+    def relative_norm_bound(
+        self, derivative: int, i: ArrayLike, j: ArrayLike, scale: ArrayLike | None = None
+    ) -> FloatArray:
+        cp = self._cp(derivative)
+        s = np.ones(3) if scale is None else np.asarray(scale, dtype=float)
+        d = (cp[np.asarray(i, dtype=np.intp)] - cp[np.asarray(j, dtype=np.intp)]) * s
+        return np.asarray(np.linalg.norm(d, axis=2).max(axis=1))
+
+    def suggested_samples(self) -> int:
+        return max(64, 8 * (self._cp(0).shape[1]))
+
+
+def bounded(trajectory: Any) -> Any:
+    """``trajectory`` itself when it bounds itself (motion primitives), else its hull bounds."""
+    if hasattr(trajectory, "position_bounds"):
+        return trajectory
+    return BernsteinBounds(trajectory)
+
+
+@dataclass(frozen=True)
+class SegmentSafety:
+    """Certified figures of one segment (drone ids in show order)."""
+
+    name: str
+    kind: str
+    start: float
+    end: float
+    min_separation: float
+    closest: tuple[int, int, float] | None
+    peak_speed: float
+    peak_acceleration: float
+    peak_tilt_deg: float
+    peak_thrust: float
+    box_margin: float
+    safe: bool
+
+
+@dataclass(frozen=True)
+class SafetyReport:
+    """Whole-show safety figures (see the module docstring for what is certified).
+
+    ``min_separation`` is a proven lower bound (ellipsoid units; capped at
+    ``SEPARATION_REPORT_CAP``), ``closest`` the drones and time of the smallest sampled separation;
+    peaks are proven upper bounds; ``box_margin`` (m) a proven lower bound of the distance to the
+    flight box walls; ``continuity_error`` the largest relative jump of derivatives 0..4 at a
+    segment boundary; ``violations`` every failed requirement with drone ids and times.
+    """
+
+    name: str
+    n_drones: int
+    duration: float
+    safe: bool
+    min_separation: float
+    min_separation_sampled: float
+    closest: tuple[int, int, float] | None
+    peak_speed: float
+    peak_acceleration: float
+    peak_tilt_deg: float
+    peak_thrust: float
+    box_margin: float
+    continuity_error: float
+    limits: dict[str, Any]
+    collision_radii: tuple[float, float, float]
+    violations: tuple[Violation, ...]
+    per_segment: tuple[SegmentSafety, ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready dictionary (infinities as strings)."""
+        return _jsonable(asdict(self))
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+
+    def to_markdown(self, figures: dict[str, str] | None = None) -> str:
+        """A human report; ``figures`` maps captions to image paths relative to the report."""
+        verdict = "SAFE (proven)" if self.safe else "NOT SAFE"
+        lim = self.limits
+        lines = [
+            f"# Safety report: {self.name}",
+            "",
+            f"**Verdict: {verdict}** — {self.n_drones} drones, {self.duration:.2f} s.",
+            "",
+            "All figures hold in continuous time over the whole show: separations and box margins are proven "
+            "lower bounds, speeds, accelerations, tilts and thrusts proven upper bounds (samples plus Lipschitz "
+            "bounds with adaptive refinement).",
+            "",
+            "| figure | value | limit |",
+            "| --- | --- | --- |",
+            f"| minimum separation (ellipsoid units) | {_fmt_sep(self.min_separation)} | >= 1 "
+            f"(radii {', '.join(f'{r:g}' for r in self.collision_radii)} m) |",
+            f"| peak speed (m/s) | {self.peak_speed:.3f} | {lim['max_velocity']:g} |",
+            f"| peak acceleration (m/s²) | {self.peak_acceleration:.3f} | {lim['max_acceleration']:g} |",
+            f"| peak tilt (deg) | {self.peak_tilt_deg:.1f} | {_fmt_opt(lim.get('max_tilt_deg'))} |",
+            f"| peak thrust (N, mass {lim['mass']:g} kg) | {self.peak_thrust:.3f} | "
+            f"{_fmt_opt(lim.get('max_thrust'))} |",
+            f"| flight-box margin (m) | {self.box_margin:.3f} | >= 0 |",
+            f"| continuity of derivatives 0..4 (relative jump) | {self.continuity_error:.2e} | "
+            f"<= {CONTINUITY_TOLERANCE:g} |",
+            "",
+        ]
+        if self.closest is not None:
+            i, j, t = self.closest
+            lines += [f"Closest approach: drones {i} and {j} at t = {t:.3f} s.", ""]
+        if self.violations:
+            lines += ["## Violations", ""]
+            lines += [f"- **{v.kind}**: {v.message}" for v in self.violations]
+            lines.append("")
+        lines += [
+            "## Per segment",
+            "",
+            "| segment | kind | start (s) | end (s) | min separation | peak speed | peak acc. | peak tilt | box margin "
+            "| verdict |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+        ]
+        for s in self.per_segment:
+            lines.append(
+                f"| {s.name} | {s.kind} | {s.start:.2f} | {s.end:.2f} | {_fmt_sep(s.min_separation)} | "
+                f"{s.peak_speed:.2f} | {s.peak_acceleration:.2f} | {s.peak_tilt_deg:.1f} | {s.box_margin:.3f} | "
+                f"{'ok' if s.safe else '**unsafe**'} |"
+            )
+        if figures:
+            lines += ["", "## Figures", ""]
+            lines += [f"![{caption}]({path})" for caption, path in figures.items()]
+        return "\n".join(lines) + "\n"
+
+
+def _fmt_sep(value: float) -> str:
+    return f">= {SEPARATION_REPORT_CAP:g}" if value >= SEPARATION_REPORT_CAP else f"{value:.3f}"
+
+
+def _fmt_opt(value: float | None) -> str:
+    return "—" if value is None else f"{value:g}"
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, (np.floating, float)):
+        f = float(value)
+        return f if math.isfinite(f) else str(f)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.ndarray):
+        return _jsonable(value.tolist())
+    return value
+
+
+def _remap(v: Violation, to_show: NDArray[np.intp], segment: str) -> Violation:
+    drones = tuple(int(to_show[d]) for d in v.drones)
+    message = f"{segment}: {v.message}"
+    if v.drones:
+        # Messages name segment-local drone ids; name show ids instead.
+        message += f" [show drones {', '.join(map(str, drones))}]"
+    return Violation(v.kind, drones, v.time, v.value, v.limit, message)
+
+
+def verify_choreography(choreo: Choreography) -> SafetyReport:
+    """Prove ``choreo`` safe segment by segment and check continuity at every boundary."""
+    violations: list[Violation] = []
+    per: list[SegmentSafety] = []
+    checks: list[tuple[TrajectoryCheck, NDArray[np.intp]]] = []
+    for seg in choreo.segments:
+        to_show = np.empty_like(seg.order)
+        to_show[seg.order] = np.arange(seg.order.size)
+        res = check_trajectory(bounded(seg.trajectory), limits=choreo.limits, collision=choreo.collision)
+        checks.append((res, to_show))
+        closest = None
+        if res.closest_pair is not None and res.closest_time is not None:
+            closest = (int(to_show[res.closest_pair[0]]), int(to_show[res.closest_pair[1]]), float(res.closest_time))
+        per.append(
+            SegmentSafety(
+                seg.name,
+                seg.kind,
+                seg.start,
+                seg.end,
+                res.min_separation,
+                closest,
+                res.peak_speed,
+                res.peak_acceleration,
+                res.peak_tilt_deg,
+                res.peak_thrust,
+                res.box_margin,
+                res.safe,
+            )
+        )
+        violations += [_remap(v, to_show, seg.name) for v in res.violations]
+
+    worst_jump = 0.0
+    for a, b in zip(choreo.segments, choreo.segments[1:], strict=False):
+        for k in range(5):
+            left, right = a.evaluate([a.end], k)[0], b.evaluate([b.start], k)[0]
+            scale = max(1.0, float(np.max(np.abs(left))), float(np.max(np.abs(right))))
+            jump = np.max(np.abs(left - right), axis=1) / scale
+            worst_jump = max(worst_jump, float(jump.max()))
+            if jump.max() > CONTINUITY_TOLERANCE:
+                d = int(np.argmax(jump))
+                violations.append(
+                    Violation(
+                        "continuity",
+                        (d,),
+                        b.start,
+                        float(jump.max()),
+                        CONTINUITY_TOLERANCE,
+                        f"derivative {k} jumps by {jump.max():.2e} (relative) between {a.name} and {b.name} at "
+                        f"t={b.start:.3f} s for drone {d}",
+                    )
+                )
+
+    best = min(per, key=lambda s: s.min_separation)
+    sampled = min(c.min_separation_sampled for c, _ in checks)
+    lim = choreo.limits
+    return SafetyReport(
+        name=choreo.name,
+        n_drones=choreo.n_drones,
+        duration=choreo.duration,
+        safe=not violations,
+        min_separation=best.min_separation,
+        min_separation_sampled=sampled,
+        closest=best.closest,
+        peak_speed=max(s.peak_speed for s in per),
+        peak_acceleration=max(s.peak_acceleration for s in per),
+        peak_tilt_deg=max(s.peak_tilt_deg for s in per),
+        peak_thrust=max(s.peak_thrust for s in per),
+        box_margin=min(s.box_margin for s in per),
+        continuity_error=worst_jump,
+        limits={
+            "box_min": list(lim.box_min),
+            "box_max": list(lim.box_max),
+            "max_velocity": lim.max_velocity,
+            "max_acceleration": lim.max_acceleration,
+            "max_tilt_deg": lim.max_tilt_deg,
+            "mass": lim.mass,
+            "max_thrust": lim.max_thrust,
+        },
+        collision_radii=choreo.collision.radii,
+        violations=tuple(violations),
+        per_segment=tuple(per),
+    )
+
+
+def write_report(report: SafetyReport, out_dir: str | Path, *, figures: dict[str, str] | None = None) -> list[Path]:
+    """Write ``safety.json`` and ``safety.md`` into ``out_dir`` atomically; returns the paths."""
+    from swarmchoreo.export.atomic import write_text_atomic
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / "safety.json", out / "safety.md"]
+    write_text_atomic(paths[0], report.to_json() + "\n", overwrite=True)
+    write_text_atomic(paths[1], report.to_markdown(figures), overwrite=True)
+    return paths
+
+
+__all__ = [
+    "CONTINUITY_TOLERANCE",
+    "BernsteinBounds",
+    "SafetyReport",
+    "SegmentSafety",
+    "verify_choreography",
+    "write_report",
+]

@@ -1,0 +1,153 @@
+"""Whole-show planning (plan_show), drone identity across segments, and the independent proof."""
+
+from __future__ import annotations
+
+import pickle
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+
+import swarmchoreo as sc
+from swarmchoreo.choreography import Choreography, Segment
+from swarmchoreo.show import loads_show
+
+SHOW = """
+version: 1
+name: small
+drones: 9
+space: {min: [-2.5, -2.5, 0.0], max: [2.5, 2.5, 2.5]}
+collision: {radii: [0.28, 0.28, 0.85]}
+limits: {max_velocity: 3.0, max_acceleration: 12.0, max_tilt_deg: 40}
+home: {type: grid, rows: 3, cols: 3, size: [2, 2], center: [0, 0, 0]}
+sequence:
+  - wave:
+      name: rolling
+      duration: 6
+      layout: {type: grid, rows: 3, cols: 3, size: [3, 3], center: [0, 0, 1.2]}
+      modes:
+        - {mu: [1, 2], sin: [0, 0, 0.3], frequency: {hz: 0.5}}
+  - transition: {duration: 4}
+  - rotation:
+      name: spin
+      duration: 8
+      layout: {type: ring, radius: 1.5, center: [0, 0, 0]}
+      origin: [0, 0, 1.2]
+      rate: {hz: 0.25}
+      tilt_deg: 15
+"""
+
+
+@pytest.fixture(scope="module")
+def show() -> sc.Show:
+    return loads_show(SHOW, file="small.yaml")
+
+
+@pytest.fixture(scope="module")
+def choreo(show: sc.Show) -> Choreography:
+    return sc.plan_show(show, executor=ThreadPoolExecutor(2))
+
+
+def test_segments_cover_the_show_and_plans_succeed(choreo: Choreography, show: sc.Show) -> None:
+    kinds = [s.kind for s in choreo.segments]
+    assert kinds == ["takeoff", "primitive", "transition", "primitive", "landing"]
+    assert choreo.start == 0.0 and choreo.end == pytest.approx(show.end)
+    assert choreo.success and all(p.success for p in choreo.plans)
+
+
+def test_drones_follow_their_primitives_with_composed_identity(choreo: Choreography, show: sc.Show) -> None:
+    wave, spin = show.primitives()
+    t_wave = np.linspace(wave.start, wave.end, 7)
+    # Drone n is point n of the first primitive.
+    np.testing.assert_allclose(choreo.evaluate(t_wave), wave.evaluate(t_wave), atol=1e-12)
+    # In the rotation every drone sits on some rotation point: a permutation of the rotation's drones.
+    t_spin = np.linspace(spin.start, spin.end, 5)
+    got, want = choreo.evaluate(t_spin), spin.evaluate(t_spin)
+    perm = [int(np.argmin(np.linalg.norm(want[0] - p, axis=1))) for p in got[0]]
+    assert sorted(perm) == list(range(9))
+    np.testing.assert_allclose(got, want[:, perm], atol=1e-12)
+    # That permutation is the transition's assignment.
+    transition = choreo.plans[1]
+    np.testing.assert_array_equal(perm, transition.assignment)
+
+
+def test_show_starts_and_ends_at_rest_on_home_slots(choreo: Choreography, show: sc.Show) -> None:
+    home = show.home_points()
+    assert home is not None and choreo.home is not None
+    p0, p1 = choreo.evaluate(np.array([choreo.start, choreo.end]))
+    np.testing.assert_allclose(p0, choreo.home, atol=1e-9)
+    assert sorted(map(tuple, np.round(p0, 9))) == sorted(map(tuple, np.round(home, 9)))
+    assert sorted(map(tuple, np.round(p1, 9))) == sorted(map(tuple, np.round(home, 9)))
+    for k in range(1, 5):
+        np.testing.assert_allclose(choreo.evaluate(np.array([choreo.start, choreo.end]), k), 0.0, atol=1e-9)
+
+
+def test_evaluate_and_sample_agree_and_are_continuous(choreo: Choreography) -> None:
+    t = np.linspace(choreo.start, choreo.end, 301)
+    full = choreo.evaluate(t, 1)
+    drones = np.arange(t.size) % 9
+    np.testing.assert_allclose(choreo.sample(t, drones, 1), full[np.arange(t.size), drones], atol=1e-12)
+    for seg in choreo.segments[1:]:
+        for k in range(5):
+            left = choreo.segments[choreo.segments.index(seg) - 1].evaluate([seg.start], k)
+            right = seg.evaluate([seg.start], k)
+            np.testing.assert_allclose(left, right, atol=1e-8 * max(1.0, float(np.abs(left).max())))
+    with pytest.raises(sc.PlanningError, match="show"):
+        choreo.evaluate([choreo.end + 1.0])
+
+
+def test_verify_proves_the_show_safe_and_matches_dense_sampling(choreo: Choreography) -> None:
+    report = choreo.verify()
+    assert report.safe, report.violations
+    t = np.linspace(choreo.start, choreo.end, 8001)
+    p = choreo.evaluate(t)
+    i, j = np.triu_indices(9, 1)
+    sep = np.linalg.norm((p[:, i] - p[:, j]) / np.array(choreo.collision.radii), axis=-1).min()
+    assert report.min_separation <= sep + 1e-9
+    assert report.min_separation >= min(sep, 3.0) - 1e-3
+    speed = np.linalg.norm(choreo.evaluate(t, 1), axis=-1).max()
+    assert speed - 1e-9 <= report.peak_speed <= speed + 1e-2
+    assert report.continuity_error <= 1e-9
+    assert [s.name for s in report.per_segment] == [s.name for s in choreo.segments]
+    doc = report.to_dict()
+    assert doc["safe"] is True and len(doc["per_segment"]) == 5
+    assert "Verdict: SAFE" in report.to_markdown()
+
+
+def test_verify_catches_a_broken_show(choreo: Choreography) -> None:
+    # Replace the rotation by one whose drones sit on top of each other: verify must name them.
+    seg = choreo.segments[3]
+    mp = seg.trajectory
+    squeezed = mp.replace(
+        center=mp.center * 0.05, sin_amplitudes=mp.sin_amplitudes * 0.05, cos_amplitudes=mp.cos_amplitudes * 0.05
+    )
+    broken = Choreography(
+        [
+            *choreo.segments[:3],
+            Segment(seg.name, seg.kind, seg.start, seg.end, squeezed, seg.order),
+            *choreo.segments[4:],
+        ],
+        limits=choreo.limits,
+        collision=choreo.collision,
+        name="broken",
+    )
+    report = broken.verify()
+    assert not report.safe
+    kinds = {v.kind for v in report.violations}
+    assert "separation" in kinds and "continuity" in kinds
+    sep = next(v for v in report.violations if v.kind == "separation")
+    assert sep.message.startswith("spin:") and len(sep.drones) == 2
+    assert "NOT SAFE" in report.to_markdown()
+
+
+def test_plans_are_deterministic_whatever_the_executor(show: sc.Show, choreo: Choreography) -> None:
+    again = sc.plan_show(show, executor=None)
+    for a, b in zip(choreo.plans, again.plans, strict=True):
+        assert np.array_equal(a.control_points, b.control_points)
+        assert np.array_equal(a.assignment, b.assignment)
+
+
+def test_primitives_pickle_for_process_pools(show: sc.Show) -> None:
+    mp = show.primitives()[0]
+    back = pickle.loads(pickle.dumps(mp))
+    assert back.name == mp.name and np.array_equal(back.sin_amplitudes, mp.sin_amplitudes)
