@@ -117,7 +117,8 @@ def test_tilt_and_thrust_of_horizontal_circle() -> None:
     r, w = 0.5, 3.0
     mp = sc.rigid_rotation(np.array([[r, 0.0, 0.0]]), origin=(0, 0, 1), angular_rate=w, start=0, end=4)
     res = check_primitive(mp, limits=LIMITS, collision=ELL)
-    assert res.peak_tilt_deg == pytest.approx(math.degrees(math.atan2(r * w * w, 9.81)), abs=1e-3)
+    exact = math.degrees(math.atan2(r * w * w, 9.81))
+    assert exact - 1e-9 <= res.peak_tilt_deg <= exact + 0.05
     assert res.peak_thrust == pytest.approx(LIMITS.mass * math.hypot(r * w * w, 9.81), rel=1e-4)
     assert res.safe
 

@@ -64,6 +64,7 @@ def certified_minimum(
     tolerance: float = 1e-4,
     threshold: float | None = None,
     max_rounds: int = 60,
+    max_intervals: int = 4_000_000,
     chunk: int = 2_000_000,
 ) -> CertifiedMinimum:
     """Certified minimum over ``[start, end]`` of the signals ``f_p``, ``p = 0..P-1``.
@@ -119,7 +120,7 @@ def certified_minimum(
         live = bound < target
         if np.any(~live):
             proven = min(proven, float(bound[~live].min()))
-        if not np.any(live) or _ == max_rounds:
+        if not np.any(live) or _ == max_rounds or 2 * int(np.count_nonzero(live)) > max_intervals:
             if np.any(live):
                 proven = min(proven, float(bound[live].min()))
             break

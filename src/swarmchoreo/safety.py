@@ -36,6 +36,9 @@ SEPARATION_REPORT_CAP = 3.0
 the reported minimum separation is exact below this value and means "at least this" at it."""
 
 
+TILT_TOLERANCE_DEG = 0.05
+"""Accuracy of the certified peak tilt: the bound is at most about this far above the true peak."""
+
 BOX_TOLERANCE = 1e-6
 """Metres a proven box margin may fall below zero and still pass: a drone resting exactly on the
 floor of the box (a home position at z = box_min) touches the wall, which bisection can only prove
@@ -248,26 +251,42 @@ def check_trajectory(traj: BoundedTrajectory, *, limits: Limits, collision: Elli
             )
         )
 
-    # Tilt = acos(u_z) with u = w / |w|: |u'| <= J / |w| and |u''| <= S / |w| + 3 J^2 / |w|^2.
+    # Tilt: sin^2(theta) = |a_h|^2 / |w|^2 with a_h the horizontal acceleration and w = a + g e_z.
+    # With per-drone bounds H, Jh, Sh of |a_h| and its two derivatives, J, S of |jerk|, |snap|,
+    # W >= |w| and F <= |w| (F = g - peak |a| > 0), the quotient rule bounds f' and f''; flights
+    # without horizontal acceleration (H = Jh = 0) then need no refinement at all.
     floor = GRAVITY - peak_a
     drones = np.arange(n, dtype=np.intp)
     if floor > 0.05 * GRAVITY:
+        ax2, ax3, ax4 = traj.axis_bounds(2), traj.axis_bounds(3), traj.axis_bounds(4)
+        big_h, jh, sh = (np.hypot(b[:, 0], b[:, 1]) for b in (ax2, ax3, ax4))
         jerk, snap = traj.norm_bound(3), traj.norm_bound(4)
+        big_w, f2 = GRAVITY + traj.norm_bound(2), floor * floor
+        dp, ddp = 2 * big_h * jh, 2 * jh * jh + 2 * big_h * sh
+        dq, ddq = 2 * big_w * jerk, 2 * jerk * jerk + 2 * big_w * snap
+        p_max = big_h * big_h
+        lip = dp / f2 + p_max * dq / f2**2
+        curv = ddp / f2 + 2 * dp * dq / f2**2 + p_max * ddq / f2**2 + 2 * p_max * dq * dq / f2**3
 
-        def cos_tilt(items: NDArray[np.intp], t: FloatArray) -> FloatArray:
+        def neg_sin2(items: NDArray[np.intp], t: FloatArray) -> FloatArray:
             w = traj.sample(t, drones[items], 2) + gvec
-            return np.asarray(w[:, 2] / np.linalg.norm(w, axis=1))
+            return -(w[:, 0] ** 2 + w[:, 1] ** 2) / np.einsum("ij,ij->i", w, w)
 
+        # Tolerance set in angle: TILT_TOLERANCE_DEG above the largest tilt seen on a coarse grid.
+        grid = np.linspace(traj.start, traj.end, traj.suggested_samples())
+        coarse = float(-neg_sin2(np.repeat(drones, grid.size), np.tile(grid, n)).min())
+        theta0 = math.asin(math.sqrt(min(1.0, max(0.0, coarse))))
+        tol = math.sin(min(math.pi / 2, theta0 + math.radians(TILT_TOLERANCE_DEG))) ** 2 - coarse
         tilt = certified_minimum(
-            cos_tilt,
-            jerk / floor,
-            curvature=snap / floor + 3 * (jerk / floor) ** 2,
+            neg_sin2,
+            lip,
+            curvature=curv,
             start=traj.start,
             end=traj.end,
             initial_samples=traj.suggested_samples(),
-            tolerance=1e-7,
+            tolerance=max(tol, 1e-12),
         )
-        peak_tilt = math.degrees(math.acos(float(np.clip(tilt.lower_bound, -1.0, 1.0))))
+        peak_tilt = math.degrees(math.asin(math.sqrt(min(1.0, max(0.0, -tilt.lower_bound)))))
         tilt_drone, tilt_time = tilt.item, tilt.time
     else:
         t = np.linspace(traj.start, traj.end, 20 * traj.suggested_samples())

@@ -18,6 +18,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from swarmchoreo.limits import Ellipsoid, Limits
 from swarmchoreo.safety import SEPARATION_REPORT_CAP, TrajectoryCheck, Violation, check_trajectory
 
 if TYPE_CHECKING:
@@ -79,11 +80,65 @@ class BernsteinBounds:
         return max(64, 8 * (self._cp(0).shape[1]))
 
 
-def bounded(trajectory: Any) -> Any:
-    """``trajectory`` itself when it bounds itself (motion primitives), else its hull bounds."""
+HULL_PIECES = 8
+"""Polynomial segments are checked as this many sub-curves: each sub-curve's control points hug
+it much more tightly than the whole curve's (de Casteljau subdivision), which sharpens every
+Lipschitz and curvature bound and so cuts the refinement work."""
+
+
+def bounded_pieces(trajectory: Any) -> list[Any]:
+    """Pieces covering ``trajectory``'s window that bound themselves: a motion primitive as it is
+    (its analytic bounds do not improve by splitting), a Bernstein trajectory as ``HULL_PIECES``
+    sub-curves with their convex-hull bounds."""
     if hasattr(trajectory, "position_bounds"):
-        return trajectory
-    return BernsteinBounds(trajectory)
+        return [trajectory]
+    from swarmchoreo.planning.basis import subdivision_matrices
+    from swarmchoreo.planning.trajectory import BernsteinTrajectory
+
+    cp = np.asarray(trajectory.control_points)
+    split = subdivision_matrices(cp.shape[1] - 1, HULL_PIECES)
+    edges = np.linspace(trajectory.start, trajectory.end, HULL_PIECES + 1)
+    return [
+        BernsteinBounds(BernsteinTrajectory(np.einsum("pq,nqd->npd", split[k], cp), start=edges[k], end=edges[k + 1]))
+        for k in range(HULL_PIECES)
+    ]
+
+
+def check_segment(trajectory: Any, *, limits: Limits, collision: Ellipsoid) -> TrajectoryCheck:
+    """:func:`~swarmchoreo.safety.check_trajectory` over the :func:`bounded_pieces` of a segment,
+    merged into one result."""
+    parts = [check_trajectory(p, limits=limits, collision=collision) for p in bounded_pieces(trajectory)]
+    if len(parts) == 1:
+        return parts[0]
+    closest = min(parts, key=lambda r: r.min_separation_sampled)
+    return TrajectoryCheck(
+        start=parts[0].start,
+        end=parts[-1].end,
+        n_drones=parts[0].n_drones,
+        min_separation=min(r.min_separation for r in parts),
+        min_separation_sampled=closest.min_separation_sampled,
+        closest_pair=closest.closest_pair,
+        closest_time=closest.closest_time,
+        peak_speed=max(r.peak_speed for r in parts),
+        peak_acceleration=max(r.peak_acceleration for r in parts),
+        peak_tilt_deg=max(r.peak_tilt_deg for r in parts),
+        peak_thrust=max(r.peak_thrust for r in parts),
+        box_margin=min(r.box_margin for r in parts),
+        violations=_worst_per_kind(v for r in parts for v in r.violations),
+    )
+
+
+_LOWER_IS_WORSE = {"separation", "unproven-separation", "box", "unproven-box"}
+
+
+def _worst_per_kind(violations: Any) -> tuple[Violation, ...]:
+    """One violation per kind, the worst one (pieces of one segment report the same problem)."""
+    worst: dict[str, Violation] = {}
+    for v in violations:
+        old = worst.get(v.kind)
+        if old is None or (v.value < old.value if v.kind in _LOWER_IS_WORSE else v.value > old.value):
+            worst[v.kind] = v
+    return tuple(worst.values())
 
 
 @dataclass(frozen=True)
@@ -233,7 +288,7 @@ def verify_choreography(choreo: Choreography) -> SafetyReport:
     for seg in choreo.segments:
         to_show = np.empty_like(seg.order)
         to_show[seg.order] = np.arange(seg.order.size)
-        res = check_trajectory(bounded(seg.trajectory), limits=choreo.limits, collision=choreo.collision)
+        res = check_segment(seg.trajectory, limits=choreo.limits, collision=choreo.collision)
         checks.append((res, to_show))
         closest = None
         if res.closest_pair is not None and res.closest_time is not None:
