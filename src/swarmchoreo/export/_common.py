@@ -1,0 +1,66 @@
+"""Helpers shared by the exporters: argument checks, drone names, manifest fields."""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from collections.abc import Sequence
+from typing import Any
+
+from swarmchoreo.errors import ExportError
+from swarmchoreo.export._fit import ChoreographyLike
+
+UNVERIFIED_TEXT = (
+    "UNVERIFIED: this export was written from a choreography whose safety report did not pass (or was\n"
+    "not computed). Separation, geofence and dynamic limits are NOT guaranteed. Do not fly it with\n"
+    "people or property at risk.\n"
+)
+
+_NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+
+
+def check_choreography(choreo: ChoreographyLike) -> tuple[int, float, float]:
+    """(n_drones, start, end) of ``choreo``, or ExportError if they are unusable."""
+    try:
+        n = int(choreo.n_drones)
+        start, end = float(choreo.start), float(choreo.end)
+    except (AttributeError, TypeError, ValueError) as exc:
+        raise ExportError(f"not a choreography (needs n_drones, start, end): {exc}") from None
+    if n < 1:
+        raise ExportError("the choreography has no drones")
+    if not (math.isfinite(start) and math.isfinite(end)) or end <= start:
+        raise ExportError(f"the choreography must have finite start < end, got [{start}, {end}]")
+    return n, start, end
+
+
+def drone_names(n: int, names: Sequence[str] | None) -> list[str]:
+    """``names`` checked (n unique identifiers: a letter, then letters, digits, underscores) or the
+    default ``cf01, cf02, ...`` (zero-padded to at least two digits)."""
+    if names is None:
+        width = max(2, len(str(n)))
+        return [f"cf{i + 1:0{width}d}" for i in range(n)]
+    out = [str(x) for x in names]
+    if len(out) != n:
+        raise ExportError(f"need {n} drone names, got {len(out)}")
+    bad = [x for x in out if not _NAME_RE.match(x)]
+    if bad:
+        raise ExportError(f"drone names must be a letter followed by letters, digits or '_': {bad[:3]}")
+    if len(set(out)) != n:
+        raise ExportError("drone names must be unique")
+    return out
+
+
+def choreography_name(choreo: ChoreographyLike) -> str:
+    return str(getattr(choreo, "name", "") or "swarmchoreo show")
+
+
+def generator() -> str:
+    from swarmchoreo import __version__
+
+    return f"swarmchoreo {__version__}"
+
+
+def dumps_json(data: Any) -> str:
+    """Deterministic, readable JSON (sorted keys are not used: field order is meaningful)."""
+    return json.dumps(data, indent=2, allow_nan=False) + "\n"
