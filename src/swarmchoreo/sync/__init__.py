@@ -1,0 +1,60 @@
+"""Motion synchronization (paper section IV): measured frequency responses and compensated references.
+
+* :class:`FrequencyResponse` — per-axis gain/phase look-up table (paper), with a fitted
+  :class:`ResponseModel` (second order with delay, third order with delay or rational; one
+  :class:`AxisModel` per axis) and a CSV round trip.
+* :func:`identify` — sinusoidal tests on the closed-loop simulator; :func:`identify_from_log` — the
+  same from a recorded flight log.
+* :func:`compensate` — the paper's amplitude scaling and phase shift of a motion primitive (eq. 7);
+  :func:`compensate_reference` — band-limited, non-causal inversion of a whole reference, transitions
+  included (:class:`CompensatedReference`).
+"""
+
+from swarmchoreo.sync.compensate import (
+    CompensatedReference,
+    compensate,
+    compensate_reference,
+    compensation_factors,
+    inverse_filter,
+)
+from swarmchoreo.sync.identify import (
+    DEFAULT_FREQUENCIES_HZ,
+    LOG_COLUMNS,
+    DroneRecord,
+    FlightLog,
+    SineTestReference,
+    default_amplitudes,
+    estimate_frequency,
+    fit_phasors,
+    identify,
+    identify_from_log,
+    read_flight_log,
+)
+from swarmchoreo.sync.model import MODEL_KINDS, AxisModel, ResponseModel
+from swarmchoreo.sync.response import AXES, CSV_COLUMNS, FrequencyResponse, unwrap_phase
+
+__all__ = [
+    "AXES",
+    "CSV_COLUMNS",
+    "DEFAULT_FREQUENCIES_HZ",
+    "LOG_COLUMNS",
+    "MODEL_KINDS",
+    "AxisModel",
+    "CompensatedReference",
+    "DroneRecord",
+    "FlightLog",
+    "FrequencyResponse",
+    "ResponseModel",
+    "SineTestReference",
+    "compensate",
+    "compensate_reference",
+    "compensation_factors",
+    "default_amplitudes",
+    "estimate_frequency",
+    "fit_phasors",
+    "identify",
+    "identify_from_log",
+    "inverse_filter",
+    "read_flight_log",
+    "unwrap_phase",
+]

@@ -1,0 +1,513 @@
+"""Amplitude/phase compensation of desired trajectories (paper eq. 7, and beyond).
+
+:func:`compensate` is the paper's method for a motion primitive: each mode ``m`` and axis ``i`` is
+scaled by ``kappa = 1 / |H_i(j w_m)|`` and shifted by ``phi = -arg H_i(j w_m)``. In closed form on the
+amplitudes, ``kappa (A sin(w t + phi) + B cos(w t + phi)) = A'' sin(w t) + B'' cos(w t)`` with
+
+    A'' = kappa (A cos(phi) - B sin(phi)),   B'' = kappa (A sin(phi) + B cos(phi)),
+
+so the result is again a :class:`~swarmchoreo.primitives.MotionPrimitive` (same centres).
+
+:func:`compensate_reference` goes beyond the paper and compensates a whole reference, transitions
+included, by band-limited inversion of the fitted model over the known future reference: the show is
+known in advance, so the inversion may be non-causal. The reference is sampled on a uniform grid
+over ``[t_start - pad, t_end + pad]`` (outside ``[t_start, t_end]`` it is evaluated itself, or held at
+its end values), closed into a smooth periodic signal by a blend segment, transformed by FFT, divided
+by the model response ``H(j w)`` up to ``bandwidth_hz`` with a raised-cosine roll-off to zero over
+``rolloff_hz`` above it, and transformed back. The result is represented by a degree-7 interpolating
+B-spline (``scipy.interpolate.make_interp_spline``, C^6) through the compensated samples, so
+derivatives 0..6 are continuous (0..4 are what the simulators and exporters use).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.fft import irfft, next_fast_len, rfft, rfftfreq
+from scipy.interpolate import BSpline, make_interp_spline
+
+from swarmchoreo.errors import ChoreoError, CompensationError
+from swarmchoreo.limits import GRAVITY, Limits
+from swarmchoreo.primitives import MotionPrimitive
+from swarmchoreo.sync.response import AXES, FrequencyResponse, ResponseModel, parse_axes
+
+FloatArray = NDArray[np.float64]
+
+_TOL = 1e-9
+SPLINE_DEGREE = 7
+
+
+class Reference(Protocol):
+    """Anything with ``evaluate(t (T,), derivative=k) -> (T, N, 3)`` (SI units, absolute show time)."""
+
+    def evaluate(self, t: ArrayLike, derivative: int = 0) -> Any: ...
+
+
+def _error(message: str, **attrs: Any) -> CompensationError:
+    err = CompensationError(message)
+    for key, value in attrs.items():
+        setattr(err, key, value)
+    return err
+
+
+# --------------------------------------------------------------------------------------------------
+# Paper eq. 7 on a motion primitive
+# --------------------------------------------------------------------------------------------------
+def compensation_factors(
+    primitive: MotionPrimitive, response: FrequencyResponse, *, model: bool = False
+) -> tuple[FloatArray, FloatArray]:
+    """``kappa = 1 / |H_i(j w_m)|`` and ``phi = -arg H_i(j w_m)`` (rad) per mode and axis, each (M, 3).
+
+    ``H`` comes from ``response.at`` (linear interpolation of the look-up table, or the fitted model
+    with ``model=True``) at ``|w_m| / 2 pi`` Hz; for a negative ``w_m`` the phase changes sign (``H`` of
+    a real system is conjugate-symmetric). A mode/axis with zero amplitude for every drone, and a
+    mode with ``w_m = 0`` (a constant offset; a position controller has unit DC gain), keep
+    ``kappa = 1, phi = 0``. Raises :class:`CompensationError` naming the primitive, the frequency and
+    the axis when the response cannot be evaluated there (outside the measured range, axis not
+    measured, zero gain).
+    """
+    m_count = primitive.n_modes
+    kappa = np.ones((m_count, 3))
+    phi = np.zeros((m_count, 3))
+    mag = np.sqrt(primitive.sin_amplitudes**2 + primitive.cos_amplitudes**2)  # (M, N, 3)
+    for m in range(m_count):
+        w = float(primitive.frequencies[m])
+        if w == 0:
+            continue
+        f_hz = abs(w) / (2 * math.pi)
+        for i in range(3):
+            if not np.any(mag[m, :, i] > 0):
+                continue
+            try:
+                gain, phase = response.gain_phase(f_hz, axis=i, model=model)
+            except CompensationError as exc:
+                raise _error(
+                    f"cannot compensate primitive {primitive.name!r}: mode {m} at {f_hz:.4g} Hz "
+                    f"on axis {AXES[i]}: {exc}",
+                    primitive=primitive.name, frequency_hz=f_hz, axis=AXES[i],
+                ) from None
+            gain = float(gain)
+            if not math.isfinite(gain) or gain <= 1e-9:
+                raise _error(
+                    f"cannot compensate primitive {primitive.name!r}: the response gain at {f_hz:.4g} Hz on axis "
+                    f"{AXES[i]} is {gain:g}, so the amplification 1/|H| is unbounded",
+                    primitive=primitive.name, frequency_hz=f_hz, axis=AXES[i],
+                )
+            kappa[m, i] = 1.0 / gain
+            phi[m, i] = -math.copysign(1.0, w) * float(phase)
+    return kappa, phi
+
+
+def compensate(
+    primitive: MotionPrimitive,
+    response: FrequencyResponse,
+    *,
+    limits: Limits | None = None,
+    model: bool = False,
+) -> MotionPrimitive:
+    """The paper's synchronized reference (eq. 7) for ``primitive`` as a new MotionPrimitive.
+
+    ``kappa``/``phi`` from :func:`compensation_factors`; amplitudes are rewritten in closed form
+    (module docstring); centres, points, frequencies, times and name are kept. With ``limits`` the
+    compensated primitive must stay feasible by its analytic bounds (``amplitude_envelope`` for the
+    box, ``norm_bound`` for speed and acceleration, and tilt / thrust when ``limits`` sets them);
+    otherwise :class:`CompensationError` names the primitive, the limit, the drone and the mode
+    frequency and axis whose amplification contributes most (attributes ``primitive``,
+    ``frequency_hz``, ``axis``, ``drone``, ``limit``).
+    """
+    if not isinstance(primitive, MotionPrimitive):
+        raise CompensationError(f"compensate needs a MotionPrimitive, got {type(primitive).__name__}")
+    if not isinstance(response, FrequencyResponse):
+        raise CompensationError(f"compensate needs a FrequencyResponse, got {type(response).__name__}")
+    kappa, phi = compensation_factors(primitive, response, model=model)
+    a = primitive.sin_amplitudes
+    b = primitive.cos_amplitudes
+    k = kappa[:, None, :]
+    c, s = np.cos(phi)[:, None, :], np.sin(phi)[:, None, :]
+    new_a = k * (a * c - b * s)
+    new_b = k * (a * s + b * c)
+    try:
+        out = primitive.replace(sin_amplitudes=new_a, cos_amplitudes=new_b)
+    except ChoreoError as exc:  # pragma: no cover - shapes are preserved
+        raise CompensationError(f"cannot build the compensated primitive {primitive.name!r}: {exc}") from None
+    if limits is not None:
+        _check_primitive(primitive, out, kappa, limits)
+    return out
+
+
+def _blame(
+    primitive: MotionPrimitive, kappa: FloatArray, drone: int, order: int, axes: tuple[int, ...]
+) -> tuple[int, int]:
+    """(mode, axis) whose amplification adds most to the ``order``-th derivative bound of ``drone``."""
+    mag = np.sqrt(primitive.sin_amplitudes[:, drone] ** 2 + primitive.cos_amplitudes[:, drone] ** 2)  # (M, 3)
+    w = np.abs(primitive.frequencies)[:, None] ** order
+    gain = w * (kappa - 1.0) * mag
+    mask = np.full(gain.shape, -np.inf)
+    mask[:, list(axes)] = gain[:, list(axes)]
+    m, i = np.unravel_index(int(np.argmax(mask)), mask.shape)
+    return int(m), int(i)
+
+
+def _check_primitive(original: MotionPrimitive, comp: MotionPrimitive, kappa: FloatArray, limits: Limits) -> None:
+    name = original.name
+    if comp.n_modes == 0:
+        return
+
+    def fail(limit: str, drone: int, detail: str, order: int, axes: tuple[int, ...]) -> CompensationError:
+        m, i = _blame(original, kappa, drone, order, axes)
+        f_hz = abs(float(original.frequencies[m])) / (2 * math.pi)
+        return _error(
+            f"compensated primitive {name!r} is infeasible: {limit}: drone {drone} {detail}; the largest "
+            f"amplification is mode {m} at {f_hz:.4g} Hz on axis {AXES[i]} (kappa {kappa[m, i]:.3g})",
+            primitive=name, frequency_hz=f_hz, axis=AXES[i], drone=drone, limit=limit,
+        )
+
+    env = comp.amplitude_envelope(0)
+    env0 = original.amplitude_envelope(0)
+    lo, hi = comp.center - env, comp.center + env
+    below = lo < limits.lower - _TOL
+    above = hi > limits.upper + _TOL
+    if np.any(below | above):
+        n, i = (int(v[0]) for v in np.nonzero(below | above))
+        if above[n, i]:
+            detail = (f"reaches {AXES[i]} = {hi[n, i]:.4g} m > box_max {limits.upper[i]:g} m "
+                      f"(uncompensated {comp.center[n, i] + env0[n, i]:.4g} m)")
+        else:
+            detail = (f"reaches {AXES[i]} = {lo[n, i]:.4g} m < box_min {limits.lower[i]:g} m "
+                      f"(uncompensated {comp.center[n, i] - env0[n, i]:.4g} m)")
+        raise fail("box", n, detail, 0, (i,))
+    for order, limit, bound, unit in ((1, "max_velocity", limits.max_velocity, "m/s"),
+                                      (2, "max_acceleration", limits.max_acceleration, "m/s^2")):
+        nb = comp.norm_bound(order)
+        nb0 = original.norm_bound(order)
+        bad = np.nonzero(nb > bound * (1 + _TOL))[0]
+        if bad.size:
+            n = int(bad[np.argmax(nb[bad])])
+            raise fail(limit, n, f"bound {nb[n]:.4g} {unit} > {bound:g} {unit} (uncompensated {nb0[n]:.4g} {unit})",
+                       order, (0, 1, 2))
+    if limits.max_tilt_deg is not None or limits.max_thrust is not None:
+        horiz = comp.norm_bound(2, scale=(1.0, 1.0, 0.0))
+        vert = comp.amplitude_envelope(2)[:, 2]
+        if limits.max_tilt_deg is not None:
+            with np.errstate(divide="ignore"):
+                tilt = np.where(vert < GRAVITY, np.degrees(np.arctan2(horiz, GRAVITY - vert)), 180.0)
+            bad = np.nonzero(tilt > limits.max_tilt_deg * (1 + _TOL))[0]
+            if bad.size:
+                n = int(bad[np.argmax(tilt[bad])])
+                detail = f"tilt bound {tilt[n]:.3g} deg > {limits.max_tilt_deg:g} deg"
+                raise fail("max_tilt_deg", n, detail, 2, (0, 1, 2))
+        if limits.max_thrust is not None:
+            thrust = limits.mass * np.sqrt(horiz**2 + (GRAVITY + vert) ** 2)
+            bad = np.nonzero(thrust > limits.max_thrust * (1 + _TOL))[0]
+            if bad.size:
+                n = int(bad[np.argmax(thrust[bad])])
+                raise fail("max_thrust", n, f"thrust bound {thrust[n]:.4g} N > {limits.max_thrust:g} N", 2, (0, 1, 2))
+
+
+# --------------------------------------------------------------------------------------------------
+# Full-reference band-limited inversion
+# --------------------------------------------------------------------------------------------------
+def _smooth_step(u: FloatArray) -> FloatArray:
+    """C-infinity step from 0 (u <= 0) to 1 (u >= 1)."""
+    u = np.clip(u, 0.0, 1.0)
+    with np.errstate(divide="ignore", over="ignore"):
+        a = np.where(u > 0, np.exp(-1.0 / np.where(u > 0, u, 1.0)), 0.0)
+        b = np.where(u < 1, np.exp(-1.0 / np.where(u < 1, 1.0 - u, 1.0)), 0.0)
+    return np.asarray(a / (a + b))
+
+
+def inverse_filter(
+    model: ResponseModel, f_hz: FloatArray, *, axis: int, bandwidth_hz: float, rolloff_hz: float
+) -> NDArray[np.complex128]:
+    """Band-limited inverse ``taper(f) / H(j 2 pi f)`` of one axis at ``f_hz`` >= 0 (K,): ``taper`` is 1
+    up to ``bandwidth_hz``, a raised cosine down to 0 over ``rolloff_hz`` above it, 0 beyond."""
+    f = np.asarray(f_hz, dtype=float)
+    taper = np.where(
+        f <= bandwidth_hz, 1.0,
+        np.where(f >= bandwidth_hz + rolloff_hz, 0.0,
+                 0.5 * (1.0 + np.cos(math.pi * (f - bandwidth_hz) / max(rolloff_hz, 1e-300)))),
+    )
+    out = np.zeros(f.shape, dtype=complex)
+    live = taper > 0
+    if np.any(live):
+        out[live] = taper[live] / model.response(f[live], axis=axis)
+    return out
+
+
+class CompensatedReference:
+    """A compensated reference: a degree-7 interpolating B-spline through band-limited-inverted samples.
+
+    ``evaluate(t (T,), derivative=k)`` returns (T, N, 3) (or (N, 3) for a scalar ``t``) for k = 0..6,
+    on the padded span ``[span[0], span[1]]`` (``[t_start - pad, t_end + pad]``) in absolute show
+    time; outside it raises :class:`CompensationError`. Attributes: ``t_start``, ``t_end`` (s), ``span``,
+    ``rate_hz`` (sample rate of the spline knots), ``bandwidth_hz``, ``rolloff_hz``, ``model`` (the
+    :class:`ResponseModel` inverted), ``axes`` (compensated axis indices), ``n_drones``, and over the
+    samples in ``[t_start, t_end]``: ``peak_speed`` and ``peak_acceleration`` (N,) (m/s, m/s^2) and
+    ``max_correction`` (N,), the largest distance between compensated and original position (m).
+    """
+
+    representation = "degree-7 interpolating B-spline (scipy.interpolate.make_interp_spline) on the rate_hz grid"
+
+    def __init__(
+        self,
+        *,
+        spline: BSpline,
+        t_start: float,
+        t_end: float,
+        span: tuple[float, float],
+        rate_hz: float,
+        bandwidth_hz: float,
+        rolloff_hz: float,
+        model: ResponseModel,
+        axes: tuple[int, ...],
+        n_drones: int,
+        peak_speed: FloatArray,
+        peak_acceleration: FloatArray,
+        max_correction: FloatArray,
+    ) -> None:
+        self._spline = spline
+        self.t_start = float(t_start)
+        self.t_end = float(t_end)
+        self.span = (float(span[0]), float(span[1]))
+        self.rate_hz = float(rate_hz)
+        self.bandwidth_hz = float(bandwidth_hz)
+        self.rolloff_hz = float(rolloff_hz)
+        self.model = model
+        self.axes = axes
+        self.n_drones = int(n_drones)
+        for arr in (peak_speed, peak_acceleration, max_correction):
+            arr.setflags(write=False)
+        self.peak_speed = peak_speed
+        self.peak_acceleration = peak_acceleration
+        self.max_correction = max_correction
+
+    def __repr__(self) -> str:
+        return (f"CompensatedReference(drones={self.n_drones}, t={self.t_start:g}-{self.t_end:g} s, "
+                f"bandwidth={self.bandwidth_hz:g} Hz, axes={''.join(AXES[i] for i in self.axes)})")
+
+    def evaluate(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
+        """Compensated positions or their ``derivative``-th time derivative (from the spline
+        coefficients): (T, N, 3) for ``t`` (T,), (N, 3) for a scalar."""
+        if isinstance(derivative, bool) or not isinstance(derivative, (int, np.integer)) or not (
+            0 <= derivative < SPLINE_DEGREE
+        ):
+            raise CompensationError(f"derivative must be an integer in 0..{SPLINE_DEGREE - 1}, got {derivative!r}")
+        tt = np.asarray(t, dtype=float)
+        lo, hi = self.span
+        eps = 1e-9 * max(1.0, abs(lo), abs(hi))
+        if tt.size and (not np.all(np.isfinite(tt)) or tt.min() < lo - eps or tt.max() > hi + eps):
+            bad = tt[~np.isfinite(tt) | (tt < lo - eps) | (tt > hi + eps)].reshape(-1)[0]
+            raise CompensationError(f"time {bad:g} s is outside the compensated span {lo:g}-{hi:g} s")
+        return np.asarray(self._spline(np.clip(tt, lo, hi), nu=int(derivative)))
+
+
+def compensate_reference(
+    reference: Reference,
+    response: FrequencyResponse,
+    *,
+    t_start: float,
+    t_end: float,
+    rate_hz: float = 100.0,
+    bandwidth_hz: float | None = None,
+    rolloff_hz: float = 0.5,
+    limits: Limits | None = None,
+    axes: str = "xyz",
+    pad: float = 5.0,
+    blend: float = 2.0,
+    pad_mode: str = "reference",
+    model: ResponseModel | None = None,
+    max_amplification: float = 10.0,
+    chunk: int = 64,
+) -> CompensatedReference:
+    """Compensate a whole reference (primitives and transitions) by band-limited model inversion.
+
+    ``reference.evaluate(t (T,), derivative=0)`` must give (T, N, 3) positions (m) at absolute show
+    times (s). The inverted model is ``model``, else ``response.model``, else ``response.fit_model()``.
+    ``bandwidth_hz`` is where the raised-cosine roll-off of width ``rolloff_hz`` starts; by default the
+    lowest of the highest measured frequencies of the compensated axes, lowered to below the first
+    frequency where the model gain drops under ``1 / max_amplification`` (so the in-band amplification
+    stays under ``max_amplification``; ignored when ``bandwidth_hz`` is given); ``axes`` (e.g. ``"xz"``) are
+    compensated, the others pass through unchanged. ``pad`` s on each side of ``[t_start, t_end]``
+    absorb edge effects: there the reference is evaluated itself (``pad_mode="reference"``, for
+    references defined at all times) or held at its end values (``pad_mode="hold"``, e.g. hovering
+    before and after the show); a ``blend`` s C-infinity segment closes the signal periodically for
+    the FFT. ``rate_hz`` is the sample rate (and the spline knot rate); ``chunk`` drones are
+    transformed at a time. With ``limits``, the compensated samples in ``[t_start, t_end]`` must stay
+    in the box and within ``max_velocity`` / ``max_acceleration`` (and ``max_tilt_deg`` /
+    ``max_thrust`` when set, from ``a + g e_z``); otherwise
+    :class:`CompensationError` names the earliest offending time, the drone and the limit
+    (attributes ``time``, ``drone``, ``limit``).
+    """
+    t_start, t_end = float(t_start), float(t_end)
+    if not (math.isfinite(t_start) and math.isfinite(t_end)) or t_end <= t_start:
+        raise CompensationError(f"need finite t_start < t_end, got {t_start} and {t_end}")
+    rate_hz, pad, blend, rolloff_hz = float(rate_hz), float(pad), float(blend), float(rolloff_hz)
+    if not math.isfinite(rate_hz) or rate_hz <= 0:
+        raise CompensationError(f"rate_hz must be > 0, got {rate_hz}")
+    if not math.isfinite(pad) or pad < 0:
+        raise CompensationError(f"pad must be >= 0 s, got {pad}")
+    if not math.isfinite(blend) or blend <= 0:
+        raise CompensationError(f"blend must be > 0 s, got {blend}")
+    if not math.isfinite(rolloff_hz) or rolloff_hz <= 0:
+        raise CompensationError(f"rolloff_hz must be > 0 Hz, got {rolloff_hz}")
+    if not math.isfinite(float(max_amplification)) or float(max_amplification) <= 1.0:
+        raise CompensationError(f"max_amplification must be > 1, got {max_amplification}")
+    max_amplification = float(max_amplification)
+    if pad_mode not in ("reference", "hold"):
+        raise CompensationError(f"pad_mode must be 'reference' or 'hold', got {pad_mode!r}")
+    if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
+        raise CompensationError(f"chunk must be a positive integer, got {chunk!r}")
+    ax = parse_axes(axes)
+    mdl = model if model is not None else response.resolved_model()
+    for i in ax:
+        if not np.isfinite(mdl.gain[i]):
+            raise CompensationError(f"the response model has no parameters for axis {AXES[i]}; "
+                                    f"measure it or pass axes without it")
+    if bandwidth_hz is None:
+        highs = []
+        for i in ax:
+            if i in response.measured_axes:
+                highs.append(response.frequency_range(axis=i)[1])
+            elif np.isfinite(mdl.fitted_range_hz[i, 1]):
+                highs.append(float(mdl.fitted_range_hz[i, 1]))
+            else:
+                raise CompensationError(f"axis {AXES[i]} has no measured range: pass bandwidth_hz")
+        bw = float(min(highs))
+        # keep the amplification 1 / |H| below max_amplification inside the band
+        for i in ax:
+            fgrid = np.linspace(0.0, bw, max(2, math.ceil(bw / 1e-3) + 1))
+            weak = np.nonzero(np.abs(mdl.response(fgrid, axis=i)) < 1.0 / max_amplification)[0]
+            if weak.size:
+                bw = min(bw, float(fgrid[max(int(weak[0]) - 1, 0)]))
+        if bw <= 0:
+            raise CompensationError(f"the model gain is below 1/max_amplification = {1 / max_amplification:g} "
+                                    "at every frequency: pass bandwidth_hz")
+    else:
+        bw = float(bandwidth_hz)
+    if not math.isfinite(bw) or bw <= 0:
+        raise CompensationError(f"bandwidth_hz must be > 0, got {bandwidth_hz}")
+    if 2.0 * (bw + rolloff_hz) >= rate_hz:
+        raise CompensationError(
+            f"rate_hz {rate_hz:g} must exceed twice bandwidth_hz + rolloff_hz = {2 * (bw + rolloff_hz):g} Hz"
+        )
+
+    dt = 1.0 / rate_hz
+    t0 = t_start - pad
+    n_keep = math.ceil((t_end + pad - t0) / dt - 1e-9) + 1
+    n_total = next_fast_len(n_keep + max(2, math.ceil(blend / dt)))
+    period = n_total * dt
+    ts = t0 + dt * np.arange(n_total)
+    t_last = ts[n_keep - 1]
+
+    def clamp(t: FloatArray) -> FloatArray:
+        return np.clip(t, t_start, t_end) if pad_mode == "hold" else t
+
+    x = _evaluate(reference, clamp(ts))
+    n_drones = x.shape[1]
+    tail = ts[n_keep:]
+    if tail.size:
+        u = (tail - t_last) / (t0 + period - t_last)
+        s = _smooth_step(u)[:, None, None]
+        x_wrap = _evaluate(reference, clamp(tail - period))
+        if x_wrap.shape[1] != n_drones:
+            raise CompensationError("the reference changed its number of drones between evaluations")
+        x[n_keep:] = (1.0 - s) * x[n_keep:] + s * x_wrap
+
+    freqs = rfftfreq(n_total, dt)
+    y = x.copy()
+    for i in ax:
+        filt = inverse_filter(mdl, freqs, axis=i, bandwidth_hz=bw, rolloff_hz=rolloff_hz)[:, None]
+        for c0 in range(0, n_drones, int(chunk)):
+            sl = slice(c0, min(n_drones, c0 + int(chunk)))
+            y[:, sl, i] = irfft(rfft(x[:, sl, i], axis=0) * filt, n_total, axis=0)
+    if not np.all(np.isfinite(y)):
+        raise CompensationError("the compensated reference is not finite (model response too small in band?)")
+
+    grid = ts[:n_keep]
+    spline = make_interp_spline(grid, y[:n_keep], k=SPLINE_DEGREE, axis=0)
+    inside = (grid >= t_start - 1e-9) & (grid <= t_end + 1e-9)
+    tg = grid[inside]
+    if tg.size == 0 or tg[-1] < t_end - 1e-9:
+        tg = np.append(tg, t_end)
+    pos = np.asarray(spline(tg))
+    vel = np.asarray(spline(tg, nu=1))
+    acc = np.asarray(spline(tg, nu=2))
+    orig = _evaluate(reference, tg)
+    speed = np.linalg.norm(vel, axis=-1)  # (T, N)
+    accel = np.linalg.norm(acc, axis=-1)
+    result = CompensatedReference(
+        spline=spline, t_start=t_start, t_end=t_end, span=(float(grid[0]), float(grid[-1])), rate_hz=rate_hz,
+        bandwidth_hz=bw, rolloff_hz=rolloff_hz, model=mdl, axes=ax, n_drones=n_drones,
+        peak_speed=speed.max(axis=0), peak_acceleration=accel.max(axis=0),
+        max_correction=np.linalg.norm(pos - orig, axis=-1).max(axis=0),
+    )
+    if limits is not None:
+        _check_samples(tg, pos, speed, accel, acc, limits)
+    return result
+
+
+def _evaluate(reference: Reference, t: FloatArray) -> FloatArray:
+    try:
+        x = np.array(reference.evaluate(t, derivative=0), dtype=float)
+    except ChoreoError as exc:
+        raise CompensationError(
+            f"cannot evaluate the reference on {t.min():g}-{t.max():g} s: {exc} "
+            "(use pad_mode='hold' for references defined only on [t_start, t_end])"
+        ) from None
+    if x.ndim != 3 or x.shape[0] != t.size or x.shape[2] != 3:
+        raise CompensationError(f"reference.evaluate(t (T,)) must return (T, N, 3), got {x.shape} for T={t.size}")
+    if not np.all(np.isfinite(x)):
+        k = int(np.nonzero(~np.all(np.isfinite(x), axis=(1, 2)))[0][0])
+        raise CompensationError(f"the reference is not finite at t={t[k]:g} s")
+    return x
+
+
+def _check_samples(
+    t: FloatArray, pos: FloatArray, speed: FloatArray, accel: FloatArray, accel_vec: FloatArray, limits: Limits
+) -> None:
+    """Raise for the earliest sample that violates the box, speed, acceleration, tilt or thrust limit."""
+    below = pos < limits.lower - _TOL
+    above = pos > limits.upper + _TOL
+    box = np.any(below | above, axis=-1)  # (T, N)
+    fast = speed > limits.max_velocity * (1 + _TOL)
+    hard = accel > limits.max_acceleration * (1 + _TOL)
+    checks = [("box", box), ("max_velocity", fast), ("max_acceleration", hard)]
+    thrust_dir = acc_plus_g = None
+    if limits.max_tilt_deg is not None or limits.max_thrust is not None:
+        acc_plus_g = accel_vec + np.array([0.0, 0.0, GRAVITY])
+        thrust_dir = np.linalg.norm(acc_plus_g, axis=-1)
+    if limits.max_tilt_deg is not None and acc_plus_g is not None and thrust_dir is not None:
+        tilt = np.degrees(np.arccos(np.clip(acc_plus_g[..., 2] / np.maximum(thrust_dir, 1e-12), -1.0, 1.0)))
+        checks.append(("max_tilt_deg", tilt > limits.max_tilt_deg * (1 + _TOL)))
+    if limits.max_thrust is not None and thrust_dir is not None:
+        checks.append(("max_thrust", limits.mass * thrust_dir > limits.max_thrust * (1 + _TOL)))
+    candidates = []
+    for name, mask in checks:
+        if np.any(mask):
+            k, n = (int(v[0]) for v in np.nonzero(mask))
+            candidates.append((k, n, name))
+    if not candidates:
+        return
+    k, n, name = min(candidates)
+    if name == "box":
+        i = int(np.nonzero(below[k, n] | above[k, n])[0][0])
+        if above[k, n, i]:
+            detail = f"{AXES[i]} = {pos[k, n, i]:.4g} m > box_max {limits.upper[i]:g} m"
+        else:
+            detail = f"{AXES[i]} = {pos[k, n, i]:.4g} m < box_min {limits.lower[i]:g} m"
+    elif name == "max_velocity":
+        detail = f"speed {speed[k, n]:.4g} m/s > {limits.max_velocity:g} m/s"
+    elif name == "max_tilt_deg" and acc_plus_g is not None and thrust_dir is not None:
+        tilt_kn = math.degrees(math.acos(min(1.0, max(-1.0, acc_plus_g[k, n, 2] / max(thrust_dir[k, n], 1e-12)))))
+        detail = f"tilt {tilt_kn:.3g} deg > {limits.max_tilt_deg:g} deg"
+    elif name == "max_thrust" and thrust_dir is not None:
+        detail = f"thrust {limits.mass * thrust_dir[k, n]:.4g} N > {limits.max_thrust:g} N"
+    else:
+        detail = f"acceleration {accel[k, n]:.4g} m/s^2 > {limits.max_acceleration:g} m/s^2"
+    raise _error(
+        f"compensated reference is infeasible at t={t[k]:.3f} s for drone {n}: {name}: {detail}",
+        time=float(t[k]), drone=n, limit=name,
+    )
