@@ -151,3 +151,49 @@ def test_primitives_pickle_for_process_pools(show: sc.Show) -> None:
     mp = show.primitives()[0]
     back = pickle.loads(pickle.dumps(mp))
     assert back.name == mp.name and np.array_equal(back.sin_amplitudes, mp.sin_amplitudes)
+
+
+def test_sync_primitives_plans_between_compensated_references(show: sc.Show) -> None:
+    from swarmchoreo.sync import compensation_factors, default_response
+
+    synced = loads_show(SHOW.replace("sequence:", "sync: {mode: primitives}\nsequence:"), file="synced.yaml")
+    choreo = sc.plan_show(synced, executor=ThreadPoolExecutor(2))
+    assert choreo.sync == "primitives" and choreo.success
+    response = default_response()
+    wave = show.primitives()[0]
+    planned = choreo.segments[1].trajectory
+    kappa, _ = compensation_factors(wave, response)
+    # The z amplitude of the wave is scaled by 1/|H(j w)| in z (paper eq. 7).
+    amp = np.hypot(planned.sin_amplitudes[0, :, 2], planned.cos_amplitudes[0, :, 2])
+    np.testing.assert_allclose(amp, kappa[0, 2] * np.abs(wave.sin_amplitudes[0, :, 2]), rtol=1e-12)
+    assert kappa[0, 2] > 1.0
+    assert choreo.verify().safe
+
+
+def test_sync_full_attaches_a_feasible_compensated_reference() -> None:
+    # Without takeoff and landing: the inverted reference leads the motion, and near the floor that
+    # lead can dip below the box (plan_show then refuses with a CompensationError naming time and drone).
+    text = SHOW.replace("sequence:", "sync: {mode: full}\nsequence:")
+    text = "\n".join(line for line in text.splitlines() if not line.startswith("home:"))
+    # Amplification needs headroom: the commanded reference moves faster than the designed motion.
+    text = (
+        text.replace("max_tilt_deg: 40", "max_tilt_deg: 60")
+        .replace("max_velocity: 3.0", "max_velocity: 4.5")
+        .replace("max_acceleration: 12.0", "max_acceleration: 16.0")
+    )
+    synced = loads_show(text, file="synced.yaml")
+    choreo = sc.plan_show(synced, executor=ThreadPoolExecutor(2))
+    ref = choreo.command()
+    assert ref is choreo.reference and ref is not None
+    t = np.linspace(choreo.start, choreo.end, 50)
+    assert ref.evaluate(t).shape == (50, 9, 3)
+    # The correction leads the motion: it differs from the plan where the drones move.
+    assert np.max(np.abs(ref.evaluate(t) - choreo.evaluate(t))) > 0.01
+
+
+def test_builtin_response_matches_a_fresh_identification() -> None:
+    from swarmchoreo.sync import default_response
+
+    shipped = default_response()
+    fresh = sc.identify(frequencies_hz=[0.5, 1.0])
+    np.testing.assert_allclose(np.abs(fresh.at([0.5, 1.0])), np.abs(shipped.at([0.5, 1.0])), rtol=0.01)

@@ -35,6 +35,10 @@ if TYPE_CHECKING:
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
+FULL_SYNC_MAX_AMPLIFICATION = 3.0
+"""With ``sync: full`` the inversion stops where the drones' gain falls below 1/3: higher bands of
+short transitions would otherwise be amplified up to 10x and command tilts no vehicle can fly."""
+
 
 @dataclass(frozen=True)
 class Segment:
@@ -88,6 +92,13 @@ class Choreography:
     ``segments`` in time order; ``limits``/``collision`` from the show; ``home`` (N, 3) ground
     positions in drone order (or ``None``); ``success`` is true when every planned segment's plan
     verified (the independent whole-show proof is :meth:`verify`).
+
+    ``sync`` says how the commanded reference relates to the planned motion: ``"none"`` (they are
+    the same), ``"primitives"`` (the paper: the primitives were compensated before the transitions
+    were planned between them, so the planned, proven motion *is* the commanded reference) or
+    ``"full"`` (the planned motion is what the drones should do; ``reference`` is its band-limited
+    inversion through the drones' response, a :class:`~swarmchoreo.sync.CompensatedReference`
+    checked feasible). :meth:`command` gives what to stream or upload.
     """
 
     def __init__(
@@ -99,6 +110,7 @@ class Choreography:
         name: str = "show",
         home: ArrayLike | None = None,
         sync: str = "none",
+        reference: Any = None,
     ) -> None:
         if not segments:
             raise PlanningError("a choreography needs at least one segment")
@@ -110,6 +122,7 @@ class Choreography:
         self.collision = collision
         self.name = name
         self.sync = sync
+        self.reference = reference
         self.home = None if home is None else np.asarray(home, dtype=float)
         self._starts = np.array([s.start for s in self.segments])
         self._report: SafetyReport | None = None
@@ -181,6 +194,10 @@ class Choreography:
             out[mask] = seg.trajectory.sample(tt[mask], seg.order[dd[mask]], derivative)
         return out
 
+    def command(self) -> Any:
+        """What the drones are to be commanded: ``reference`` with full compensation, else self."""
+        return self if self.reference is None else self.reference
+
     def verify(self) -> SafetyReport:
         """Prove the whole show safe (or say where it is not); see :mod:`swarmchoreo.verify`.
         Independent of the planner; the result is cached."""
@@ -235,6 +252,7 @@ def plan_show(
     executor: Executor | None = None,
     progress: Callable[[int, int], None] | None = None,
     seed: int = 0,
+    sync_response: Any = None,
     **planner_options: Any,
 ) -> Choreography:
     """Plan every transition (and takeoff/landing) of ``show`` and assemble the :class:`Choreography`.
@@ -244,8 +262,20 @@ def plan_show(
     ``progress(done, total)`` is called as plans finish. ``planner_options`` go to
     :func:`~swarmchoreo.planning.plan_transition` (e.g. ``backend``, ``degree``). The result is
     deterministic: the same show and options give the same plans, whatever the executor.
+
+    The show's ``sync`` mode uses ``sync_response`` (a :class:`~swarmchoreo.sync.FrequencyResponse`;
+    default the built-in response of the simulated Crazyflie): ``"primitives"`` compensates every
+    primitive (paper eq. 7) before the transitions are planned between the compensated references,
+    ``"full"`` plans the designed motion and attaches its whole-show compensated reference.
+    Compensation that makes a reference infeasible raises :class:`~swarmchoreo.CompensationError`
+    naming the primitive (or time), frequency and axis.
     """
-    primitives = _references(show)
+    response = None
+    if show.sync_mode != "none":
+        from swarmchoreo.sync import default_response
+
+        response = sync_response if sync_response is not None else default_response()
+    primitives = _references(show, response)
     timeline = show.timeline()
     home = show.home_points()
     options = tuple(sorted(planner_options.items()))
@@ -334,16 +364,26 @@ def plan_show(
         plan = by_slot[k]
         segments.append(Segment(seg.name, seg.kind, seg.start, seg.end, plan.trajectory, sigma.copy(), plan))
         sigma = plan.assignment[sigma]
-    return Choreography(
+    choreo = Choreography(
         segments, limits=show.limits, collision=show.collision, name=show.name, home=home_order, sync=show.sync_mode
     )
+    if show.sync_mode == "full":
+        from swarmchoreo.sync import compensate_reference
+
+        choreo.reference = compensate_reference(
+            choreo, response, t_start=choreo.start, t_end=choreo.end, limits=show.limits, pad_mode="hold",
+            max_amplification=FULL_SYNC_MAX_AMPLIFICATION,
+        )
+    return choreo
 
 
-def _references(show: Show) -> list[MotionPrimitive]:
+def _references(show: Show, response: Any) -> list[MotionPrimitive]:
     """The primitives to connect: as designed, or compensated for the closed-loop response."""
-    if show.sync_mode == "none":
+    if show.sync_mode != "primitives":
         return show.primitives()
-    raise PlanningError(f"sync mode {show.sync_mode!r} is not available yet")
+    from swarmchoreo.sync import compensate
+
+    return [compensate(mp, response, limits=show.limits) for mp in show.primitives()]
 
 
 def _run_all(

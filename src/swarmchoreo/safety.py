@@ -169,16 +169,17 @@ def separation_check(traj: BoundedTrajectory, collision: Ellipsoid, *, tolerance
     return res, i, j
 
 
-def check_trajectory(traj: BoundedTrajectory, *, limits: Limits, collision: Ellipsoid) -> TrajectoryCheck:
-    """Prove (or refute) that ``traj`` respects ``limits`` and ``collision`` on its whole window."""
+def check_trajectory(traj: BoundedTrajectory, *, limits: Limits, collision: Ellipsoid | None) -> TrajectoryCheck:
+    """Prove (or refute) that ``traj`` respects ``limits`` and ``collision`` on its whole window
+    (``collision=None`` checks the limits only; the separation figures are then ``nan``)."""
     out: list[Violation] = []
     n = traj.n_drones
 
-    sep, pi, pj = separation_check(traj, collision)
-    min_sep = min_sep_sampled = SEPARATION_REPORT_CAP
+    sep, pi, pj = (None, None, None) if collision is None else separation_check(traj, collision)
+    min_sep = min_sep_sampled = SEPARATION_REPORT_CAP if collision is not None else math.nan
     closest: tuple[int, int] | None = None
     closest_time: float | None = None
-    if sep is not None:
+    if sep is not None and pi is not None and pj is not None:
         lower, sampled = math.sqrt(max(sep.lower_bound, 0.0)), math.sqrt(sep.value)
         min_sep, min_sep_sampled = min(lower, SEPARATION_REPORT_CAP), min(sampled, SEPARATION_REPORT_CAP)
         closest, closest_time = (int(pi[sep.item]), int(pj[sep.item])), sep.time

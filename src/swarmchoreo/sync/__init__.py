@@ -33,6 +33,25 @@ from swarmchoreo.sync.identify import (
 from swarmchoreo.sync.model import MODEL_KINDS, AxisModel, ResponseModel
 from swarmchoreo.sync.response import AXES, CSV_COLUMNS, FrequencyResponse, unwrap_phase
 
+
+def default_response(drone: str = "cf2x_L250") -> FrequencyResponse:
+    """The built-in response of ``drone`` (position-only setpoints, 20 ms delay), identified on the
+    simulator with ``identify(drone=drone, frequencies_hz=0.1, 0.2, ..., 2.0)`` and shipped with the
+    package (``swarmchoreo/data/<drone>_position.csv``)."""
+    from importlib import resources
+
+    from swarmchoreo.errors import CompensationError
+
+    ref = resources.files("swarmchoreo") / "data" / f"{drone}_position.csv"
+    if not ref.is_file():
+        raise CompensationError(
+            f"no built-in frequency response for drone {drone!r}; identify one with "
+            f"`swarmchoreo identify --drone {drone} -o response.csv`"
+        )
+    with resources.as_file(ref) as path:
+        return FrequencyResponse.from_csv(path)
+
+
 __all__ = [
     "AXES",
     "CSV_COLUMNS",
@@ -50,6 +69,7 @@ __all__ = [
     "compensate_reference",
     "compensation_factors",
     "default_amplitudes",
+    "default_response",
     "estimate_frequency",
     "fit_phasors",
     "identify",

@@ -165,46 +165,21 @@ def _check_primitive(original: MotionPrimitive, comp: MotionPrimitive, kappa: Fl
             primitive=name, frequency_hz=f_hz, axis=AXES[i], drone=drone, limit=limit,
         )
 
-    env = comp.amplitude_envelope(0)
-    env0 = original.amplitude_envelope(0)
-    lo, hi = comp.center - env, comp.center + env
-    below = lo < limits.lower - _TOL
-    above = hi > limits.upper + _TOL
-    if np.any(below | above):
-        n, i = (int(v[0]) for v in np.nonzero(below | above))
-        if above[n, i]:
-            detail = (f"reaches {AXES[i]} = {hi[n, i]:.4g} m > box_max {limits.upper[i]:g} m "
-                      f"(uncompensated {comp.center[n, i] + env0[n, i]:.4g} m)")
-        else:
-            detail = (f"reaches {AXES[i]} = {lo[n, i]:.4g} m < box_min {limits.lower[i]:g} m "
-                      f"(uncompensated {comp.center[n, i] - env0[n, i]:.4g} m)")
-        raise fail("box", n, detail, 0, (i,))
-    for order, limit, bound, unit in ((1, "max_velocity", limits.max_velocity, "m/s"),
-                                      (2, "max_acceleration", limits.max_acceleration, "m/s^2")):
-        nb = comp.norm_bound(order)
-        nb0 = original.norm_bound(order)
-        bad = np.nonzero(nb > bound * (1 + _TOL))[0]
-        if bad.size:
-            n = int(bad[np.argmax(nb[bad])])
-            raise fail(limit, n, f"bound {nb[n]:.4g} {unit} > {bound:g} {unit} (uncompensated {nb0[n]:.4g} {unit})",
-                       order, (0, 1, 2))
-    if limits.max_tilt_deg is not None or limits.max_thrust is not None:
-        horiz = comp.norm_bound(2, scale=(1.0, 1.0, 0.0))
-        vert = comp.amplitude_envelope(2)[:, 2]
-        if limits.max_tilt_deg is not None:
-            with np.errstate(divide="ignore"):
-                tilt = np.where(vert < GRAVITY, np.degrees(np.arctan2(horiz, GRAVITY - vert)), 180.0)
-            bad = np.nonzero(tilt > limits.max_tilt_deg * (1 + _TOL))[0]
-            if bad.size:
-                n = int(bad[np.argmax(tilt[bad])])
-                detail = f"tilt bound {tilt[n]:.3g} deg > {limits.max_tilt_deg:g} deg"
-                raise fail("max_tilt_deg", n, detail, 2, (0, 1, 2))
-        if limits.max_thrust is not None:
-            thrust = limits.mass * np.sqrt(horiz**2 + (GRAVITY + vert) ** 2)
-            bad = np.nonzero(thrust > limits.max_thrust * (1 + _TOL))[0]
-            if bad.size:
-                n = int(bad[np.argmax(thrust[bad])])
-                raise fail("max_thrust", n, f"thrust bound {thrust[n]:.4g} N > {limits.max_thrust:g} N", 2, (0, 1, 2))
+    # Certified continuous-time figures of the compensated primitive (the same proof as `check`).
+    from swarmchoreo.safety import check_trajectory
+
+    result = check_trajectory(comp, limits=limits, collision=None)
+    if not result.violations:
+        return
+    v = result.violations[0]
+    drone = v.drones[0] if v.drones else 0
+    orders = {"box": 0, "unproven-box": 0, "speed": 1, "acceleration": 2}
+    names = {"box": "box", "unproven-box": "box", "speed": "max_velocity", "acceleration": "max_acceleration",
+             "tilt": "max_tilt_deg", "unbounded-tilt": "max_tilt_deg", "thrust": "max_thrust"}
+    axes: tuple[int, ...] = (0, 1, 2)
+    if v.kind in ("box", "unproven-box"):
+        axes = tuple(i for i, c in enumerate(AXES) if f" {c} limit" in v.message) or axes
+    raise fail(names.get(v.kind, v.kind), drone, v.message, orders.get(v.kind, 2), axes)
 
 
 # --------------------------------------------------------------------------------------------------
