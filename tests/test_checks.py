@@ -167,3 +167,12 @@ def test_checks_are_consistent_with_dense_sampling(seed: int, n: int, m: int, sc
         assert not res.safe
     if clearly_good:
         assert all("cannot be bounded" in v for v in res.violations), res.violations
+
+
+def test_negative_frequencies_are_checked_like_positive_ones() -> None:
+    body = np.array([[0.5, 0.0, 0.0], [-0.5, 0.0, 0.0]])
+    ccw = sc.rigid_rotation(body, origin=(0, 0, 1), angular_rate=2.0, start=0, end=3)
+    cw = sc.rigid_rotation(body, origin=(0, 0, 1), angular_rate=-2.0, start=0, end=3)
+    a, b = check_primitive(ccw, limits=LIMITS, collision=ELL), check_primitive(cw, limits=LIMITS, collision=ELL)
+    assert b.peak_speed == pytest.approx(a.peak_speed, rel=1e-6) == pytest.approx(1.0, rel=1e-4)
+    assert b.min_separation == pytest.approx(a.min_separation, rel=1e-6)

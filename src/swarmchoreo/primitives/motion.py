@@ -184,7 +184,9 @@ class MotionPrimitive:
         k = _check_derivative(derivative)
         mag = np.sqrt(self.sin_amplitudes**2 + self.cos_amplitudes**2)
         return np.asarray(
-            np.tensordot(self.frequencies**k, mag, axes=(0, 0)) if self.n_modes else np.zeros_like(self.center)
+            np.tensordot(np.abs(self.frequencies) ** k, mag, axes=(0, 0))
+            if self.n_modes
+            else np.zeros_like(self.center)
         )
 
     def position_bounds(self) -> tuple[FloatArray, FloatArray]:
@@ -218,7 +220,7 @@ class MotionPrimitive:
         a = self.sin_amplitudes[:, idx] * s
         b = self.cos_amplitudes[:, idx] * s
         per_mode = np.sqrt(np.sum(a**2 + b**2, axis=-1))  # (M, K)
-        return np.asarray(np.tensordot(self.frequencies**k, per_mode, axes=(0, 0)))
+        return np.asarray(np.tensordot(np.abs(self.frequencies) ** k, per_mode, axes=(0, 0)))
 
     def relative_norm_bound(
         self, derivative: int, i: ArrayLike, j: ArrayLike, scale: ArrayLike | None = None
@@ -233,7 +235,7 @@ class MotionPrimitive:
         a = (self.sin_amplitudes[:, ii] - self.sin_amplitudes[:, jj]) * s
         b = (self.cos_amplitudes[:, ii] - self.cos_amplitudes[:, jj]) * s
         per_mode = np.sqrt(np.sum(a**2 + b**2, axis=-1))
-        return np.asarray(np.tensordot(self.frequencies**k, per_mode, axes=(0, 0)))
+        return np.asarray(np.tensordot(np.abs(self.frequencies) ** k, per_mode, axes=(0, 0)))
 
 
 def _restore(args: dict[str, Any]) -> MotionPrimitive:

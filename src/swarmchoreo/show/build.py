@@ -1,0 +1,515 @@
+"""Turn a validated :class:`ShowSpec` into a :class:`Show`: motion primitives on an absolute
+timeline, flight limits, collision ellipsoid and home positions.
+
+Cross-field rules are checked here and reported as :class:`~swarmchoreo.errors.ShowFileError`
+naming the file, the field path and the line: layout point counts must equal ``drones``; the
+sequence alternates primitive, transition, primitive, ... and starts and ends with a primitive;
+``beats`` and ``duration_beats`` need a ``tempo``; wave points must lie on the wave's surface;
+home positions must lie in the flight space and be separated; the whole show lasts at most 24 h.
+Errors raised by the primitive constructors (``PrimitiveError``, ``LimitsError``) are converted
+into ``ShowFileError`` at the offending entry.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, Literal
+
+import numpy as np
+
+from swarmchoreo.errors import LimitsError, PrimitiveError, ShowFileError
+from swarmchoreo.limits import Ellipsoid, Limits
+from swarmchoreo.primitives.motion import FloatArray, MotionPrimitive
+from swarmchoreo.primitives.rotation import rigid_rotation, rotation_matrix
+from swarmchoreo.primitives.waves import WaveMode, surface_wave
+from swarmchoreo.show.loader import LineMap, PathKey, format_path
+from swarmchoreo.show.model import (
+    MAX_HZ,
+    MAX_SHOW_SECONDS,
+    PRIMITIVE_KINDS,
+    DiscLayout,
+    FourierSpec,
+    FrequencySpec,
+    GridLayout,
+    HelixOnConeLayout,
+    HelixOnCylinderLayout,
+    PointsLayout,
+    RadialLayout,
+    RingLayout,
+    RotationSpec,
+    ShowSpec,
+    SphereLayout,
+    WaveSpec,
+)
+
+if TYPE_CHECKING:
+    from swarmchoreo.primitives.checks import PrimitiveCheck
+
+DEFAULT_TAKEOFF_SECONDS = 4.0
+"""Takeoff duration when ``home`` is given without ``takeoff``, seconds."""
+
+DEFAULT_LANDING_SECONDS = 4.0
+"""Landing duration when ``home`` is given without ``landing``, seconds."""
+
+SegmentKind = Literal["primitive", "transition", "takeoff", "landing"]
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One stretch of the show timeline, absolute show time in seconds.
+
+    ``kind`` is ``"primitive"``, ``"transition"``, ``"takeoff"`` or ``"landing"``; ``primitive`` is
+    ``"wave"``, ``"rotation"`` or ``"fourier"`` for primitives (else ``None``); ``field`` is the
+    entry's field path in the file (``"sequence[2]"``, ``"takeoff"``) and ``line`` its line.
+    """
+
+    name: str
+    kind: SegmentKind
+    start: float
+    end: float
+    field: str
+    line: int | None = None
+    primitive: str | None = None
+
+    @property
+    def duration(self) -> float:
+        return self.end - self.start
+
+
+@dataclass(frozen=True, eq=False)
+class Show:
+    """A validated show, ready for planning.
+
+    Attributes: ``name``; ``n_drones``; ``tempo`` (bpm or ``None``); ``limits``
+    (:class:`~swarmchoreo.Limits`); ``collision`` (:class:`~swarmchoreo.Ellipsoid`); ``sync_mode``
+    (``"none"``, ``"primitives"`` or ``"full"``); ``source`` (the file's path or ``None``); ``spec``
+    (the validated :class:`~swarmchoreo.show.model.ShowSpec`). Drone ``n`` is row ``n`` of the
+    first primitive's points (and of :meth:`home_points`).
+    """
+
+    name: str
+    n_drones: int
+    tempo: float | None
+    limits: Limits
+    collision: Ellipsoid
+    sync_mode: str
+    source: Path | None
+    spec: ShowSpec = field(repr=False)
+    _segments: tuple[Segment, ...] = field(repr=False)
+    _primitives: tuple[MotionPrimitive, ...] = field(repr=False)
+    _home: FloatArray | None = field(repr=False)
+    _lines: LineMap = field(repr=False)
+
+    def primitives(self) -> list[MotionPrimitive]:
+        """The motion primitives in show order, with absolute ``start``/``end`` and their names."""
+        return list(self._primitives)
+
+    def timeline(self) -> list[Segment]:
+        """Every segment in time order: takeoff (if ``home``), primitives and transitions, landing."""
+        return list(self._segments)
+
+    def transitions(self) -> list[tuple[Segment, MotionPrimitive, MotionPrimitive]]:
+        """Each transition segment with the primitive before and after it."""
+        out = []
+        prims = iter(self._primitives)
+        before = next(prims)
+        pending: Segment | None = None
+        for seg in self._segments:
+            if seg.kind == "transition":
+                pending = seg
+            elif seg.kind == "primitive" and pending is not None:
+                after = next(prims)
+                out.append((pending, before, after))
+                before, pending = after, None
+        return out
+
+    def home_points(self) -> FloatArray | None:
+        """Ground positions (N, 3), m, for takeoff and landing, or ``None`` without ``home``."""
+        return None if self._home is None else self._home.copy()
+
+    @property
+    def start(self) -> float:
+        return self._segments[0].start
+
+    @property
+    def end(self) -> float:
+        return self._segments[-1].end
+
+    @property
+    def duration(self) -> float:
+        """Whole show, takeoff to landing, seconds."""
+        return self.end - self.start
+
+    @property
+    def takeoff_duration(self) -> float | None:
+        return next((s.duration for s in self._segments if s.kind == "takeoff"), None)
+
+    @property
+    def landing_duration(self) -> float | None:
+        return next((s.duration for s in self._segments if s.kind == "landing"), None)
+
+    def field_line(self, field_path: Sequence[str | int]) -> int | None:
+        """The line of a field given as a path tuple such as ``("sequence", 2)`` (for later stages
+        that report problems of an entry), or ``None``."""
+        return self._lines.line(tuple(field_path))
+
+    def error(self, message: str, *, segment: Segment | None = None, hint: str | None = None) -> ShowFileError:
+        """A :class:`ShowFileError` located at ``segment`` of this show (for later stages)."""
+        return ShowFileError(message, file=None if self.source is None else str(self.source),
+                             field=None if segment is None else segment.field,
+                             line=None if segment is None else segment.line, hint=hint)
+
+    def check(self) -> list[PrimitiveCheck]:
+        """:func:`~swarmchoreo.primitives.checks.check_primitive` of every primitive."""
+        from swarmchoreo.primitives.checks import check_primitive
+
+        return [check_primitive(mp, limits=self.limits, collision=self.collision) for mp in self._primitives]
+
+
+# -- building ---------------------------------------------------------------------------------------
+class _Builder:
+    def __init__(self, spec: ShowSpec, lines: LineMap, file: str) -> None:
+        self.spec = spec
+        self.lines = lines
+        self.file = file
+        self.n = spec.drones
+
+    def fail(self, path: PathKey, message: str, hint: str | None = None) -> ShowFileError:
+        return ShowFileError(message, file=self.file, field=format_path(path) or None, line=self.lines.line(path),
+                             hint=hint)
+
+    # units -------------------------------------------------------------------------------------------
+    def seconds(self, body: Any, path: PathKey) -> float:
+        if body.duration is not None:
+            return float(body.duration)
+        return self.beats_to_seconds(float(body.duration_beats), (*path, "duration_beats"))
+
+    def beats_to_seconds(self, beats: float, path: PathKey) -> float:
+        if self.spec.tempo is None:
+            raise self.fail(path, "beats need a tempo", hint="add `tempo: <bpm>` at the top level of the show")
+        return beats * 60.0 / float(self.spec.tempo)
+
+    def omega(self, freq: FrequencySpec, path: PathKey, *, positive: bool) -> float:
+        """Angular frequency, rad/s."""
+        if freq.hz is not None:
+            unit, hz = "hz", float(freq.hz)
+        elif freq.beats is not None:
+            unit = "beats"
+            if self.spec.tempo is None:
+                raise self.fail((*path, "beats"), "beats need a tempo",
+                                hint="add `tempo: <bpm>` at the top level of the show, or give `hz:`")
+            hz = float(self.spec.tempo) / 60.0 / float(freq.beats)
+        else:
+            unit, hz = "rad_s", float(freq.rad_s) / (2 * math.pi)  # type: ignore[arg-type]
+        if abs(hz) > MAX_HZ:
+            raise self.fail((*path, unit), f"frequency {abs(hz):.4g} Hz is above the {MAX_HZ:g} Hz limit",
+                            hint="quadrotors follow a few Hz at most")
+        if positive and hz <= 0:
+            raise self.fail((*path, unit), f"frequency must be positive, got {hz:g} Hz")
+        return 2 * math.pi * hz
+
+    # layouts -----------------------------------------------------------------------------------------
+    def points(self, layout: Any, path: PathKey, *, what: str = "layout") -> FloatArray:
+        from swarmchoreo import layouts
+
+        def n_of() -> int:
+            if layout.n is None:
+                return self.n
+            if layout.n != self.n:
+                raise self.fail((*path, "n"), f"{what} has n: {layout.n} points but the show has {self.n} drones",
+                                hint=f"use n: {self.n} or leave n out (it defaults to `drones`)")
+            return int(layout.n)
+
+        try:
+            if isinstance(layout, GridLayout):
+                count = layout.rows * layout.cols
+                if count != self.n:
+                    raise self.fail(path, f"{what} has {layout.rows} x {layout.cols} = {count} points but the show "
+                                    f"has {self.n} drones", hint=f"rows x cols must equal drones ({self.n})")
+                pts = layouts.grid(layout.rows, layout.cols, size=_t2(layout.size), center=_t3(layout.center))
+            elif isinstance(layout, RadialLayout):
+                count = layout.rings * layout.per_ring + int(layout.with_center)
+                if count != self.n:
+                    raise self.fail(path, f"{what} has {layout.rings} x {layout.per_ring}"
+                                    f"{' + 1' if layout.with_center else ''} = {count} points but the show has "
+                                    f"{self.n} drones",
+                                    hint=f"rings x per_ring (+1 with_center) must equal drones ({self.n})")
+                pts = layouts.radial(layout.rings, layout.per_ring, radius=layout.radius, center=_t3(layout.center),
+                                     with_center=layout.with_center, twist=math.radians(layout.twist_deg))
+            elif isinstance(layout, RingLayout):
+                pts = layouts.ring(n_of(), radius=layout.radius, center=_t3(layout.center),
+                                   phase=math.radians(layout.phase_deg))
+            elif isinstance(layout, DiscLayout):
+                pts = layouts.disc(n_of(), radius=layout.radius, center=_t3(layout.center))
+            elif isinstance(layout, HelixOnConeLayout):
+                pts = layouts.helix_on_cone(n_of(), base_radius=layout.base_radius, height=layout.height,
+                                            turns=layout.turns, center=_t3(layout.center), apex_up=layout.apex_up)
+            elif isinstance(layout, HelixOnCylinderLayout):
+                pts = layouts.helix_on_cylinder(n_of(), radius=layout.radius, height=layout.height,
+                                                turns=layout.turns, center=_t3(layout.center))
+            elif isinstance(layout, SphereLayout):
+                pts = layouts.sphere(n_of(), radius=layout.radius, center=_t3(layout.center))
+            elif isinstance(layout, PointsLayout):
+                if len(layout.points) != self.n:
+                    raise self.fail((*path, "points"), f"{what} lists {len(layout.points)} points but the show has "
+                                    f"{self.n} drones", hint=f"give one [x, y, z] per drone ({self.n})")
+                pts = np.asarray(layout.points, dtype=float)
+            else:  # pragma: no cover - the model admits no other layout
+                raise self.fail(path, f"unsupported layout {type(layout).__name__}")
+        except PrimitiveError as exc:
+            raise self.fail(path, f"invalid {what}: {exc}") from None
+        pts = np.asarray(pts, dtype=float)
+        if pts.shape != (self.n, 3):  # pragma: no cover - guarded by the counts above
+            raise self.fail(path, f"{what} produced {pts.shape[0]} points but the show has {self.n} drones")
+        return pts
+
+    # primitives --------------------------------------------------------------------------------------
+    def wave(self, body: WaveSpec, path: PathKey, start: float, end: float, name: str) -> MotionPrimitive:
+        pts = self.points(body.layout, (*path, "layout"))
+        lo, hi = pts[:, :2].min(axis=0), pts[:, :2].max(axis=0)
+        if body.surface is None:
+            size = hi - lo
+            if np.any(size <= 1e-9):
+                raise self.fail((*path, "layout"), "the layout has no extent in x or y, so the wave surface "
+                                "cannot default to its bounding rectangle",
+                                hint="give `surface: {size: [a, b], origin: [x0, y0]}`")
+            origin = lo
+        else:
+            size = np.asarray(body.surface.size, dtype=float)
+            origin = ((lo + hi) / 2 - size / 2 if body.surface.origin is None
+                      else np.asarray(body.surface.origin, dtype=float))
+        tol = 1e-9 * max(1.0, float(np.max(np.abs(pts[:, :2]))))
+        s = pts[:, :2] - origin
+        outside = np.flatnonzero(np.any((s < -tol) | (s > size + tol), axis=1))
+        if outside.size:
+            k = int(outside[0])
+            raise self.fail(
+                (*path, "layout"),
+                f"{outside.size} point(s) lie outside the wave surface [{origin[0]:g}, {origin[0] + size[0]:g}] x "
+                f"[{origin[1]:g}, {origin[1] + size[1]:g}], e.g. point {k} at ({pts[k, 0]:g}, {pts[k, 1]:g})",
+                hint="enlarge or move `surface`, or shrink the layout",
+            )
+        modes = []
+        freqs = []
+        for m, mode in enumerate(body.modes):
+            mpath = (*path, "modes", m)
+            if body.speed is not None and mode.frequency is not None:
+                raise self.fail((*mpath, "frequency"), "a wave with `speed` takes its frequencies from the "
+                                "dispersion relation", hint="remove `speed` or this mode's `frequency`")
+            if body.speed is None:
+                if mode.frequency is None:
+                    raise self.fail(mpath, "missing frequency for this mode",
+                                    hint="give `frequency: {hz: ...}` for every mode, or `speed:` for the wave")
+                freqs.append(self.omega(mode.frequency, (*mpath, "frequency"), positive=True))
+            try:
+                modes.append(WaveMode(mu=(mode.mu[0], mode.mu[1]), sin_amplitude=_t3(mode.sin),
+                                      cos_amplitude=_t3(mode.cos)))
+            except PrimitiveError as exc:
+                raise self.fail(mpath, str(exc)) from None
+        try:
+            return surface_wave(pts, size=_t2(size), origin=_t2(origin), modes=modes, speed=body.speed,
+                                frequencies=None if body.speed is not None else freqs, start=start, end=end,
+                                name=name)
+        except PrimitiveError as exc:
+            raise self.fail(path, str(exc)) from None
+
+    def rotation(self, body: RotationSpec, path: PathKey, start: float, end: float, name: str) -> MotionPrimitive:
+        pts = self.points(body.layout, (*path, "layout"))
+        w = self.omega(body.rate, (*path, "rate"), positive=False)
+        if body.tilt_deg is not None and body.orientation is not None:
+            raise self.fail((*path, "tilt_deg"), "give tilt_deg or orientation, not both")
+        orientation: FloatArray | None = None
+        try:
+            if body.tilt_deg is not None:
+                orientation = rotation_matrix([1.0, 0.0, 0.0], math.radians(body.tilt_deg))
+            elif body.orientation is not None:
+                orientation = rotation_matrix(body.orientation.axis, math.radians(body.orientation.angle_deg))
+        except PrimitiveError as exc:
+            raise self.fail((*path, "orientation", "axis"), str(exc), hint="the axis must be a non-zero vector") \
+                from None
+        try:
+            mp = rigid_rotation(pts, origin=body.origin, angular_rate=w, orientation=orientation, start=start,
+                                end=end, name=name)
+        except PrimitiveError as exc:
+            raise self.fail(path, str(exc)) from None
+        if w < 0:  # sin(-|w| t) = -sin(|w| t): the same motion, stored with a non-negative frequency
+            mp = mp.replace(frequencies=-mp.frequencies, sin_amplitudes=-mp.sin_amplitudes)
+        return mp
+
+    def fourier(self, body: FourierSpec, path: PathKey, start: float, end: float, name: str) -> MotionPrimitive:
+        pts = self.points(body.layout, (*path, "layout"))
+        if body.center is None:
+            center = pts
+        else:
+            if len(body.center) != self.n:
+                raise self.fail((*path, "center"), f"center lists {len(body.center)} points but the show has "
+                                f"{self.n} drones", hint="give one [x, y, z] per drone, or leave center out "
+                                "(it defaults to the layout's points)")
+            center = np.asarray(body.center, dtype=float)
+        n_modes = len(body.modes)
+        sin_a = np.zeros((n_modes, self.n, 3))
+        cos_a = np.zeros((n_modes, self.n, 3))
+        freqs = np.zeros(n_modes)
+        for m, mode in enumerate(body.modes):
+            mpath = (*path, "modes", m)
+            freqs[m] = self.omega(mode.frequency, (*mpath, "frequency"), positive=True)
+            amps = []
+            for key in ("sin", "cos"):
+                uniform = getattr(mode, key)
+                per_drone = getattr(mode, key + "_per_drone")
+                if per_drone is not None:
+                    if len(per_drone) != self.n:
+                        raise self.fail((*mpath, key + "_per_drone"), f"{key}_per_drone lists {len(per_drone)} "
+                                        f"vectors but the show has {self.n} drones",
+                                        hint=f"give one [x, y, z] per drone, or a single `{key}: [x, y, z]`")
+                    amps.append(np.asarray(per_drone, dtype=float))
+                elif uniform is not None:
+                    amps.append(np.broadcast_to(np.asarray(uniform, dtype=float), (self.n, 3)))
+                else:
+                    amps.append(np.zeros((self.n, 3)))
+            phase = math.radians(mode.phase_step_deg) * np.arange(self.n)[:, None]
+            # S sin(wt + p) + K cos(wt + p) = (S cos p - K sin p) sin wt + (S sin p + K cos p) cos wt
+            sin_a[m] = amps[0] * np.cos(phase) - amps[1] * np.sin(phase)
+            cos_a[m] = amps[0] * np.sin(phase) + amps[1] * np.cos(phase)
+        try:
+            return MotionPrimitive(pts, center=center, sin_amplitudes=sin_a, cos_amplitudes=cos_a, frequencies=freqs,
+                                   start=start, end=end, name=name)
+        except PrimitiveError as exc:
+            raise self.fail(path, str(exc)) from None
+
+    # the whole show ----------------------------------------------------------------------------------
+    def limits(self) -> tuple[Limits, Ellipsoid]:
+        spec = self.spec
+        for axis in range(3):
+            if spec.space.min[axis] >= spec.space.max[axis]:
+                raise self.fail(("space", "max"), f"space.max {spec.space.max} must be above space.min "
+                                f"{spec.space.min} on every axis (axis {'xyz'[axis]})")
+        lim = spec.limits
+        kwargs: dict[str, Any] = {}
+        if lim.mass is not None:
+            kwargs["mass"] = lim.mass
+        try:
+            limits = Limits(box_min=spec.space.min, box_max=spec.space.max, max_velocity=lim.max_velocity,
+                            max_acceleration=lim.max_acceleration, max_tilt_deg=lim.max_tilt_deg,
+                            max_thrust=lim.max_thrust, **kwargs)
+        except LimitsError as exc:
+            raise self.fail(("limits",), str(exc)) from None
+        try:
+            collision = Ellipsoid(spec.collision.radii)
+        except LimitsError as exc:  # pragma: no cover - the model enforces positive radii
+            raise self.fail(("collision", "radii"), str(exc)) from None
+        return limits, collision
+
+    def home(self, limits: Limits, collision: Ellipsoid) -> FloatArray | None:
+        spec = self.spec
+        if spec.home is None:
+            for key in ("takeoff", "landing"):
+                if getattr(spec, key) is not None:
+                    raise self.fail((key,), f"{key} needs home positions", hint="add `home:` (a layout on the "
+                                    "ground, e.g. `{type: grid, rows: 5, cols: 5, size: [4, 4], center: [0, 0, 0]}`)")
+            return None
+        pts = self.points(spec.home, ("home",), what="home layout")
+        out = np.flatnonzero(np.any((pts < limits.lower - 1e-9) | (pts > limits.upper + 1e-9), axis=1))
+        if out.size:
+            k = int(out[0])
+            raise self.fail(("home",), f"{out.size} home position(s) lie outside the flight space, e.g. drone {k} at "
+                            f"{np.round(pts[k], 3).tolist()}", hint="move the home layout inside `space`")
+        pair = _closest_pair(pts, collision)
+        if pair is not None:
+            i, j, sep = pair
+            raise self.fail(("home",), f"home positions of drones {i} and {j} are closer than the collision ellipsoid "
+                            f"({sep:.2f} < 1)", hint="spread the home layout out")
+        return pts
+
+    def build(self, source: Path | None) -> Show:
+        spec = self.spec
+        limits, collision = self.limits()
+        home = self.home(limits, collision)
+        segments: list[Segment] = []
+        primitives: list[MotionPrimitive] = []
+        t = 0.0
+        if home is not None:
+            d = DEFAULT_TAKEOFF_SECONDS if spec.takeoff is None else float(spec.takeoff.duration)
+            segments.append(Segment("takeoff", "takeoff", 0.0, d, "takeoff",
+                                    self.lines.exact(("takeoff",)) or self.lines.exact(("home",))))
+            t = d
+        names: dict[str, int] = {}
+        counters: dict[str, int] = {}
+        previous: str | None = None
+        last = len(spec.sequence) - 1
+        for i, entry in enumerate(spec.sequence):
+            kind = entry.kind
+            body = entry.body
+            path: PathKey = ("sequence", i, kind)
+            is_prim = kind in PRIMITIVE_KINDS
+            if is_prim and previous == "primitive":
+                raise self.fail(("sequence", i), f"this {kind} follows the previous primitive directly",
+                                hint="put `- transition: {duration: ...}` between two primitives")
+            if not is_prim:
+                if previous is None:
+                    raise self.fail(("sequence", i), "the sequence starts with a transition",
+                                    hint="a transition sits between two primitives; the first primitive starts the "
+                                    "show (after takeoff when `home` is given)")
+                if previous == "transition":
+                    raise self.fail(("sequence", i), "two transitions in a row", hint="merge them into one")
+                if i == last:
+                    raise self.fail(("sequence", i), "the sequence ends with a transition",
+                                    hint="a transition sits between two primitives; end with a primitive")
+            duration = self.seconds(body, path)
+            if t + duration > MAX_SHOW_SECONDS:
+                raise self.fail((*path, "duration"), f"the show would last more than {MAX_SHOW_SECONDS / 3600:g} h",
+                                hint="shorten the durations")
+            counters[kind] = counters.get(kind, 0) + 1
+            name = body.name if body.name is not None else f"{kind}-{counters[kind]}"
+            if name in names:
+                raise self.fail((*path, "name") if body.name is not None else path,
+                                f"duplicate name {name!r} (also used at line {names[name]})",
+                                hint="give each primitive and transition its own name")
+            names[name] = self.lines.line((*path, "name") if body.name is not None else path) or 0
+            start, end = t, t + duration
+            if is_prim:
+                builder = {"wave": self.wave, "rotation": self.rotation, "fourier": self.fourier}[kind]
+                primitives.append(builder(body, path, start, end, name))  # type: ignore[operator]
+            segments.append(Segment(name, "primitive" if is_prim else "transition", start, end, format_path(
+                ("sequence", i)), self.lines.line(("sequence", i)), kind if is_prim else None))
+            previous = "primitive" if is_prim else "transition"
+            t = end
+        if home is not None:
+            d = DEFAULT_LANDING_SECONDS if spec.landing is None else float(spec.landing.duration)
+            if t + d > MAX_SHOW_SECONDS:
+                raise self.fail(("landing",), f"the show would last more than {MAX_SHOW_SECONDS / 3600:g} h")
+            segments.append(Segment("landing", "landing", t, t + d, "landing",
+                                    self.lines.exact(("landing",)) or self.lines.exact(("home",))))
+        name = spec.name if spec.name is not None else (source.stem if source is not None else "show")
+        return Show(name=name, n_drones=self.n, tempo=spec.tempo, limits=limits, collision=collision,
+                    sync_mode=spec.sync.mode, source=source, spec=spec, _segments=tuple(segments),
+                    _primitives=tuple(primitives), _home=home, _lines=self.lines)
+
+
+def _t2(v: Any) -> tuple[float, float]:
+    return (float(v[0]), float(v[1]))
+
+
+def _t3(v: Any) -> tuple[float, float, float]:
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+def _closest_pair(pts: FloatArray, collision: Ellipsoid) -> tuple[int, int, float] | None:
+    """A pair of points closer than the ellipsoid (separation < 1), or ``None``."""
+    from scipy.spatial import cKDTree
+
+    scaled = pts * collision.inverse
+    pairs = cKDTree(scaled).query_pairs(1.0 - 1e-9, output_type="ndarray")
+    if len(pairs) == 0:
+        return None
+    seps = np.linalg.norm(scaled[pairs[:, 0]] - scaled[pairs[:, 1]], axis=1)
+    k = int(np.argmin(seps))
+    return int(pairs[k, 0]), int(pairs[k, 1]), float(seps[k])
+
+
+def build_show(spec: ShowSpec, lines: LineMap, *, file: str, source: Path | None = None) -> Show:
+    """Build a :class:`Show` from a validated spec (raises ShowFileError for cross-field problems)."""
+    return _Builder(spec, lines, file).build(source)
