@@ -184,7 +184,8 @@ def test_sync_full_attaches_a_feasible_compensated_reference() -> None:
     synced = loads_show(text, file="synced.yaml")
     choreo = sc.plan_show(synced, executor=ThreadPoolExecutor(2))
     ref = choreo.command()
-    assert ref is choreo.reference and ref is not None
+    assert ref is not choreo and ref.reference is choreo.reference and choreo.reference is not None
+    assert ref.segments == choreo.segments
     t = np.linspace(choreo.start, choreo.end, 50)
     assert ref.evaluate(t).shape == (50, 9, 3)
     # The correction leads the motion: it differs from the plan where the drones move.
@@ -197,3 +198,16 @@ def test_builtin_response_matches_a_fresh_identification() -> None:
     shipped = default_response()
     fresh = sc.identify(frequencies_hz=[0.5, 1.0])
     np.testing.assert_allclose(np.abs(fresh.at([0.5, 1.0])), np.abs(shipped.at([0.5, 1.0])), rtol=0.01)
+
+
+def test_a_dask_cluster_plans_the_same_show_byte_for_byte(show: sc.Show, choreo: Choreography) -> None:
+    from dask.distributed import Client, LocalCluster
+
+    from swarmchoreo.planfile import plan_arrays
+
+    with (
+        LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
+        Client(cluster) as client,
+    ):
+        remote = sc.plan_show(show, executor=client.get_executor())
+    assert plan_arrays(remote) == plan_arrays(choreo)

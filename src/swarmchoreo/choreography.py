@@ -194,9 +194,10 @@ class Choreography:
             out[mask] = seg.trajectory.sample(tt[mask], seg.order[dd[mask]], derivative)
         return out
 
-    def command(self) -> Any:
-        """What the drones are to be commanded: ``reference`` with full compensation, else self."""
-        return self if self.reference is None else self.reference
+    def command(self) -> Choreography | CommandedShow:
+        """What the drones are to be commanded (for exports and simulation): the choreography itself,
+        or with full compensation its ``reference`` on the same segments."""
+        return self if self.reference is None else CommandedShow(self, self.reference)
 
     def verify(self) -> SafetyReport:
         """Prove the whole show safe (or say where it is not); see :mod:`swarmchoreo.verify`.
@@ -206,6 +207,36 @@ class Choreography:
 
             self._report = verify_choreography(self)
         return self._report
+
+
+class CommandedShow:
+    """A choreography's segments and drones with another trajectory commanded over them (the fully
+    compensated reference): the same interface the exporters and the simulator read."""
+
+    def __init__(self, choreo: Choreography, reference: Any) -> None:
+        self.choreography = choreo
+        self.reference = reference
+        self.segments = choreo.segments
+        self.n_drones = choreo.n_drones
+        self.start = choreo.start
+        self.end = choreo.end
+        self.limits = choreo.limits
+        self.collision = choreo.collision
+        self.name = choreo.name
+        self.home = choreo.home
+
+    def evaluate(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
+        return np.asarray(self.reference.evaluate(t, derivative))
+
+    def sample(self, t: ArrayLike, drones: ArrayLike, derivative: int = 0) -> FloatArray:
+        tt = np.asarray(t, dtype=float)
+        dd = np.asarray(drones, dtype=np.intp)
+        out = np.empty((tt.size, 3))
+        step = max(1, 4_000_000 // (3 * self.n_drones))  # bound the (T, N, 3) block in memory
+        for lo in range(0, tt.size, step):
+            block = np.asarray(self.reference.evaluate(tt[lo : lo + step], derivative))
+            out[lo : lo + step] = block[np.arange(block.shape[0]), dd[lo : lo + step]]
+        return out
 
 
 # -- planning ---------------------------------------------------------------------------------------
@@ -368,13 +399,24 @@ def plan_show(
         segments, limits=show.limits, collision=show.collision, name=show.name, home=home_order, sync=show.sync_mode
     )
     if show.sync_mode == "full":
-        from swarmchoreo.sync import compensate_reference
-
-        choreo.reference = compensate_reference(
-            choreo, response, t_start=choreo.start, t_end=choreo.end, limits=show.limits, pad_mode="hold",
-            max_amplification=FULL_SYNC_MAX_AMPLIFICATION,
-        )
+        attach_full_sync(choreo, response)
     return choreo
+
+
+def attach_full_sync(choreo: Choreography, response: Any) -> None:
+    """Set ``choreo.reference`` to the band-limited inversion of the whole planned show through
+    ``response`` (checked feasible against the show's limits; deterministic)."""
+    from swarmchoreo.sync import compensate_reference
+
+    choreo.reference = compensate_reference(
+        choreo,
+        response,
+        t_start=choreo.start,
+        t_end=choreo.end,
+        limits=choreo.limits,
+        pad_mode="hold",
+        max_amplification=FULL_SYNC_MAX_AMPLIFICATION,
+    )
 
 
 def _references(show: Show, response: Any) -> list[MotionPrimitive]:

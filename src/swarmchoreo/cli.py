@@ -115,7 +115,8 @@ def report(exc: BaseException) -> ExitCode:
             message(excerpt)
         return ExitCode.INVALID
     if isinstance(exc, ChoreoError):
-        error(str(exc))
+        # Library messages speak of keyword arguments; on the command line it is the option.
+        error(str(exc).replace("pass overwrite=True", "pass --overwrite"))
         return _choreo_exit_code(exc)
     if isinstance(exc, OSError):
         where = f"{exc.filename}: " if exc.filename else ""
@@ -123,13 +124,16 @@ def report(exc: BaseException) -> ExitCode:
         user_fixable = (FileNotFoundError, IsADirectoryError, NotADirectoryError, PermissionError, FileExistsError)
         return ExitCode.INVALID if isinstance(exc, user_fixable) else ExitCode.INTERNAL
     text = str(exc).splitlines()[0] if str(exc) else ""
-    error(f"internal error: {type(exc).__name__}{': ' + text if text else ''}"
-          + ("" if _debug() else f" (set {DEBUG_ENV}=1 for a traceback)"))
+    error(
+        f"internal error: {type(exc).__name__}{': ' + text if text else ''}"
+        + ("" if _debug() else f" (set {DEBUG_ENV}=1 for a traceback)")
+    )
     return ExitCode.INTERNAL
 
 
 def _choreo_exit_code(exc: ChoreoError) -> ExitCode:
-    """Exit code of a deliberate library error: all of them are input problems today."""
+    """Exit code of a deliberate library error: all of them are input problems (a show, limit, file
+    or option the user can fix)."""
     return ExitCode.INVALID
 
 
@@ -161,8 +165,7 @@ def _version_callback(value: bool) -> None:
 @app.callback()
 def _root(
     version: Annotated[
-        bool, typer.Option("--version", help="Print the version and exit.", callback=_version_callback,
-                           is_eager=True)
+        bool, typer.Option("--version", help="Print the version and exit.", callback=_version_callback, is_eager=True)
     ] = False,
 ) -> None:
     """Design quadrotor swarm performances that are fast, safe and in sync.
@@ -191,9 +194,18 @@ def _check_table(show: Show, checks: Sequence[PrimitiveCheck]) -> Any:
     lim = show.limits
     table = Table(title=escape(f"{show.name}: {show.n_drones} drones, {show.duration:g} s"), title_justify="left")
     for header, justify in (
-        ("#", "right"), ("primitive", "left"), ("kind", "left"), ("start-end s", "right"), ("drones", "right"),
-        ("freq Hz", "right"), ("speed m/s", "right"), ("acc m/s2", "right"), ("tilt deg", "right"),
-        ("min sep", "right"), ("box m", "right"), ("verdict", "left"),
+        ("#", "right"),
+        ("primitive", "left"),
+        ("kind", "left"),
+        ("start-end s", "right"),
+        ("drones", "right"),
+        ("freq Hz", "right"),
+        ("speed m/s", "right"),
+        ("acc m/s2", "right"),
+        ("tilt deg", "right"),
+        ("min sep", "right"),
+        ("box m", "right"),
+        ("verdict", "left"),
     ):
         table.add_column(header, justify=justify)  # type: ignore[arg-type]
 
@@ -204,13 +216,19 @@ def _check_table(show: Show, checks: Sequence[PrimitiveCheck]) -> Any:
     for k, (c, kind) in enumerate(zip(checks, kinds, strict=True), start=1):
         tilt_bad = lim.max_tilt_deg is not None and c.peak_tilt_deg > lim.max_tilt_deg
         table.add_row(
-            str(k), escape(c.name), kind, f"{c.start:g}-{c.end:g}", str(c.n_drones),
+            str(k),
+            escape(c.name),
+            kind,
+            f"{c.start:g}-{c.end:g}",
+            str(c.n_drones),
             ", ".join(f"{f:.3g}" for f in c.frequencies_hz) or "-",
             mark(_fmt(c.peak_speed), c.peak_speed > lim.max_velocity),
             mark(_fmt(c.peak_acceleration), c.peak_acceleration > lim.max_acceleration),
             mark(_fmt(c.peak_tilt_deg, 1), tilt_bad),
-            mark((">=" if cap is not None and c.min_separation >= cap else "") + _fmt(c.min_separation),
-                 c.min_separation < 1.0),
+            mark(
+                (">=" if cap is not None and c.min_separation >= cap else "") + _fmt(c.min_separation),
+                c.min_separation < 1.0,
+            ),
             mark(_fmt(c.box_margin), c.box_margin < 0),
             "[green]ok[/]" if c.safe else "[bold red]UNSAFE[/]",
         )
@@ -220,17 +238,35 @@ def _check_table(show: Show, checks: Sequence[PrimitiveCheck]) -> Any:
 def _check_json(path: Path, show: Show, checks: Sequence[PrimitiveCheck]) -> str:
     rows = []
     for c in checks:
-        rows.append({
-            "name": c.name, "n_drones": c.n_drones, "frequencies_hz": list(c.frequencies_hz), "start": c.start,
-            "end": c.end, "min_separation": c.min_separation, "min_separation_sampled": c.min_separation_sampled,
-            "closest_pair": None if c.closest_pair is None else list(c.closest_pair),
-            "closest_time": c.closest_time, "peak_speed": c.peak_speed, "peak_acceleration": c.peak_acceleration,
-            "peak_tilt_deg": c.peak_tilt_deg, "box_margin": c.box_margin, "violations": list(c.violations),
-            "safe": c.safe,
-        })
+        rows.append(
+            {
+                "name": c.name,
+                "n_drones": c.n_drones,
+                "frequencies_hz": list(c.frequencies_hz),
+                "start": c.start,
+                "end": c.end,
+                "min_separation": c.min_separation,
+                "min_separation_sampled": c.min_separation_sampled,
+                "closest_pair": None if c.closest_pair is None else list(c.closest_pair),
+                "closest_time": c.closest_time,
+                "peak_speed": c.peak_speed,
+                "peak_acceleration": c.peak_acceleration,
+                "peak_tilt_deg": c.peak_tilt_deg,
+                "box_margin": c.box_margin,
+                "violations": list(c.violations),
+                "safe": c.safe,
+            }
+        )
     timeline = [{"name": s.name, "kind": s.kind, "start": s.start, "end": s.end} for s in show.timeline()]
-    doc = {"show": str(path), "name": show.name, "drones": show.n_drones, "duration": show.duration,
-           "safe": all(c.safe for c in checks), "timeline": timeline, "primitives": rows}
+    doc = {
+        "show": str(path),
+        "name": show.name,
+        "drones": show.n_drones,
+        "duration": show.duration,
+        "safe": all(c.safe for c in checks),
+        "timeline": timeline,
+        "primitives": rows,
+    }
     return json.dumps(doc, indent=2)
 
 
@@ -289,11 +325,383 @@ def _do_preview(path: Path, out_dir: Path) -> ExitCode:
 @app.command()
 def preview(
     show: ShowArg,
-    out: Annotated[Path, typer.Option("-o", "--out", metavar="DIR", help="Directory for the PNG figures "
-                                      "(created if needed).", show_default=False)],
+    out: Annotated[
+        Path,
+        typer.Option(
+            "-o", "--out", metavar="DIR", help="Directory for the PNG figures (created if needed).", show_default=False
+        ),
+    ],
 ) -> None:
     """Write a PNG figure of each primitive of a show (one file per primitive, in show order)."""
     run(lambda: _do_preview(show, out))
+
+
+# -- plan -------------------------------------------------------------------------------------------
+OutDir = Annotated[Path, typer.Option("-o", "--out", metavar="DIR", help="Output directory.", show_default=False)]
+Overwrite = Annotated[
+    bool, typer.Option("--overwrite", help="Replace an existing output (only an earlier one written by swarmchoreo).")
+]
+PlanDir = Annotated[
+    Path, typer.Argument(metavar="DIR", help="Plan directory written by `swarmchoreo plan`.", show_default=False)
+]
+SyncOpt = Annotated[
+    str | None,
+    typer.Option("--sync", help="Override the show's sync mode: none, primitives or full.", show_default=False),
+]
+ResponseOpt = Annotated[
+    Path | None,
+    typer.Option(
+        "--response",
+        metavar="FILE",
+        help="Frequency response CSV (default: the built-in simulated Crazyflie).",
+        show_default=False,
+    ),
+]
+
+
+def _progress() -> Any:
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    return Progress(
+        TextColumn("{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeElapsedColumn(),
+        console=Console(stderr=True),
+        transient=True,
+    )
+
+
+def _load_show_for_plan(path: Path, sync: str | None) -> Show:
+    from dataclasses import replace
+
+    from swarmchoreo.errors import ShowFileError
+    from swarmchoreo.show import load_show
+
+    show = load_show(path)
+    if sync is not None:
+        if sync not in ("none", "primitives", "full"):
+            raise ShowFileError(f"unknown sync mode {sync!r}", file="--sync", hint="use none, primitives or full")
+        show = replace(show, sync_mode=sync)
+    return show
+
+
+def _plan(show: Show, *, response_path: Path | None, scheduler: str | None, workers: int | None) -> tuple[Any, Any]:
+    """Plan and verify ``show`` with progress bars; returns (choreography, response or None)."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from swarmchoreo.choreography import plan_show
+
+    response = None
+    if show.sync_mode != "none":
+        from swarmchoreo.sync import FrequencyResponse, default_response
+
+        response = FrequencyResponse.from_csv(response_path) if response_path else default_response()
+    executor: Any = None
+    client: Any = None
+    if scheduler:
+        try:
+            from dask.distributed import Client
+        except ImportError:
+            from swarmchoreo.errors import PlanningError
+
+            raise PlanningError("--scheduler needs dask.distributed: pip install 'swarmchoreo[cluster]'") from None
+        client = Client(scheduler)
+        executor = client.get_executor()
+    elif workers is not None:
+        executor = ProcessPoolExecutor(max_workers=max(1, workers))
+    try:
+        with _progress() as bar:
+            task = bar.add_task("planning transitions", total=None)
+
+            def tick(done: int, total: int) -> None:
+                bar.update(task, completed=done, total=total)
+
+            choreo = plan_show(show, executor=executor, progress=tick, sync_response=response)
+            bar.update(task, description="proving the show safe", completed=0, total=None)
+            choreo.verify()
+    finally:
+        if client is not None:
+            client.close()
+        elif executor is not None:
+            executor.shutdown()
+    return choreo, response
+
+
+def _summary(report: Any) -> str:
+    sep = report.to_dict()["min_separation"]
+    sep_text = f"{sep:.3f}" if isinstance(sep, float) else str(sep)
+    return (
+        f"min separation {sep_text}, peak speed {report.peak_speed:.2f} m/s, peak acceleration "
+        f"{report.peak_acceleration:.2f} m/s^2, peak tilt {report.peak_tilt_deg:.1f} deg"
+    )
+
+
+def _print_violations(report: Any, limit: int = 20) -> None:
+    for v in report.violations[:limit]:
+        message(f"  {v.message}")
+    if len(report.violations) > limit:
+        message(f"  ... and {len(report.violations) - limit} more (see safety.md)")
+
+
+def _do_plan(
+    path: Path,
+    out: Path,
+    overwrite: bool,
+    sync: str | None,
+    response: Path | None,
+    scheduler: str | None,
+    workers: int | None,
+) -> ExitCode:
+    from swarmchoreo.planfile import write_plan
+
+    from swarmchoreo.export.atomic import check_destination
+
+    check_destination(out, overwrite=overwrite, directory=True, marker="manifest.json")  # before the work
+    show = _load_show_for_plan(path, sync)
+    choreo, resp = _plan(show, response_path=response, scheduler=scheduler, workers=workers)
+    report = choreo.verify()
+    write_plan(choreo, out, report=report, show_source=path, response=resp, overwrite=overwrite)
+    if not report.safe:
+        message(
+            f"{path}: planned but UNSAFE ({len(report.violations)} violation(s)); report in {out / 'safety.md'}; "
+            "no flight files written"
+        )
+        _print_violations(report)
+        return ExitCode.UNSAFE
+    message(f"{path}: planned and proven safe: {_summary(report)}")
+    message(f"wrote {out} (export with `swarmchoreo export {out} --format crazyswarm|setpoints|skyc`)")
+    return ExitCode.OK
+
+
+@app.command()
+def plan(
+    show: ShowArg,
+    out: OutDir,
+    overwrite: Overwrite = False,
+    sync: SyncOpt = None,
+    response: ResponseOpt = None,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(
+            "--scheduler",
+            metavar="ADDRESS",
+            help="Plan the transitions on a Dask cluster (e.g. tcp://host:8786).",
+            show_default=False,
+        ),
+    ] = None,
+    workers: Annotated[
+        int | None,
+        typer.Option("--workers", help="Local worker processes (default: one per core).", show_default=False),
+    ] = None,
+) -> None:
+    """Plan a whole show, prove it safe and write the plan, safety report and figures to DIR.
+
+    Exit 0 planned and safe; 2 invalid input; 3 planned but unsafe (report written, no flight files)."""
+    run(lambda: _do_plan(show, out, overwrite, sync, response, scheduler, workers))
+
+
+# -- export -----------------------------------------------------------------------------------------
+FORMATS = ("crazyswarm", "setpoints", "skyc")
+
+
+def export_plan(
+    choreo: Any, fmt: str, dest: Path, *, unverified: bool, overwrite: bool, shown: Path | None = None
+) -> str:
+    """Write one export of a (verified or forced) choreography; returns a one-line summary naming
+    ``shown`` (default ``dest``: where the user will find it)."""
+    from swarmchoreo.export import write_crazyswarm, write_setpoints, write_skyc
+
+    target = choreo.command()
+    if fmt == "crazyswarm":
+        cs = write_crazyswarm(target, dest, unverified=unverified, overwrite=overwrite)
+        return f"crazyswarm: {shown or dest} ({len(cs.drones)} drones, max error {1000 * cs.max_error:.2f} mm)"
+    if fmt == "setpoints":
+        write_setpoints(target, dest, unverified=unverified, overwrite=overwrite)
+        return f"setpoints: {shown or dest}"
+    sk = write_skyc(target, dest, unverified=unverified, overwrite=overwrite)
+    return f"skyc: {shown or dest} (max error {1000 * sk.max_error:.2f} mm)"
+
+
+def _do_export(plan_dir: Path, fmt: str, out: Path | None, force: bool, overwrite: bool) -> ExitCode:
+    from swarmchoreo.planfile import read_manifest, read_plan
+
+    if fmt not in FORMATS:
+        error(f"unknown format {fmt!r}: use one of {', '.join(FORMATS)}")
+        return ExitCode.INVALID
+    manifest = read_manifest(plan_dir)
+    choreo = read_plan(plan_dir)
+    safe = bool(manifest.get("safe")) and choreo.verify().safe
+    if not safe and not force:
+        error(
+            f"{plan_dir}: the plan is not proven safe (see {plan_dir / 'safety.md'}); refusing to export. "
+            "Pass --force to export it anyway, stamped as UNVERIFIED."
+        )
+        return ExitCode.UNSAFE
+    dest = out or plan_dir / "exports" / (f"{choreo.name}.skyc" if fmt == "skyc" else fmt)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    message(export_plan(choreo, fmt, dest, unverified=not safe, overwrite=overwrite))
+    if not safe:
+        message("warning: exported an UNVERIFIED plan (--force)")
+    return ExitCode.OK
+
+
+@app.command()
+def export(
+    plan_dir: PlanDir,
+    fmt: Annotated[str, typer.Option("--format", "-f", help="crazyswarm, setpoints or skyc.", show_default=False)],
+    out: Annotated[
+        Path | None, typer.Option("-o", "--out", help="Destination (default: DIR/exports/...).", show_default=False)
+    ] = None,
+    force: Annotated[bool, typer.Option("--force", help="Export even an unsafe plan, stamped as unverified.")] = False,
+    overwrite: Overwrite = False,
+) -> None:
+    """Export a planned show for a flight stack: Crazyswarm2 trajectories, setpoint streams or a Skybrush show.
+
+    Refuses (exit 3) a plan that is not proven safe unless --force."""
+    run(lambda: _do_export(plan_dir, fmt, out, force, overwrite))
+
+
+# -- view -------------------------------------------------------------------------------------------
+def _do_view(plan_dir: Path, open_browser: bool, color_by: str) -> ExitCode:
+    from swarmchoreo.planfile import read_plan
+    from swarmchoreo.viz.viewer import write_viewer
+
+    choreo = read_plan(plan_dir)
+    if color_by not in ("segment", "speed"):
+        error(f"--color-by must be segment or speed, not {color_by!r}")
+        return ExitCode.INVALID
+    path = write_viewer(choreo, plan_dir / "viewer.html", color_by=color_by, overwrite=True)  # type: ignore[arg-type]
+    typer.echo(str(path))
+    if open_browser:
+        import webbrowser
+
+        webbrowser.open(path.resolve().as_uri())
+    return ExitCode.OK
+
+
+@app.command()
+def view(
+    plan_dir: PlanDir,
+    open_browser: Annotated[bool, typer.Option("--open/--no-open", help="Open the viewer in a browser.")] = False,
+    color_by: Annotated[str, typer.Option("--color-by", help="segment or speed.")] = "segment",
+) -> None:
+    """Write the interactive 3D viewer (self-contained HTML) of a planned show to DIR/viewer.html."""
+    run(lambda: _do_view(plan_dir, open_browser, color_by))
+
+
+# -- identify ---------------------------------------------------------------------------------------
+def _do_identify(drone: str | None, log: Path | None, out: Path, overwrite: bool) -> ExitCode:
+    from swarmchoreo.export.atomic import atomic_file
+    from swarmchoreo.sync import identify, identify_from_log
+    from swarmchoreo.viz.plots import plot_bode
+
+    if (drone is None) == (log is None):
+        error("give exactly one of --drone NAME (simulated tests) or --log FILE (a recorded flight)")
+        return ExitCode.INVALID
+    response = identify_from_log(log) if log is not None else identify(drone=str(drone))
+    with atomic_file(out, overwrite=overwrite) as tmp:
+        response.to_csv(tmp)
+    bode = plot_bode(response, out.with_suffix(".png"), overwrite=True)
+    typer.echo(str(out))
+    message(f"wrote {out} and the Bode plot {bode}")
+    return ExitCode.OK
+
+
+@app.command()
+def identify(
+    out: Annotated[
+        Path, typer.Option("-o", "--out", metavar="FILE", help="Response CSV to write.", show_default=False)
+    ],
+    drone: Annotated[
+        str | None, typer.Option("--drone", help="Identify on the simulator (e.g. cf2x_L250).", show_default=False)
+    ] = None,
+    log: Annotated[
+        Path | None,
+        typer.Option(
+            "--log",
+            metavar="FILE",
+            help="Identify from a flight log CSV (t, drone, x_d, y_d, z_d, x, y, z).",
+            show_default=False,
+        ),
+    ] = None,
+    overwrite: Overwrite = False,
+) -> None:
+    """Identify the drones' closed-loop frequency response (gain and phase per axis) and write it as CSV,
+    with a Bode plot PNG next to it."""
+    run(lambda: _do_identify(drone, log, out, overwrite))
+
+
+# -- demo -------------------------------------------------------------------------------------------
+def builtin_show_path() -> Any:
+    from importlib import resources
+
+    return resources.files("swarmchoreo") / "data" / "paper_performance.yaml"
+
+
+def _do_demo(out: Path, overwrite: bool) -> ExitCode:
+    import time
+    from importlib import resources
+
+    from swarmchoreo.planfile import write_plan
+    from swarmchoreo.viz.viewer import write_viewer
+
+    from swarmchoreo.export.atomic import check_destination
+
+    started = time.perf_counter()
+    check_destination(out, overwrite=overwrite, directory=True, marker="manifest.json")  # before the work
+    with resources.as_file(builtin_show_path()) as show_path:
+        show = _load_show_for_plan(show_path, None)
+        message(f"built-in show {show.name!r}: {show.n_drones} drones, {show.duration:g} s")
+        choreo, response = _plan(show, response_path=None, scheduler=None, workers=None)
+        report = choreo.verify()
+        lines: list[str] = []
+
+        def extras(tmp: Path) -> None:
+            if report.safe:
+                (tmp / "exports").mkdir()
+                for fmt, name in (
+                    ("crazyswarm", "crazyswarm"),
+                    ("setpoints", "setpoints"),
+                    ("skyc", f"{choreo.name}.skyc"),
+                ):
+                    lines.append(
+                        export_plan(
+                            choreo,
+                            fmt,
+                            tmp / "exports" / name,
+                            unverified=False,
+                            overwrite=False,
+                            shown=out / "exports" / name,
+                        )
+                    )
+            write_viewer(choreo, tmp / "viewer.html")
+            lines.append(f"viewer: {out / 'viewer.html'}")
+
+        write_plan(
+            choreo, out, report=report, show_source=show_path, response=response, overwrite=overwrite, extra=extras
+        )
+    for line in lines:
+        message(line)
+    elapsed = time.perf_counter() - started
+    if not report.safe:
+        message(f"the built-in show is NOT proven safe: see {out / 'safety.md'}")
+        _print_violations(report)
+        return ExitCode.UNSAFE
+    message(f"proven safe: {_summary(report)}")
+    message(f"wrote {out} in {elapsed:.1f} s (open {out / 'viewer.html'} in a browser)")
+    return ExitCode.OK
+
+
+@app.command()
+def demo(
+    out: Annotated[Path, typer.Option("-o", "--out", metavar="DIR", help="Output directory.")] = Path("demo-out"),
+    overwrite: Overwrite = False,
+) -> None:
+    """Run the built-in show end to end: the paper's one-minute 25-drone performance, planned, proven safe,
+    exported in all three formats, with report, figures and viewer."""
+    run(lambda: _do_demo(out, overwrite))
 
 
 # -- entry point ------------------------------------------------------------------------------------

@@ -7,7 +7,7 @@ drones: 25
 tempo: 120
 space: {min: [-2.5, -2.5, 0.0], max: [2.5, 2.5, 2.5]}
 collision: {radii: [0.28, 0.28, 0.85]}
-limits: {max_velocity: 3.0, max_acceleration: 9.0, max_tilt_deg: 35}
+limits: {max_velocity: 3.0, max_acceleration: 9.0, max_tilt_deg: 40}
 home: {type: grid, rows: 5, cols: 5, size: [4, 4], center: [0, 0, 0]}
 takeoff: {duration: 4}
 landing: {duration: 4}

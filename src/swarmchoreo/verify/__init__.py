@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from swarmchoreo.limits import Ellipsoid, Limits
+from swarmchoreo.primitives.motion import MotionPrimitive
 from swarmchoreo.safety import SEPARATION_REPORT_CAP, TrajectoryCheck, Violation, check_trajectory
 
 if TYPE_CHECKING:
@@ -271,28 +272,36 @@ def _jsonable(value: Any) -> Any:
     return value
 
 
-def _remap(v: Violation, to_show: NDArray[np.intp], segment: str) -> Violation:
-    drones = tuple(int(to_show[d]) for d in v.drones)
-    message = f"{segment}: {v.message}"
-    if v.drones:
-        # Messages name segment-local drone ids; name show ids instead.
-        message += f" [show drones {', '.join(map(str, drones))}]"
-    return Violation(v.kind, drones, v.time, v.value, v.limit, message)
+def in_show_order(trajectory: Any, order: NDArray[np.intp]) -> Any:
+    """``trajectory`` with its drones re-indexed so that drone ``n`` is its drone ``order[n]``
+    (so every figure and message of the proof names show drone ids)."""
+    if isinstance(trajectory, MotionPrimitive):
+        return trajectory.replace(
+            points=trajectory.points[order],
+            center=trajectory.center[order],
+            sin_amplitudes=trajectory.sin_amplitudes[:, order],
+            cos_amplitudes=trajectory.cos_amplitudes[:, order],
+        )
+    from swarmchoreo.planning.trajectory import BernsteinTrajectory
+
+    return BernsteinTrajectory(np.asarray(trajectory.control_points)[order], start=trajectory.start, end=trajectory.end)
+
+
+def _named(v: Violation, segment: str) -> Violation:
+    return Violation(v.kind, v.drones, v.time, v.value, v.limit, f"{segment}: {v.message}")
 
 
 def verify_choreography(choreo: Choreography) -> SafetyReport:
     """Prove ``choreo`` safe segment by segment and check continuity at every boundary."""
     violations: list[Violation] = []
     per: list[SegmentSafety] = []
-    checks: list[tuple[TrajectoryCheck, NDArray[np.intp]]] = []
+    checks: list[TrajectoryCheck] = []
     for seg in choreo.segments:
-        to_show = np.empty_like(seg.order)
-        to_show[seg.order] = np.arange(seg.order.size)
-        res = check_segment(seg.trajectory, limits=choreo.limits, collision=choreo.collision)
-        checks.append((res, to_show))
+        res = check_segment(in_show_order(seg.trajectory, seg.order), limits=choreo.limits, collision=choreo.collision)
+        checks.append(res)
         closest = None
         if res.closest_pair is not None and res.closest_time is not None:
-            closest = (int(to_show[res.closest_pair[0]]), int(to_show[res.closest_pair[1]]), float(res.closest_time))
+            closest = (int(res.closest_pair[0]), int(res.closest_pair[1]), float(res.closest_time))
         per.append(
             SegmentSafety(
                 seg.name,
@@ -309,7 +318,7 @@ def verify_choreography(choreo: Choreography) -> SafetyReport:
                 res.safe,
             )
         )
-        violations += [_remap(v, to_show, seg.name) for v in res.violations]
+        violations += [_named(v, seg.name) for v in res.violations]
 
     worst_jump = 0.0
     for a, b in zip(choreo.segments, choreo.segments[1:], strict=False):
@@ -333,7 +342,7 @@ def verify_choreography(choreo: Choreography) -> SafetyReport:
                 )
 
     best = min(per, key=lambda s: s.min_separation)
-    sampled = min(c.min_separation_sampled for c, _ in checks)
+    sampled = min(c.min_separation_sampled for c in checks)
     lim = choreo.limits
     return SafetyReport(
         name=choreo.name,

@@ -381,14 +381,30 @@ def _segment_bands(ax: Axes, segments: Sequence[Any], *, labels: bool, notes: Se
 
     trans = blended_transform_factory(ax.transData, ax.transAxes)
     for k, seg in enumerate(segments):
-        ax.axvspan(float(seg.start), float(seg.end), color=_BAND_COLORS.get(str(seg.kind), "#f3f3f3"),
-                   alpha=0.8 if k % 2 == 0 else 0.5, lw=0, zorder=0)
+        ax.axvspan(
+            float(seg.start),
+            float(seg.end),
+            color=_BAND_COLORS.get(str(seg.kind), "#f3f3f3"),
+            alpha=0.8 if k % 2 == 0 else 0.5,
+            lw=0,
+            zorder=0,
+        )
         if k > 0:
             ax.axvline(float(seg.start), color="0.6", lw=0.6, zorder=0.5)
         if labels:
             text = str(seg.name) if notes is None else f"{seg.name}\n{notes[k]}"
-            ax.text((float(seg.start) + float(seg.end)) / 2, 0.98, text, transform=trans, ha="center",
-                    va="top", fontsize=7, color="0.25", clip_on=True, zorder=3)
+            ax.text(
+                (float(seg.start) + float(seg.end)) / 2,
+                0.98,
+                text,
+                transform=trans,
+                ha="center",
+                va="top",
+                fontsize=7,
+                color="0.25",
+                clip_on=True,
+                zorder=3,
+            )
 
 
 # -- plot_overview ---------------------------------------------------------------------------------------
@@ -479,10 +495,28 @@ def _draw_overview(choreo: Any, seg: Any, limits: Limits | None, dpi: float, lab
         lines.set_array(np.tile((times[:-1] + times[1:]) / 2, shown.size))
         ax.add_collection3d(lines)
     first, last = path[0], path[-1]
-    ax.scatter(first[:, 0], first[:, 1], first[:, 2], s=marker, facecolors="none", edgecolors="0.2",
-               linewidths=0.8, depthshade=False, label=f"start, t = {t0:g} s")
-    ax.scatter(last[:, 0], last[:, 1], last[:, 2], s=marker, c=[cmap(norm(t1))], edgecolors="0.15",
-               linewidths=0.3, depthshade=False, label=f"end, t = {t1:g} s")
+    ax.scatter(
+        first[:, 0],
+        first[:, 1],
+        first[:, 2],
+        s=marker,
+        facecolors="none",
+        edgecolors="0.2",
+        linewidths=0.8,
+        depthshade=False,
+        label=f"start, t = {t0:g} s",
+    )
+    ax.scatter(
+        last[:, 0],
+        last[:, 1],
+        last[:, 2],
+        s=marker,
+        c=[cmap(norm(t1))],
+        edgecolors="0.15",
+        linewidths=0.3,
+        depthshade=False,
+        label=f"end, t = {t1:g} s",
+    )
     ax.legend(loc="upper left", fontsize=8, frameon=False)
     which = "all trajectories" if shown.size == n else f"trajectories of {shown.size} of {n} drones"
     _style_3d(ax, lo, hi, f"{label}: {seg.kind}, t = {t0:g} to {t1:g} s, {which}")
@@ -539,8 +573,10 @@ def _draw_separation(choreo: Any, series: SeparationSeries, report: Any, dpi: fl
     _segment_bands(ax, segments, labels=True, notes=notes)
     name = getattr(choreo, "name", "")
     rx, ry, rz = series.radii
-    title = (f"{name + ': ' if name else ''}minimum pairwise separation, {int(choreo.n_drones)} drones, "
-             f"E = diag({rx:g}, {ry:g}, {rz:g}) m")
+    title = (
+        f"{name + ': ' if name else ''}minimum pairwise separation, {int(choreo.n_drones)} drones, "
+        f"E = diag({rx:g}, {ry:g}, {rz:g}) m"
+    )
     ax.set_title(title, fontsize=11)
     ax.set_xlabel("show time t [s]")
     ax.set_ylabel(r"$\min_{i<j}\ \|E^{-1}(p_i - p_j)\|$")
@@ -555,18 +591,37 @@ def _draw_separation(choreo: Any, series: SeparationSeries, report: Any, dpi: fl
     ax.plot(t, s, color="#1f4e9a", lw=1.4, label="sampled minimum over pairs", zorder=4)
     k = series.argmin
     i, j = (int(v) for v in series.pairs[k])
-    ax.plot([t[k]], [s[k]], "o", color="#1f4e9a", ms=6, zorder=5,
-            label=f"sampled min {s[k]:.3f} (drones {i}, {j} at t = {t[k]:.2f} s)")
+    ax.plot(
+        [t[k]],
+        [s[k]],
+        "o",
+        color="#1f4e9a",
+        ms=6,
+        zorder=5,
+        label=f"sampled min {s[k]:.3f} (drones {i}, {j} at t = {t[k]:.2f} s)",
+    )
     if report is not None:
         certified = getattr(report, "min_separation", None)
         if certified is not None and math.isfinite(float(certified)):
-            ax.axhline(float(certified), color="#2ca02c", lw=1.2, ls=":", zorder=3,
-                       label=f"certified lower bound {float(certified):.3f}")
+            ax.axhline(
+                float(certified),
+                color="#2ca02c",
+                lw=1.2,
+                ls=":",
+                zorder=3,
+                label=f"certified lower bound {float(certified):.3f}",
+            )
         closest = getattr(report, "closest", None)
         if closest is not None and len(closest) == 3:
             ci, cj, ct = closest
-            ax.axvline(float(ct), color="#2ca02c", lw=0.9, ls="-.", zorder=3,
-                       label=f"report closest: drones {int(ci)}, {int(cj)} at t = {float(ct):.2f} s")
+            ax.axvline(
+                float(ct),
+                color="#2ca02c",
+                lw=0.9,
+                ls="-.",
+                zorder=3,
+                label=f"report closest: drones {int(ci)}, {int(cj)} at t = {float(ct):.2f} s",
+            )
     ax.set_ylim(0.0, top)
     ax.grid(True, axis="y", color="0.85", lw=0.6)
     ax.legend(loc="lower right", fontsize=8, framealpha=0.9)
@@ -611,8 +666,13 @@ def _draw_dynamics(choreo: Any, series: DynamicsSeries, limits: Limits | None, d
     segments = list(choreo.segments)
     panels = [
         ("speed [m/s]", series.speed, series.speed_percentiles, limits.max_velocity if limits else None, "m/s"),
-        ("acceleration [m/s²]", series.acceleration, series.acceleration_percentiles,
-         limits.max_acceleration if limits else None, "m/s²"),
+        (
+            "acceleration [m/s²]",
+            series.acceleration,
+            series.acceleration_percentiles,
+            limits.max_acceleration if limits else None,
+            "m/s²",
+        ),
         ("tilt [deg]", series.tilt_deg, series.tilt_percentiles_deg, limits.max_tilt_deg if limits else None, "°"),
     ]
     shades = ["#ff7f0e", "#2ca02c", "#9467bd", "#8c564b"]
@@ -621,8 +681,15 @@ def _draw_dynamics(choreo: Any, series: DynamicsSeries, limits: Limits | None, d
         _segment_bands(ax, segments, labels=k == 0)
         ax.plot(series.times, peak, color="#1f4e9a", lw=1.3, label="max over drones", zorder=4)
         for p, (q, row) in enumerate(zip(series.percentiles, pct, strict=True)):
-            ax.plot(series.times, row, color=shades[p % len(shades)], ls=styles[p % len(styles)], lw=0.9,
-                    zorder=3, label=f"{q:g}th percentile")
+            ax.plot(
+                series.times,
+                row,
+                color=shades[p % len(shades)],
+                ls=styles[p % len(styles)],
+                lw=0.9,
+                zorder=3,
+                label=f"{q:g}th percentile",
+            )
         top = float(np.max(peak)) if peak.size else 1.0
         if limit is not None:
             ax.axhline(float(limit), color="#d62728", lw=1.3, ls="--", zorder=5, label=f"limit {float(limit):g} {unit}")
@@ -713,14 +780,68 @@ def _draw_assignments(items: list[tuple[str, FloatArray, FloatArray]], limits: L
         colors = cmap(norm(dist[moving]))
         if moving.any():
             # arrow heads scale with the arrow length in mplot3d: a fixed fraction keeps them visible
-            ax.quiver(a[moving, 0], a[moving, 1], a[moving, 2], d[moving, 0], d[moving, 1], d[moving, 2],
-                      colors=colors, arrow_length_ratio=0.18, linewidths=0.9, normalize=False)
+            ax.quiver(
+                a[moving, 0],
+                a[moving, 1],
+                a[moving, 2],
+                d[moving, 0],
+                d[moving, 1],
+                d[moving, 2],
+                colors=colors,
+                arrow_length_ratio=0.18,
+                linewidths=0.9,
+                normalize=False,
+            )
         marker = _marker_size(a.shape[0]) * 0.7
-        ax.scatter(a[:, 0], a[:, 1], a[:, 2], s=marker, facecolors="none", edgecolors="0.3", linewidths=0.7,
-                   depthshade=False)
+        ax.scatter(
+            a[:, 0], a[:, 1], a[:, 2], s=marker, facecolors="none", edgecolors="0.3", linewidths=0.7, depthshade=False
+        )
         ax.scatter(b[:, 0], b[:, 1], b[:, 2], s=marker, c="0.1", depthshade=False)
         _style_3d(ax, lo, hi, f"{name}: {a.shape[0]} drones, mean {dist.mean():.2f} m, max {dist.max():.2f} m")
     bar = fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), cax=fig.add_axes((0.92, 0.25, 0.014, 0.5)))
     bar.set_label("distance travelled [m]")
     fig.suptitle("transition assignments: start (hollow) to end (solid)", fontsize=12)
     return fig
+
+
+def plot_bode(
+    response: Any, path: str | os.PathLike[str], *, model: bool = True, dpi: float = 100, overwrite: bool = True
+) -> Path:
+    """Bode plot PNG of a :class:`~swarmchoreo.sync.FrequencyResponse`: measured gain and phase per axis
+    (markers), and the fitted model (lines) when ``model``; frequencies in Hz, phase in degrees."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    out = _target(path, overwrite, "Bode plot")
+    fig = Figure(figsize=(8, 6), dpi=_check_dpi(dpi))
+    FigureCanvasAgg(fig)
+    ax_gain, ax_phase = fig.subplots(2, 1, sharex=True)
+    freqs = np.asarray(response.frequencies_hz, dtype=float)
+    freqs = np.broadcast_to(freqs, np.shape(response.gain))
+    fitted = None
+    if model:
+        try:
+            fitted = response.model if response.model is not None else response.fit_model()
+        except Exception:  # a response too sparse to fit still gets its measured points drawn
+            fitted = None
+    for axis, (name, color) in enumerate(zip("xyz", ("tab:blue", "tab:orange", "tab:green"), strict=True)):
+        f, g, p = freqs[axis], np.asarray(response.gain[axis]), np.asarray(response.phase[axis])
+        ok = np.isfinite(g)
+        if not np.any(ok):
+            continue
+        ax_gain.plot(f[ok], g[ok], "o", color=color, label=f"{name} measured")
+        ax_phase.plot(f[ok], np.degrees(p[ok]), "o", color=color)
+        if fitted is not None:
+            fine = np.linspace(f[ok].min(), f[ok].max(), 200)
+            h = np.asarray(fitted.response(fine, axis=axis))
+            ax_gain.plot(fine, np.abs(h), "-", color=color, alpha=0.7, label=f"{name} model")
+            ax_phase.plot(fine, np.degrees(np.unwrap(np.angle(h))), "-", color=color, alpha=0.7)
+    ax_gain.set_ylabel("gain |H|")
+    ax_gain.axhline(1.0, color="0.6", lw=0.8, ls="--")
+    ax_gain.legend(fontsize=8, ncol=3)
+    ax_gain.grid(alpha=0.3)
+    ax_phase.set_ylabel("phase (deg)")
+    ax_phase.set_xlabel("frequency (Hz)")
+    ax_phase.grid(alpha=0.3)
+    fig.suptitle("Closed-loop frequency response")
+    return _save(fig, out)

@@ -1,0 +1,241 @@
+"""A planned show on disk: the directory ``swarmchoreo plan`` writes and later commands read.
+
+Layout of a plan directory::
+
+    manifest.json   what is here: show name, drones, duration, sync mode, safe flag, segments, files
+    plan.npz        the choreography itself: per segment its kind, times, drone order and trajectory
+                    (a motion primitive's coefficients or a transition's Bernstein control points)
+    show.yaml       a copy of the show file it was planned from
+    response.csv    the frequency response used for synchronization (sync modes other than none)
+    safety.json     the independent safety proof (``safety.md`` is the human report)
+    figures/        PNG figures
+
+:func:`write_plan_data` stores a :class:`~swarmchoreo.choreography.Choreography` exactly (arrays are
+saved bit for bit, so a reloaded plan evaluates identically) and :func:`read_plan` restores it.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarmchoreo.choreography import Choreography, Segment
+from swarmchoreo.errors import ChoreoError
+from swarmchoreo.limits import Ellipsoid, Limits
+from swarmchoreo.planning.plan import TransitionPlan, TransitionReport
+from swarmchoreo.planning.trajectory import BernsteinTrajectory
+from swarmchoreo.primitives.motion import MotionPrimitive
+
+FORMAT = "swarmchoreo-plan"
+VERSION = 1
+
+
+class PlanFileError(ChoreoError, ValueError):
+    """A plan directory is missing, incomplete or from an incompatible version."""
+
+
+def plan_arrays(choreo: Choreography) -> bytes:
+    """The ``plan.npz`` bytes of ``choreo`` (deterministic: same plan, same bytes)."""
+    arrays: dict[str, np.ndarray] = {}
+    lim = choreo.limits
+    meta: dict[str, Any] = {
+        "format": FORMAT,
+        "version": VERSION,
+        "name": choreo.name,
+        "sync": choreo.sync,
+        "limits": {
+            "box_min": list(lim.box_min),
+            "box_max": list(lim.box_max),
+            "max_velocity": lim.max_velocity,
+            "max_acceleration": lim.max_acceleration,
+            "max_tilt_deg": lim.max_tilt_deg,
+            "mass": lim.mass,
+            "max_thrust": lim.max_thrust,
+        },
+        "collision": list(choreo.collision.radii),
+        "segments": [],
+    }
+    if choreo.home is not None:
+        arrays["home"] = choreo.home
+    for k, seg in enumerate(choreo.segments):
+        entry: dict[str, Any] = {"name": seg.name, "kind": seg.kind, "start": seg.start, "end": seg.end}
+        arrays[f"s{k}_order"] = seg.order
+        traj = seg.trajectory
+        if isinstance(traj, MotionPrimitive):
+            entry["trajectory"] = "primitive"
+            entry["primitive_name"] = traj.name
+            entry["window"] = [traj.start, traj.end]
+            for field in ("points", "center", "sin_amplitudes", "cos_amplitudes", "frequencies"):
+                arrays[f"s{k}_{field}"] = getattr(traj, field)
+        else:
+            entry["trajectory"] = "bernstein"
+            entry["window"] = [traj.start, traj.end]
+            arrays[f"s{k}_control_points"] = traj.control_points
+        if seg.plan is not None:
+            entry["plan"] = {"success": seg.plan.success, "reason": seg.plan.report.reason}
+            arrays[f"s{k}_assignment"] = seg.plan.assignment
+        meta["segments"].append(entry)
+    arrays["meta"] = np.frombuffer(json.dumps(meta, sort_keys=True).encode(), dtype=np.uint8)
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)  # type: ignore[arg-type]
+    return buf.getvalue()
+
+
+def read_plan(directory: str | Path, *, response: Any = None) -> Choreography:
+    """Load the choreography of a plan directory (see the module docstring).
+
+    With ``sync: full`` the compensated reference is rebuilt from ``response.csv`` (deterministic).
+    Raises :class:`PlanFileError` when the directory is not a plan.
+    """
+    d = Path(directory)
+    path = d / "plan.npz"
+    if not d.is_dir():
+        raise PlanFileError(f"{d}: no such plan directory (write one with `swarmchoreo plan SHOW -o {d}`)")
+    if not path.is_file():
+        raise PlanFileError(f"{d}: not a plan directory: plan.npz is missing (write one with `swarmchoreo plan`)")
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+        meta = json.loads(arrays["meta"].tobytes().decode())
+    except (OSError, ValueError, KeyError) as exc:
+        raise PlanFileError(f"{path}: unreadable plan data ({exc})") from None
+    if meta.get("format") != FORMAT or meta.get("version") != VERSION:
+        raise PlanFileError(f"{path}: not a version-{VERSION} swarmchoreo plan")
+    lim = meta["limits"]
+    limits = Limits(
+        lim["box_min"],
+        lim["box_max"],
+        lim["max_velocity"],
+        lim["max_acceleration"],
+        lim["max_tilt_deg"],
+        lim["mass"],
+        lim["max_thrust"],
+    )
+    segments = []
+    for k, entry in enumerate(meta["segments"]):
+        t0, t1 = entry["window"]
+        if entry["trajectory"] == "primitive":
+            traj: Any = MotionPrimitive(
+                arrays[f"s{k}_points"],
+                center=arrays[f"s{k}_center"],
+                sin_amplitudes=arrays[f"s{k}_sin_amplitudes"],
+                cos_amplitudes=arrays[f"s{k}_cos_amplitudes"],
+                frequencies=arrays[f"s{k}_frequencies"],
+                start=t0,
+                end=t1,
+                name=entry["primitive_name"],
+            )
+        else:
+            traj = BernsteinTrajectory(arrays[f"s{k}_control_points"], start=t0, end=t1)
+        plan = None
+        if "plan" in entry:
+            ok, reason = bool(entry["plan"]["success"]), entry["plan"]["reason"]
+            plan = TransitionPlan(
+                traj,
+                assignment=arrays[f"s{k}_assignment"],
+                success=ok,
+                report=TransitionReport(success=ok, reason=reason),
+            )
+        order = np.asarray(arrays[f"s{k}_order"], dtype=np.intp)
+        segments.append(Segment(entry["name"], entry["kind"], entry["start"], entry["end"], traj, order, plan))
+    choreo = Choreography(
+        segments,
+        limits=limits,
+        collision=Ellipsoid(meta["collision"]),
+        name=meta["name"],
+        home=arrays.get("home"),
+        sync=meta["sync"],
+    )
+    if choreo.sync == "full":
+        from swarmchoreo.choreography import attach_full_sync
+        from swarmchoreo.sync import FrequencyResponse
+
+        resp = response if response is not None else FrequencyResponse.from_csv(d / "response.csv")
+        attach_full_sync(choreo, resp)
+    return choreo
+
+
+def read_manifest(directory: str | Path) -> dict[str, Any]:
+    """The ``manifest.json`` of a plan directory."""
+    path = Path(directory) / "manifest.json"
+    try:
+        return dict(json.loads(path.read_text(encoding="utf-8")))
+    except FileNotFoundError:
+        raise PlanFileError(f"{directory}: not a plan directory (manifest.json is missing)") from None
+    except (OSError, ValueError) as exc:
+        raise PlanFileError(f"{path}: unreadable ({exc})") from None
+
+
+def write_figures(choreo: Choreography, figures_dir: Path, report: Any = None) -> dict[str, str]:
+    """The static figures of a plan into ``figures_dir``; returns {caption: path relative to the plan}."""
+    from swarmchoreo.viz.plots import plot_assignments, plot_dynamics, plot_overview, plot_separation
+
+    figures_dir.mkdir(parents=True, exist_ok=True)
+    out: dict[str, str] = {}
+    rel = figures_dir.name
+    plot_separation(choreo, figures_dir / "separation.png", report=report)
+    out["Pairwise separation over time"] = f"{rel}/separation.png"
+    plot_dynamics(choreo, figures_dir / "dynamics.png")
+    out["Speed, acceleration and tilt over time"] = f"{rel}/dynamics.png"
+    moves = [(s.name, s.evaluate([s.start])[0], s.evaluate([s.end])[0]) for s in choreo.segments if s.plan is not None]
+    if moves:
+        plot_assignments(moves, figures_dir / "assignments.png", limits=choreo.limits)
+        out["Assignments of the transitions"] = f"{rel}/assignments.png"
+    for path in plot_overview(choreo, figures_dir / "segments"):
+        out[f"Segment {path.stem}"] = f"{rel}/segments/{path.name}"
+    return out
+
+
+def write_plan(
+    choreo: Choreography,
+    out_dir: str | Path,
+    *,
+    report: Any,
+    show_source: str | Path | None = None,
+    response: Any = None,
+    figures: bool = True,
+    overwrite: bool = False,
+    extra: Callable[[Path], None] | None = None,
+) -> Path:
+    """Write a plan directory (module docstring) atomically: everything appears at once, or nothing.
+
+    ``report`` is the :class:`~swarmchoreo.verify.SafetyReport`; ``response`` the frequency response
+    used by the sync mode (saved as ``response.csv``). ``extra(tmp_dir)`` may add more files (exports,
+    a viewer) before the directory appears. An existing ``out_dir`` is replaced only with
+    ``overwrite`` and only if it is an earlier plan (it has a ``manifest.json``)."""
+    from swarmchoreo.export.atomic import atomic_directory
+
+    with atomic_directory(out_dir, overwrite=overwrite) as tmp:
+        (tmp / "plan.npz").write_bytes(plan_arrays(choreo))
+        files = ["plan.npz", "safety.json", "safety.md"]
+        if show_source is not None:
+            (tmp / "show.yaml").write_bytes(Path(show_source).read_bytes())
+            files.append("show.yaml")
+        if response is not None:
+            response.to_csv(tmp / "response.csv")
+            files.append("response.csv")
+        captions = write_figures(choreo, tmp / "figures", report) if figures else {}
+        (tmp / "safety.json").write_text(report.to_json() + "\n", encoding="utf-8")
+        (tmp / "safety.md").write_text(report.to_markdown(captions), encoding="utf-8")
+        manifest = {
+            "format": FORMAT,
+            "version": VERSION,
+            "name": choreo.name,
+            "drones": choreo.n_drones,
+            "duration": choreo.duration,
+            "sync": choreo.sync,
+            "safe": bool(report.safe),
+            "min_separation": report.to_dict()["min_separation"],
+            "segments": [{"name": s.name, "kind": s.kind, "start": s.start, "end": s.end} for s in choreo.segments],
+            "files": sorted(files),
+            "figures": captions,
+        }
+        if extra is not None:
+            extra(tmp)
+        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+    return Path(out_dir)
