@@ -454,9 +454,8 @@ def _do_plan(
     scheduler: str | None,
     workers: int | None,
 ) -> ExitCode:
-    from swarmchoreo.planfile import write_plan
-
     from swarmchoreo.export.atomic import check_destination
+    from swarmchoreo.planfile import write_plan
 
     check_destination(out, overwrite=overwrite, directory=True, marker="manifest.json")  # before the work
     show = _load_show_for_plan(path, sync)
@@ -644,10 +643,9 @@ def _do_demo(out: Path, overwrite: bool) -> ExitCode:
     import time
     from importlib import resources
 
+    from swarmchoreo.export.atomic import check_destination
     from swarmchoreo.planfile import write_plan
     from swarmchoreo.viz.viewer import write_viewer
-
-    from swarmchoreo.export.atomic import check_destination
 
     started = time.perf_counter()
     check_destination(out, overwrite=overwrite, directory=True, marker="manifest.json")  # before the work
