@@ -632,6 +632,124 @@ def identify(
     run(lambda: _do_identify(drone, log, out, overwrite))
 
 
+# -- simulate ---------------------------------------------------------------------------------------
+SYNC_MODES = ("none", "primitives", "full")
+
+
+def simulate_plan(
+    plan_dir: Path,
+    modes: Sequence[str],
+    *,
+    response_path: Path | None,
+    variation: float,
+    seed: int,
+    out: Path,
+    overwrite: bool,
+) -> list[Any]:
+    """Fly the show of a plan directory on the simulator for each sync mode; write the tracking report."""
+    from dataclasses import replace
+
+    from swarmchoreo.choreography import plan_show
+    from swarmchoreo.planfile import read_plan
+    from swarmchoreo.show import load_show
+    from swarmchoreo.sim.tracking import relaxed_limits, simulate_show, write_tracking_report
+    from swarmchoreo.sync import FrequencyResponse, default_response
+
+    planned = read_plan(plan_dir)
+    response = (
+        FrequencyResponse.from_csv(response_path)
+        if response_path
+        else FrequencyResponse.from_csv(plan_dir / "response.csv")
+        if (plan_dir / "response.csv").is_file()
+        else default_response()
+    )
+    if planned.sync == "none":
+        desired = planned
+    else:  # the motion the audience should see: the same show planned without compensation
+        show = load_show(plan_dir / "show.yaml")
+        desired = plan_show(replace(show, sync_mode="none"))
+    # Compensated references are commands, not motions: checked against the drone's physical limits,
+    # with a little room below the floor for the lead of a fully inverted landing.
+    limits = relaxed_limits(desired.limits, margin=0.1)
+    runs = []
+    with _progress() as bar:
+        task = bar.add_task("simulating", total=len(modes))
+        for mode in modes:
+            bar.update(task, description=f"simulating (sync {mode})")
+            runs.append(
+                simulate_show(
+                    desired, sync=mode, response=response, variation=variation, seed=seed, limits=limits  # type: ignore[arg-type]
+                )
+            )
+            bar.advance(task)
+    write_tracking_report(runs, out, overwrite=overwrite)
+    return runs
+
+
+def _tracking_lines(runs: Sequence[Any]) -> list[str]:
+    base = next((r for r in runs if r.sync == "none"), None)
+    lines = []
+    for r in runs:
+        gain = ""
+        if base is not None and r is not base:
+            gain = (
+                f" ({base.rms['primitives'] / r.rms['primitives']:.1f}x better on primitives, "
+                f"{base.rms['show'] / r.rms['show']:.1f}x on the whole show)"
+            )
+        lines.append(
+            f"sync {r.sync:10s}: RMS tracking error {100 * r.rms['primitives']:.1f} cm on primitives, "
+            f"{100 * r.rms['show']:.1f} cm whole show; simulated min separation "
+            f"{r.min_separation.value:.2f}{gain}"
+        )
+    return lines
+
+
+def _do_simulate(
+    plan_dir: Path, sync: str | None, response: Path | None, variation: float, seed: int, overwrite: bool
+) -> ExitCode:
+    from swarmchoreo.planfile import read_manifest
+
+    manifest = read_manifest(plan_dir)
+    mode = sync or manifest.get("sync", "none")
+    if mode not in (*SYNC_MODES, "all"):
+        error(f"unknown sync mode {mode!r}: use none, primitives, full or all")
+        return ExitCode.INVALID
+    modes = list(SYNC_MODES) if mode == "all" else ["none"] if mode == "none" else ["none", mode]
+    out = plan_dir / "simulation"
+    runs = simulate_plan(
+        plan_dir, modes, response_path=response, variation=variation, seed=seed, out=out, overwrite=overwrite
+    )
+    for line in _tracking_lines(runs):
+        message(line)
+    message(f"wrote the tracking report to {out}")
+    return ExitCode.OK
+
+
+@app.command()
+def simulate(
+    plan_dir: PlanDir,
+    sync: Annotated[
+        str | None,
+        typer.Option(
+            "--sync",
+            help="none, primitives, full or all (default: the plan's mode, compared with none).",
+            show_default=False,
+        ),
+    ] = None,
+    response: ResponseOpt = None,
+    variation: Annotated[
+        float, typer.Option("--variation", help="Per-drone parameter variation (0.1 = +/-10%).")
+    ] = 0.0,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the parameter draws.")] = 0,
+    overwrite: Overwrite = False,
+) -> None:
+    """Fly a planned show on the closed-loop Crazyflie simulator and report how well the drones track it.
+
+    Writes DIR/simulation/: tracking.json, tracking.md and figures (desired vs compensated reference vs
+    actual, like the paper's Fig. 7; tracking error over time), and the simulated drones' closest approach."""
+    run(lambda: _do_simulate(plan_dir, sync, response, variation, seed, overwrite))
+
+
 # -- demo -------------------------------------------------------------------------------------------
 def builtin_show_path() -> Any:
     from importlib import resources
@@ -682,6 +800,13 @@ def _do_demo(out: Path, overwrite: bool) -> ExitCode:
         )
     for line in lines:
         message(line)
+    if report.safe:
+        runs = simulate_plan(
+            out, SYNC_MODES, response_path=None, variation=0.0, seed=0, out=out / "simulation", overwrite=True
+        )
+        for line in _tracking_lines(runs):
+            message(line)
+        message(f"simulation report: {out / 'simulation' / 'tracking.md'}")
     elapsed = time.perf_counter() - started
     if not report.safe:
         message(f"the built-in show is NOT proven safe: see {out / 'safety.md'}")

@@ -5,6 +5,7 @@ version: 1
 name: fast-and-in-sync
 drones: 25
 tempo: 120
+sync: {mode: primitives}          # the paper: compensated primitives, transitions planned between them
 space: {min: [-2.5, -2.5, 0.0], max: [2.5, 2.5, 2.5]}
 collision: {radii: [0.28, 0.28, 0.85]}
 limits: {max_velocity: 3.0, max_acceleration: 9.0, max_tilt_deg: 40}
@@ -26,7 +27,7 @@ sequence:
       layout: {type: grid, rows: 5, cols: 5, size: [4, 4], center: [0, 0, 1.25]}
       surface: {size: [5, 5], origin: [-2.5, -2.5]}
       modes:
-        - {mu: [2, 2], sin: [0, 0, 0.45], frequency: {beats: 3}}
+        - {mu: [2, 2], sin: [0, 0, 0.4], frequency: {beats: 4}}
         - {mu: [1, 2], cos: [0.25, 0, 0], frequency: {beats: 6}}
   - transition: {duration: 3}
   - wave:
@@ -52,7 +53,7 @@ sequence:
       layout: {type: grid, rows: 5, cols: 5, size: [4, 4], center: [0, 0, 1.25]}
       surface: {size: [5, 5], origin: [-2.5, -2.5]}
       modes:
-        - {mu: [3, 1], sin: [0, 0, 0.4], frequency: {beats: 3}}
+        - {mu: [3, 1], sin: [0, 0, 0.35], frequency: {beats: 4}}
         - {mu: [1, 1], sin: [0, 0.5, 0], frequency: {beats: 6}}
   - transition: {duration: 3}
   - wave:
@@ -61,5 +62,5 @@ sequence:
       layout: {type: grid, rows: 5, cols: 5, size: [4, 4], center: [0, 0, 1.25]}
       surface: {size: [5, 5], origin: [-2.5, -2.5]}
       modes:
-        - {mu: [1, 1], sin: [0, 0, 0.4], frequency: {beats: 3}}
+        - {mu: [1, 1], sin: [0, 0, 0.4], frequency: {beats: 4}}
         - {mu: [2, 1], cos: [0.35, 0.35, 0], frequency: {beats: 6}}

@@ -26,5 +26,32 @@ from swarmchoreo.sim.simulate import (
     run_simulation,
     simulate,
 )
+from swarmchoreo.sim.tracking import (
+    PhasorError,
+    SegmentError,
+    Separation,
+    ShowSimulation,
+    compensated_choreography,
+    min_separation,
+    relaxed_limits,
+    simulate_show,
+    write_tracking_report,
+)
 
-__all__ = ["COMMAND_PERIOD", "SetpointDelay", "SimResult", "available_drones", "run_simulation", "simulate"]
+__all__ = [
+    "COMMAND_PERIOD",
+    "PhasorError",
+    "SegmentError",
+    "Separation",
+    "SetpointDelay",
+    "ShowSimulation",
+    "SimResult",
+    "available_drones",
+    "compensated_choreography",
+    "min_separation",
+    "relaxed_limits",
+    "run_simulation",
+    "simulate",
+    "simulate_show",
+    "write_tracking_report",
+]
