@@ -1,0 +1,233 @@
+"""Continuous-time bounds from the Bernstein convex hull, and their linear (QP) form.
+
+Every trajectory of a transition has control points ``c = M d + Nz z`` per axis (see
+:class:`~swarmchoreo.planning.basis.BasisData`). The curve, its velocity and its acceleration lie in the
+convex hulls of the control points of sub-curves (de Casteljau, breakpoints ``BOUND_PIECES``), so
+
+* box: every position "bound point" inside the box  =>  the curve is inside the box for all t;
+* speed: every velocity bound point with norm <= v_max  =>  ||v(t)|| <= v_max for all t (the norm is
+  convex, its maximum over a hull is at a vertex); likewise for acceleration.
+
+Checks use the exact norms. The QPs use linear constraints: the box is exact, and the norm balls are
+replaced by an inscribed polytope (convex hull of a geodesic icosphere with 642 vertices on the sphere,
+1280 facets, every facet at >= 0.9955 of the radius: :func:`ball_polytope`), an *inner* approximation, so
+QP-feasible points satisfy the exact limits. Rows are added lazily (cutting planes): only for bound points
+whose exact norm is violated, and only the facets that point violates, which keeps the QPs small. A fine
+polytope matters: near the ends the bound points are pinned by the boundary states, and a coarse polytope
+(the cube, ``v_max / sqrt(3)`` per axis, or 80 facets at 0.934) would reject primitives that fly near the
+speed limit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import numpy as np
+from scipy.spatial import ConvexHull
+
+from swarmchoreo.limits import Limits
+from swarmchoreo.planning.basis import FloatArray, _frozen, basis_data, derivative_matrix, subdivision_matrices
+
+Pieces = int | tuple[float, ...]
+
+BOUND_PIECES: Pieces = (0.0, 0.01, 0.04, 0.15, 0.5, 0.85, 0.96, 0.99, 1.0)
+"""Breakpoints (tau) of the sub-curves used for every hull bound: short pieces at both ends, where the
+control points are pinned by the boundary conditions (a drone leaving a primitive near the box edge, or near
+the speed limit, would otherwise look infeasible), longer ones inside."""
+
+_TOL = 1e-9
+_MARGIN = 1e-7  # QP rows are tightened by this much so solver tolerances never break the exact checks
+
+
+@lru_cache(maxsize=4)
+def ball_polytope(level: int = 1) -> tuple[FloatArray, FloatArray]:
+    """Inscribed polytope of the unit ball: facet normals (F, 3) and offsets (F,) with ``n_f . x <= h_f``.
+
+    Vertices lie on the unit sphere (geodesic icosphere, ``level`` subdivisions), so the polytope is inside
+    the ball. ``level=1``: 80 facets, ``min(h) ~ 0.94``."""
+    phi = (1 + 5**0.5) / 2
+    v = [(-1, phi, 0), (1, phi, 0), (-1, -phi, 0), (1, -phi, 0), (0, -1, phi), (0, 1, phi),
+         (0, -1, -phi), (0, 1, -phi), (phi, 0, -1), (phi, 0, 1), (-phi, 0, -1), (-phi, 0, 1)]
+    verts = np.array(v, dtype=float)
+    verts /= np.linalg.norm(verts, axis=1, keepdims=True)
+    for _ in range(level):
+        hull = ConvexHull(verts)
+        new = [verts]
+        for a, b, c in hull.simplices:
+            for i, j in ((a, b), (b, c), (c, a)):
+                m = verts[i] + verts[j]
+                new.append((m / np.linalg.norm(m))[None])
+        verts = np.unique(np.round(np.concatenate(new), 12), axis=0)
+    hull = ConvexHull(verts)
+    normals = hull.equations[:, :3]
+    offsets = -hull.equations[:, 3]
+    return _frozen(normals), _frozen(offsets)
+
+
+@dataclass(frozen=True)
+class BoundMaps:
+    """Linear maps from control points (P+1,) to bound points, per derivative 0, 1, 2 (in tau units).
+
+    ``S[k]`` (R_k, P+1): bound points of the k-th tau-derivative; ``A[k] = S[k] @ Nz`` (R_k, nf) and
+    ``B[k] = S[k] @ M`` (R_k, 10) split them into the free-variable and boundary parts."""
+
+    S: tuple[FloatArray, FloatArray, FloatArray]
+    A: tuple[FloatArray, FloatArray, FloatArray]
+    B: tuple[FloatArray, FloatArray, FloatArray]
+
+
+@lru_cache(maxsize=16)
+def bound_maps(degree: int, pieces: Pieces = BOUND_PIECES) -> BoundMaps:
+    bd = basis_data(degree)
+    s_list, a_list, b_list = [], [], []
+    for k in range(3):
+        sub = subdivision_matrices(degree - k, pieces)  # (S, P-k+1, P-k+1)
+        s = np.concatenate(list(sub), axis=0) @ derivative_matrix(degree, k)
+        s_list.append(_frozen(s))
+        a_list.append(_frozen(s @ bd.Nz))
+        b_list.append(_frozen(s @ bd.M))
+    return BoundMaps(S=tuple(s_list), A=tuple(a_list), B=tuple(b_list))  # type: ignore[arg-type]
+
+
+def bound_points(control_points: FloatArray, duration: float, pieces: Pieces = BOUND_PIECES) -> list[FloatArray]:
+    """Position, velocity (m/s) and acceleration (m/s^2) bound points, each (N, R_k, 3)."""
+    maps = bound_maps(control_points.shape[-2] - 1, pieces)
+    return [np.einsum("rp,npd->nrd", maps.S[k], control_points) / duration**k for k in range(3)]
+
+
+@dataclass(frozen=True)
+class HullBounds:
+    """Certified per-drone bounds (N,) valid for every t in the window (convex hull of sub-curves)."""
+
+    lower: FloatArray  # (N, 3) position lower bound, m
+    upper: FloatArray  # (N, 3) position upper bound, m
+    speed: FloatArray  # (N,) upper bound on ||v||, m/s
+    acceleration: FloatArray  # (N,) upper bound on ||a||, m/s^2
+
+
+def hull_bounds(control_points: FloatArray, duration: float, pieces: Pieces = BOUND_PIECES) -> HullBounds:
+    pos, vel, acc = bound_points(control_points, duration, pieces)
+    return HullBounds(
+        lower=pos.min(axis=1),
+        upper=pos.max(axis=1),
+        speed=np.linalg.norm(vel, axis=-1).max(axis=1),
+        acceleration=np.linalg.norm(acc, axis=-1).max(axis=1),
+    )
+
+
+def violations(
+    control_points: FloatArray, duration: float, limits: Limits, pieces: Pieces = BOUND_PIECES
+) -> FloatArray:
+    """Per drone, True where some certified bound is violated, (N,) bool."""
+    hb = hull_bounds(control_points, duration, pieces)
+    tol_box = _TOL * (1.0 + np.abs(limits.upper - limits.lower))
+    bad = np.any(hb.lower < limits.lower - tol_box, axis=1) | np.any(hb.upper > limits.upper + tol_box, axis=1)
+    bad |= hb.speed > limits.max_velocity * (1 + _TOL)
+    bad |= hb.acceleration > limits.max_acceleration * (1 + _TOL)
+    return np.asarray(bad)
+
+
+class LinearBounds:
+    """Lazily generated linear constraints ``lo <= G x <= hi`` enforcing the limits for one drone.
+
+    ``x`` stacks the free control points of the three axes, (3 nf,). ``d`` is the drone's boundary
+    vector (3, 10) in tau units, ``duration`` the transition length T (s)."""
+
+    def __init__(
+        self, d: FloatArray, duration: float, limits: Limits, degree: int, pieces: Pieces = BOUND_PIECES
+    ) -> None:
+        self.maps = bound_maps(degree, pieces)
+        self.nf = basis_data(degree).n_free
+        self.limits = limits
+        self.scale = [duration**-k for k in range(3)]
+        self.base = [self.scale[k] * (self.maps.B[k] @ d.T) for k in range(3)]  # (R_k, 3)
+        self.lin = [self.scale[k] * self.maps.A[k] for k in range(3)]  # (R_k, nf)
+        self.active: list[set[int]] = [set(), set(), set()]
+        self.facets: list[dict[int, set[int]]] = [{}, {}, {}]
+        self.normals, self.offsets = ball_polytope(3)
+
+    def points(self, x: FloatArray) -> list[FloatArray]:
+        z = x.reshape(3, self.nf)
+        return [self.base[k] + self.lin[k] @ z.T for k in range(3)]
+
+    def fixed_violation(self) -> str | None:
+        """A limit violated by bound points that no free variable can move (the boundary states), else None."""
+        lim = self.limits
+        fixed = [np.abs(self.lin[k]).max(axis=1) < 1e-12 for k in range(3)]
+        p = self.base[0][fixed[0]]
+        if p.size and (np.any(p < lim.lower - 1e-9) or np.any(p > lim.upper + 1e-9)):
+            return "boundary position outside the flight box"
+        v = self.base[1][fixed[1]]
+        if v.size and np.linalg.norm(v, axis=1).max() > lim.max_velocity * (1 + _TOL):
+            return "boundary velocity bound exceeds max_velocity"
+        a = self.base[2][fixed[2]]
+        if a.size and np.linalg.norm(a, axis=1).max() > lim.max_acceleration * (1 + _TOL):
+            return "boundary acceleration bound exceeds max_acceleration"
+        return None
+
+    def update(self, x: FloatArray) -> bool:
+        """Activate rows for every bound point violated at ``x``; True if any new row was added."""
+        lim = self.limits
+        pts = self.points(x)
+        added = False
+        box_bad = np.flatnonzero(np.any(pts[0] < lim.lower - 1e-9, axis=1) | np.any(pts[0] > lim.upper + 1e-9, axis=1))
+        v_bad = np.flatnonzero(np.linalg.norm(pts[1], axis=1) > lim.max_velocity * (1 + _TOL))
+        a_bad = np.flatnonzero(np.linalg.norm(pts[2], axis=1) > lim.max_acceleration * (1 + _TOL))
+        for k, bad in enumerate((box_bad, v_bad, a_bad)):
+            for r in bad.tolist():
+                if np.abs(self.lin[k][r]).max() < 1e-12:
+                    continue  # pinned by the boundary states: checked exactly, nothing to constrain
+                if r not in self.active[k]:
+                    self.active[k].add(r)
+                    added = True
+                if k:
+                    vmax = lim.max_velocity if k == 1 else lim.max_acceleration
+                    excess = self.normals @ pts[k][r] - self.offsets * vmax * (1 - _MARGIN)
+                    worst = np.argsort(excess)[::-1][:6]
+                    have = self.facets[k].setdefault(r, set())
+                    new = {int(f) for f in worst if excess[f] > 0 and int(f) not in have}
+                    if new:
+                        have.update(new)
+                        added = True
+        return added
+
+    def satisfied(self, x: FloatArray) -> bool:
+        lim = self.limits
+        pts = self.points(x)
+        tol_box = 1e-9
+        return bool(
+            np.all(pts[0] >= lim.lower - tol_box)
+            and np.all(pts[0] <= lim.upper + tol_box)
+            and np.linalg.norm(pts[1], axis=1).max() <= lim.max_velocity * (1 + _TOL)
+            and np.linalg.norm(pts[2], axis=1).max() <= lim.max_acceleration * (1 + _TOL)
+        )
+
+    def rows(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Active constraint rows ``(G, lo, hi)`` with ``lo <= G x <= hi``."""
+        nf = self.nf
+        g_rows: list[FloatArray] = []
+        lo: list[float] = []
+        hi: list[float] = []
+        lim = self.limits
+        for r in sorted(self.active[0]):
+            for a in range(3):
+                row = np.zeros(3 * nf)
+                row[a * nf : (a + 1) * nf] = self.lin[0][r]
+                g_rows.append(row)
+                lo.append(lim.lower[a] + _MARGIN - self.base[0][r, a])
+                hi.append(lim.upper[a] - _MARGIN - self.base[0][r, a])
+        for k, vmax in ((1, lim.max_velocity), (2, lim.max_acceleration)):
+            for r in sorted(self.active[k]):
+                # n_f . (base + lin z) <= h_f vmax for the facets f cut so far
+                fs = np.array(sorted(self.facets[k].get(r, set())), dtype=np.intp)
+                if fs.size == 0:
+                    continue
+                block = np.kron(self.normals[fs], self.lin[k][r][None, :])  # (F', 3 nf)
+                g_rows.extend(block)
+                rhs = self.offsets[fs] * vmax * (1 - _MARGIN) - self.normals[fs] @ self.base[k][r]
+                hi.extend(rhs.tolist())
+                lo.extend([-np.inf] * len(rhs))
+        if not g_rows:
+            return np.zeros((0, 3 * nf)), np.zeros(0), np.zeros(0)
+        return np.array(g_rows), np.array(lo), np.array(hi)

@@ -1,0 +1,349 @@
+"""``plan_transition``: assignment -> candidates -> collision resolution -> verification (-> repairs)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from swarmchoreo.errors import PlanningError
+from swarmchoreo.limits import Ellipsoid, Limits
+from swarmchoreo.planning.assignment import IntArray, check_assignment, cost_matrix, solve_assignment
+from swarmchoreo.planning.basis import FloatArray, basis_data, boundary_vector, control_points_from
+from swarmchoreo.planning.candidates import candidates
+from swarmchoreo.planning.resolve import SAMPLE_MARGIN, ResolveProblem, resolve
+from swarmchoreo.planning.trajectory import BernsteinTrajectory
+from swarmchoreo.planning.verify import Verification, boundary_derivatives, verify_transition
+from swarmchoreo.primitives.motion import MotionPrimitive
+
+MAX_SAMPLES = 160
+"""Upper limit of the paper's K doubling."""
+
+
+@dataclass
+class TransitionReport:
+    """What happened while planning a transition.
+
+    ``min_separation``: proven lower bound on ``min_t min_{i<j} ||E^-1 (x_i - x_j)||`` (ellipsoid units;
+    ``inf`` when no pair can come within one radius); ``sampled_min_separation``: smallest value seen.
+    ``peak_speed`` (m/s) and ``peak_acceleration`` (m/s^2): certified upper bounds (Bernstein hull).
+    ``iterations``: resolution passes in total; ``samples``: K used at the end; ``times``: seconds per
+    stage; ``reason``/``drones``: why it failed and the drones involved (mp1 order), when it did;
+    ``repairs``: the repairs tried, in order, with their outcomes."""
+
+    success: bool
+    reason: str | None = None
+    drones: tuple[int, ...] = ()
+    min_separation: float = float("nan")
+    sampled_min_separation: float = float("nan")
+    peak_speed: float = float("nan")
+    peak_acceleration: float = float("nan")
+    continuity_error: float = float("nan")
+    iterations: int = 0
+    samples: int = 0
+    times: dict[str, float] = field(default_factory=dict)
+    assignment_cost: float = float("nan")
+    candidate_qp_drones: int = 0
+    resolved_drones: int = 0
+    qp_solves: int = 0
+    ipopt_solves: int = 0
+    backend: str = ""
+    repairs: list[str] = field(default_factory=list)
+    verification: Verification | None = None
+
+
+class TransitionPlan:
+    """A planned transition of N drones on ``[start, end]``, immutable.
+
+    ``success`` is true only when independent verification passed (separation, box, speed,
+    acceleration in continuous time; derivatives 0..4 continuous with both primitives).
+    ``assignment[i] = j``: drone i of mp1 takes point j of mp2. ``trajectory`` holds the per-drone
+    Bernstein control points (N, degree+1, 3) on tau in [0, 1]. Evaluation is in mp1's drone order.
+    """
+
+    def __init__(
+        self,
+        trajectory: BernsteinTrajectory,
+        *,
+        assignment: IntArray,
+        success: bool,
+        report: TransitionReport,
+        candidate: BernsteinTrajectory | None = None,
+    ) -> None:
+        self.trajectory = trajectory
+        a = np.array(assignment, dtype=np.intp)
+        a.setflags(write=False)
+        self.assignment = a
+        self.success = bool(success)
+        self.report = report
+        self.candidate = candidate
+
+    def __repr__(self) -> str:
+        state = "ok" if self.success else f"failed: {self.report.reason}"
+        return f"TransitionPlan(drones={self.n_drones}, start={self.start:g}, end={self.end:g}, {state})"
+
+    @property
+    def start(self) -> float:
+        return self.trajectory.start
+
+    @property
+    def end(self) -> float:
+        return self.trajectory.end
+
+    @property
+    def n_drones(self) -> int:
+        return self.trajectory.n_drones
+
+    @property
+    def degree(self) -> int:
+        return self.trajectory.degree
+
+    @property
+    def control_points(self) -> FloatArray:
+        """(N, degree+1, 3) Bernstein control points on tau in [0, 1], metres."""
+        return self.trajectory.control_points
+
+    def evaluate(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
+        """k-th time derivative at t (T,) -> (T, N, 3), t in [start, end]."""
+        return self.trajectory.evaluate(t, derivative)
+
+    def sample(self, t: ArrayLike, drones: ArrayLike, derivative: int = 0) -> FloatArray:
+        """Drone ``drones[k]`` at ``t[k]`` for paired (K,) arrays -> (K, 3)."""
+        return self.trajectory.sample(t, drones, derivative)
+
+
+def _check_args(
+    mp1: Any, mp2: Any, start: float, end: float, weights: Any, degree: int, samples: int, backend: str
+) -> None:
+    if not isinstance(mp1, MotionPrimitive) or not isinstance(mp2, MotionPrimitive):
+        raise PlanningError("mp1 and mp2 must be MotionPrimitive objects")
+    if mp1.n_drones != mp2.n_drones:
+        raise PlanningError(f"drone counts differ: mp1 has {mp1.n_drones}, mp2 has {mp2.n_drones}")
+    if not (np.isfinite(start) and np.isfinite(end)):
+        raise PlanningError(f"start and end must be finite, got {start} and {end}")
+    if not end > start:
+        raise PlanningError(f"end ({end}) must be after start ({start})")
+    w = np.asarray(weights, dtype=float)
+    if w.shape != (3,) or not np.all(np.isfinite(w)) or np.any(w <= 0):
+        raise PlanningError(f"weights must be 3 positive numbers, got {weights!r}")
+    if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or degree < 9:
+        raise PlanningError(f"degree must be an integer >= 9 (10 boundary conditions), got {degree!r}")
+    if isinstance(samples, bool) or not isinstance(samples, (int, np.integer)) or samples < 2:
+        raise PlanningError(f"samples must be an integer >= 2, got {samples!r}")
+    if backend not in ("auto", "scp", "ipopt"):
+        raise PlanningError(f"backend must be 'auto', 'scp' or 'ipopt', got {backend!r}")
+
+
+def _boundary_collisions(p: FloatArray, radii: FloatArray) -> list[int]:
+    from swarmchoreo.planning.resolve import sample_collisions
+
+    pairs, _ = sample_collisions(p[:, None, :], radii, 1.0)
+    return sorted({int(v) for v in pairs.ravel()})
+
+
+def plan_transition(
+    mp1: MotionPrimitive,
+    mp2: MotionPrimitive,
+    *,
+    start: float,
+    end: float,
+    limits: Limits,
+    collision: Ellipsoid,
+    weights: ArrayLike = (1.0, 1.0, 1.0),
+    degree: int = 14,
+    samples: int = 10,
+    backend: str = "auto",
+    assignment: str | ArrayLike = "min-snap",
+    seed: int = 0,
+    repair: bool = True,
+) -> TransitionPlan:
+    """Plan a smooth, collision-free transition from ``mp1`` (left at ``start``) to ``mp2`` (joined at ``end``).
+
+    Times in seconds (absolute show time). ``limits``: flight box (m), max speed (m/s) and acceleration
+    (m/s^2), enforced for all t. ``collision``: ellipsoid radii (m). ``weights``: diagonal of W in the
+    deviation cost (larger x/y weights move avoidance into z). ``degree``: polynomial degree (>= 9) of the
+    single piece per axis; ``samples``: initial K (doubled when a collision hides between samples).
+    ``backend``: ``"scp"``, ``"ipopt"`` or ``"auto"``. ``assignment``: ``"min-snap"``, ``"euclidean"`` or
+    an (N,) permutation. ``seed`` drives the only random choice (drone-order shuffles in repairs).
+    ``repair``: when the first attempt fails, try in turn a collision-aware re-assignment (the failing
+    drones' pairings are penalized), degree + 4, and another drone order (for a limits failure: only the
+    higher degree); the first verified plan is returned and ``report.repairs`` logs the attempts. A repaired
+    plan may therefore have a different degree or assignment than asked.
+
+    Infeasibility is not an exception: the plan has ``success=False`` and ``report.reason``. Raises
+    :class:`~swarmchoreo.errors.PlanningError` for bad arguments only.
+    """
+    _check_args(mp1, mp2, start, end, weights, degree, samples, backend)
+    ts, te = float(start), float(end)
+    n = mp1.n_drones
+    times: dict[str, float] = {}
+    t0 = time.perf_counter()
+    s_der = boundary_derivatives(mp1, ts)
+    e_all = boundary_derivatives(mp2, te)
+    duration = te - ts
+    if isinstance(assignment, str):
+        cmat = cost_matrix(assignment, s_der, e_all, duration=duration, degree=degree)
+        assign = solve_assignment(cmat)
+    else:
+        assign = check_assignment(assignment, n)
+        cmat = cost_matrix("min-snap", s_der, e_all, duration=duration, degree=degree)
+    times["assignment"] = time.perf_counter() - t0
+    w = np.asarray(weights, dtype=float)
+    radii = np.asarray(collision.radii)
+    report = TransitionReport(success=False, backend=backend)
+
+    # Boundary states that already collide can never be fixed by a transition.
+    for label, pos in (("start", s_der[0]), ("end", e_all[0][assign])):
+        bad = _boundary_collisions(pos, radii)
+        if bad:
+            return _failed(mp1, ts, te, degree, s_der, e_all, assign, report, times,
+                           f"drones collide at the {label} of the transition (primitives overlap)", bad)
+
+    def run(a: IntArray, deg: int, order_seed: int | None) -> TransitionPlan:
+        rep = TransitionReport(success=False, backend=backend, assignment_cost=float(cmat[np.arange(n), a].sum()))
+        rep.times.update(times)
+        return _attempt(mp1, s_der, e_all, a, ts, te, limits, radii, collision, w, deg, samples, backend,
+                        order_seed, rep, rep.times)
+
+    first = run(assign, degree, None)
+    reason = first.report.reason or ""
+    hopeless = reason.startswith("drones collide") or ("average speed" in reason and "QP status" not in reason)
+    if first.success or not repair or hopeless:
+        first.report.times["total"] = time.perf_counter() - t0
+        return first
+    # Repairs: each result is verified like any plan, so every guarantee is kept. A limits failure can
+    # only be helped by more freedom (higher degree: the hull bounds get tighter too); collision failures
+    # also try other drone orders and a collision-aware re-assignment.
+    repairs: list[tuple[str, IntArray, int, int | None]] = []
+    if not reason.startswith("limits"):
+        involved = list(first.report.drones)
+        if involved and isinstance(assignment, str):
+            penal = cmat.copy()
+            penal[involved, assign[involved]] += float(np.max(cmat)) + 1.0
+            a2 = solve_assignment(penal)
+            if not np.array_equal(a2, assign):
+                repairs.append(("collision-aware assignment", a2, degree, None))
+    repairs.append((f"degree {degree + 4}", assign, degree + 4, None))
+    if not reason.startswith("limits"):
+        rng = np.random.default_rng(seed)
+        repairs.append(("drone order", assign, degree, int(rng.integers(1 << 31))))
+    log: list[str] = []
+    for label, a, deg, order_seed in repairs:
+        t_r = time.perf_counter()
+        plan = run(a, deg, order_seed)
+        log.append(f"{label}: {'ok' if plan.success else 'failed'} ({time.perf_counter() - t_r:.2f} s)")
+        if plan.success:
+            plan.report.repairs = log
+            plan.report.times["total"] = time.perf_counter() - t0
+            return plan
+    first.report.repairs = log
+    first.report.times["total"] = time.perf_counter() - t0
+    return first
+
+
+def _failed(
+    mp1: MotionPrimitive, ts: float, te: float, degree: int, s_der: FloatArray, e_all: FloatArray, assign: IntArray,
+    report: TransitionReport, times: dict[str, float], reason: str, drones: list[int]
+) -> TransitionPlan:
+    d = boundary_vector(s_der, e_all[:, assign], te - ts)
+    from swarmchoreo.planning.candidates import unconstrained_free
+
+    cp = control_points_from(d, unconstrained_free(d, degree), degree)
+    report.success = False
+    report.reason = reason
+    report.drones = tuple(int(i) for i in drones)
+    report.times.update(times)
+    report.times["total"] = sum(times.values())
+    return TransitionPlan(BernsteinTrajectory(cp, start=ts, end=te), assignment=assign, success=False, report=report)
+
+
+def _attempt(
+    mp1: MotionPrimitive, s_der: FloatArray, e_all: FloatArray, assign: IntArray, ts: float, te: float,
+    limits: Limits, radii: FloatArray, collision: Ellipsoid, w: FloatArray, degree: int, samples: int,
+    backend: str, order_seed: int | None, report: TransitionReport, times: dict[str, float],
+) -> TransitionPlan:
+    duration = te - ts
+    e_der = e_all[:, assign]
+    d = boundary_vector(s_der, e_der, duration)
+    t0 = time.perf_counter()
+    cand = candidates(d, duration=duration, limits=limits, degree=degree)
+    times["candidates"] = times.get("candidates", 0.0) + time.perf_counter() - t0
+    report.candidate_qp_drones += cand.qp_drones
+    cand_traj = BernsteinTrajectory(cand.control_points, start=ts, end=te)
+    if cand.failed:
+        report.success = False
+        drones = sorted(cand.failed)
+        reason = sorted({r.removeprefix("limits: ") for r in cand.failed.values()})
+        report.reason = "limits: " + "; ".join(reason)
+        report.drones = tuple(drones)
+        report.times.update(times)
+        return TransitionPlan(cand_traj, assignment=assign, success=False, report=report, candidate=cand_traj)
+    prob = ResolveProblem(
+        d=d, z_cand=cand.free.copy(), z=cand.free.copy(), duration=duration, limits=limits, radii=radii,
+        weights=w, degree=degree,
+    )
+    k = samples
+    ver: Verification | None = None
+    traj = cand_traj
+    while True:
+        t1 = time.perf_counter()
+        clear, pairs, stats = resolve(prob, samples=k, backend=backend, order_seed=order_seed)
+        times["resolve"] = times.get("resolve", 0.0) + time.perf_counter() - t1
+        report.iterations += stats.iterations
+        report.qp_solves += stats.qp_solves
+        report.ipopt_solves += stats.ipopt_solves
+        report.resolved_drones += stats.drone_solves
+        report.samples = k
+        traj = BernsteinTrajectory(control_points_from(prob.d, prob.z, degree), start=ts, end=te)
+        if not clear:
+            report.reason = (
+                f"collision resolution did not converge at K={k} samples ({len(pairs)} colliding pairs left)"
+            )
+            report.drones = tuple(sorted({int(v) for v in pairs.ravel()}))
+            break
+        t2 = time.perf_counter()
+        ver = verify_transition(traj, start_derivs=s_der, end_derivs=e_der, limits=limits, collision=collision)
+        times["verify"] = times.get("verify", 0.0) + time.perf_counter() - t2
+        if ver.ok:
+            report.reason = None
+            report.drones = ()
+            break
+        if not ver.separation_ok and ver.box_ok and ver.speed_ok and ver.acceleration_ok and k * 2 <= MAX_SAMPLES:
+            k *= 2  # the paper's K doubling: a collision hides between samples
+            continue
+        report.reason = _reason(ver, k)
+        bad = ver.unproven_pairs.ravel().tolist() + ver.box_violators.tolist()
+        report.drones = tuple(sorted(set(int(b) for b in bad)))
+        break
+    if ver is not None:
+        report.verification = ver
+        report.min_separation = ver.min_separation
+        report.sampled_min_separation = ver.sampled_min_separation
+        report.peak_speed = ver.peak_speed
+        report.peak_acceleration = ver.peak_acceleration
+        report.continuity_error = ver.continuity_error
+    success = ver is not None and ver.ok
+    report.success = success
+    report.times.update(times)
+    return TransitionPlan(traj, assignment=assign, success=success, report=report, candidate=cand_traj)
+
+
+def _reason(ver: Verification, k: int) -> str:
+    parts = []
+    if not ver.separation_ok:
+        parts.append(f"separation not proven (lower bound {ver.min_separation:.3f} < 1 at K={k})")
+    if not ver.box_ok:
+        parts.append("flight box violated")
+    if not ver.speed_ok:
+        parts.append(f"speed bound {ver.peak_speed:.3f} m/s exceeds the limit")
+    if not ver.acceleration_ok:
+        parts.append(f"acceleration bound {ver.peak_acceleration:.3f} m/s^2 exceeds the limit")
+    if not ver.continuity_ok:
+        parts.append(f"boundary continuity error {ver.continuity_error:.2e}")
+    return "; ".join(parts)
+
+
+__all__ = ["SAMPLE_MARGIN", "TransitionPlan", "TransitionReport", "basis_data", "plan_transition"]

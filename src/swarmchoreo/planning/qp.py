@@ -1,0 +1,80 @@
+"""Small dense QPs with piqp, and the lazy cutting-plane loop for the limits."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import piqp
+
+from swarmchoreo.planning.basis import FloatArray
+from swarmchoreo.planning.bounds import LinearBounds
+
+
+@dataclass
+class QPResult:
+    ok: bool
+    x: FloatArray
+    status: str
+    solves: int
+
+
+def solve_qp(
+    hess: FloatArray, grad: FloatArray, g: FloatArray, lo: FloatArray, hi: FloatArray
+) -> tuple[bool, FloatArray, str]:
+    """``min 0.5 x^T hess x + grad^T x`` s.t. ``lo <= g x <= hi`` with piqp (dense)."""
+    n = hess.shape[0]
+    scale = max(float(np.max(np.abs(np.diag(hess)))), 1e-300)
+    solver = piqp.DenseSolver()
+    solver.settings.verbose = False
+    solver.settings.eps_abs = 1e-9
+    solver.settings.eps_rel = 1e-10
+    solver.settings.max_iter = 250
+    p = np.asfortranarray(hess / scale)
+    c = grad / scale
+    if g.shape[0]:
+        # Normalize rows: better conditioned, same feasible set.
+        nrm = np.maximum(np.linalg.norm(g, axis=1), 1e-300)
+        gg = np.asfortranarray(g / nrm[:, None])
+        solver.setup(p, c, None, None, gg, lo / nrm, hi / nrm)
+    else:
+        solver.setup(p, c)
+    status = solver.solve()
+    x = np.array(solver.result.x, dtype=float).reshape(n)
+    ok = status == piqp.PIQP_SOLVED and bool(np.all(np.isfinite(x)))
+    return ok, x, str(status).split(".")[-1]
+
+
+def solve_with_bounds(
+    hess: FloatArray,
+    grad: FloatArray,
+    bounds: LinearBounds,
+    x0: FloatArray,
+    extra: tuple[FloatArray, FloatArray, FloatArray] | None = None,
+    max_rounds: int = 40,
+    n_aux: int = 0,
+) -> QPResult:
+    """Solve the QP with the extra rows and lazily activated limit rows until the exact limits hold.
+
+    ``x0`` seeds the active set (its violated bound points are activated first). The last ``n_aux``
+    variables (e.g. slacks) take no part in the limits; ``extra`` rows span all variables."""
+    nx = hess.shape[0] - n_aux
+    bounds.update(x0[:nx])
+    solves = 0
+    x = x0
+    for _ in range(max_rounds):
+        g, lo, hi = bounds.rows()
+        if n_aux:
+            g = np.hstack([g, np.zeros((g.shape[0], n_aux))])
+        if extra is not None and extra[0].shape[0]:
+            g = np.vstack([g, extra[0]])
+            lo = np.concatenate([lo, extra[1]])
+            hi = np.concatenate([hi, extra[2]])
+        ok, x, status = solve_qp(hess, grad, g, lo, hi)
+        solves += 1
+        if not ok:
+            return QPResult(False, x, status, solves)
+        if not bounds.update(x[:nx]):
+            ok = bounds.satisfied(x[:nx])
+            return QPResult(ok, x, "solved" if ok else "bounds", solves)
+    return QPResult(bounds.satisfied(x[:nx]), x, "rounds", solves)

@@ -1,0 +1,524 @@
+"""Iterative collision resolution (paper section III-C-2, eq. 11), backends ``scp`` and ``ipopt``.
+
+The directed collision graph has an edge ``n -> m`` (``n > m``) when the current trajectories of n and m
+violate the ellipsoid at some sample; drone n avoids. Drones are processed in decreasing order of
+outbound edges; drone n's problem is
+
+    min  sum_k e_k^T W e_k  (+ a tiny snap regularization)      e_k = p_n(t_k) - p_n^cand(t_k)
+    s.t. boundary conditions (eliminated: only the interior control points are free),
+         limits for all t (Bernstein hull, see :mod:`~swarmchoreo.planning.bounds`),
+         ||E^-1 (p_n(t_k) - p_m(t_k))|| >= r_s  against every other drone's *current* trajectory,
+
+at interior samples ``t_k = t_s + k T / K``, ``k = 1..K-1`` (the ends are fixed by the primitives),
+with ``r_s = SAMPLE_MARGIN`` slightly above 1 so that the continuous-time check usually passes (lowered
+to a pair's end separation when the primitives themselves hold the pair closer than that).
+
+The cost uses the paper's K samples; the collision constraints live on a grid ``CHECK_FACTOR`` times finer
+(activated lazily, only where a pair comes close), so that the continuous-time verification rarely needs
+the paper's K doubling.
+
+* ``scp``: the ellipsoid constraint is replaced by the tangent half-space at a point of the ellipsoid's
+  surface (``y*^T E^-1 (p - p_m) >= r_s`` with unit ``y*``); the half-space lies outside the ellipsoid, so
+  every QP-feasible iterate is collision-free at the samples. Outside the ellipsoid ``y*`` is the radial
+  direction of the current iterate. For samples inside one or more ellipsoids, one smooth sequence of
+  targets outside all of them is chosen jointly over time (:meth:`DroneSolver._targets`: Viterbi over a
+  lattice of displacements, W-weighted move + smoothness + flight box), and the planes are taken at the
+  targets' projections, so larger weights on x, y move the avoidance into z, and a head-on pass escapes
+  sideways instead of asking for "ahead" at one sample and "behind" at the next. If those planes are
+  still jointly infeasible, an exact-penalty phase (one slack on all collision rows) finds a collision-free
+  iterate first. Iterates never get worse (the previous iterate stays feasible after relinearization);
+  the loop stops when the cost stalls.
+* ``ipopt``: the same problem with the exact nonconvex constraints (and exact norm limits on the hull
+  points), in casadi/IPOPT, as the paper.
+* ``auto``: scp, then ipopt for the drones scp could not fix.
+
+A drone whose problem is infeasible is skipped and retried in the next pass; when a pass makes no
+progress, the edges of stuck drones are flipped (their partner avoids instead). Only pairs that can matter
+get constraints: the neighbours within ``NEAR`` ellipsoid units of the current iterate; after each solve
+the result is checked against all drones and any new violation is added.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarmchoreo.certify import overlapping_pairs
+from swarmchoreo.limits import Limits
+from swarmchoreo.planning.basis import FloatArray, basis_data, evaluation_matrix
+from swarmchoreo.planning.bounds import LinearBounds
+from swarmchoreo.planning.qp import solve_with_bounds
+
+SAMPLE_MARGIN = 1.05
+NEAR = 1.6
+MAX_IPOPT_TRIES = 2
+"""IPOPT solves per drone and resolution call (each costs 0.1-1 s; later passes rarely change the outcome)."""
+MAX_FAILURES = 3
+"""Failed solves after which a drone stops being the avoider in a resolution call."""
+_REG = 1e-6
+
+
+@dataclass
+class SampleGrid:
+    """Sample data for K partitions.
+
+    The cost uses the paper's interior samples ``tau_k = k / K``, k = 1..K-1 (``cost_map`` (K-1, nf)).
+    Collision constraints live on a finer grid of ``CHECK_FACTOR * K`` partitions (interior points only)
+    and are activated lazily, only where a pair comes close; ``base_map``/``free_map`` map the boundary
+    vector (10,) and the free points (nf,) to positions on that grid."""
+
+    samples: int
+    tau: FloatArray  # (F-1,) constraint grid
+    base_map: FloatArray  # (F-1, 10)
+    free_map: FloatArray  # (F-1, nf)
+    cost_map: FloatArray  # (K-1, nf)
+
+
+CHECK_FACTOR = 16
+
+
+def sample_grid(degree: int, samples: int) -> SampleGrid:
+    bd = basis_data(degree)
+    fine = CHECK_FACTOR * samples
+    tau = np.arange(1, fine) / fine
+    ev = evaluation_matrix(degree, 0, tuple(tau.tolist()))
+    tau_c = np.arange(1, samples) / samples
+    ev_c = evaluation_matrix(degree, 0, tuple(tau_c.tolist()))
+    return SampleGrid(samples, tau, ev @ bd.M, ev @ bd.Nz, ev_c @ bd.Nz)
+
+
+@dataclass
+class ResolveStats:
+    iterations: int = 0
+    drone_solves: int = 0
+    qp_solves: int = 0
+    ipopt_solves: int = 0
+    skipped: int = 0
+    scp_failed: set[int] = field(default_factory=set)
+    seconds: float = 0.0
+
+
+@dataclass
+class ResolveProblem:
+    """State of the resolution: boundary vectors, candidate and current free points."""
+
+    d: FloatArray  # (N, 3, 10)
+    z_cand: FloatArray  # (N, 3, nf)
+    z: FloatArray  # (N, 3, nf) current
+    duration: float
+    limits: Limits
+    radii: FloatArray  # (3,)
+    weights: FloatArray  # (3,)
+    degree: int
+
+    def margins(self, n: Any, m: Any) -> FloatArray:
+        """Target sampled separation of pairs (n, m): ``SAMPLE_MARGIN``, lowered to the pair's smaller
+        separation at the two (fixed) ends when that is below it (tight formations stay feasible)."""
+        inv = 1.0 / self.radii
+        s0 = np.linalg.norm((self.d[n, :, 0] - self.d[m, :, 0]) * inv, axis=-1)
+        s1 = np.linalg.norm((self.d[n, :, 5] - self.d[m, :, 5]) * inv, axis=-1)
+        return np.asarray(np.clip(np.minimum(s0, s1), 1.0, SAMPLE_MARGIN))
+
+    def positions(self, grid: SampleGrid, drones: Any = slice(None)) -> FloatArray:
+        """Sample positions (n, K-1, 3) of the current trajectories."""
+        d = self.d[drones]
+        z = self.z[drones]
+        return np.asarray(np.einsum("kb,nab->nka", grid.base_map, d) + np.einsum("kf,naf->nka", grid.free_map, z))
+
+
+def sample_collisions(
+    pos: FloatArray, radii: FloatArray, threshold: float, prob: ResolveProblem | None = None
+) -> tuple[FloatArray, FloatArray]:
+    """Pairs (i > j) whose sampled separation drops below ``threshold`` (ellipsoid units) at some sample,
+    or below the pair's target :meth:`ResolveProblem.margins` (times ``1 - 1e-6``) when ``prob`` is given.
+
+    ``pos`` (N, K, 3). Pair pruning by the per-drone boxes of the samples. Returns (pairs (E, 2), min sep (E,))."""
+    n = pos.shape[0]
+    if n < 2 or pos.shape[1] == 0:
+        return np.zeros((0, 2), dtype=np.intp), np.zeros(0)
+    lo, hi = pos.min(axis=1), pos.max(axis=1)
+    i, j = overlapping_pairs(lo, hi, radii * threshold)
+    if i.size == 0:
+        return np.zeros((0, 2), dtype=np.intp), np.zeros(0)
+    inv = 1.0 / radii
+    sep = np.empty(i.size)
+    step = max(1, 2_000_000 // max(1, pos.shape[1]))
+    for a in range(0, i.size, step):
+        b = min(i.size, a + step)
+        sep[a:b] = np.linalg.norm((pos[i[a:b]] - pos[j[a:b]]) * inv, axis=-1).min(axis=1)
+    bad = sep < threshold if prob is None else sep < prob.margins(i, j) * (1 - 1e-6)
+    pairs = np.stack([np.maximum(i[bad], j[bad]), np.minimum(i[bad], j[bad])], axis=1)
+    return pairs, sep[bad]
+
+
+_DEFAULT_BIAS = np.array([0.31, 0.17, 0.93])
+_STEPS = np.array([-2.4, -1.6, -0.8, 0.0, 0.8, 1.6, 2.4])
+_LATTICE = np.stack(np.meshgrid(_STEPS, _STEPS, _STEPS, indexing="ij"), axis=-1).reshape(-1, 3)
+"""Candidate target displacements in ellipsoid-scaled units (343 points)."""
+
+
+class DroneSolver:
+    """Builds and solves drone n's avoidance problem against fixed trajectories of the others."""
+
+    def __init__(self, prob: ResolveProblem, grid: SampleGrid, backend: str) -> None:
+        self.prob = prob
+        self.grid = grid
+        self.backend = backend
+        nf = basis_data(prob.degree).n_free
+        self.nf = nf
+        bz = grid.cost_map
+        w = prob.weights
+        btb = bz.T @ bz
+        hz = basis_data(prob.degree).Hz
+        reg = _REG * np.trace(btb) / np.trace(hz)
+        self.hess = 2.0 * np.kron(np.diag(w), btb) + 2.0 * reg * float(np.min(w)) * np.kron(np.eye(3), hz)
+        self.inv = 1.0 / prob.radii
+        self.cost_scale = w * prob.radii**2
+        self._box: tuple[FloatArray, FloatArray] | None = None
+        self._margin = np.zeros(0)
+        self._viol = np.zeros(0)
+        self._others_idx: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
+
+    def cost(self, x: FloatArray, xc: FloatArray) -> float:
+        dx = x - xc
+        return float(0.5 * dx @ self.hess @ dx)
+
+    def _rows(
+        self, n: int, x: FloatArray, pairs: FloatArray, others: FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Half-space rows for the constraint set ``pairs`` = (m_index_into_others, k) (C, 2)."""
+        nf = self.nf
+        base = self.grid.base_map @ self.prob.d[n].T  # (K-1, 3)
+        z = x.reshape(3, nf)
+        pn = base + self.grid.free_map @ z.T  # (K-1, 3)
+        m_idx, k_idx = pairs[:, 0], pairs[:, 1]
+        pm = others[m_idx, k_idx]  # (C, 3)
+        y = (pn[k_idx] - pm) * self.inv
+        ystar = y / np.maximum(np.linalg.norm(y, axis=1), 1e-300)[:, None]
+        inside = np.linalg.norm(y, axis=1) < self._margin[m_idx]
+        if np.any(inside):
+            g = self._targets(pn, others)  # (F-1, 3) scaled target displacement per sample
+            yt = y[inside] + g[k_idx[inside]]
+            ystar[inside] = yt / np.maximum(np.linalg.norm(yt, axis=1), 1e-300)[:, None]
+        coef = ystar * self.inv  # (C, 3): row . p_n >= r_s + coef . p_m
+        fm = self.grid.free_map[k_idx]  # (C, nf)
+        g = np.concatenate([coef[:, a : a + 1] * fm for a in range(3)], axis=1)
+        lo = self._margin[m_idx] + np.einsum("ca,ca->c", coef, pm - base[k_idx])
+        return g, lo, np.full(lo.shape, np.inf)
+
+    def _targets(self, pn: FloatArray, others: FloatArray) -> FloatArray:
+        """Target displacements (F-1, 3), in ellipsoid-scaled units, that take drone n out of every other drone
+        at each constraint sample, chosen jointly over time (Viterbi over a lattice of displacements).
+
+        Tangent planes picked pair by pair can contradict each other (escape left of one drone, right of its
+        neighbour) or jump between samples ("ahead" then "behind"). Here, per run of samples where n is inside
+        some ellipsoid, one smooth sequence of targets ``q_k = p_n(t_k) + E g_k`` outside all of them is
+        chosen, minimizing the W-weighted move plus a smoothness term, with ``g = 0`` just before and after
+        the run; the tangent planes are then taken at the projections of ``q_k``, so at every sample the
+        target satisfies all of them together."""
+        near = self._near(pn, others, 4.0)  # (m, k): others that a displacement of <= 2.4 radii may reach
+        f = pn.shape[0]
+        out = np.zeros((f, 3))
+        if near.shape[0] == 0:
+            return out
+        m_i, k_i = near[:, 0].astype(np.intp), near[:, 1].astype(np.intp)
+        y = (pn[k_i] - others[m_i, k_i]) * self.inv  # (C, 3)
+        marg = self._margin[m_i]
+        inside_k = np.zeros(f, dtype=bool)
+        inside_k[k_i[np.linalg.norm(y, axis=1) < marg]] = True
+        if not np.any(inside_k):
+            return out
+        lat = _LATTICE  # (L, 3)
+        w = self.cost_scale
+        move = np.einsum("la,a->l", lat**2, w)
+        bias = _DEFAULT_BIAS / np.linalg.norm(_DEFAULT_BIAS)
+        move = move - 1e-3 * float(np.max(w)) * (lat @ bias)
+        diff = lat[:, None, :] - lat[None, :, :]
+        trans = 2.0 * np.einsum("xya,a->xy", diff**2, w)
+        zero = int(np.argmin(np.linalg.norm(lat, axis=1)))
+        # Feasibility penalty per (sample, lattice point): total shortfall below the margin.
+        short = np.zeros((f, lat.shape[0]))
+        for a in range(0, y.shape[0], 2000):
+            b = min(y.shape[0], a + 2000)
+            sep = np.linalg.norm(y[a:b, None, :] + lat[None], axis=-1)
+            np.add.at(short, k_i[a:b], np.maximum(marg[a:b, None] - sep, 0.0))
+        # Targets outside the flight box are penalized the same way (in scaled units).
+        lim = self.prob.limits
+        q = pn[:, None, :] + lat[None, :, :] * self.prob.radii  # (F-1, L, 3) metres
+        out_box = np.maximum(lim.lower - q, 0.0) + np.maximum(q - lim.upper, 0.0)
+        short += np.sum(out_box * self.inv, axis=-1)
+        big = 1e3 * float(np.max(w))
+        node = move[None, :] + big * short
+        k = 0
+        while k < f:
+            if not inside_k[k]:
+                k += 1
+                continue
+            a = k
+            while k < f and inside_k[k]:
+                k += 1
+            b = k  # run [a, b)
+            cost = trans[zero] + node[a]
+            back = np.zeros((b - a, lat.shape[0]), dtype=np.intp)
+            for i in range(a + 1, b):
+                tot = cost[:, None] + trans
+                back[i - a] = np.argmin(tot, axis=0)
+                cost = tot[back[i - a], np.arange(lat.shape[0])] + node[i]
+            cost = cost + trans[:, zero]
+            c = int(np.argmin(cost))
+            for i in range(b - 1, a - 1, -1):
+                out[i] = lat[c]
+                c = int(back[i - a, c])
+        return out
+
+    def _near(self, pn: FloatArray, others: FloatArray, radius: float | FloatArray) -> FloatArray:
+        """(m, k) index pairs where drone n at ``pn`` (F-1, 3) is within ``radius`` (scalar or per other
+        drone (M,)) of ``others[m]`` at sample k."""
+        rad = np.broadcast_to(np.asarray(radius, dtype=float), (others.shape[0],))
+        reach = float(rad.max()) * self.prob.radii
+        lo, hi = pn.min(axis=0) - reach, pn.max(axis=0) + reach
+        if self._box is None or self._box[0].shape[0] != others.shape[0]:
+            self._box = (others.min(axis=1), others.max(axis=1))
+        cand = np.flatnonzero(np.all((self._box[0] <= hi) & (self._box[1] >= lo), axis=1))
+        sep = np.linalg.norm((pn[None] - others[cand]) * self.inv, axis=-1)  # (C, F-1)
+        m, k = np.nonzero(sep < rad[cand][:, None])
+        return np.stack([cand[m], k], axis=1)
+
+    def solve(
+        self, n: int, others: FloatArray, others_idx: NDArray[np.intp], stats: ResolveStats, max_scp: int = 4
+    ) -> FloatArray | None:
+        """New free points (3 nf,) for drone n collision-free at the samples against ``others``
+        (M, F-1, 3) (the current sample positions of the drones ``others_idx`` (M,)), or None."""
+        prob = self.prob
+        self._box = None
+        self._margin = prob.margins(n, others_idx)  # (M,) target separation per other drone
+        self._others_idx = others_idx
+        self._viol = self._margin * (1 - 1e-7)
+        xc = prob.z_cand[n].reshape(-1)
+        x = prob.z[n].reshape(-1).copy()
+        bounds = LinearBounds(prob.d[n], prob.duration, prob.limits, prob.degree)
+        if bounds.fixed_violation() is not None:
+            return None
+        if self.backend == "ipopt":
+            return self._solve_ipopt(n, x, xc, others, bounds, stats)
+        grad = -self.hess @ xc
+        pn = self._pn(n, x)
+        cset = self._near(pn, others, NEAR)
+        best: FloatArray | None = None
+        best_cost = np.inf
+        penalized = False
+        for _ in range(max_scp):
+            for _extra in range(6):
+                rows = self._rows(n, x, cset, others)
+                out = solve_with_bounds(self.hess, grad, bounds, x, extra=rows)
+                stats.qp_solves += out.solves
+                if not out.ok and best is None and not penalized:
+                    # The tangent planes chosen around a colliding iterate can be jointly infeasible:
+                    # find a collision-free start with the exact-penalty (slack) variant, then go on.
+                    penalized = True
+                    start = self._penalty_phase(n, x, grad, others, bounds, cset, stats)
+                    if start is None:
+                        return None
+                    x = start
+                    cset = np.unique(np.concatenate([cset, self._near(self._pn(n, x), others, NEAR)]), axis=0)
+                    continue
+                if not out.ok:
+                    return best
+                pn_new = self._pn(n, out.x)
+                viol = self._near(pn_new, others, self._viol)
+                if viol.shape[0] == 0:
+                    break
+                cset = np.unique(np.concatenate([cset, viol]), axis=0)
+            else:
+                return best
+            x = out.x
+            c = self.cost(x, xc)
+            improved = c < best_cost * (1 - 1e-3)
+            if c < best_cost:
+                best, best_cost = x.copy(), c
+            if not improved:
+                break
+            cset = np.unique(np.concatenate([cset, self._near(self._pn(n, x), others, NEAR)]), axis=0)
+        return best
+
+    def _penalty_phase(
+        self, n: int, x: FloatArray, grad: FloatArray, others: FloatArray, bounds: LinearBounds, cset: FloatArray,
+        stats: ResolveStats, rounds: int = 12,
+    ) -> FloatArray | None:
+        """l-infinity exact-penalty SCP: one slack s >= 0 relaxes every collision row (cost rho s), so each QP is
+        feasible whenever the limits are; relinearize at each iterate until no sampled collision is left."""
+        nx = x.size
+        top = float(np.max(np.diag(self.hess)))
+        hess = np.zeros((nx + 1, nx + 1))
+        hess[:nx, :nx] = self.hess
+        hess[nx, nx] = 1e-6 * top
+        g_aug = np.concatenate([grad, [1e3 * top]])
+        for _ in range(rounds):
+            g, lo, hi = self._rows(n, x, cset, others)
+            ga = np.hstack([g, np.ones((g.shape[0], 1))])
+            pos = np.zeros((1, nx + 1))
+            pos[0, nx] = 1.0
+            extra = (np.vstack([ga, pos]), np.concatenate([lo, [0.0]]), np.concatenate([hi, [np.inf]]))
+            out = solve_with_bounds(hess, g_aug, bounds, np.concatenate([x, [0.0]]), extra=extra, n_aux=1)
+            stats.qp_solves += out.solves
+            if not out.ok:
+                return None
+            x = out.x[:nx]
+            viol = self._near(self._pn(n, x), others, self._viol)
+            if viol.shape[0] == 0:
+                return x
+            cset = np.unique(np.concatenate([cset, viol, self._near(self._pn(n, x), others, NEAR)]), axis=0)
+        return None
+
+    def _pn(self, n: int, x: FloatArray) -> FloatArray:
+        base = self.grid.base_map @ self.prob.d[n].T
+        return np.asarray(base + self.grid.free_map @ x.reshape(3, self.nf).T)
+
+    def _solve_ipopt(
+        self, n: int, x0: FloatArray, xc: FloatArray, others: FloatArray, bounds: LinearBounds, stats: ResolveStats
+    ) -> FloatArray | None:
+        import casadi as ca
+
+        prob = self.prob
+        lim = prob.limits
+        nf = self.nf
+        base = self.grid.base_map @ prob.d[n].T
+        cset = self._near(self._pn(n, x0), others, NEAR)
+        # A tiny deterministic perturbation breaks exact symmetries (head-on pairs) where the gradient of the
+        # ellipsoid constraint has no lateral component.
+        x = x0 + 1e-3 * np.random.default_rng(n).standard_normal(x0.shape)
+        for _round in range(4):
+            xs = ca.SX.sym("x", 3 * nf)
+            dx = xs - xc
+            f = 0.5 * ca.dot(dx, ca.mtimes(ca.DM(self.hess), dx))
+            zs = ca.reshape(xs, nf, 3)  # column a = axis a (column-major reshape of axis-major stacking)
+            cons = []
+            lbg: list[float] = []
+            ubg: list[float] = []
+            # Box on position bound points (linear), norms of velocity/acceleration bound points (convex).
+            pos = ca.DM(bounds.base[0]) + ca.mtimes(ca.DM(bounds.lin[0]), zs)
+            cons.append(ca.vec(pos))
+            lo = np.repeat(lim.lower[None], bounds.base[0].shape[0], axis=0) + 1e-7
+            hi = np.repeat(lim.upper[None], bounds.base[0].shape[0], axis=0) - 1e-7
+            lbg += lo.ravel(order="F").tolist()
+            ubg += hi.ravel(order="F").tolist()
+            for k, vmax in ((1, lim.max_velocity), (2, lim.max_acceleration)):
+                v = ca.DM(bounds.base[k]) + ca.mtimes(ca.DM(bounds.lin[k]), zs)
+                cons.append(ca.sum2(v**2))
+                lbg += [-np.inf] * bounds.base[k].shape[0]
+                ubg += [(vmax * (1 - 1e-7)) ** 2] * bounds.base[k].shape[0]
+            if cset.shape[0]:
+                m_idx, k_idx = cset[:, 0], cset[:, 1]
+                fm = ca.DM(self.grid.free_map[k_idx])
+                pn = ca.DM(base[k_idx] - others[m_idx, k_idx]) + ca.mtimes(fm, zs)
+                scaled = pn * ca.repmat(ca.DM(self.inv).T, cset.shape[0], 1)
+                cons.append(ca.sum2(scaled**2))
+                lbg += (self._margin[m_idx] ** 2).tolist()
+                ubg += [np.inf] * cset.shape[0]
+            g = ca.vertcat(*cons)
+            opts: dict[str, Any] = {
+                "ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes", "ipopt.max_iter": 150, "ipopt.tol": 1e-8
+            }
+            try:
+                solver = ca.nlpsol("s", "ipopt", {"x": xs, "f": f, "g": g}, opts)
+                sol = solver(x0=x, lbg=lbg, ubg=ubg)
+            except RuntimeError:  # casadi reports evaluation/solver errors this way: a failed solve
+                return None
+            stats.ipopt_solves += 1
+            if not solver.stats().get("success", False):
+                return None
+            x = np.array(sol["x"]).reshape(-1)
+            viol = self._near(self._pn(n, x), others, self._viol)
+            if viol.shape[0] == 0:
+                return x if bounds.satisfied(x) else None
+            cset = np.unique(np.concatenate([cset, viol]), axis=0)
+        return None
+
+
+def resolve(
+    prob: ResolveProblem, *, samples: int, backend: str, max_iterations: int = 20, order_seed: int | None = None
+) -> tuple[bool, FloatArray, ResolveStats]:
+    """Resolve sampled collisions in place (``prob.z``); returns (no sampled collisions left, remaining pairs, stats).
+
+    ``backend``: ``"scp"``, ``"ipopt"`` or ``"auto"`` (scp, then ipopt for the drones scp could not fix).
+    ``order_seed``: when given, ties and the order of equal out-degree drones are shuffled with it
+    (a repair: a different drone order)."""
+    t0 = time.perf_counter()
+    stats = ResolveStats()
+    grid = sample_grid(prob.degree, samples)
+    pos = prob.positions(grid)
+    pairs, _ = sample_collisions(pos, prob.radii, SAMPLE_MARGIN, prob)
+    if pairs.shape[0] == 0:
+        stats.seconds = time.perf_counter() - t0
+        return True, pairs, stats
+    solvers: dict[str, DroneSolver] = {}
+
+    def solver_for(name: str) -> DroneSolver:
+        if name not in solvers:
+            solvers[name] = DroneSolver(prob, grid, name)
+        return solvers[name]
+
+    rng = np.random.default_rng(order_seed) if order_seed is not None else None
+    failures: dict[int, int] = {}
+    ipopt_tries: dict[int, int] = {}
+    flipped: set[tuple[int, int]] = set()
+    n_all = prob.d.shape[0]
+    for it in range(max_iterations):
+        stats.iterations = it + 1
+        if pairs.shape[0] == 0:
+            break
+        # Directed edges: avoider -> other (higher index avoids, unless the pair was flipped).
+        avoid = np.where([(int(a), int(b)) in flipped for a, b in pairs], pairs[:, 1], pairs[:, 0])
+        outdeg = np.bincount(avoid, minlength=n_all)
+        drones = np.flatnonzero(outdeg)
+        key = -outdeg[drones].astype(float)
+        if rng is not None:
+            key = key + 0.5 * rng.random(drones.size)
+        order = drones[np.argsort(key, kind="stable")]
+        progress = False
+        for n in order.tolist():
+            pn = prob.positions(grid, [n])[0]
+            others_idx = np.delete(np.arange(n_all), n)
+            others = pos[others_idx]
+            sep = np.linalg.norm((pn[None] - others) / prob.radii, axis=-1).min(axis=1)
+            if np.all(sep >= prob.margins(n, others_idx) * (1 - 1e-6)):
+                continue
+            if failures.get(n, 0) >= MAX_FAILURES:
+                continue  # its partners get the edge instead (see the flip below)
+            stats.drone_solves += 1
+            x: FloatArray | None = None
+            if backend in ("scp", "auto") and n not in stats.scp_failed:
+                x = solver_for("scp").solve(n, others, others_idx, stats)
+                if x is None:
+                    stats.scp_failed.add(n)
+            if x is None and (backend == "ipopt" or (backend == "auto" and n in stats.scp_failed)):
+                if ipopt_tries.get(n, 0) < MAX_IPOPT_TRIES:
+                    ipopt_tries[n] = ipopt_tries.get(n, 0) + 1
+                    x = solver_for("ipopt").solve(n, others, others_idx, stats)
+            if x is None:
+                stats.skipped += 1
+                failures[n] = failures.get(n, 0) + 1
+                continue
+            prob.z[n] = x.reshape(3, -1)
+            pos[n] = prob.positions(grid, [n])[0]
+            progress = True
+        pairs, _ = sample_collisions(pos, prob.radii, SAMPLE_MARGIN, prob)
+        if not progress:
+            # Another order: the partner of a stuck avoider avoids instead.
+            new_flip = False
+            for a, b in pairs.tolist():
+                key_ab = (int(a), int(b))
+                stuck = int(b) if key_ab in flipped else int(a)
+                if failures.get(stuck, 0) and key_ab not in flipped:
+                    flipped.add(key_ab)
+                    new_flip = True
+            if backend == "auto":
+                stats.scp_failed.clear()
+            if not new_flip:
+                break
+    stats.seconds = time.perf_counter() - t0
+    return pairs.shape[0] == 0, pairs, stats

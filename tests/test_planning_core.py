@@ -1,0 +1,246 @@
+"""Planning core: Bernstein basis, closed-form min-snap cost, assignment."""
+
+from __future__ import annotations
+
+import itertools
+from fractions import Fraction
+from math import factorial
+
+import numpy as np
+import pytest
+
+import swarmchoreo as sc
+from swarmchoreo.planning.assignment import check_assignment, cost_matrix, solve_assignment
+from swarmchoreo.planning.basis import (
+    basis_data,
+    bernstein_matrix,
+    evaluate_tau,
+    subdivision_matrices,
+)
+from swarmchoreo.planning.cost import min_snap_cost, min_snap_cost_matrix
+from swarmchoreo.planning.verify import boundary_derivatives
+
+
+def _legendre_kkt_cost(start: np.ndarray, end: np.ndarray, duration: float, degree: int) -> float:
+    """Min-snap cost of one axis by a KKT solve in the Legendre basis on [-1, 1] (independent of basis.py).
+
+    ``start``/``end``: time derivatives 0..4 at both ends (5,)."""
+    leg = np.polynomial.legendre
+    n = degree + 1
+    nodes, wq = leg.leggauss(degree + 2)
+    # t = t_s + (u + 1) T / 2, so d/dt = (2 / T) d/du.
+    scale = 2.0 / duration
+
+    def deriv_at(u: np.ndarray, k: int) -> np.ndarray:
+        rows = []
+        for i in range(n):
+            c = np.zeros(n)
+            c[i] = 1.0
+            rows.append(leg.legval(u, leg.legder(c, k)) * scale**k if k else leg.legval(u, c))
+        return np.array(rows).T
+
+    snap = deriv_at(nodes, 4)  # (Q, n)
+    hess = snap.T @ (wq[:, None] * snap) * (duration / 2.0)
+    a = np.vstack([deriv_at(np.array([-1.0]), k) for k in range(5)] + [deriv_at(np.array([1.0]), k) for k in range(5)])
+    b = np.concatenate([start, end])
+    kkt = np.block([[2 * hess, a.T], [a, np.zeros((10, 10))]])
+    sol = np.linalg.solve(kkt, np.concatenate([np.zeros(n), b]))
+    x = sol[:n]
+    return float(x @ hess @ x)
+
+
+def _rational_cost(start: list[Fraction], end: list[Fraction], degree: int) -> Fraction:
+    """Exact min-snap cost on tau in [0, 1] (T = 1) in the monomial basis with rational arithmetic."""
+    n = degree + 1
+
+    def ff(i: int, k: int) -> int:
+        return factorial(i) // factorial(i - k) if i >= k else 0
+
+    h = [[Fraction(0)] * n for _ in range(n)]
+    for i in range(4, n):
+        for j in range(4, n):
+            h[i][j] = Fraction(ff(i, 4) * ff(j, 4), i + j - 7)
+    a_rows = []
+    rhs = []
+    for k in range(5):
+        row = [Fraction(0)] * n
+        row[k] = Fraction(factorial(k))
+        a_rows.append(row)
+        rhs.append(start[k])
+    for k in range(5):
+        a_rows.append([Fraction(ff(i, k)) for i in range(n)])
+        rhs.append(end[k])
+    m = n + 10
+    mat = [[Fraction(0)] * (m + 1) for _ in range(m)]
+    for i in range(n):
+        for j in range(n):
+            mat[i][j] = 2 * h[i][j]
+        for r in range(10):
+            mat[i][n + r] = a_rows[r][i]
+    for r in range(10):
+        for j in range(n):
+            mat[n + r][j] = a_rows[r][j]
+        mat[n + r][m] = rhs[r]
+    # Gauss-Jordan elimination, exact.
+    for col in range(m):
+        piv = next(r for r in range(col, m) if mat[r][col] != 0)
+        mat[col], mat[piv] = mat[piv], mat[col]
+        p = mat[col][col]
+        mat[col] = [v / p for v in mat[col]]
+        for r in range(m):
+            if r != col and mat[r][col] != 0:
+                f = mat[r][col]
+                mat[r] = [vr - f * vc for vr, vc in zip(mat[r], mat[col], strict=True)]
+    x = [mat[i][m] for i in range(n)]
+    return sum((x[i] * h[i][j] * x[j] for i in range(n) for j in range(n)), Fraction(0))
+
+
+def _random_derivs(rng: np.random.Generator, n: int) -> np.ndarray:
+    d = rng.normal(size=(5, n, 3))
+    d[0] *= 2.0
+    return d
+
+
+def test_bernstein_derivatives_match_finite_differences() -> None:
+    rng = np.random.default_rng(1)
+    cp = rng.normal(size=(2, 15, 3))
+    tau = np.linspace(0.1, 0.9, 7)
+    h = 1e-5
+    for k in range(1, 4):
+        analytic = evaluate_tau(cp, tau, k)
+        fd = (evaluate_tau(cp, tau + h, k - 1) - evaluate_tau(cp, tau - h, k - 1)) / (2 * h)
+        np.testing.assert_allclose(analytic, fd, rtol=1e-5, atol=1e-4 * 10**k)
+
+
+def test_subdivision_reproduces_curve() -> None:
+    rng = np.random.default_rng(2)
+    c = rng.normal(size=15)
+    sub = subdivision_matrices(14, 3)
+    u = np.linspace(0, 1, 9)
+    for s in range(3):
+        original = bernstein_matrix(14, (s + u) / 3) @ c
+        np.testing.assert_allclose(bernstein_matrix(14, u) @ (sub[s] @ c), original, atol=1e-12)
+
+
+@pytest.mark.parametrize("degree", [9, 14, 18])
+def test_boundary_elimination_matches_derivatives(degree: int) -> None:
+    rng = np.random.default_rng(degree)
+    bd = basis_data(degree)
+    d = rng.normal(size=10)
+    for _ in range(3):
+        z = rng.normal(size=bd.n_free)
+        c = bd.M @ d + bd.Nz @ z
+        cp = np.repeat(c[None, :, None], 3, axis=2)
+        got0 = [evaluate_tau(cp, [0.0], k)[0, 0, 0] for k in range(5)]
+        got1 = [evaluate_tau(cp, [1.0], k)[0, 0, 0] for k in range(5)]
+        np.testing.assert_allclose(got0, d[:5], rtol=1e-10, atol=1e-9)
+        np.testing.assert_allclose(got1, d[5:], rtol=1e-10, atol=1e-9)
+
+
+@pytest.mark.parametrize("duration", [0.7, 3.0, 20.0])
+def test_closed_form_cost_matches_kkt_solve_in_legendre_basis(duration: float) -> None:
+    rng = np.random.default_rng(int(duration * 10))
+    s, e = _random_derivs(rng, 3), _random_derivs(rng, 3)
+    got = min_snap_cost(s, e, duration=duration)
+    for n in range(3):
+        ref = sum(_legendre_kkt_cost(s[:, n, a], e[:, n, a], duration, 14) for a in range(3))
+        assert got[n] == pytest.approx(ref, rel=1e-7)
+
+
+def test_closed_form_cost_matches_exact_rational_reference() -> None:
+    start = [Fraction(v) for v in (1, -2, 3, 0, 5)]
+    end = [Fraction(v) for v in (-3, 1, 0, 2, -4)]
+    exact = _rational_cost(start, end, 14)
+    s = np.zeros((5, 1, 3))
+    e = np.zeros((5, 1, 3))
+    s[:, 0, 0] = [float(v) for v in start]
+    e[:, 0, 0] = [float(v) for v in end]
+    got = min_snap_cost(s, e, duration=1.0)[0]
+    assert got == pytest.approx(float(exact), rel=1e-10)
+
+
+def test_cost_matrix_equals_pairwise_costs() -> None:
+    rng = np.random.default_rng(5)
+    s, e = _random_derivs(rng, 6), _random_derivs(rng, 6)
+    mat = min_snap_cost_matrix(s, e, duration=4.0)
+    for b in range(6):
+        col = min_snap_cost(s, e[:, [b] * 6], duration=4.0)
+        np.testing.assert_allclose(mat[:, b], col, rtol=1e-9)
+
+
+def _primitives(rng: np.random.Generator, n: int) -> tuple[sc.MotionPrimitive, sc.MotionPrimitive]:
+    p1 = rng.uniform(-2, 2, size=(n, 3)) + np.array([0.0, 0.0, 3.0])
+    p2 = rng.uniform(-2, 2, size=(n, 3)) + np.array([0.0, 0.0, 3.0])
+    mp1 = sc.rigid_rotation(p1, origin=(0, 0, 0), angular_rate=rng.uniform(-0.5, 0.5), start=0, end=5)
+    mp2 = sc.rigid_rotation(p2, origin=(0, 0, 0), angular_rate=rng.uniform(-0.5, 0.5), start=8, end=12)
+    return mp1, mp2
+
+
+@pytest.mark.parametrize("n", [3, 5, 7])
+def test_assignment_equals_brute_force(n: int) -> None:
+    rng = np.random.default_rng(n)
+    mp1, mp2 = _primitives(rng, n)
+    s, e = boundary_derivatives(mp1, 5.0), boundary_derivatives(mp2, 8.0)
+    # Brute force with costs from the independent Legendre KKT solve.
+    pair = np.array([[sum(_legendre_kkt_cost(s[:, i, a], e[:, j, a], 3.0, 14) for a in range(3)) for j in range(n)]
+                     for i in range(n)])
+    best = min(itertools.permutations(range(n)), key=lambda p: sum(pair[i, p[i]] for i in range(n)))
+    got = solve_assignment(cost_matrix("min-snap", s, e, duration=3.0, degree=14))
+    assert sum(pair[i, got[i]] for i in range(n)) == pytest.approx(sum(pair[i, best[i]] for i in range(n)), rel=1e-9)
+    # Euclidean baseline: brute force on distances.
+    dist = np.linalg.norm(s[0][:, None] - e[0][None], axis=-1)
+    best_e = min(itertools.permutations(range(n)), key=lambda p: sum(dist[i, p[i]] for i in range(n)))
+    got_e = solve_assignment(cost_matrix("euclidean", s, e, duration=3.0, degree=14))
+    assert sum(dist[i, got_e[i]] for i in range(n)) == pytest.approx(sum(dist[i, best_e[i]] for i in range(n)))
+
+
+def test_cost_matrix_large_is_finite_and_consistent() -> None:
+    rng = np.random.default_rng(0)
+    s, e = _random_derivs(rng, 1000), _random_derivs(rng, 1000)
+    mat = min_snap_cost_matrix(s, e, duration=5.0)
+    assert mat.shape == (1000, 1000)
+    assert np.all(np.isfinite(mat)) and np.all(mat >= 0)
+    idx = rng.integers(0, 1000, size=20)
+    jdx = rng.integers(0, 1000, size=20)
+    np.testing.assert_allclose(mat[idx, jdx], min_snap_cost(s[:, idx], e[:, jdx], duration=5.0), rtol=1e-9)
+
+
+def test_check_assignment_rejects_bad_arrays() -> None:
+    with pytest.raises(sc.PlanningError):
+        check_assignment([0, 0, 1], 3)
+    with pytest.raises(sc.PlanningError):
+        check_assignment([0, 1], 3)
+    with pytest.raises(sc.PlanningError):
+        check_assignment([0.5, 1, 2], 3)
+    assert check_assignment(np.array([2, 0, 1]), 3).tolist() == [2, 0, 1]
+
+
+def test_hull_bounds_contain_dense_samples() -> None:
+    from swarmchoreo.planning.bounds import BOUND_PIECES, hull_bounds
+
+    rng = np.random.default_rng(7)
+    cp = rng.normal(size=(4, 15, 3))
+    duration = 3.0
+    hb = hull_bounds(cp, duration, BOUND_PIECES)
+    tau = np.linspace(0, 1, 4001)
+    pos = evaluate_tau(cp, tau, 0)
+    vel = evaluate_tau(cp, tau, 1) / duration
+    acc = evaluate_tau(cp, tau, 2) / duration**2
+    assert np.all(pos.min(axis=0) >= hb.lower - 1e-12) and np.all(pos.max(axis=0) <= hb.upper + 1e-12)
+    assert np.all(np.linalg.norm(vel, axis=-1).max(axis=0) <= hb.speed + 1e-12)
+    assert np.all(np.linalg.norm(acc, axis=-1).max(axis=0) <= hb.acceleration + 1e-12)
+    # Subdivision makes the bounds tighter than the raw control polygon.
+    raw = hull_bounds(cp, duration, 1)
+    assert np.all(hb.speed <= raw.speed + 1e-12) and np.any(hb.speed < raw.speed - 1e-6)
+
+
+def test_subdivision_with_breakpoints_reproduces_curve() -> None:
+    rng = np.random.default_rng(3)
+    c = rng.normal(size=15)
+    breaks = (0.0, 0.01, 0.3, 0.99, 1.0)
+    sub = subdivision_matrices(14, breaks)
+    u = np.linspace(0, 1, 7)
+    for s in range(len(breaks) - 1):
+        a, b = breaks[s], breaks[s + 1]
+        np.testing.assert_allclose(bernstein_matrix(14, u) @ (sub[s] @ c), bernstein_matrix(14, a + (b - a) * u) @ c,
+                                   atol=1e-12)

@@ -1,0 +1,226 @@
+"""plan_transition end to end: continuity, limits, separation, backends, weights, failures."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import swarmchoreo as sc
+from swarmchoreo.planning import BernsteinTrajectory, plan_transition, verify_transition
+from swarmchoreo.planning.basis import bernstein_matrix
+from swarmchoreo.planning.verify import boundary_derivatives
+
+LIMITS = sc.Limits(box_min=(-2.5, -2.5, 0.0), box_max=(2.5, 2.5, 2.0), max_velocity=3.0, max_acceleration=10.0)
+ELL = sc.Ellipsoid(radii=(0.14, 0.14, 0.35))
+TS, TE = 10.0, 15.0
+
+
+def _static(points: np.ndarray, start: float, end: float) -> sc.MotionPrimitive:
+    p = np.asarray(points, dtype=float)
+    zeros = np.zeros((1, len(p), 3))
+    return sc.MotionPrimitive(p, center=p, sin_amplitudes=zeros, cos_amplitudes=zeros, frequencies=[1.0],
+                              start=start, end=end)
+
+
+def _pair(seed: int) -> tuple[sc.MotionPrimitive, sc.MotionPrimitive]:
+    """25 drones: a surface wave on a 5x5 grid, then a rotating scattered formation."""
+    rng = np.random.default_rng(seed)
+    g = np.stack(np.meshgrid(np.linspace(-2, 2, 5), np.linspace(-2, 2, 5)), -1).reshape(-1, 2)
+    p1 = np.column_stack([g, np.full(25, 1.0)])
+    mode = sc.WaveMode(mu=(1, 2), sin_amplitude=(0.0, 0.0, float(rng.uniform(0.1, 0.4))))
+    mp1 = sc.surface_wave(p1, size=(4.0, 4.0), origin=(-2.0, -2.0), modes=[mode], speed=float(rng.uniform(0.3, 0.8)),
+                          start=0.0, end=TS)
+    lo, hi = np.array([-1.3, -1.3, -0.6]), np.array([1.3, 1.3, 0.6])
+    pts = rng.uniform(lo, hi, size=(25, 3))
+    for _ in range(200):  # spread the points so the formation itself is separated
+        d = pts[:, None] - pts[None]
+        s = np.linalg.norm(d / [0.3, 0.3, 0.7], axis=-1) + 10 * np.eye(25)
+        pts = np.clip(pts + 0.05 * ((s < 1.2)[..., None] * d).sum(axis=1), lo, hi)
+    mp2 = sc.rigid_rotation(pts, origin=(0.0, 0.0, 1.0), angular_rate=float(rng.uniform(-0.3, 0.3)), start=TE, end=30.0)
+    return mp1, mp2
+
+
+def _crossing_assignment(seed: int) -> np.ndarray:
+    return np.random.default_rng(seed + 100).permutation(25)
+
+
+def _dense_check(plan: sc.TransitionPlan, mp1: sc.MotionPrimitive, mp2: sc.MotionPrimitive) -> None:
+    """Independent checks by dense sampling and direct primitive evaluation."""
+    t = np.linspace(plan.start, plan.end, 1500)
+    x = plan.evaluate(t)
+    assert np.all(x >= LIMITS.lower - 1e-9) and np.all(x <= LIMITS.upper + 1e-9)
+    assert np.linalg.norm(plan.evaluate(t, 1), axis=-1).max() <= LIMITS.max_velocity + 1e-9
+    assert np.linalg.norm(plan.evaluate(t, 2), axis=-1).max() <= LIMITS.max_acceleration + 1e-9
+    i, j = np.triu_indices(plan.n_drones, 1)
+    sep = np.linalg.norm((x[:, i] - x[:, j]) / np.asarray(ELL.radii), axis=-1)
+    assert sep.min() >= 1.0
+    for k in range(5):
+        a = plan.evaluate(np.array([plan.start]), k)[0]
+        ref = mp1.evaluate(np.array([plan.start]), k)[0]
+        assert np.max(np.abs(a - ref)) <= 1e-9 * max(1.0, np.abs(ref).max())
+        b = plan.evaluate(np.array([plan.end]), k)[0]
+        ref2 = mp2.evaluate(np.array([plan.end]), k)[0][plan.assignment]
+        assert np.max(np.abs(b - ref2)) <= 1e-9 * max(1.0, np.abs(ref2).max())
+
+
+def test_min_snap_plan_is_continuous_and_within_limits() -> None:
+    mp1, mp2 = _pair(0)
+    plan = plan_transition(mp1, mp2, start=TS, end=TE, limits=LIMITS, collision=ELL)
+    assert plan.success, plan.report.reason
+    assert sorted(plan.assignment.tolist()) == list(range(25))
+    assert plan.control_points.shape == (25, 15, 3)
+    _dense_check(plan, mp1, mp2)
+    assert plan.report.min_separation >= 1.0
+    assert plan.report.continuity_error <= 1e-9
+    t = np.array([TS + 0.3, TS + 2.0, TE - 0.1])
+    drones = np.array([3, 17, 24])
+    np.testing.assert_allclose(plan.sample(t, drones, 1), plan.evaluate(t, 1)[np.arange(3), drones], atol=1e-12)
+
+
+@pytest.mark.parametrize("backend", ["scp", "ipopt", "auto"])
+@pytest.mark.parametrize("seed", [1, 2])
+def test_backends_resolve_crossing_transitions(backend: str, seed: int) -> None:
+    mp1, mp2 = _pair(seed)
+    plan = plan_transition(mp1, mp2, start=TS, end=TE, limits=LIMITS, collision=ELL, backend=backend,
+                           assignment=_crossing_assignment(seed))
+    assert plan.candidate is not None
+    # The candidates collide (this is a real resolution problem) ...
+    cand_check = verify_transition(plan.candidate, start_derivs=boundary_derivatives(mp1, TS),
+                                   end_derivs=boundary_derivatives(mp2, TE, plan.assignment), limits=LIMITS,
+                                   collision=ELL)
+    assert not cand_check.separation_ok
+    # ... and the plan is verified and passes independent dense checks.
+    assert plan.success, plan.report.reason
+    assert plan.report.resolved_drones > 0
+    _dense_check(plan, mp1, mp2)
+
+
+def _crossing_rows() -> tuple[sc.MotionPrimitive, sc.MotionPrimitive]:
+    """Two rows of three drones swap sides head-on at the same height."""
+    xs = [-0.6, 0.0, 0.6]
+    p1 = np.array([[x, -1.0, 1.0] for x in xs] + [[x, 1.0, 1.0] for x in xs])
+    p2 = np.array([[x, 1.0, 1.0] for x in xs] + [[x, -1.0, 1.0] for x in xs])
+    return _static(p1, 0.0, 5.0), _static(p2, 9.0, 12.0)
+
+
+@pytest.mark.parametrize("backend", ["scp", "ipopt"])
+def test_weights_move_avoidance_into_z(backend: str) -> None:
+    mp1, mp2 = _crossing_rows()
+    t = np.linspace(5.0, 9.0, 400)
+    dev = {}
+    for w in ((1.0, 1.0, 1.0), (30.0, 30.0, 1.0)):
+        plan = plan_transition(mp1, mp2, start=5.0, end=9.0, limits=LIMITS, collision=ELL, weights=w,
+                               assignment=np.arange(6), backend=backend)
+        assert plan.success, plan.report.reason
+        assert plan.candidate is not None
+        d = plan.evaluate(t) - plan.candidate.evaluate(t)
+        dev[w] = np.sqrt(np.mean(d**2, axis=(0, 1)))  # RMS deviation per axis, m
+    uniform, xy_heavy = dev[(1.0, 1.0, 1.0)], dev[(30.0, 30.0, 1.0)]
+    # Uniform weights: the cheap escape is sideways (x radius 0.14 m < z radius 0.35 m).
+    assert uniform[0] > 5 * uniform[2]
+    # Heavy x/y weights: the avoidance happens in z.
+    assert xy_heavy[2] > 5 * max(xy_heavy[0], xy_heavy[1])
+
+
+def test_verification_catches_collision_between_samples() -> None:
+    mp1, mp2 = _pair(3)
+    plan = plan_transition(mp1, mp2, start=TS, end=TE, limits=LIMITS, collision=ELL)
+    assert plan.success
+    sd, ed = boundary_derivatives(mp1, TS), boundary_derivatives(mp2, TE, plan.assignment)
+    cp = np.array(plan.control_points)
+    # Move drone 0's interior control points (ends untouched: derivatives 0..4 unchanged) so it meets
+    # drone 1 at tau = 0.53, between the planner's samples.
+    tau = 0.53
+    b = bernstein_matrix(14, [tau])[0]
+    here = b @ cp[0]
+    there = b @ cp[1]
+    cp[0, 5:10] += (there - here) / b[5:10].sum()
+    bad = BernsteinTrajectory(cp, start=TS, end=TE)
+    np.testing.assert_allclose(bad.evaluate(np.array([TS + tau * (TE - TS)]))[0, 0],
+                               bad.evaluate(np.array([TS + tau * (TE - TS)]))[0, 1], atol=1e-9)
+    ver = verify_transition(bad, start_derivs=sd, end_derivs=ed, limits=sc.Limits(
+        box_min=(-50, -50, -50), box_max=(50, 50, 50), max_velocity=1e3, max_acceleration=1e5), collision=ELL)
+    assert ver.continuity_ok
+    assert not ver.separation_ok and not ver.ok
+    assert [0, 1] in ver.colliding_pairs.tolist()
+    good = verify_transition(plan.trajectory, start_derivs=sd, end_derivs=ed, limits=LIMITS, collision=ELL)
+    assert good.ok
+
+
+def test_too_short_transition_fails_with_reason() -> None:
+    mp1 = _static(np.array([[-2.0, -2.0, 1.0], [2.0, 2.0, 1.0]]), 0.0, 1.0)
+    mp2 = _static(np.array([[2.0, 2.0, 1.0], [-2.0, -2.0, 1.0]]), 1.3, 3.0)
+    plan = plan_transition(mp1, mp2, start=1.0, end=1.3, limits=LIMITS, collision=ELL, assignment=np.array([0, 1]))
+    assert not plan.success
+    assert plan.report.reason is not None and "limits" in plan.report.reason
+    assert set(plan.report.drones) == {0, 1}
+    assert plan.evaluate(np.array([1.0, 1.3])).shape == (2, 2, 3)
+
+
+def test_overlapping_primitives_fail_with_reason() -> None:
+    mp1 = _static(np.array([[0.0, 0.0, 1.0], [0.05, 0.0, 1.0], [1.0, 1.0, 1.0]]), 0.0, 1.0)
+    mp2 = _static(np.array([[0.0, 1.0, 1.0], [1.0, 0.0, 1.0], [-1.0, 0.0, 1.0]]), 4.0, 5.0)
+    plan = plan_transition(mp1, mp2, start=1.0, end=4.0, limits=LIMITS, collision=ELL)
+    assert not plan.success
+    assert "collide" in (plan.report.reason or "")
+    assert set(plan.report.drones) == {0, 1}
+
+
+def test_bad_arguments_raise_planning_error() -> None:
+    mp1, mp2 = _pair(0)
+    small = _static(np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 1.0], [0.0, 1.0, 1.0]]), TE, 30.0)
+    with pytest.raises(sc.PlanningError):
+        plan_transition(mp1, small, start=TS, end=TE, limits=LIMITS, collision=ELL)
+    with pytest.raises(sc.PlanningError):
+        plan_transition(mp1, mp2, start=TE, end=TS, limits=LIMITS, collision=ELL)
+    with pytest.raises(sc.PlanningError):
+        plan_transition(mp1, mp2, start=TS, end=TE, limits=LIMITS, collision=ELL, assignment=np.zeros(25, dtype=int))
+    with pytest.raises(sc.PlanningError):
+        plan_transition(mp1, mp2, start=TS, end=TE, limits=LIMITS, collision=ELL, assignment="nearest")
+    with pytest.raises(sc.PlanningError):
+        plan_transition(mp1, mp2, start=TS, end=TE, limits=LIMITS, collision=ELL, backend="osqp")
+
+
+def test_euclidean_and_explicit_assignments_are_used() -> None:
+    mp1, mp2 = _pair(4)
+    plan = plan_transition(mp1, mp2, start=TS, end=TE, limits=LIMITS, collision=ELL, assignment="euclidean")
+    assert plan.success, plan.report.reason
+    p, q = mp1.evaluate(np.array([TS]))[0], mp2.evaluate(np.array([TE]))[0]
+    from scipy.optimize import linear_sum_assignment
+
+    dist = np.linalg.norm(p[:, None] - q[None], axis=-1)
+    r, c = linear_sum_assignment(dist)
+    assert dist[np.arange(25), plan.assignment].sum() == pytest.approx(dist[r, c].sum())
+    explicit = np.roll(np.arange(25), 1)
+    plan2 = plan_transition(mp1, mp2, start=TS, end=TE, limits=LIMITS, collision=ELL, assignment=explicit)
+    assert plan2.assignment.tolist() == explicit.tolist()
+    if plan2.success:
+        _dense_check(plan2, mp1, mp2)
+
+
+def test_long_transition_stays_accurate() -> None:
+    mp1, mp2 = _pair(5)
+    mp2 = mp2.replace(start=TS + 25.0, end=TS + 40.0)
+    plan = plan_transition(mp1, mp2, start=TS, end=TS + 25.0, limits=LIMITS, collision=ELL,
+                           assignment=_crossing_assignment(5))
+    assert plan.success, plan.report.reason
+    _dense_check(plan, mp1, mp2)
+
+
+def test_tight_formation_closer_than_sample_margin_is_planned() -> None:
+    # Neighbours 0.145 m apart in x (1.036 ellipsoid units, below the planner's 1.05 sample margin).
+    p1 = np.array([[0.145 * i, 0.0, 1.0] for i in range(6)])
+    mp1, mp2 = _static(p1, 0.0, 1.0), _static(p1 + np.array([0.2, 1.0, 0.3]), 4.0, 5.0)
+    plan = plan_transition(mp1, mp2, start=1.0, end=4.0, limits=LIMITS, collision=ELL)
+    assert plan.success, plan.report.reason
+    assert plan.assignment.tolist() == list(range(6))
+    _dense_check(plan, mp1, mp2)
+
+
+def test_planning_is_deterministic() -> None:
+    mp1, mp2 = _pair(6)
+    kwargs = dict(start=TS, end=TE, limits=LIMITS, collision=ELL, assignment=_crossing_assignment(6), seed=3)
+    a = plan_transition(mp1, mp2, **kwargs)  # type: ignore[arg-type]
+    b = plan_transition(mp1, mp2, **kwargs)  # type: ignore[arg-type]
+    assert a.success and b.success
+    assert a.control_points.tobytes() == b.control_points.tobytes()
