@@ -180,3 +180,21 @@ def test_demo_runs_end_to_end(tmp_path: Path) -> None:
         assert (out / name).exists(), name
     report = json.loads((out / "safety.json").read_text())
     assert report["safe"] and report["n_drones"] == 25 and report["peak_speed"] >= 2.5
+
+
+COLLIDING = UNSAFE.replace("transition: {duration: 0.3}", "transition: {duration: 4}").replace(
+    "size: [1.6, 1.6], center: [1, 1, 1.2]}\n      modes: [{mu: [1, 1], sin: [0, 0, 0.1]",
+    "size: [0.2, 0.2], center: [1, 1, 1.2]}\n      modes: [{mu: [1, 1], sin: [0, 0, 0.1]",
+)
+
+
+def test_primitive_putting_drones_together_exits_3_and_names_them(tmp_path: Path) -> None:
+    show = tmp_path / "crowded.yaml"
+    show.write_text(COLLIDING)
+    out = tmp_path / "plan"
+    code, text = invoke("plan", str(show), "-o", str(out))
+    assert code == 3, text
+    report = json.loads((out / "safety.json").read_text())
+    seps = [v for v in report["violations"] if v["kind"] == "separation"]
+    assert any(v["message"].startswith("wave-2:") and len(v["drones"]) == 2 for v in seps), seps
+    assert not (out / "exports").exists()
