@@ -678,7 +678,12 @@ def simulate_plan(
             bar.update(task, description=f"simulating (sync {mode})")
             runs.append(
                 simulate_show(
-                    desired, sync=mode, response=response, variation=variation, seed=seed, limits=limits  # type: ignore[arg-type]
+                    desired,
+                    sync=mode,  # type: ignore[arg-type]
+                    response=response,
+                    variation=variation,
+                    seed=seed,
+                    limits=limits,
                 )
             )
             bar.advance(task)
@@ -748,6 +753,58 @@ def simulate(
     Writes DIR/simulation/: tracking.json, tracking.md and figures (desired vs compensated reference vs
     actual, like the paper's Fig. 7; tracking error over time), and the simulated drones' closest approach."""
     run(lambda: _do_simulate(plan_dir, sync, response, variation, seed, overwrite))
+
+
+# -- bench ------------------------------------------------------------------------------------------
+bench_app = typer.Typer(help="Benchmarks (figures printed as tables; see bench/README.md).", no_args_is_help=True)
+app.add_typer(bench_app, name="bench")
+
+
+def _do_bench_transitions(
+    pairs: int, drones: int, workers: int, radii: str, backend: str, assignment: str, seed: int, json_path: Path | None
+) -> ExitCode:
+    from swarmchoreo.benchmarks.transitions import main_cli
+
+    def split(value: str) -> str | list[str]:
+        return value if "," not in value else [v.strip() for v in value.split(",") if v.strip()]
+
+    with _progress() as bar:
+        task = bar.add_task("planning transitions", total=None)
+        main_cli(
+            pairs,
+            drones,
+            workers,
+            radii=radii,
+            backend=split(backend),
+            assignment=split(assignment),
+            seed=seed,
+            json_path=json_path,
+            progress=lambda done, total: bar.update(task, completed=done, total=total),
+        )
+    return ExitCode.OK
+
+
+@bench_app.command("transitions")
+def bench_transitions(
+    pairs: Annotated[int, typer.Option("--pairs", help="Random primitive pairs.")] = 50,
+    drones: Annotated[int, typer.Option("--drones", help="Drones per pair (space scales with sqrt(N/25)).")] = 25,
+    workers: Annotated[int, typer.Option("--workers", help="Worker processes (one core each).")] = 1,
+    radii: Annotated[
+        str, typer.Option("--radii", help="sim (0.14, 0.14, 0.35), exp (0.28, 0.28, 0.85) or both.")
+    ] = "both",
+    backend: Annotated[str, typer.Option("--backend", help="scp, ipopt, auto, all, or a comma list.")] = "auto",
+    assignment: Annotated[
+        str, typer.Option("--assignment", help="min-snap, euclidean, all, or a comma list.")
+    ] = "min-snap",
+    seed: Annotated[int, typer.Option("--seed")] = 0,
+    json_path: Annotated[
+        Path | None, typer.Option("--json", help="Also write the results as JSON.", show_default=False)
+    ] = None,
+) -> None:
+    """Plan seeded random primitive pairs (as in the paper) and print success rate, median and 95th
+    percentile planning time and minimum separation per radii, backend and assignment, plus the
+    N = 1000 cost-matrix time and its speed-up against per-pair solves."""
+    run(lambda: _do_bench_transitions(pairs, drones, workers, radii, backend, assignment, seed, json_path))
 
 
 # -- demo -------------------------------------------------------------------------------------------
