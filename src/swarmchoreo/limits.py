@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -111,6 +112,18 @@ class Limits:
         object.__setattr__(self, "max_tilt_deg", tilt)
         object.__setattr__(self, "mass", m)
         object.__setattr__(self, "max_thrust", thrust)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The constructor arguments as a JSON-ready dict (``Limits(**d)`` rebuilds it)."""
+        return {
+            "box_min": list(self.box_min),
+            "box_max": list(self.box_max),
+            "max_velocity": self.max_velocity,
+            "max_acceleration": self.max_acceleration,
+            "max_tilt_deg": self.max_tilt_deg,
+            "mass": self.mass,
+            "max_thrust": self.max_thrust,
+        }
 
     @property
     def lower(self) -> NDArray[np.float64]:

@@ -48,15 +48,7 @@ def plan_arrays(choreo: Choreography) -> bytes:
         "version": VERSION,
         "name": choreo.name,
         "sync": choreo.sync,
-        "limits": {
-            "box_min": list(lim.box_min),
-            "box_max": list(lim.box_max),
-            "max_velocity": lim.max_velocity,
-            "max_acceleration": lim.max_acceleration,
-            "max_tilt_deg": lim.max_tilt_deg,
-            "mass": lim.mass,
-            "max_thrust": lim.max_thrust,
-        },
+        "limits": lim.to_dict(),
         "collision": list(choreo.collision.radii),
         "segments": [],
     }
@@ -106,16 +98,7 @@ def read_plan(directory: str | Path, *, response: Any = None) -> Choreography:
         raise PlanFileError(f"{path}: unreadable plan data ({exc})") from None
     if meta.get("format") != FORMAT or meta.get("version") != VERSION:
         raise PlanFileError(f"{path}: not a version-{VERSION} swarmchoreo plan")
-    lim = meta["limits"]
-    limits = Limits(
-        lim["box_min"],
-        lim["box_max"],
-        lim["max_velocity"],
-        lim["max_acceleration"],
-        lim["max_tilt_deg"],
-        lim["mass"],
-        lim["max_thrust"],
-    )
+    limits = Limits(**meta["limits"])
     segments = []
     for k, entry in enumerate(meta["segments"]):
         t0, t1 = entry["window"]
