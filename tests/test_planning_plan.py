@@ -52,8 +52,9 @@ def _dense_check(plan: sc.TransitionPlan, mp1: sc.MotionPrimitive, mp2: sc.Motio
     assert np.linalg.norm(plan.evaluate(t, 1), axis=-1).max() <= LIMITS.max_velocity + 1e-9
     assert np.linalg.norm(plan.evaluate(t, 2), axis=-1).max() <= LIMITS.max_acceleration + 1e-9
     i, j = np.triu_indices(plan.n_drones, 1)
-    sep = np.linalg.norm((x[:, i] - x[:, j]) / np.asarray(ELL.radii), axis=-1)
-    assert sep.min() >= 1.0
+    if i.size:
+        sep = np.linalg.norm((x[:, i] - x[:, j]) / np.asarray(ELL.radii), axis=-1)
+        assert sep.min() >= 1.0
     for k in range(5):
         a = plan.evaluate(np.array([plan.start]), k)[0]
         ref = mp1.evaluate(np.array([plan.start]), k)[0]
@@ -224,3 +225,16 @@ def test_planning_is_deterministic() -> None:
     b = plan_transition(mp1, mp2, **kwargs)  # type: ignore[arg-type]
     assert a.success and b.success
     assert a.control_points.tobytes() == b.control_points.tobytes()
+
+
+def test_degree_repair_rescues_a_tight_limits_case() -> None:
+    # 4 m in 1.95 s with v_max = 3 m/s: infeasible for one degree-14 piece under the hull bounds, feasible at 18.
+    mp1 = _static(np.array([[-2.0, 0.0, 1.0]]), 0.0, 1.0)
+    mp2 = _static(np.array([[2.0, 0.0, 1.0]]), 2.95, 5.0)
+    plain = plan_transition(mp1, mp2, start=1.0, end=2.95, limits=LIMITS, collision=ELL, repair=False)
+    assert not plain.success and "limits" in (plain.report.reason or "")
+    plan = plan_transition(mp1, mp2, start=1.0, end=2.95, limits=LIMITS, collision=ELL)
+    assert plan.success, plan.report.reason
+    assert plan.degree == 18 and plan.control_points.shape == (1, 19, 3)
+    assert plan.report.repairs and plan.report.repairs[-1].startswith("degree 18: ok")
+    _dense_check(plan, mp1, mp2)

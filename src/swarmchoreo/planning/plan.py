@@ -169,9 +169,12 @@ def plan_transition(
     ``backend``: ``"scp"``, ``"ipopt"`` or ``"auto"``. ``assignment``: ``"min-snap"``, ``"euclidean"`` or
     an (N,) permutation. ``seed`` drives the only random choice (drone-order shuffles in repairs).
     ``repair``: when the first attempt fails, try in turn a collision-aware re-assignment (the failing
-    drones' pairings are penalized), degree + 4, and another drone order (for a limits failure: only the
-    higher degree); the first verified plan is returned and ``report.repairs`` logs the attempts. A repaired
-    plan may therefore have a different degree or assignment than asked.
+    drones' pairings are penalized), degree + 4, and another drone order; for a limits failure, a
+    limits-aware re-assignment (pairings at least as fast, on a straight line, as the slowest failing one
+    are excluded) and degree + 4. The first verified plan is returned and ``report.repairs`` logs the
+    attempts. A repaired plan may therefore have a different degree or assignment than asked. Before any
+    of this, pairings whose straight line alone needs more than ``max_velocity`` are excluded from a
+    computed assignment when a full assignment without them exists.
 
     Infeasibility is not an exception: the plan has ``success=False`` and ``report.reason``. Raises
     :class:`~swarmchoreo.errors.PlanningError` for bad arguments only.
@@ -184,9 +187,20 @@ def plan_transition(
     s_der = boundary_derivatives(mp1, ts)
     e_all = boundary_derivatives(mp2, te)
     duration = te - ts
+    pre_repairs: list[str] = []
     if isinstance(assignment, str):
         cmat = cost_matrix(assignment, s_der, e_all, duration=duration, degree=degree)
         assign = solve_assignment(cmat)
+        # A pairing whose straight line already needs more than max_velocity on average is infeasible for
+        # any trajectory: if the optimal assignment has one, exclude such pairings (when possible) and re-solve.
+        dist = np.linalg.norm(s_der[0][:, None, :] - e_all[0][None, :, :], axis=-1)
+        too_fast = dist > limits.max_velocity * duration
+        if np.any(too_fast[np.arange(n), assign]):
+            penal = cmat + too_fast * (float(np.max(cmat)) * n + 1.0)
+            a2 = solve_assignment(penal)
+            if not np.any(too_fast[np.arange(n), a2]):
+                assign = a2
+                pre_repairs.append("speed-feasible assignment: pairings needing more than max_velocity excluded")
     else:
         assign = check_assignment(assignment, n)
         cmat = cost_matrix("min-snap", s_der, e_all, duration=duration, degree=degree)
@@ -209,6 +223,7 @@ def plan_transition(
                         order_seed, rep, rep.times)
 
     first = run(assign, degree, None)
+    first.report.repairs = list(pre_repairs)
     reason = first.report.reason or ""
     hopeless = reason.startswith("drones collide") or ("average speed" in reason and "QP status" not in reason)
     if first.success or not repair or hopeless:
@@ -218,6 +233,16 @@ def plan_transition(
     # only be helped by more freedom (higher degree: the hull bounds get tighter too); collision failures
     # also try other drone orders and a collision-aware re-assignment.
     repairs: list[tuple[str, IntArray, int, int | None]] = []
+    if reason.startswith("limits") and isinstance(assignment, str) and first.report.drones:
+        # Limits-aware re-assignment: the failing pairings set a speed threshold (the slowest failing
+        # straight-line average speed); exclude every pairing at least that fast and re-solve.
+        failing = np.asarray(first.report.drones, dtype=np.intp)
+        dist = np.linalg.norm(s_der[0][:, None, :] - e_all[0][None, :, :], axis=-1) / duration
+        threshold = 0.98 * float(dist[failing, assign[failing]].min())
+        penal = cmat + (dist >= threshold) * (float(np.max(cmat)) * n + 1.0)
+        a2 = solve_assignment(penal)
+        if not np.array_equal(a2, assign) and float(dist[np.arange(n), a2].max()) < threshold:
+            repairs.append(("limits-aware assignment", a2, degree, None))
     if not reason.startswith("limits"):
         involved = list(first.report.drones)
         if involved and isinstance(assignment, str):
@@ -230,7 +255,7 @@ def plan_transition(
     if not reason.startswith("limits"):
         rng = np.random.default_rng(seed)
         repairs.append(("drone order", assign, degree, int(rng.integers(1 << 31))))
-    log: list[str] = []
+    log: list[str] = list(pre_repairs)
     for label, a, deg, order_seed in repairs:
         t_r = time.perf_counter()
         plan = run(a, deg, order_seed)

@@ -182,6 +182,7 @@ class DroneSolver:
         self._margin = np.zeros(0)
         self._viol = np.zeros(0)
         self._others_idx: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
+        self.last_iterate: tuple[int, FloatArray] | None = None  # last exact-penalty iterate (least violation)
 
     def cost(self, x: FloatArray, xc: FloatArray) -> float:
         dx = x - xc
@@ -289,7 +290,8 @@ class DroneSolver:
         return np.stack([cand[m], k], axis=1)
 
     def solve(
-        self, n: int, others: FloatArray, others_idx: NDArray[np.intp], stats: ResolveStats, max_scp: int = 4
+        self, n: int, others: FloatArray, others_idx: NDArray[np.intp], stats: ResolveStats, max_scp: int = 4,
+        start: FloatArray | None = None,
     ) -> FloatArray | None:
         """New free points (3 nf,) for drone n collision-free at the samples against ``others``
         (M, F-1, 3) (the current sample positions of the drones ``others_idx`` (M,)), or None."""
@@ -304,7 +306,7 @@ class DroneSolver:
         if bounds.fixed_violation() is not None:
             return None
         if self.backend == "ipopt":
-            return self._solve_ipopt(n, x, xc, others, bounds, stats)
+            return self._solve_ipopt(n, x if start is None else start, xc, others, bounds, stats)
         grad = -self.hess @ xc
         pn = self._pn(n, x)
         cset = self._near(pn, others, NEAR)
@@ -368,6 +370,7 @@ class DroneSolver:
             if not out.ok:
                 return None
             x = out.x[:nx]
+            self.last_iterate = (n, x)
             viol = self._near(self._pn(n, x), others, self._viol)
             if viol.shape[0] == 0:
                 return x
@@ -444,7 +447,8 @@ def resolve(
 ) -> tuple[bool, FloatArray, ResolveStats]:
     """Resolve sampled collisions in place (``prob.z``); returns (no sampled collisions left, remaining pairs, stats).
 
-    ``backend``: ``"scp"``, ``"ipopt"`` or ``"auto"`` (scp, then ipopt for the drones scp could not fix).
+    ``backend``: ``"scp"``, ``"ipopt"`` or ``"auto"`` (scp, with flipped edges for stuck drones; once that
+    makes no progress, ipopt for the drones scp could not fix).
     ``order_seed``: when given, ties and the order of equal out-degree drones are shuffled with it
     (a repair: a different drone order)."""
     t0 = time.perf_counter()
@@ -466,6 +470,8 @@ def resolve(
     failures: dict[int, int] = {}
     ipopt_tries: dict[int, int] = {}
     flipped: set[tuple[int, int]] = set()
+    scp_stuck: set[int] = set()
+    ipopt_phase = False  # auto: IPOPT only once scp (with flipped edges) makes no progress
     n_all = prob.d.shape[0]
     for it in range(max_iterations):
         stats.iterations = it + 1
@@ -491,17 +497,20 @@ def resolve(
                 continue  # its partners get the edge instead (see the flip below)
             stats.drone_solves += 1
             x: FloatArray | None = None
-            if backend in ("scp", "auto") and n not in stats.scp_failed:
+            if backend != "ipopt" and not (ipopt_phase and n in scp_stuck):
                 x = solver_for("scp").solve(n, others, others_idx, stats)
-                if x is None:
-                    stats.scp_failed.add(n)
-            if x is None and (backend == "ipopt" or (backend == "auto" and n in stats.scp_failed)):
-                if ipopt_tries.get(n, 0) < MAX_IPOPT_TRIES:
-                    ipopt_tries[n] = ipopt_tries.get(n, 0) + 1
-                    x = solver_for("ipopt").solve(n, others, others_idx, stats)
+            if x is None and (backend == "ipopt" or ipopt_phase) and ipopt_tries.get(n, 0) < MAX_IPOPT_TRIES:
+                ipopt_tries[n] = ipopt_tries.get(n, 0) + 1
+                # Start IPOPT where the exact-penalty SCP got to (closest to feasible), else the current iterate.
+                scp = solvers.get("scp")
+                last = scp.last_iterate if scp is not None else None
+                warm = last[1] if last is not None and last[0] == n else None
+                x = solver_for("ipopt").solve(n, others, others_idx, stats, start=warm)
             if x is None:
                 stats.skipped += 1
                 failures[n] = failures.get(n, 0) + 1
+                scp_stuck.add(n)
+                stats.scp_failed.add(n)
                 continue
             prob.z[n] = x.reshape(3, -1)
             pos[n] = prob.positions(grid, [n])[0]
@@ -516,9 +525,13 @@ def resolve(
                 if failures.get(stuck, 0) and key_ab not in flipped:
                     flipped.add(key_ab)
                     new_flip = True
-            if backend == "auto":
-                stats.scp_failed.clear()
-            if not new_flip:
-                break
+            if new_flip:
+                continue
+            if backend == "auto" and not ipopt_phase:
+                # scp is stuck: now IPOPT (exact constraints) for the drones it could not fix.
+                ipopt_phase = True
+                failures.clear()
+                continue
+            break
     stats.seconds = time.perf_counter() - t0
     return pairs.shape[0] == 0, pairs, stats
