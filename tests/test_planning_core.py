@@ -244,3 +244,28 @@ def test_subdivision_with_breakpoints_reproduces_curve() -> None:
         a, b = breaks[s], breaks[s + 1]
         np.testing.assert_allclose(bernstein_matrix(14, u) @ (sub[s] @ c), bernstein_matrix(14, a + (b - a) * u) @ c,
                                    atol=1e-12)
+
+
+def test_hull_bounds_and_pieces_bound_the_curve() -> None:
+    """BernsteinTrajectory bounds itself for the safety proofs: every bound holds on a dense grid, and
+    sub-curves evaluate like the whole and have tighter bounds."""
+    from swarmchoreo.planning.trajectory import BernsteinTrajectory
+
+    rng = np.random.default_rng(5)
+    traj = BernsteinTrajectory(rng.normal(size=(4, 15, 3)), start=2.0, end=6.0)
+    t = np.linspace(2.0, 6.0, 4001)
+    lo, hi = traj.position_bounds()
+    p = traj.evaluate(t)
+    assert np.all(p >= lo - 1e-12) and np.all(p <= hi + 1e-12)
+    for k in (1, 2, 3):
+        d = traj.evaluate(t, k)
+        assert np.all(np.abs(d) <= traj.axis_bounds(k) + 1e-9)
+        assert np.all(np.linalg.norm(d, axis=-1) <= traj.norm_bound(k) + 1e-9)
+        rel = np.linalg.norm(d[:, 0] - d[:, 3], axis=-1)
+        assert np.all(rel <= traj.relative_norm_bound(k, [0], [3]) + 1e-9)
+    parts = traj.pieces(4)
+    for part in parts:
+        tt = np.linspace(part.start, part.end, 50)
+        np.testing.assert_allclose(part.evaluate(tt, 2), traj.evaluate(tt, 2), rtol=1e-9, atol=1e-9)
+    assert max(float(part.norm_bound(1).max()) for part in parts) <= float(traj.norm_bound(1).max()) + 1e-12
+    np.testing.assert_array_equal(traj.reordered([3, 2, 1, 0]).control_points, traj.control_points[::-1])

@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from swarmchoreo.errors import PlanningError
-from swarmchoreo.planning.basis import FloatArray, derivative_control_points
+from swarmchoreo.planning.basis import FloatArray, derivative_control_points, subdivision_matrices
 
 
 class BernsteinTrajectory:
@@ -20,7 +20,7 @@ class BernsteinTrajectory:
     derivative (N, P+1-k, 3), in m/s^k (the curve lies in their convex hull).
     """
 
-    __slots__ = ("_cp", "end", "start")
+    __slots__ = ("_cp", "_dcp", "end", "start")
 
     def __init__(self, control_points: ArrayLike, *, start: float, end: float) -> None:
         cp = np.array(control_points, dtype=float)
@@ -32,13 +32,13 @@ class BernsteinTrajectory:
             raise PlanningError(f"end ({end}) must be after start ({start})")
         cp.setflags(write=False)
         self._cp = cp
+        self._dcp: dict[int, FloatArray] = {}
         self.start = float(start)
         self.end = float(end)
 
     def __repr__(self) -> str:
         return (
-            f"BernsteinTrajectory(drones={self.n_drones}, degree={self.degree}, "
-            f"start={self.start:g}, end={self.end:g})"
+            f"BernsteinTrajectory(drones={self.n_drones}, degree={self.degree}, start={self.start:g}, end={self.end:g})"
         )
 
     @property
@@ -61,9 +61,15 @@ class BernsteinTrajectory:
     def derivative_control_points(self, k: int) -> FloatArray:
         """Control points of the k-th time derivative (N, P+1-k, 3) in m/s^k."""
         k = _check_k(k)
-        if k > self.degree:
-            return np.zeros((self.n_drones, 1, 3))
-        return np.asarray(derivative_control_points(self._cp, k) / self.duration**k)
+        if k not in self._dcp:  # cached: evaluation and the proofs ask for them again and again
+            out = (
+                np.zeros((self.n_drones, 1, 3))
+                if k > self.degree
+                else np.asarray(derivative_control_points(self._cp, k) / self.duration**k)
+            )
+            out.setflags(write=False)
+            self._dcp[k] = out
+        return self._dcp[k]
 
     def _basis(self, t: FloatArray, k: int) -> FloatArray:
         tau = (t - self.start) / self.duration
@@ -93,6 +99,53 @@ class BernsteinTrajectory:
             return np.zeros((tt.shape[0], 3))
         cp = self.derivative_control_points(k)[idx]
         return np.asarray(np.einsum("kp,kpd->kd", self._basis(tt, k), cp))
+
+    # -- bounds over [start, end] (the protocol of swarmchoreo.safety.BoundedTrajectory) -------------
+    # Each derivative's curve lies in the convex hull of its control points.
+    def position_bounds(self) -> tuple[FloatArray, FloatArray]:
+        """Per drone a box ``(lo, hi)`` (N, 3) containing its position at every t in the window."""
+        return self._cp.min(axis=1), self._cp.max(axis=1)
+
+    def axis_bounds(self, derivative: int) -> FloatArray:
+        """Per drone and axis a bound (N, 3) on ``|x^(k)_axis(t)|`` over the window."""
+        return np.asarray(np.abs(self.derivative_control_points(derivative)).max(axis=1))
+
+    def norm_bound(
+        self, derivative: int, drones: ArrayLike | None = None, scale: ArrayLike | None = None
+    ) -> FloatArray:
+        """Per drone a bound on ``||S x^(k)(t)||`` over the window (``S = diag(scale)``)."""
+        cp = self.derivative_control_points(derivative)
+        if drones is not None:
+            cp = cp[np.asarray(drones, dtype=np.intp)]
+        s = np.ones(3) if scale is None else np.asarray(scale, dtype=float)
+        return np.asarray(np.linalg.norm(cp * s, axis=2).max(axis=1))
+
+    def relative_norm_bound(
+        self, derivative: int, i: ArrayLike, j: ArrayLike, scale: ArrayLike | None = None
+    ) -> FloatArray:
+        """For paired drone indices, a bound on ``||S (x_i^(k) - x_j^(k))(t)||`` over the window."""
+        cp = self.derivative_control_points(derivative)
+        s = np.ones(3) if scale is None else np.asarray(scale, dtype=float)
+        d = (cp[np.asarray(i, dtype=np.intp)] - cp[np.asarray(j, dtype=np.intp)]) * s
+        return np.asarray(np.linalg.norm(d, axis=2).max(axis=1))
+
+    def suggested_samples(self) -> int:
+        """Initial uniform samples for certified extrema: 8 per coefficient, at least 64."""
+        return max(64, 8 * (self.degree + 1))
+
+    def pieces(self, count: int) -> list[BernsteinTrajectory]:
+        """The same motion as ``count`` sub-trajectories on equal sub-windows (de Casteljau): their
+        control points hug the curve much more tightly, which sharpens every hull bound."""
+        split = subdivision_matrices(self.degree, count)
+        edges = np.linspace(self.start, self.end, count + 1)
+        return [
+            BernsteinTrajectory(np.einsum("pq,nqd->npd", split[k], self._cp), start=edges[k], end=edges[k + 1])
+            for k in range(count)
+        ]
+
+    def reordered(self, order: ArrayLike) -> BernsteinTrajectory:
+        """The same trajectory with drone ``n`` being this one's drone ``order[n]``."""
+        return BernsteinTrajectory(self._cp[np.asarray(order, dtype=np.intp)], start=self.start, end=self.end)
 
 
 def _check_k(k: int) -> int:

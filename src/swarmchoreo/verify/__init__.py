@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import NDArray
 
 from swarmchoreo.limits import Ellipsoid, Limits
 from swarmchoreo.primitives.motion import MotionPrimitive
@@ -31,56 +31,6 @@ CONTINUITY_TOLERANCE = 1e-9
 """Largest relative jump of derivatives 0..4 accepted at a segment boundary."""
 
 
-class BernsteinBounds:
-    """Convex-hull bounds of a Bernstein polynomial swarm trajectory (the protocol of
-    :class:`swarmchoreo.safety.BoundedTrajectory`): each derivative's curve lies in the convex hull
-    of its control points, so per-axis extremes and norms of control points bound it for all t."""
-
-    def __init__(self, trajectory: Any) -> None:
-        self._traj = trajectory
-        self.start = float(trajectory.start)
-        self.end = float(trajectory.end)
-        self.n_drones = int(trajectory.n_drones)
-        self._cache: dict[int, FloatArray] = {}
-
-    def _cp(self, k: int) -> FloatArray:
-        if k not in self._cache:
-            self._cache[k] = np.asarray(
-                self._traj.control_points if k == 0 else self._traj.derivative_control_points(k)
-            )
-        return self._cache[k]
-
-    def sample(self, t: ArrayLike, drones: ArrayLike, derivative: int = 0) -> FloatArray:
-        return np.asarray(self._traj.sample(t, drones, derivative))
-
-    def position_bounds(self) -> tuple[FloatArray, FloatArray]:
-        cp = self._cp(0)
-        return cp.min(axis=1), cp.max(axis=1)
-
-    def axis_bounds(self, derivative: int) -> FloatArray:
-        return np.asarray(np.abs(self._cp(derivative)).max(axis=1))
-
-    def norm_bound(
-        self, derivative: int, drones: ArrayLike | None = None, scale: ArrayLike | None = None
-    ) -> FloatArray:
-        cp = self._cp(derivative)
-        if drones is not None:
-            cp = cp[np.asarray(drones, dtype=np.intp)]
-        s = np.ones(3) if scale is None else np.asarray(scale, dtype=float)
-        return np.asarray(np.linalg.norm(cp * s, axis=2).max(axis=1))
-
-    def relative_norm_bound(
-        self, derivative: int, i: ArrayLike, j: ArrayLike, scale: ArrayLike | None = None
-    ) -> FloatArray:
-        cp = self._cp(derivative)
-        s = np.ones(3) if scale is None else np.asarray(scale, dtype=float)
-        d = (cp[np.asarray(i, dtype=np.intp)] - cp[np.asarray(j, dtype=np.intp)]) * s
-        return np.asarray(np.linalg.norm(d, axis=2).max(axis=1))
-
-    def suggested_samples(self) -> int:
-        return max(64, 8 * (self._cp(0).shape[1]))
-
-
 HULL_PIECES = 8
 """Polynomial segments are checked as this many sub-curves: each sub-curve's control points hug
 it much more tightly than the whole curve's (de Casteljau subdivision), which sharpens every
@@ -90,19 +40,10 @@ Lipschitz and curvature bound and so cuts the refinement work."""
 def bounded_pieces(trajectory: Any) -> list[Any]:
     """Pieces covering ``trajectory``'s window that bound themselves: a motion primitive as it is
     (its analytic bounds do not improve by splitting), a Bernstein trajectory as ``HULL_PIECES``
-    sub-curves with their convex-hull bounds."""
-    if hasattr(trajectory, "position_bounds"):
+    sub-curves (:meth:`~swarmchoreo.planning.BernsteinTrajectory.pieces`)."""
+    if isinstance(trajectory, MotionPrimitive):
         return [trajectory]
-    from swarmchoreo.planning.basis import subdivision_matrices
-    from swarmchoreo.planning.trajectory import BernsteinTrajectory
-
-    cp = np.asarray(trajectory.control_points)
-    split = subdivision_matrices(cp.shape[1] - 1, HULL_PIECES)
-    edges = np.linspace(trajectory.start, trajectory.end, HULL_PIECES + 1)
-    return [
-        BernsteinBounds(BernsteinTrajectory(np.einsum("pq,nqd->npd", split[k], cp), start=edges[k], end=edges[k + 1]))
-        for k in range(HULL_PIECES)
-    ]
+    return list(trajectory.pieces(HULL_PIECES))
 
 
 def check_segment(trajectory: Any, *, limits: Limits, collision: Ellipsoid) -> TrajectoryCheck:
@@ -282,9 +223,7 @@ def in_show_order(trajectory: Any, order: NDArray[np.intp]) -> Any:
             sin_amplitudes=trajectory.sin_amplitudes[:, order],
             cos_amplitudes=trajectory.cos_amplitudes[:, order],
         )
-    from swarmchoreo.planning.trajectory import BernsteinTrajectory
-
-    return BernsteinTrajectory(np.asarray(trajectory.control_points)[order], start=trajectory.start, end=trajectory.end)
+    return trajectory.reordered(order)
 
 
 def _named(v: Violation, segment: str) -> Violation:
@@ -379,7 +318,6 @@ def write_report(report: SafetyReport, out_dir: str | Path, *, figures: dict[str
 
 __all__ = [
     "CONTINUITY_TOLERANCE",
-    "BernsteinBounds",
     "SafetyReport",
     "SegmentSafety",
     "verify_choreography",
