@@ -195,7 +195,7 @@ def test_csv_round_trip(tmp_path):
         ("axis,frequency_hz,gain\nx,0.5,0.8\n", 1, "phase_rad"),
         ("axis,frequency_hz,gain,phase_rad\nx,0.5,0.8,-1\nq,0.7,0.8,-1\n", 3, "axis must be"),
         ("# c\naxis,frequency_hz,gain,phase_rad\nx,0.5,0.8,-1\nx,0.7,abc,-1\n", 4, "gain is not a number"),
-        ("axis,frequency_hz,gain,phase_rad\nx,0.5,0.8,-1\nx,0.7,0.6,nan\n", 3, "phase_rad must be finite"),
+        ("axis,frequency_hz,gain,phase_rad\nx,0.5,0.8,-1\nx,0.7,0.6,nan\n", 3, "column phase_rad must be finite"),
         ("axis,frequency_hz,gain,phase_rad\nx,0.5,0.8,-1\nx,0.5,0.6,-1\n", 3, "duplicate"),
         ("axis,frequency_hz,gain,phase_rad\nx,-0.5,0.8,-1\n", 2, "frequency_hz must be > 0"),
         ("axis,frequency_hz,gain,phase_rad\nz,0.5,0.8\n", 2, "expected 4 fields"),

@@ -165,7 +165,7 @@ def test_nan_and_bad_numbers_name_the_line(tmp_path):
         rows[40]["z"] = "nan"
 
     write_log(path, make_records(duration=2.0), edit=edit)
-    with pytest.raises(LogFormatError, match=rf"{path}:43: column z is nan"):
+    with pytest.raises(LogFormatError, match=rf"{path}:43: column z must be finite, got .nan."):
         identify_from_log(path)
 
     def edit2(rows):

@@ -23,7 +23,6 @@ than 3 times the median) and cover at least 2 full cycles of the excited frequen
 
 from __future__ import annotations
 
-import csv
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -36,6 +35,7 @@ from scipy.fft import next_fast_len, rfft, rfftfreq
 from scipy.optimize import minimize_scalar
 
 from swarmchoreo.errors import CompensationError, LogFormatError, SimulationError
+from swarmchoreo.sync._table import read_table
 from swarmchoreo.sync.response import AXES, FrequencyResponse, parse_axes, unwrap_phase
 
 FloatArray = NDArray[np.float64]
@@ -354,45 +354,11 @@ def read_flight_log(
     drone with fewer than ``min_samples`` samples.
     """
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise LogFormatError(f"{p}: cannot read the flight log: {exc.strerror or exc}") from None
-    header: list[str] | None = None
-    cols: dict[str, int] = {}
-    rows: dict[str, list[tuple[int, list[float]]]] = {}
     numeric = [c for c in LOG_COLUMNS if c != "drone"]
-    for lineno, line in enumerate(text.splitlines(), start=1):
-        if not line.strip() or line.lstrip().startswith("#"):
-            continue
-        fields = [c.strip() for c in next(csv.reader([line]))]
-        if header is None:
-            header = [c.lower() for c in fields]
-            missing = [c for c in LOG_COLUMNS if c not in header]
-            if missing:
-                raise LogFormatError(
-                    f"{p}:{lineno}: missing column(s) {', '.join(missing)} in the header "
-                    f"(need {', '.join(LOG_COLUMNS)}; got {', '.join(fields)})"
-                )
-            cols = {c: header.index(c) for c in LOG_COLUMNS}
-            continue
-        if len(fields) != len(header):
-            raise LogFormatError(f"{p}:{lineno}: expected {len(header)} fields, got {len(fields)}")
-        values = []
-        for c in numeric:
-            raw = fields[cols[c]]
-            try:
-                v = float(raw)
-            except ValueError:
-                raise LogFormatError(f"{p}:{lineno}: column {c} is not a number: {raw!r}") from None
-            if not math.isfinite(v):
-                raise LogFormatError(f"{p}:{lineno}: column {c} is {raw} (values must be finite)")
-            values.append(v)
-        rows.setdefault(fields[cols["drone"]], []).append((lineno, values))
-    if header is None:
-        raise LogFormatError(f"{p}: empty flight log (no header line)")
-    if not rows:
-        raise LogFormatError(f"{p}: the flight log has a header but no data rows")
+    table, _ = read_table(p, LOG_COLUMNS, numeric=numeric, what="flight log")
+    rows: dict[str, list[tuple[int, list[float]]]] = {}
+    for lineno, texts, values in table:
+        rows.setdefault(texts["drone"], []).append((lineno, [values[c] for c in numeric]))
 
     records = []
     for drone, samples in rows.items():

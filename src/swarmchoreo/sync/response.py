@@ -306,49 +306,17 @@ class FrequencyResponse:
         Raises :class:`LogFormatError` naming the file and line for a missing file, a missing or
         unknown column, a non-numeric, non-finite, negative or duplicate value; and for an empty table.
         """
+        from swarmchoreo.sync._table import read_table
+
         p = Path(path)
-        try:
-            text = p.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise LogFormatError(f"{p}: cannot read the frequency response file: {exc.strerror or exc}") from None
-        header: list[str] | None = None
-        cols: dict[str, int] = {}
+        table, comments = read_table(p, CSV_COLUMNS, numeric=CSV_COLUMNS[1:], what="frequency response file")
+        source = next((c[len("source:"):].strip() for c in comments if c.startswith("source:")), "")
         points: dict[int, dict[float, tuple[float, float, int]]] = {0: {}, 1: {}, 2: {}}
-        source = ""
-        for lineno, line in enumerate(text.splitlines(), start=1):
-            stripped = line.strip()
-            if not stripped:
-                continue
-            if stripped.startswith("#"):
-                if stripped.startswith("# source:"):
-                    source = stripped[len("# source:"):].strip()
-                continue
-            row = [c.strip() for c in next(csv.reader([line]))]
-            if header is None:
-                header = [c.lower() for c in row]
-                missing = [c for c in CSV_COLUMNS if c not in header]
-                if missing:
-                    raise LogFormatError(
-                        f"{p}:{lineno}: header is missing column(s) {', '.join(missing)} "
-                        f"(expected {','.join(CSV_COLUMNS)}, got {','.join(row)})"
-                    )
-                cols = {c: header.index(c) for c in CSV_COLUMNS}
-                continue
-            if len(row) != len(header):
-                raise LogFormatError(f"{p}:{lineno}: expected {len(header)} fields, got {len(row)}")
-            name = row[cols["axis"]].lower()
+        for lineno, texts, values in table:
+            name = texts["axis"].lower()
             if name not in AXES:
-                raise LogFormatError(f"{p}:{lineno}: axis must be x, y or z, got {row[cols['axis']]!r}")
-            values = []
-            for c in CSV_COLUMNS[1:]:
-                try:
-                    v = float(row[cols[c]])
-                except ValueError:
-                    raise LogFormatError(f"{p}:{lineno}: {c} is not a number: {row[cols[c]]!r}") from None
-                if not math.isfinite(v):
-                    raise LogFormatError(f"{p}:{lineno}: {c} must be finite, got {row[cols[c]]!r}")
-                values.append(v)
-            f, g, ph = values
+                raise LogFormatError(f"{p}:{lineno}: axis must be x, y or z, got {texts['axis']!r}")
+            f, g, ph = (values[c] for c in CSV_COLUMNS[1:])
             if f <= 0:
                 raise LogFormatError(f"{p}:{lineno}: frequency_hz must be > 0, got {f:g}")
             if g < 0:
@@ -359,10 +327,6 @@ class FrequencyResponse:
                     f"{p}:{lineno}: duplicate point for axis {name} at {f:g} Hz (first on line {points[i][f][2]})"
                 )
             points[i][f] = (g, ph, lineno)
-        if header is None:
-            raise LogFormatError(f"{p}: no header line ({','.join(CSV_COLUMNS)}) found")
-        if not any(points.values()):
-            raise LogFormatError(f"{p}: the file has a header but no data rows")
         grid = np.array(sorted({f for d in points.values() for f in d}), dtype=float)
         gain = np.full((3, grid.size), np.nan)
         phase = np.full((3, grid.size), np.nan)
