@@ -252,7 +252,6 @@ class _Job:
     end: float
     limits: Limits
     collision: Ellipsoid
-    assignment: Any
     seed: int
     options: tuple[tuple[str, Any], ...]
 
@@ -265,7 +264,6 @@ def _run_job(job: _Job) -> TransitionPlan:
         end=job.end,
         limits=job.limits,
         collision=job.collision,
-        assignment=job.assignment,
         seed=job.seed,
         **dict(job.options),
     )
@@ -323,22 +321,10 @@ def plan_show(
             mp = next(prims_iter)
             motions[k] = mp
             if pending is not None:
-                before = current if current is not None else None
-                if before is None:
+                if current is None:
                     raise PlanningError("a transition must follow a primitive or takeoff")
-                jobs.append(
-                    _Job(
-                        before,
-                        mp,
-                        timeline[pending].start,
-                        timeline[pending].end,
-                        show.limits,
-                        show.collision,
-                        "min-snap",
-                        seed + pending,
-                        options,
-                    )
-                )
+                gap = timeline[pending]
+                jobs.append(_Job(current, mp, gap.start, gap.end, show.limits, show.collision, seed + pending, options))
                 plan_slots.append(pending)
                 pending = None
             current = mp
@@ -353,9 +339,7 @@ def plan_show(
             if home is None or current is None:
                 raise PlanningError("landing needs home positions and a primitive before it")
             ground = static_primitive(home, start=seg.end, end=seg.end + 1.0, name="home")
-            jobs.append(
-                _Job(current, ground, seg.start, seg.end, show.limits, show.collision, "min-snap", seed + k, options)
-            )
+            jobs.append(_Job(current, ground, seg.start, seg.end, show.limits, show.collision, seed + k, options))
             plan_slots.append(k)
             current = ground
 
