@@ -16,11 +16,11 @@ drones with +/- ``--variation`` (10 %) parameter variation (mass, thrust curve, 
 2. Show: a show is flown by all its drones with the same variation for sync none / primitives / full
    (``swarmchoreo.sim.tracking.simulate_show``): RMS tracking error over the primitives, the
    transitions and the whole show, amplitude/phase error per primitive, frequency and axis, minimum
-   simulated separation. Default show: the built-in ``paper_performance`` with every wave amplitude
-   scaled by ``--amplitude-scale`` (0.5). At full amplitude the compensated references of the 0.67 Hz
-   z waves (ripple, cross, finale) need more than 0.95 g of downward acceleration: ``compensate`` refuses
-   them under any limits, and flown unchecked the simulated drones flip and fall (see the printout of
-   ``--amplitude-scale 1 --no-check``). Compensated references are checked against relaxed limits
+   simulated separation. Default show: the built-in ``paper_performance`` (its desired motion, planned
+   with sync none), wave amplitudes scaled by ``--amplitude-scale`` (default 1: its z waves run at
+   0.5 Hz, where the compensated references stay feasible; faster z waves at the same amplitude need
+   close to 1 g of downward acceleration once compensated, and flown unchecked the simulated drones
+   flip and fall — try ``--show`` with your own). Compensated references are checked against relaxed limits
    (``relaxed_limits``: 4 m/s, 15 m/s^2, no tilt limit, the show's box grown by ``--box-margin`` 0.1 m:
    the full-show inversion leads the landing approach and dips up to a few cm under the floor).
 
@@ -29,6 +29,7 @@ Usage: ``.venv/bin/python bench/sync.py [--json out.json] [--report DIR] [--quic
 
 from __future__ import annotations
 
+import dataclasses
 import os
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -236,7 +237,7 @@ def bench_show(path: str | None, scale: float) -> sc.show.Show:
 def run_show(show: Any, response: FrequencyResponse, *, limits: Any, check: bool, variation: float, seed: int,
              delay: float, settle: float) -> dict[str, ShowSimulation | str]:
     t0 = time.perf_counter()
-    desired = sc.plan_show(show)
+    desired = sc.plan_show(dataclasses.replace(show, sync_mode="none"))  # the motion to be seen
     print(f"\n## Show {show.name!r}: {show.n_drones} drones, {show.duration:g} s (planned in "
           f"{time.perf_counter() - t0:.1f} s, success {desired.success})")
     out: dict[str, ShowSimulation | str] = {}
@@ -326,7 +327,7 @@ def main() -> int:
     parser.add_argument("--band", type=float, nargs=2, default=[0.2, 1.2], help="band of the sweep targets, Hz")
     parser.add_argument("--settle", type=float, default=2.0, help="settle time before fitting, s (sweep)")
     parser.add_argument("--show", default=None, help="show file (default: the built-in paper_performance)")
-    parser.add_argument("--amplitude-scale", type=float, default=0.5, help="scale of the show's wave amplitudes")
+    parser.add_argument("--amplitude-scale", type=float, default=1.0, help="scale of the show's wave amplitudes")
     parser.add_argument("--box-margin", type=float, default=0.1, help="box growth for the relaxed limits, m")
     parser.add_argument("--no-check", action="store_true", help="do not check compensated references feasible")
     parser.add_argument("--identify", action="store_true", help="identify on the nominal drone instead of the "
