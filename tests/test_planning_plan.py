@@ -238,3 +238,27 @@ def test_degree_repair_rescues_a_tight_limits_case() -> None:
     assert plan.degree == 18 and plan.control_points.shape == (1, 19, 3)
     assert plan.report.repairs and plan.report.repairs[-1].startswith("degree 18: ok")
     _dense_check(plan, mp1, mp2)
+
+
+def test_tilt_limit_holds_for_all_t() -> None:
+    """With max_tilt_deg the planner keeps a + g e_z inside the tilt cone everywhere (convex hull of the
+    acceleration control points), and verification checks it."""
+    import swarmchoreo as sc
+
+    pts = np.array([[-1.0, 0.0, 1.0], [1.0, 0.0, 1.0]])
+    still = sc.MotionPrimitive(pts, center=pts, sin_amplitudes=np.zeros((0, 2, 3)),
+                               cos_amplitudes=np.zeros((0, 2, 3)), frequencies=[], start=0.0, end=1.0)
+    moved = still.replace(points=pts[::-1], center=pts[::-1] + np.array([0.0, 1.5, 0.0]), start=3.0, end=4.0)
+    free = sc.Limits((-3, -3, 0), (3, 3, 3), 5.0, 20.0)
+    capped = sc.Limits((-3, -3, 0), (3, 3, 3), 5.0, 20.0, max_tilt_deg=20.0)
+    ell = sc.Ellipsoid((0.2, 0.2, 0.4))
+
+    def peak_tilt(plan) -> float:  # type: ignore[no-untyped-def]
+        a = plan.evaluate(np.linspace(1.0, 3.0, 4001), 2) + np.array([0.0, 0.0, 9.81])
+        return float(np.degrees(np.arctan2(np.hypot(a[..., 0], a[..., 1]), a[..., 2])).max())
+
+    loose = sc.plan_transition(still, moved, start=1.0, end=3.0, limits=free, collision=ell, assignment=[0, 1])
+    assert loose.success and peak_tilt(loose) > 20.0
+    tight = sc.plan_transition(still, moved, start=1.0, end=3.0, limits=capped, collision=ell, assignment=[0, 1])
+    assert tight.success, tight.report.reason
+    assert peak_tilt(tight) <= 20.0 + 1e-9

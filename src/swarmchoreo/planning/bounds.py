@@ -8,7 +8,12 @@ convex hulls of the control points of sub-curves (de Casteljau, breakpoints ``BO
 * speed: every velocity bound point with norm <= v_max  =>  ||v(t)|| <= v_max for all t (the norm is
   convex, its maximum over a hull is at a vertex); likewise for acceleration.
 
-Checks use the exact norms. The QPs use linear constraints: the box is exact, and the norm balls are
+* tilt: the thrust direction ``a + g e_z`` of a quadrotor is within ``max_tilt_deg`` of vertical iff
+  ``||a_xy|| <= tan(theta) (g + a_z)``, a convex cone in the acceleration: every acceleration bound
+  point inside it  =>  the tilt stays within the limit for all t.
+
+Checks use the exact norms. The QPs use linear constraints (the tilt cone is replaced by an inscribed
+``TILT_FACETS``-sided pyramid, again an inner approximation): the box is exact, and the norm balls are
 replaced by an inscribed polytope (convex hull of a geodesic icosphere with 642 vertices on the sphere,
 1280 facets, every facet at >= 0.9955 of the radius: :func:`ball_polytope`), an *inner* approximation, so
 QP-feasible points satisfy the exact limits. Rows are added lazily (cutting planes): only for bound points
@@ -26,7 +31,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.spatial import ConvexHull
 
-from swarmchoreo.limits import Limits
+from swarmchoreo.limits import GRAVITY, Limits
 from swarmchoreo.planning.basis import FloatArray, _frozen, basis_data, derivative_matrix, subdivision_matrices
 
 Pieces = int | tuple[float, ...]
@@ -37,6 +42,8 @@ control points are pinned by the boundary conditions (a drone leaving a primitiv
 the speed limit, would otherwise look infeasible), longer ones inside."""
 
 _TOL = 1e-9
+TILT_FACETS = 64
+"""Sides of the inscribed pyramid that stands for the tilt cone in the QPs (apothem cos(pi/64) = 0.9988)."""
 _MARGIN = 1e-7  # QP rows are tightened by this much so solver tolerances never break the exact checks
 
 
@@ -96,6 +103,25 @@ def bound_points(control_points: FloatArray, duration: float, pieces: Pieces = B
     return [np.einsum("rp,npd->nrd", maps.S[k], control_points) / duration**k for k in range(3)]
 
 
+def tilt_excess(acc: FloatArray, limits: Limits) -> FloatArray:
+    """``||a_xy|| - tan(theta) (g + a_z)`` of acceleration points (..., 3), m/s^2 (> 0: tilt limit violated;
+    ``-inf`` without a tilt limit)."""
+    if limits.max_tilt_deg is None:
+        return np.full(acc.shape[:-1], -np.inf)
+    t = np.tan(np.radians(limits.max_tilt_deg))
+    return np.asarray(np.hypot(acc[..., 0], acc[..., 1]) - t * (GRAVITY + acc[..., 2]))
+
+
+@lru_cache(maxsize=4)
+def tilt_pyramid(max_tilt_deg: float) -> tuple[FloatArray, float]:
+    """Rows ``(F, 3)`` and offset ``h`` of the inscribed pyramid ``R a <= h``: ``u_f . a_xy - c t a_z <= c t g``
+    with ``u_f`` the unit directions at angles 2 pi f / F, ``t = tan(theta)``, ``c = cos(pi / F)``."""
+    ang = 2 * np.pi * np.arange(TILT_FACETS) / TILT_FACETS
+    ct = float(np.cos(np.pi / TILT_FACETS) * np.tan(np.radians(max_tilt_deg)))
+    rows = np.stack([np.cos(ang), np.sin(ang), np.full(TILT_FACETS, -ct)], axis=1)
+    return _frozen(rows), ct * GRAVITY
+
+
 @dataclass(frozen=True)
 class HullBounds:
     """Certified per-drone bounds (N,) valid for every t in the window (convex hull of sub-curves)."""
@@ -104,6 +130,7 @@ class HullBounds:
     upper: FloatArray  # (N, 3) position upper bound, m
     speed: FloatArray  # (N,) upper bound on ||v||, m/s
     acceleration: FloatArray  # (N,) upper bound on ||a||, m/s^2
+    acceleration_points: FloatArray  # (N, R, 3) acceleration bound points (for the tilt cone), m/s^2
 
 
 def hull_bounds(control_points: FloatArray, duration: float, pieces: Pieces = BOUND_PIECES) -> HullBounds:
@@ -113,6 +140,7 @@ def hull_bounds(control_points: FloatArray, duration: float, pieces: Pieces = BO
         upper=pos.max(axis=1),
         speed=np.linalg.norm(vel, axis=-1).max(axis=1),
         acceleration=np.linalg.norm(acc, axis=-1).max(axis=1),
+        acceleration_points=acc,
     )
 
 
@@ -125,6 +153,7 @@ def violations(
     bad = np.any(hb.lower < limits.lower - tol_box, axis=1) | np.any(hb.upper > limits.upper + tol_box, axis=1)
     bad |= hb.speed > limits.max_velocity * (1 + _TOL)
     bad |= hb.acceleration > limits.max_acceleration * (1 + _TOL)
+    bad |= np.any(tilt_excess(hb.acceleration_points, limits) > _TOL, axis=1)
     return np.asarray(bad)
 
 
@@ -146,6 +175,7 @@ class LinearBounds:
         self.active: list[set[int]] = [set(), set(), set()]
         self.facets: list[dict[int, set[int]]] = [{}, {}, {}]
         self.normals, self.offsets = ball_polytope(3)
+        self.tilt: dict[int, set[int]] = {}  # acceleration bound point -> pyramid facets cut so far
 
     def points(self, x: FloatArray) -> list[FloatArray]:
         z = x.reshape(3, self.nf)
@@ -164,6 +194,8 @@ class LinearBounds:
         a = self.base[2][fixed[2]]
         if a.size and np.linalg.norm(a, axis=1).max() > lim.max_acceleration * (1 + _TOL):
             return "boundary acceleration bound exceeds max_acceleration"
+        if a.size and np.max(tilt_excess(a, lim)) > _TOL:
+            return "boundary acceleration needs more tilt than max_tilt_deg"
         return None
 
     def update(self, x: FloatArray) -> bool:
@@ -190,6 +222,17 @@ class LinearBounds:
                     if new:
                         have.update(new)
                         added = True
+        if lim.max_tilt_deg is not None:
+            rows, h = tilt_pyramid(lim.max_tilt_deg)
+            for r in np.flatnonzero(tilt_excess(pts[2], lim) > _TOL).tolist():
+                if np.abs(self.lin[2][r]).max() < 1e-12:
+                    continue
+                excess = rows @ pts[2][r] - h * (1 - _MARGIN)
+                have = self.tilt.setdefault(r, set())
+                new = {int(f) for f in np.argsort(excess)[::-1][:4] if excess[f] > 0 and int(f) not in have}
+                if new:
+                    have.update(new)
+                    added = True
         return added
 
     def satisfied(self, x: FloatArray) -> bool:
@@ -201,6 +244,7 @@ class LinearBounds:
             and np.all(pts[0] <= lim.upper + tol_box)
             and np.linalg.norm(pts[1], axis=1).max() <= lim.max_velocity * (1 + _TOL)
             and np.linalg.norm(pts[2], axis=1).max() <= lim.max_acceleration * (1 + _TOL)
+            and np.max(tilt_excess(pts[2], lim)) <= _TOL
         )
 
     def rows(self) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -226,6 +270,15 @@ class LinearBounds:
                 block = np.kron(self.normals[fs], self.lin[k][r][None, :])  # (F', 3 nf)
                 g_rows.extend(block)
                 rhs = self.offsets[fs] * vmax * (1 - _MARGIN) - self.normals[fs] @ self.base[k][r]
+                hi.extend(rhs.tolist())
+                lo.extend([-np.inf] * len(rhs))
+        if lim.max_tilt_deg is not None:
+            rows, h = tilt_pyramid(lim.max_tilt_deg)
+            for r in sorted(self.tilt):
+                fs = np.array(sorted(self.tilt[r]), dtype=np.intp)
+                block = np.kron(rows[fs], self.lin[2][r][None, :])
+                g_rows.extend(block)
+                rhs = h * (1 - _MARGIN) - rows[fs] @ self.base[2][r]
                 hi.extend(rhs.tolist())
                 lo.extend([-np.inf] * len(rhs))
         if not g_rows:

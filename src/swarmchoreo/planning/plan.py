@@ -336,7 +336,8 @@ def _attempt(
             report.reason = None
             report.drones = ()
             break
-        if not ver.separation_ok and ver.box_ok and ver.speed_ok and ver.acceleration_ok and k * 2 <= MAX_SAMPLES:
+        if (not ver.separation_ok and ver.box_ok and ver.speed_ok and ver.acceleration_ok and ver.tilt_ok
+                and k * 2 <= MAX_SAMPLES):
             k *= 2  # the paper's K doubling: a collision hides between samples
             continue
         report.reason = _reason(ver, k)
@@ -366,6 +367,8 @@ def _reason(ver: Verification, k: int) -> str:
         parts.append(f"speed bound {ver.peak_speed:.3f} m/s exceeds the limit")
     if not ver.acceleration_ok:
         parts.append(f"acceleration bound {ver.peak_acceleration:.3f} m/s^2 exceeds the limit")
+    if not ver.tilt_ok:
+        parts.append("tilt bound exceeds max_tilt_deg")
     if not ver.continuity_ok:
         parts.append(f"boundary continuity error {ver.continuity_error:.2e}")
     return "; ".join(parts)

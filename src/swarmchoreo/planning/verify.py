@@ -4,7 +4,8 @@
   a pair whose boxes are at least one radius apart on some axis can never collide), then
   :func:`swarmchoreo.certify.certified_minimum` proves ``||E^-1 (x_i - x_j)(t)|| >= 1`` with the per-pair
   Lipschitz bound ``max_k ||E^-1 (v_i - v_j)_k||`` over the control points of the relative velocity;
-* box, speed and acceleration from the hull of the sub-curves' control points (certified upper bounds);
+* box, speed, acceleration and tilt from the hull of the sub-curves' control points (certified bounds;
+  the tilt cone ``||a_xy|| <= tan(theta) (g + a_z)`` is convex, so it holds where its hull points lie);
 * continuity of derivatives 0..4 with mp1 at t_s and mp2 at t_e (relative error ``<= 1e-9``).
 """
 
@@ -18,7 +19,7 @@ from swarmchoreo.certify import certified_minimum, overlapping_pairs
 from swarmchoreo.limits import Ellipsoid, Limits
 from swarmchoreo.planning.assignment import IntArray
 from swarmchoreo.planning.basis import FloatArray, bernstein_matrix
-from swarmchoreo.planning.bounds import BOUND_PIECES, hull_bounds
+from swarmchoreo.planning.bounds import BOUND_PIECES, hull_bounds, tilt_excess
 from swarmchoreo.planning.trajectory import BernsteinTrajectory
 from swarmchoreo.primitives.motion import MotionPrimitive
 
@@ -40,6 +41,7 @@ class Verification:
     peak_acceleration: float  # certified upper bound, m/s^2
     speed_ok: bool
     acceleration_ok: bool
+    tilt_ok: bool
     continuity_error: float  # max relative error of derivatives 0..4 at both ends
     continuity_ok: bool
     pairs_checked: int
@@ -47,7 +49,8 @@ class Verification:
 
     @property
     def ok(self) -> bool:
-        return self.separation_ok and self.box_ok and self.speed_ok and self.acceleration_ok and self.continuity_ok
+        return (self.separation_ok and self.box_ok and self.speed_ok and self.acceleration_ok and self.tilt_ok
+                and self.continuity_ok)
 
 
 def separation_check(
@@ -148,6 +151,7 @@ def verify_transition(
         peak_acceleration=peak_a,
         speed_ok=peak_v <= limits.max_velocity * (1 + 1e-9),
         acceleration_ok=peak_a <= limits.max_acceleration * (1 + 1e-9),
+        tilt_ok=bool(np.all(tilt_excess(hb.acceleration_points, limits) <= 1e-9)),
         continuity_error=cont,
         continuity_ok=cont <= CONTINUITY_TOLERANCE,
         pairs_checked=checked,
