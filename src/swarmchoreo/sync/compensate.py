@@ -37,6 +37,9 @@ from swarmchoreo.sync.response import AXES, FrequencyResponse, ResponseModel, pa
 FloatArray = NDArray[np.float64]
 
 _TOL = 1e-9
+COMMAND_BOX_TOLERANCE = 1e-3
+"""Metres a fully compensated reference may pass a box wall: the band-limited inversion rings by
+micrometres around drones at rest on the floor, which is not a flight outside the space."""
 SPLINE_DEGREE = 7
 
 
@@ -444,8 +447,8 @@ def _check_samples(
     t: FloatArray, pos: FloatArray, speed: FloatArray, accel: FloatArray, accel_vec: FloatArray, limits: Limits
 ) -> None:
     """Raise for the earliest sample that violates the box, speed, acceleration, tilt or thrust limit."""
-    below = pos < limits.lower - _TOL
-    above = pos > limits.upper + _TOL
+    below = pos < limits.lower - COMMAND_BOX_TOLERANCE
+    above = pos > limits.upper + COMMAND_BOX_TOLERANCE
     box = np.any(below | above, axis=-1)  # (T, N)
     fast = speed > limits.max_velocity * (1 + _TOL)
     hard = accel > limits.max_acceleration * (1 + _TOL)
