@@ -354,3 +354,41 @@ def test_documented_examples_load_and_are_safe() -> None:
         show = loads_show(text, file="doc.yaml")
         assert show.n_drones == 25
         assert all(c.safe for c in show.check())
+
+
+AUTO_HOME = """version: 1
+drones: {n}
+space: {{min: [-2.5, -2.5, 0], max: [2.5, 2.5, 2.5]}}
+collision: {{radii: [0.28, 0.28, 0.85]}}
+limits: {{max_velocity: 3.0, max_acceleration: 9.0}}
+home: auto
+sequence:
+  - wave:
+      duration: 4
+      layout: {{type: disc, radius: 1.5, center: [0, 0, 1.2]}}
+      modes: [{{mu: [1, 1], sin: [0, 0, 0.1], frequency: {{hz: 0.5}}}}]
+"""
+
+
+@pytest.mark.parametrize("n", [2, 3, 7, 25, 60])
+def test_auto_home_is_a_separated_floor_grid_inside_the_space(n: int) -> None:
+    from swarmchoreo.show import loads_show
+
+    show = loads_show(AUTO_HOME.format(n=n), file="auto.yaml")
+    home = show.home_points()
+    assert home is not None and home.shape == (n, 3)
+    np.testing.assert_array_equal(home[:, 2], 0.0)
+    assert np.all(np.abs(home[:, :2]) <= 2.5 - 0.28 + 1e-9)
+    if n > 1:
+        d = np.linalg.norm(home[:, None, :2] - home[None, :, :2], axis=-1) + np.eye(n) * 1e9
+        assert d.min() >= 1.5 * 0.28
+    assert [s.kind for s in show.timeline()] == ["takeoff", "primitive", "landing"]
+
+
+def test_auto_home_refuses_a_floor_too_small() -> None:
+    from swarmchoreo.errors import ShowFileError
+    from swarmchoreo.show import loads_show
+
+    with pytest.raises(ShowFileError, match="too small") as info:
+        loads_show(AUTO_HOME.format(n=400), file="auto.yaml")
+    assert info.value.field == "home" and info.value.line == 6

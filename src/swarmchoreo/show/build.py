@@ -411,7 +411,8 @@ class _Builder:
                     raise self.fail((key,), f"{key} needs home positions", hint="add `home:` (a layout on the "
                                     "ground, e.g. `{type: grid, rows: 5, cols: 5, size: [4, 4], center: [0, 0, 0]}`)")
             return None
-        pts = self.points(spec.home, ("home",), what="home layout")
+        pts = (self.auto_home(limits, collision) if spec.home == "auto"
+               else self.points(spec.home, ("home",), what="home layout"))
         out = np.flatnonzero(np.any((pts < limits.lower - 1e-9) | (pts > limits.upper + 1e-9), axis=1))
         if out.size:
             k = int(out[0])
@@ -423,6 +424,25 @@ class _Builder:
             raise self.fail(("home",), f"home positions of drones {i} and {j} are closer than the collision ellipsoid "
                             f"({sep:.2f} < 1)", hint="spread the home layout out")
         return pts
+
+    def auto_home(self, limits: Limits, collision: Ellipsoid) -> FloatArray:
+        """``home: auto``: a near-square grid on the floor of the flight space (z = box_min z), inset
+        by the collision radii, with at least 1.5 radii between neighbours."""
+        from swarmchoreo import layouts
+
+        lo, hi = limits.lower, limits.upper
+        rx, ry = collision.radii[0], collision.radii[1]
+        width, depth = hi[0] - lo[0] - 2 * rx, hi[1] - lo[1] - 2 * ry
+        cols = max(1, math.ceil(math.sqrt(self.n * width / max(depth, 1e-9))))
+        rows = max(1, math.ceil(self.n / cols))
+        step_x = width / max(cols - 1, 1)
+        step_y = depth / max(rows - 1, 1)
+        if width <= 0 or depth <= 0 or (cols > 1 and step_x < 1.5 * rx) or (rows > 1 and step_y < 1.5 * ry):
+            raise self.fail(("home",), f"the floor of the flight space is too small for {self.n} drones on a grid "
+                            f"spaced 1.5 collision radii apart", hint="give `home:` as a layout")
+        center = (0.5 * (lo[0] + hi[0]), 0.5 * (lo[1] + hi[1]), float(lo[2]))
+        size = (max(step_x * (cols - 1), 1e-9), max(step_y * (rows - 1), 1e-9))  # a single row/column is a line
+        return np.asarray(layouts.grid(rows, cols, size=size, center=center)[: self.n])
 
     def build(self, source: Path | None) -> Show:
         spec = self.spec

@@ -362,7 +362,7 @@ class ShowSpec(_Spec):
     space: SpaceSpec
     collision: CollisionSpec
     limits: LimitsSpec
-    home: LayoutSpec | None = None
+    home: LayoutSpec | Literal["auto"] | None = None
     takeoff: PhaseSpec | None = None
     landing: PhaseSpec | None = None
     sync: SyncSpec = SyncSpec()
