@@ -211,3 +211,22 @@ def test_a_dask_cluster_plans_the_same_show_byte_for_byte(show: sc.Show, choreo:
     ):
         remote = sc.plan_show(show, executor=client.get_executor())
     assert plan_arrays(remote) == plan_arrays(choreo)
+
+
+def test_per_drone_table_matches_brute_force(choreo: Choreography) -> None:
+    from swarmchoreo.verify import PER_DRONE_RATE_HZ
+
+    report = choreo.verify()
+    t = np.unique(np.append(np.arange(choreo.start, choreo.end, 1.0 / PER_DRONE_RATE_HZ), choreo.end))
+    p = choreo.evaluate(t) / np.array(choreo.collision.radii)
+    d = np.linalg.norm(p[:, :, None] - p[:, None, :], axis=-1) + np.eye(9) * 1e9  # (T, N, N)
+    speed = np.linalg.norm(choreo.evaluate(t, 1), axis=-1).max(axis=0)
+    assert [r.drone for r in report.per_drone] == list(range(9))
+    for row in report.per_drone:
+        assert row.min_separation == pytest.approx(d[:, row.drone].min(), rel=1e-9)
+        assert row.closest_drone == int(np.unravel_index(np.argmin(d[:, row.drone]), d[:, row.drone].shape)[1])
+        assert row.peak_speed == pytest.approx(speed[row.drone], rel=1e-9)
+        # Sampled figures never beat the certified ones.
+        assert row.min_separation >= report.min_separation - 1e-12
+        assert row.peak_speed <= report.peak_speed + 1e-12
+    assert "## Per drone" in report.to_markdown()

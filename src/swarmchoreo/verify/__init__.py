@@ -101,6 +101,26 @@ class SegmentSafety:
     safe: bool
 
 
+PER_DRONE_RATE_HZ = 50.0
+"""Sample rate of the per-drone table (a sampled summary; the certified figures are the show's)."""
+
+
+@dataclass(frozen=True)
+class DroneSafety:
+    """One drone over the whole show, *sampled* at ``PER_DRONE_RATE_HZ``: its smallest separation
+    from any other drone (ellipsoid units) with that drone and time, its peak speed, acceleration and
+    tilt, and its smallest distance to the flight box walls (m)."""
+
+    drone: int
+    min_separation: float
+    closest_drone: int
+    closest_time: float
+    peak_speed: float
+    peak_acceleration: float
+    peak_tilt_deg: float
+    box_margin: float
+
+
 @dataclass(frozen=True)
 class SafetyReport:
     """Whole-show safety figures (see the module docstring for what is certified).
@@ -129,6 +149,7 @@ class SafetyReport:
     collision_radii: tuple[float, float, float]
     violations: tuple[Violation, ...]
     per_segment: tuple[SegmentSafety, ...]
+    per_drone: tuple[DroneSafety, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary (infinities as strings)."""
@@ -184,6 +205,21 @@ class SafetyReport:
                 f"{s.peak_speed:.2f} | {s.peak_acceleration:.2f} | {s.peak_tilt_deg:.1f} | {s.box_margin:.3f} | "
                 f"{'ok' if s.safe else '**unsafe**'} |"
             )
+        if self.per_drone:
+            worst = sorted(self.per_drone, key=lambda d: d.min_separation)[:20]
+            lines += [
+                "",
+                f"## Per drone (sampled at {PER_DRONE_RATE_HZ:g} Hz; the {len(worst)} closest"
+                f"{'' if len(worst) == len(self.per_drone) else f' of {len(self.per_drone)}'}; all in safety.json)",
+                "",
+                "| drone | min separation | with drone | at t (s) | peak speed | peak acc. | peak tilt | box margin |",
+                "| --- | --- | --- | --- | --- | --- | --- | --- |",
+            ]
+            lines += [
+                f"| {d.drone} | {d.min_separation:.3f} | {d.closest_drone} | {d.closest_time:.2f} | {d.peak_speed:.2f} "
+                f"| {d.peak_acceleration:.2f} | {d.peak_tilt_deg:.1f} | {d.box_margin:.3f} |"
+                for d in worst
+            ]
         if figures:
             lines += ["", "## Figures", ""]
             lines += [f"![{caption}]({path})" for caption, path in figures.items()]
@@ -228,6 +264,54 @@ def in_show_order(trajectory: Any, order: NDArray[np.intp]) -> Any:
 
 def _named(v: Violation, segment: str) -> Violation:
     return Violation(v.kind, v.drones, v.time, v.value, v.limit, f"{segment}: {v.message}")
+
+
+def per_drone_figures(choreo: Choreography, rate_hz: float = PER_DRONE_RATE_HZ) -> tuple[DroneSafety, ...]:
+    """The sampled per-drone table of :class:`DroneSafety` (nearest neighbour per sample time by a
+    KD-tree on ``E^-1``-scaled positions, so it scales to thousands of drones)."""
+    from scipy.spatial import cKDTree
+
+    from swarmchoreo.limits import GRAVITY
+
+    n = choreo.n_drones
+    t = np.unique(np.append(np.arange(choreo.start, choreo.end, 1.0 / rate_hz), choreo.end))
+    inv = choreo.collision.inverse
+    lo, hi = choreo.limits.lower, choreo.limits.upper
+    sep = np.full(n, np.inf)
+    other = np.zeros(n, dtype=np.intp)
+    when = np.zeros(n)
+    speed = np.zeros(n)
+    acc = np.zeros(n)
+    tilt = np.zeros(n)
+    margin = np.full(n, np.inf)
+    step = max(1, 200_000 // max(n, 1))
+    for a in range(0, t.size, step):
+        tt = t[a : a + step]
+        p, v, w = (choreo.evaluate(tt, k) for k in range(3))
+        speed = np.maximum(speed, np.linalg.norm(v, axis=-1).max(axis=0))
+        acc = np.maximum(acc, np.linalg.norm(w, axis=-1).max(axis=0))
+        w = w + np.array([0.0, 0.0, GRAVITY])
+        tilt = np.maximum(tilt, np.degrees(np.arctan2(np.hypot(w[..., 0], w[..., 1]), w[..., 2])).max(axis=0))
+        margin = np.minimum(margin, np.minimum(p - lo, hi - p).min(axis=(0, 2)))
+        if n < 2:
+            continue
+        for k, tv in enumerate(tt):
+            dist, idx = cKDTree(p[k] * inv).query(p[k] * inv, k=2)
+            closer = dist[:, 1] < sep
+            sep[closer], other[closer], when[closer] = dist[closer, 1], idx[closer, 1], tv
+    return tuple(
+        DroneSafety(
+            i,
+            float(sep[i]),
+            int(other[i]),
+            float(when[i]),
+            float(speed[i]),
+            float(acc[i]),
+            float(tilt[i]),
+            float(margin[i]),
+        )
+        for i in range(n)
+    )
 
 
 def verify_choreography(choreo: Choreography) -> SafetyReport:
@@ -301,6 +385,7 @@ def verify_choreography(choreo: Choreography) -> SafetyReport:
         collision_radii=choreo.collision.radii,
         violations=tuple(violations),
         per_segment=tuple(per),
+        per_drone=per_drone_figures(choreo),
     )
 
 
@@ -318,6 +403,7 @@ def write_report(report: SafetyReport, out_dir: str | Path, *, figures: dict[str
 
 __all__ = [
     "CONTINUITY_TOLERANCE",
+    "DroneSafety",
     "SafetyReport",
     "SegmentSafety",
     "verify_choreography",
