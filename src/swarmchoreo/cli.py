@@ -669,7 +669,7 @@ def simulate_plan(
         show = load_show(plan_dir / "show.yaml")
         desired = plan_show(replace(show, sync_mode="none"))
     # Compensated references are commands, not motions: checked against the drone's physical limits,
-    # with a little room below the floor for the lead of a fully inverted landing.
+    # with a little room below the floor for the phase lead of a fully inverted landing.
     limits = relaxed_limits(desired.limits, margin=0.1)
     runs = []
     with _progress() as bar:
