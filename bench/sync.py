@@ -48,7 +48,7 @@ import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
 import swarmchoreo as sc  # noqa: E402
-from swarmchoreo.errors import ChoreoError  # noqa: E402
+from swarmchoreo.core.errors import ChoreoError  # noqa: E402
 from swarmchoreo.show import loads_show  # noqa: E402
 from swarmchoreo.sim import simulate  # noqa: E402
 from swarmchoreo.sim.tracking import (  # noqa: E402

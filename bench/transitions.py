@@ -16,7 +16,7 @@ import sys
 from collections.abc import Callable
 
 from swarmchoreo.benchmarks.transitions import ASSIGNMENTS, BACKENDS, main_cli
-from swarmchoreo.errors import ChoreoError
+from swarmchoreo.core.errors import ChoreoError
 
 
 def _names(allowed: tuple[str, ...]) -> Callable[[str], list[str]]:

@@ -14,7 +14,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 import swarmchoreo as sc
-from swarmchoreo.layouts import grid
+from swarmchoreo.primitives.layouts import grid
 
 
 class Segment(NamedTuple):

@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import swarmchoreo as sc
-from swarmchoreo.certify import certified_minimum, overlapping_pairs
+from swarmchoreo.core.certify import certified_minimum, overlapping_pairs
 from swarmchoreo.primitives.checks import check_primitive
 
 LIMITS = sc.Limits(box_min=(-3, -3, 0), box_max=(3, 3, 3), max_velocity=4.0, max_acceleration=15.0)

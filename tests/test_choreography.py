@@ -203,7 +203,7 @@ def test_builtin_response_matches_a_fresh_identification() -> None:
 def test_a_dask_cluster_plans_the_same_show_byte_for_byte(show: sc.Show, choreo: Choreography) -> None:
     from dask.distributed import Client, LocalCluster
 
-    from swarmchoreo.planfile import plan_arrays
+    from swarmchoreo.io.planfile import plan_arrays
 
     with (
         LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster,
@@ -214,7 +214,7 @@ def test_a_dask_cluster_plans_the_same_show_byte_for_byte(show: sc.Show, choreo:
 
 
 def test_per_drone_table_matches_brute_force(choreo: Choreography) -> None:
-    from swarmchoreo.verify import PER_DRONE_RATE_HZ
+    from swarmchoreo.choreography.proof import PER_DRONE_RATE_HZ
 
     report = choreo.verify()
     t = np.unique(np.append(np.arange(choreo.start, choreo.end, 1.0 / PER_DRONE_RATE_HZ), choreo.end))

@@ -144,7 +144,7 @@ def test_keyboard_interrupt_exits_130(monkeypatch: pytest.MonkeyPatch, tmp_path:
 
 
 def test_run_maps_library_errors() -> None:
-    from swarmchoreo.errors import PlanningError
+    from swarmchoreo.core.errors import PlanningError
 
     def fail() -> int:
         raise PlanningError("no feasible transition")

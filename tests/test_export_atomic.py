@@ -7,8 +7,8 @@ import stat
 
 import pytest
 
-from swarmchoreo.errors import ExportError, OutputExistsError
-from swarmchoreo.export.atomic import atomic_directory, atomic_file, write_text_atomic
+from swarmchoreo.core.errors import ExportError, OutputExistsError
+from swarmchoreo.core.files import atomic_directory, atomic_file, write_text_atomic
 
 
 def test_file_written_whole_or_not_at_all(tmp_path):

@@ -16,7 +16,7 @@ import pytest
 import yaml
 
 from _fakes_export import PolyChoreo, Segment, rotation_show, wave_show
-from swarmchoreo.errors import ExportError, OutputExistsError
+from swarmchoreo.core.errors import ExportError, OutputExistsError
 from swarmchoreo.export import write_crazyswarm
 
 GOLDEN = Path(__file__).parent / "data" / "golden" / "crazyswarm_line"

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from _fakes_export import PolyChoreo, Segment, wave_show
-from swarmchoreo.errors import ExportError, OutputExistsError
+from swarmchoreo.core.errors import ExportError, OutputExistsError
 from swarmchoreo.export import write_setpoints
 
 GOLDEN = Path(__file__).parent / "data" / "golden" / "setpoints_line"

@@ -15,7 +15,7 @@ import pytest
 
 import swarmchoreo as sc
 from _fakes_export import PolyChoreo, PrimitiveChoreo, Segment, wave_show
-from swarmchoreo.errors import ExportError, OutputExistsError
+from swarmchoreo.core.errors import ExportError, OutputExistsError
 from swarmchoreo.export import write_skyc
 
 GOLDEN = Path(__file__).parent / "data" / "golden" / "skyc_line"

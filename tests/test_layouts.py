@@ -1,4 +1,4 @@
-"""Tests of swarmchoreo.layouts: counts, bounds, analytic spacings, coverage and argument checks."""
+"""Tests of swarmchoreo.primitives.layouts: counts, bounds, analytic spacings, coverage and argument checks."""
 
 from __future__ import annotations
 
@@ -12,9 +12,9 @@ from hypothesis import strategies as st
 from scipy.spatial.distance import pdist, squareform
 
 import swarmchoreo
-from swarmchoreo import layouts
-from swarmchoreo.errors import PrimitiveError
-from swarmchoreo.layouts import disc, grid, helix_on_cone, helix_on_cylinder, radial, ring, sphere
+from swarmchoreo.core.errors import PrimitiveError
+from swarmchoreo.primitives import layouts
+from swarmchoreo.primitives.layouts import disc, grid, helix_on_cone, helix_on_cylinder, radial, ring, sphere
 
 REL = 1e-12
 
@@ -81,7 +81,7 @@ def test_points_are_distinct(name: str, n: int) -> None:
 
 def test_module_interface() -> None:
     assert sorted(layouts.__all__) == sorted(BUILDERS)
-    assert swarmchoreo.layouts is layouts
+    assert swarmchoreo.primitives.layouts is layouts
     for name in layouts.__all__:
         assert name in (layouts.__doc__ or "")
 

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import swarmchoreo as sc
-from swarmchoreo.errors import ExportError, OutputExistsError
-from swarmchoreo.viz.plots import (
+from swarmchoreo.core.errors import ExportError, OutputExistsError
+from swarmchoreo.report.plots import (
     dynamics_series,
     plot_assignments,
     plot_dynamics,
@@ -225,7 +225,7 @@ def test_importing_the_plot_modules_does_not_load_matplotlib_or_plotly():
     import subprocess
     import sys
 
-    code = ("import sys, swarmchoreo.viz.plots, swarmchoreo.viz.viewer; "
+    code = ("import sys, swarmchoreo.report.plots, swarmchoreo.report.viewer; "
             "print(sorted(m for m in ('matplotlib', 'plotly') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"

@@ -1,4 +1,4 @@
-"""Tests of swarmchoreo.viz.preview: PNG files, their content, atomic writes and names."""
+"""Tests of swarmchoreo.report.preview: PNG files, their content, atomic writes and names."""
 
 from __future__ import annotations
 
@@ -11,10 +11,9 @@ import numpy as np
 import pytest
 
 import swarmchoreo as sc
-from swarmchoreo import layouts
-from swarmchoreo.errors import ExportError, LimitsError, OutputExistsError, PrimitiveError
-from swarmchoreo.primitives import rotation_matrix
-from swarmchoreo.viz import preview, preview_primitive, preview_show
+from swarmchoreo.core.errors import ExportError, LimitsError, OutputExistsError, PrimitiveError
+from swarmchoreo.primitives import layouts, rotation_matrix
+from swarmchoreo.report import preview, preview_primitive, preview_show
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
@@ -70,7 +69,7 @@ def blue_fraction(img: np.ndarray) -> float:
 
 
 def test_import_viz_does_not_import_matplotlib() -> None:
-    code = "import sys, swarmchoreo.viz; print('matplotlib' in sys.modules)"
+    code = "import sys, swarmchoreo.report; print('matplotlib' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
 

@@ -386,7 +386,7 @@ def test_auto_home_is_a_separated_floor_grid_inside_the_space(n: int) -> None:
 
 
 def test_auto_home_refuses_a_floor_too_small() -> None:
-    from swarmchoreo.errors import ShowFileError
+    from swarmchoreo.core.errors import ShowFileError
     from swarmchoreo.show import loads_show
 
     with pytest.raises(ShowFileError, match="too small") as info:

@@ -13,7 +13,7 @@ from numpy.typing import ArrayLike
 from scipy.spatial.transform import Rotation
 
 import swarmchoreo as sc
-from swarmchoreo.errors import SimulationError
+from swarmchoreo.core.errors import SimulationError
 from swarmchoreo.sim import SetpointDelay, available_drones, run_simulation, simulate
 from swarmchoreo.sim.controller import FastMellinger, PackageMellinger
 from swarmchoreo.sim.plant import (

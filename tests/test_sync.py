@@ -10,7 +10,7 @@ import pytest
 from scipy import signal
 
 import swarmchoreo as sc
-from swarmchoreo.errors import CompensationError, LogFormatError
+from swarmchoreo.core.errors import CompensationError, LogFormatError
 from swarmchoreo.sync import (
     CompensatedReference,
     FrequencyResponse,

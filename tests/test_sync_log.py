@@ -9,7 +9,7 @@ import pytest
 from scipy import signal
 
 import swarmchoreo as sc
-from swarmchoreo.errors import LogFormatError
+from swarmchoreo.core.errors import LogFormatError
 from swarmchoreo.sync import identify_from_log, read_flight_log
 
 K, W0, ZETA, TAU = 1.0, 2 * math.pi * 1.1, 0.6, 0.04

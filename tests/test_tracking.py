@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import swarmchoreo as sc
-from swarmchoreo.errors import SimulationError
+from swarmchoreo.core.errors import SimulationError
 from swarmchoreo.show import loads_show
 from swarmchoreo.sim.tracking import (
     ShowSimulation,

@@ -18,8 +18,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from swarmchoreo.errors import ExportError, OutputExistsError
-from swarmchoreo.viz.viewer import VIEWER_DIV_ID, viewer_figure, viewer_timeline, write_viewer
+from swarmchoreo.core.errors import ExportError, OutputExistsError
+from swarmchoreo.report.viewer import VIEWER_DIV_ID, viewer_figure, viewer_timeline, write_viewer
 
 try:
     from _fakes_viz import FakeChoreography, make_choreo

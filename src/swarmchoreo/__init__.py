@@ -15,7 +15,7 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from swarmchoreo.errors import (
+from swarmchoreo.core.errors import (
     ChoreoError,
     CompensationError,
     ExportError,
@@ -27,14 +27,14 @@ from swarmchoreo.errors import (
     ShowFileError,
     SimulationError,
 )
-from swarmchoreo.limits import Ellipsoid, Limits
+from swarmchoreo.core.limits import Ellipsoid, Limits
 from swarmchoreo.primitives import MotionPrimitive, WaveMode, rigid_rotation, surface_wave
 
 __version__ = "0.1.0"
 
 # Heavier stages load on first use so that `import swarmchoreo` (and the CLI) start fast.
 _LAZY: dict[str, str] = {
-    "layouts": "swarmchoreo.layouts",
+    "layouts": "swarmchoreo.primitives.layouts",
     "check_primitive": "swarmchoreo.primitives.checks",
     "PrimitiveCheck": "swarmchoreo.primitives.checks",
     "load_show": "swarmchoreo.show",
@@ -44,7 +44,7 @@ _LAZY: dict[str, str] = {
     "TransitionPlan": "swarmchoreo.planning",
     "plan_show": "swarmchoreo.choreography",
     "Choreography": "swarmchoreo.choreography",
-    "SafetyReport": "swarmchoreo.verify",
+    "SafetyReport": "swarmchoreo.choreography.proof",
     "simulate": "swarmchoreo.sim",
     "SimResult": "swarmchoreo.sim",
     "FrequencyResponse": "swarmchoreo.sync",
@@ -55,14 +55,14 @@ _LAZY: dict[str, str] = {
     "compensate_reference": "swarmchoreo.sync",
     "CompensatedReference": "swarmchoreo.sync",
     "default_response": "swarmchoreo.sync",
-    "verify_choreography": "swarmchoreo.verify",
+    "verify_choreography": "swarmchoreo.choreography.proof",
     "write_crazyswarm": "swarmchoreo.export",
     "write_setpoints": "swarmchoreo.export",
     "write_skyc": "swarmchoreo.export",
-    "write_plan": "swarmchoreo.planfile",
-    "read_plan": "swarmchoreo.planfile",
-    "preview_primitive": "swarmchoreo.viz.preview",
-    "write_viewer": "swarmchoreo.viz.viewer",
+    "write_plan": "swarmchoreo.io.planfile",
+    "read_plan": "swarmchoreo.io.planfile",
+    "preview_primitive": "swarmchoreo.report.preview",
+    "write_viewer": "swarmchoreo.report.viewer",
 }
 
 

@@ -32,7 +32,7 @@ import typer
 from typer.exceptions import TyperException
 
 if TYPE_CHECKING:
-    from swarmchoreo.errors import ChoreoError
+    from swarmchoreo.core.errors import ChoreoError
     from swarmchoreo.primitives.checks import PrimitiveCheck
     from swarmchoreo.show import Show
 
@@ -101,7 +101,7 @@ def _source_excerpt(file: str | None, line: int | None) -> str | None:
 def report(exc: BaseException) -> ExitCode:
     """Print ``exc`` for the user (one line, plus the offending source line for show-file errors)
     and return the exit code it maps to."""
-    from swarmchoreo.errors import ChoreoError, ShowFileError
+    from swarmchoreo.core.errors import ChoreoError, ShowFileError
 
     if isinstance(exc, KeyboardInterrupt):
         message("interrupted")
@@ -311,8 +311,8 @@ def check(
 
 # -- preview ----------------------------------------------------------------------------------------
 def _do_preview(path: Path, out_dir: Path) -> ExitCode:
+    from swarmchoreo.report.preview import preview_show
     from swarmchoreo.show import load_show
-    from swarmchoreo.viz.preview import preview_show
 
     show = load_show(path)
     written = preview_show(show.primitives(), out_dir, limits=show.limits)
@@ -376,7 +376,7 @@ def _progress() -> Any:
 def _load_show_for_plan(path: Path, sync: str | None) -> Show:
     from dataclasses import replace
 
-    from swarmchoreo.errors import ShowFileError
+    from swarmchoreo.core.errors import ShowFileError
     from swarmchoreo.show import load_show
 
     show = load_show(path)
@@ -404,7 +404,7 @@ def _plan(show: Show, *, response_path: Path | None, scheduler: str | None, work
         try:
             from dask.distributed import Client
         except ImportError:
-            from swarmchoreo.errors import PlanningError
+            from swarmchoreo.core.errors import PlanningError
 
             raise PlanningError("--scheduler needs dask.distributed: pip install 'swarmchoreo[cluster]'") from None
         client = Client(scheduler)
@@ -454,8 +454,8 @@ def _do_plan(
     scheduler: str | None,
     workers: int | None,
 ) -> ExitCode:
-    from swarmchoreo.export.atomic import check_destination
-    from swarmchoreo.planfile import write_plan
+    from swarmchoreo.core.files import check_destination
+    from swarmchoreo.io.planfile import write_plan
 
     check_destination(out, overwrite=overwrite, directory=True, marker="manifest.json")  # before the work
     show = _load_show_for_plan(path, sync)
@@ -524,7 +524,7 @@ def export_plan(
 
 
 def _do_export(plan_dir: Path, fmt: str, out: Path | None, force: bool, overwrite: bool) -> ExitCode:
-    from swarmchoreo.planfile import read_manifest, read_plan
+    from swarmchoreo.io.planfile import read_manifest, read_plan
 
     if fmt not in FORMATS:
         error(f"unknown format {fmt!r}: use one of {', '.join(FORMATS)}")
@@ -564,8 +564,8 @@ def export(
 
 # -- view -------------------------------------------------------------------------------------------
 def _do_view(plan_dir: Path, open_browser: bool, color_by: str) -> ExitCode:
-    from swarmchoreo.planfile import read_plan
-    from swarmchoreo.viz.viewer import write_viewer
+    from swarmchoreo.io.planfile import read_plan
+    from swarmchoreo.report.viewer import write_viewer
 
     choreo = read_plan(plan_dir)
     if color_by not in ("segment", "speed"):
@@ -592,9 +592,9 @@ def view(
 
 # -- identify ---------------------------------------------------------------------------------------
 def _do_identify(drone: str | None, log: Path | None, out: Path, overwrite: bool) -> ExitCode:
-    from swarmchoreo.export.atomic import atomic_file
+    from swarmchoreo.core.files import atomic_file
+    from swarmchoreo.report.plots import plot_bode
     from swarmchoreo.sync import identify, identify_from_log
-    from swarmchoreo.viz.plots import plot_bode
 
     if (drone is None) == (log is None):
         error("give exactly one of --drone NAME (simulated tests) or --log FILE (a recorded flight)")
@@ -650,7 +650,7 @@ def simulate_plan(
     from dataclasses import replace
 
     from swarmchoreo.choreography import plan_show
-    from swarmchoreo.planfile import read_plan
+    from swarmchoreo.io.planfile import read_plan
     from swarmchoreo.show import load_show
     from swarmchoreo.sim.tracking import relaxed_limits, simulate_show, write_tracking_report
     from swarmchoreo.sync import FrequencyResponse, default_response
@@ -712,7 +712,7 @@ def _tracking_lines(runs: Sequence[Any]) -> list[str]:
 def _do_simulate(
     plan_dir: Path, sync: str | None, response: Path | None, variation: float, seed: int, overwrite: bool
 ) -> ExitCode:
-    from swarmchoreo.planfile import read_manifest
+    from swarmchoreo.io.planfile import read_manifest
 
     manifest = read_manifest(plan_dir)
     mode = sync or manifest.get("sync", "none")
@@ -818,9 +818,9 @@ def _do_demo(out: Path, overwrite: bool) -> ExitCode:
     import time
     from importlib import resources
 
-    from swarmchoreo.export.atomic import check_destination
-    from swarmchoreo.planfile import write_plan
-    from swarmchoreo.viz.viewer import write_viewer
+    from swarmchoreo.core.files import check_destination
+    from swarmchoreo.io.planfile import write_plan
+    from swarmchoreo.report.viewer import write_viewer
 
     started = time.perf_counter()
     check_destination(out, overwrite=overwrite, directory=True, marker="manifest.json")  # before the work

@@ -71,9 +71,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial.distance import pdist
 
-from swarmchoreo import layouts
-from swarmchoreo.errors import ChoreoError, PlanningError, PrimitiveError
-from swarmchoreo.limits import GRAVITY, Ellipsoid, Limits
+from swarmchoreo.core.errors import ChoreoError, PlanningError, PrimitiveError
+from swarmchoreo.core.limits import GRAVITY, Ellipsoid, Limits
+from swarmchoreo.primitives import layouts
 from swarmchoreo.primitives.checks import check_primitive
 from swarmchoreo.primitives.motion import MotionPrimitive
 from swarmchoreo.primitives.rotation import rigid_rotation, rotation_matrix
@@ -314,7 +314,7 @@ def _concentric_rings(
 
 
 def _radial_mesh(rng: np.random.Generator, n: int, radius: float, spacing: float) -> FloatArray:
-    """A radial mesh of ``n`` points about the origin at z = 0: :func:`swarmchoreo.layouts.radial`
+    """A radial mesh of ``n`` points about the origin at z = 0: :func:`swarmchoreo.primitives.layouts.radial`
     (constant points per ring) when a combination fits the spacing, else concentric rings with counts
     proportional to the radius."""
     combos = []

@@ -8,7 +8,7 @@ import re
 from collections.abc import Sequence
 from typing import Any
 
-from swarmchoreo.errors import ExportError
+from swarmchoreo.core.errors import ExportError
 from swarmchoreo.export._fit import ChoreographyLike
 
 UNVERIFIED_TEXT = (

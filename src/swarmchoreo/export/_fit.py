@@ -21,7 +21,7 @@ from typing import Any, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from swarmchoreo.errors import ExportError
+from swarmchoreo.core.errors import ExportError
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]

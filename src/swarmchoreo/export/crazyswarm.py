@@ -39,7 +39,8 @@ from typing import Any
 import numpy as np
 import yaml
 
-from swarmchoreo.errors import ExportError
+from swarmchoreo.core.errors import ExportError
+from swarmchoreo.core.files import atomic_directory, check_destination
 from swarmchoreo.export._common import (
     UNVERIFIED_TEXT,
     check_choreography,
@@ -49,7 +50,6 @@ from swarmchoreo.export._common import (
     generator,
 )
 from swarmchoreo.export._fit import ChoreographyLike, DroneFit, fit_pieces, initial_breaks, tau_to_local_time
-from swarmchoreo.export.atomic import atomic_directory, check_destination
 
 __all__ = ["CSV_HEADER", "PIECE_BYTES", "TRAJECTORY_MEMORY_BYTES", "CrazyswarmDrone", "CrazyswarmExport", "UploadPart",
            "write_crazyswarm"]

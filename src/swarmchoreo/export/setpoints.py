@@ -34,7 +34,8 @@ from typing import Any
 
 import numpy as np
 
-from swarmchoreo.errors import ExportError
+from swarmchoreo.core.errors import ExportError
+from swarmchoreo.core.files import atomic_directory, check_destination
 from swarmchoreo.export._common import (
     UNVERIFIED_TEXT,
     check_choreography,
@@ -44,7 +45,6 @@ from swarmchoreo.export._common import (
     generator,
 )
 from swarmchoreo.export._fit import ChoreographyLike
-from swarmchoreo.export.atomic import atomic_directory, check_destination
 
 __all__ = ["SETPOINTS_HEADER", "SetpointsExport", "write_setpoints"]
 

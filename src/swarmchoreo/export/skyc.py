@@ -41,7 +41,8 @@ from typing import Any
 
 import numpy as np
 
-from swarmchoreo.errors import ExportError
+from swarmchoreo.core.errors import ExportError
+from swarmchoreo.core.files import atomic_file, check_destination
 from swarmchoreo.export._common import (
     UNVERIFIED_TEXT,
     check_choreography,
@@ -50,7 +51,6 @@ from swarmchoreo.export._common import (
     generator,
 )
 from swarmchoreo.export._fit import ChoreographyLike, fit_pieces, initial_breaks, tau_to_bezier
-from swarmchoreo.export.atomic import atomic_file, check_destination
 
 __all__ = ["SkycDrone", "SkycExport", "light_program", "write_skyc"]
 

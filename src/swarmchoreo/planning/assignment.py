@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
-from swarmchoreo.errors import PlanningError
+from swarmchoreo.core.errors import PlanningError
 from swarmchoreo.planning.basis import FloatArray
 from swarmchoreo.planning.cost import min_snap_cost_matrix
 

@@ -31,7 +31,7 @@ from functools import lru_cache
 import numpy as np
 from scipy.spatial import ConvexHull
 
-from swarmchoreo.limits import GRAVITY, Limits
+from swarmchoreo.core.limits import GRAVITY, Limits
 from swarmchoreo.planning.basis import FloatArray, _frozen, basis_data, derivative_matrix, subdivision_matrices
 
 Pieces = int | tuple[float, ...]

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from swarmchoreo.limits import Limits
+from swarmchoreo.core.limits import Limits
 from swarmchoreo.planning.basis import FloatArray, basis_data, control_points_from
 from swarmchoreo.planning.bounds import LinearBounds, violations
 from swarmchoreo.planning.qp import solve_with_bounds

@@ -9,8 +9,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from swarmchoreo.errors import PlanningError
-from swarmchoreo.limits import Ellipsoid, Limits
+from swarmchoreo.core.errors import PlanningError
+from swarmchoreo.core.limits import Ellipsoid, Limits
 from swarmchoreo.planning.assignment import IntArray, check_assignment, cost_matrix, solve_assignment
 from swarmchoreo.planning.basis import FloatArray, basis_data, boundary_vector, control_points_from
 from swarmchoreo.planning.candidates import candidates
@@ -177,7 +177,7 @@ def plan_transition(
     computed assignment when a full assignment without them exists.
 
     Infeasibility is not an exception: the plan has ``success=False`` and ``report.reason``. Raises
-    :class:`~swarmchoreo.errors.PlanningError` for bad arguments only.
+    :class:`~swarmchoreo.core.errors.PlanningError` for bad arguments only.
     """
     _check_args(mp1, mp2, start, end, weights, degree, samples, backend)
     ts, te = float(start), float(end)

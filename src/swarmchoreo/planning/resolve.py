@@ -47,8 +47,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmchoreo.certify import overlapping_pairs
-from swarmchoreo.limits import Limits
+from swarmchoreo.core.certify import overlapping_pairs
+from swarmchoreo.core.limits import Limits
 from swarmchoreo.planning.basis import FloatArray, basis_data, evaluation_matrix
 from swarmchoreo.planning.bounds import LinearBounds
 from swarmchoreo.planning.qp import solve_with_bounds

@@ -7,7 +7,7 @@ from math import comb
 import numpy as np
 from numpy.typing import ArrayLike
 
-from swarmchoreo.errors import PlanningError
+from swarmchoreo.core.errors import PlanningError
 from swarmchoreo.planning.basis import FloatArray, derivative_control_points, subdivision_matrices
 
 
@@ -100,7 +100,7 @@ class BernsteinTrajectory:
         cp = self.derivative_control_points(k)[idx]
         return np.asarray(np.einsum("kp,kpd->kd", self._basis(tt, k), cp))
 
-    # -- bounds over [start, end] (the protocol of swarmchoreo.safety.BoundedTrajectory) -------------
+    # -- bounds over [start, end] (the protocol of swarmchoreo.core.proof.BoundedTrajectory) -------------
     # Each derivative's curve lies in the convex hull of its control points.
     def position_bounds(self) -> tuple[FloatArray, FloatArray]:
         """Per drone a box ``(lo, hi)`` (N, 3) containing its position at every t in the window."""

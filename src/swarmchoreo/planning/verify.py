@@ -2,7 +2,7 @@
 
 * separation in continuous time: pairs are pruned with the boxes of their control points (convex hull:
   a pair whose boxes are at least one radius apart on some axis can never collide), then
-  :func:`swarmchoreo.certify.certified_minimum` proves ``||E^-1 (x_i - x_j)(t)|| >= 1`` with the per-pair
+  :func:`swarmchoreo.core.certify.certified_minimum` proves ``||E^-1 (x_i - x_j)(t)|| >= 1`` with the per-pair
   Lipschitz bound ``max_k ||E^-1 (v_i - v_j)_k||`` over the control points of the relative velocity;
 * box, speed, acceleration and tilt from the hull of the sub-curves' control points (certified bounds;
   the tilt cone ``||a_xy|| <= tan(theta) (g + a_z)`` is convex, so it holds where its hull points lie);
@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from swarmchoreo.certify import certified_minimum, overlapping_pairs
-from swarmchoreo.limits import Ellipsoid, Limits
+from swarmchoreo.core.certify import certified_minimum, overlapping_pairs
+from swarmchoreo.core.limits import Ellipsoid, Limits
 from swarmchoreo.planning.assignment import IntArray
 from swarmchoreo.planning.basis import FloatArray, bernstein_matrix
 from swarmchoreo.planning.bounds import BOUND_PIECES, hull_bounds, tilt_excess

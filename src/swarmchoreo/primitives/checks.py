@@ -1,6 +1,6 @@
 """Safety and feasibility checks of a motion primitive over its window, in continuous time.
 
-Every figure is certified (see :mod:`swarmchoreo.safety`): the minimum separation is a proven lower
+Every figure is certified (see :mod:`swarmchoreo.core.proof`): the minimum separation is a proven lower
 bound of ``min_t min_{i<j} ||E^-1 (x_i(t) - x_j(t))||`` over ``[start, end]`` (capped at
 ``SEPARATION_REPORT_CAP``), the peaks of speed, acceleration, tilt and thrust are proven upper
 bounds, the box margin a proven lower bound: the guarantee holds between samples, not just at them.
@@ -11,9 +11,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from swarmchoreo.limits import Ellipsoid, Limits
+from swarmchoreo.core.limits import Ellipsoid, Limits
+from swarmchoreo.core.proof import SEPARATION_REPORT_CAP, Violation, check_trajectory
 from swarmchoreo.primitives.motion import MotionPrimitive
-from swarmchoreo.safety import SEPARATION_REPORT_CAP, Violation, check_trajectory
 
 __all__ = ["SEPARATION_REPORT_CAP", "PrimitiveCheck", "check_primitive"]
 

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from swarmchoreo.errors import PrimitiveError
+from swarmchoreo.core.errors import PrimitiveError
 
 FloatArray = NDArray[np.float64]
 

@@ -13,7 +13,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from swarmchoreo.errors import PrimitiveError
+from swarmchoreo.core.errors import PrimitiveError
 from swarmchoreo.primitives.motion import FloatArray, MotionPrimitive
 
 

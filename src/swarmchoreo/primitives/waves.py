@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from swarmchoreo.errors import PrimitiveError
+from swarmchoreo.core.errors import PrimitiveError
 from swarmchoreo.primitives.motion import FloatArray, MotionPrimitive
 
 

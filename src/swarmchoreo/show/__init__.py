@@ -2,7 +2,7 @@
 
 ``load_show(path)`` reads a show file safely (YAML safe schema only; no code is ever executed),
 validates it and returns a :class:`Show` with the motion primitives on an absolute timeline. Every
-problem raises :class:`~swarmchoreo.errors.ShowFileError` naming the file, the field path (indices
+problem raises :class:`~swarmchoreo.core.errors.ShowFileError` naming the file, the field path (indices
 from 0, e.g. ``sequence[2].wave.modes[0].mu``), the line and, where obvious, the fix.
 
 Format, version 1 (full reference: ``docs/show-format.md``)::
@@ -60,7 +60,7 @@ from swarmchoreo.show.validate import validate_spec
 def load_show(path: str | Path) -> Show:
     """Read, validate and build the show file at ``path``.
 
-    Raises :class:`~swarmchoreo.errors.ShowFileError` for any problem in the file and ``OSError``
+    Raises :class:`~swarmchoreo.core.errors.ShowFileError` for any problem in the file and ``OSError``
     when it cannot be read (missing, a directory, no permission).
     """
     source = Path(path)

@@ -1,7 +1,7 @@
 """Turn a validated :class:`ShowSpec` into a :class:`Show`: motion primitives on an absolute
 timeline, flight limits, collision ellipsoid and home positions.
 
-Cross-field rules are checked here and reported as :class:`~swarmchoreo.errors.ShowFileError`
+Cross-field rules are checked here and reported as :class:`~swarmchoreo.core.errors.ShowFileError`
 naming the file, the field path and the line: layout point counts must equal ``drones``; the
 sequence alternates primitive, transition, primitive, ... and starts and ends with a primitive;
 ``beats`` and ``duration_beats`` need a ``tempo``; wave points must lie on the wave's surface;
@@ -20,8 +20,8 @@ from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
-from swarmchoreo.errors import LimitsError, PrimitiveError, ShowFileError
-from swarmchoreo.limits import Ellipsoid, Limits
+from swarmchoreo.core.errors import LimitsError, PrimitiveError, ShowFileError
+from swarmchoreo.core.limits import Ellipsoid, Limits
 from swarmchoreo.primitives.motion import FloatArray, MotionPrimitive
 from swarmchoreo.primitives.rotation import rigid_rotation, rotation_matrix
 from swarmchoreo.primitives.waves import WaveMode, surface_wave
@@ -213,7 +213,7 @@ class _Builder:
 
     # layouts -----------------------------------------------------------------------------------------
     def points(self, layout: Any, path: PathKey, *, what: str = "layout") -> FloatArray:
-        from swarmchoreo import layouts
+        from swarmchoreo.primitives import layouts
 
         def n_of() -> int:
             if layout.n is None:
@@ -428,7 +428,7 @@ class _Builder:
     def auto_home(self, limits: Limits, collision: Ellipsoid) -> FloatArray:
         """``home: auto``: a near-square grid on the floor of the flight space (z = box_min z), inset
         by the collision radii, with at least 1.5 radii between neighbours."""
-        from swarmchoreo import layouts
+        from swarmchoreo.primitives import layouts
 
         lo, hi = limits.lower, limits.upper
         rx, ry = collision.radii[0], collision.radii[1]

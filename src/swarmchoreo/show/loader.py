@@ -21,7 +21,7 @@ from typing import Any
 
 import yaml
 
-from swarmchoreo.errors import ShowFileError
+from swarmchoreo.core.errors import ShowFileError
 
 MAX_FILE_BYTES = 8 * 1024 * 1024
 """Largest show file accepted, bytes."""

@@ -1,5 +1,5 @@
 """Validate parsed show data against :class:`~swarmchoreo.show.model.ShowSpec`, turning pydantic's
-errors into one :class:`~swarmchoreo.errors.ShowFileError` that names the file, the field path
+errors into one :class:`~swarmchoreo.core.errors.ShowFileError` that names the file, the field path
 (``sequence[2].wave.modes[0].mu``, indices from 0), the line and, where obvious, the fix (for an
 unknown key, the closest valid key)."""
 
@@ -15,7 +15,7 @@ from typing import Any
 
 from pydantic import BaseModel, ValidationError
 
-from swarmchoreo.errors import ShowFileError
+from swarmchoreo.core.errors import ShowFileError
 from swarmchoreo.show.loader import LineMap, format_path
 from swarmchoreo.show.model import (
     ENTRY_KINDS,

@@ -35,7 +35,7 @@ from typing import Any, Literal, Protocol
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmchoreo.errors import ChoreoError, SimulationError
+from swarmchoreo.core.errors import ChoreoError, SimulationError
 from swarmchoreo.sim import _deps
 from swarmchoreo.sim.controller import ATTITUDE_RATE_HZ, POSITION_RATE_HZ, FastMellinger, PackageMellinger, _clip
 from swarmchoreo.sim.plant import (
@@ -256,7 +256,7 @@ def simulate(
     growing slowly with N; the recorded result takes ``T * N * 21 * 8`` bytes (60 s of 1000 drones:
     about 1 GB).
 
-    Raises :class:`~swarmchoreo.errors.SimulationError` for an unknown drone (the message lists the
+    Raises :class:`~swarmchoreo.core.errors.SimulationError` for an unknown drone (the message lists the
     available ones), ``t_end <= t_start`` (or a flight shorter than one command period), ``delay < 0``,
     ``variation`` outside [0, 0.5), an unknown ``setpoints`` mode, or a reference that fails or returns
     the wrong shape.

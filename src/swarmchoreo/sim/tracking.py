@@ -39,8 +39,8 @@ from typing import TYPE_CHECKING, Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from swarmchoreo.errors import CompensationError, PlanningError, SimulationError
-from swarmchoreo.limits import Ellipsoid, Limits
+from swarmchoreo.core.errors import CompensationError, PlanningError, SimulationError
+from swarmchoreo.core.limits import Ellipsoid, Limits
 
 if TYPE_CHECKING:
     from swarmchoreo.choreography import Choreography
@@ -380,8 +380,8 @@ def simulate_show(
     group and the phasor fits; ``min_amplitude`` (m): smallest desired mode amplitude fitted.
     ``executor``: for ``plan_show``.
 
-    Raises :class:`~swarmchoreo.errors.CompensationError` when a compensated reference is infeasible
-    (with ``check``), :class:`~swarmchoreo.errors.SimulationError` for bad arguments.
+    Raises :class:`~swarmchoreo.core.errors.CompensationError` when a compensated reference is infeasible
+    (with ``check``), :class:`~swarmchoreo.core.errors.SimulationError` for bad arguments.
     """
     from swarmchoreo.choreography import Choreography, plan_show
     from swarmchoreo.sim.simulate import simulate
@@ -698,7 +698,7 @@ def write_tracking_report(
     ``tracking_error.png`` (error over time with segment bands) into ``out_dir`` (created if missing).
     ``sim`` is one run or several of the same show (e.g. none / primitives / full). Files are written
     atomically; existing ones are replaced only with ``overwrite``. Returns the paths."""
-    from swarmchoreo.export.atomic import write_bytes_atomic, write_text_atomic
+    from swarmchoreo.core.files import write_bytes_atomic, write_text_atomic
 
     sims = [sim] if isinstance(sim, ShowSimulation) else list(sim)
     if not sims:

@@ -40,7 +40,7 @@ def default_response(drone: str = "cf2x_L250") -> FrequencyResponse:
     package (``swarmchoreo/data/<drone>_position.csv``)."""
     from importlib import resources
 
-    from swarmchoreo.errors import CompensationError
+    from swarmchoreo.core.errors import CompensationError
 
     ref = resources.files("swarmchoreo") / "data" / f"{drone}_position.csv"
     if not ref.is_file():

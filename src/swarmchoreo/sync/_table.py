@@ -1,6 +1,6 @@
 """The small CSV dialect of frequency responses and flight logs: ``#`` comment lines, one header
 line naming the columns (any order, case-insensitive, extra columns ignored), then data rows. Every
-problem is a :class:`~swarmchoreo.errors.LogFormatError` naming the file and the line."""
+problem is a :class:`~swarmchoreo.core.errors.LogFormatError` naming the file and the line."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
-from swarmchoreo.errors import LogFormatError
+from swarmchoreo.core.errors import LogFormatError
 
 Row = tuple[int, dict[str, str], dict[str, float]]
 """(line number, text fields by column, finite numeric fields by column)."""

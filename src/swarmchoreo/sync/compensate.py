@@ -29,8 +29,8 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.fft import irfft, next_fast_len, rfft, rfftfreq
 from scipy.interpolate import BSpline, make_interp_spline
 
-from swarmchoreo.errors import ChoreoError, CompensationError
-from swarmchoreo.limits import GRAVITY, Limits
+from swarmchoreo.core.errors import ChoreoError, CompensationError
+from swarmchoreo.core.limits import GRAVITY, Limits
 from swarmchoreo.primitives import MotionPrimitive
 from swarmchoreo.sync.response import AXES, FrequencyResponse, ResponseModel, parse_axes
 
@@ -169,7 +169,7 @@ def _check_primitive(original: MotionPrimitive, comp: MotionPrimitive, kappa: Fl
         )
 
     # Certified continuous-time figures of the compensated primitive (the same proof as `check`).
-    from swarmchoreo.safety import check_trajectory
+    from swarmchoreo.core.proof import check_trajectory
 
     result = check_trajectory(comp, limits=limits, collision=None)
     if not result.violations:

@@ -34,7 +34,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.fft import next_fast_len, rfft, rfftfreq
 from scipy.optimize import minimize_scalar
 
-from swarmchoreo.errors import CompensationError, LogFormatError, SimulationError
+from swarmchoreo.core.errors import CompensationError, LogFormatError, SimulationError
 from swarmchoreo.sync._table import read_table
 from swarmchoreo.sync.response import AXES, FrequencyResponse, parse_axes, unwrap_phase
 

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
-from swarmchoreo.errors import CompensationError
+from swarmchoreo.core.errors import CompensationError
 
 FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]

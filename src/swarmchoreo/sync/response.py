@@ -29,7 +29,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from swarmchoreo.errors import CompensationError, LogFormatError
+from swarmchoreo.core.errors import CompensationError, LogFormatError
 from swarmchoreo.sync.model import AXES, MODEL_KINDS, ResponseModel, axis_index, fit_axis
 
 FloatArray = NDArray[np.float64]

@@ -28,8 +28,8 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmchoreo.errors import ExportError, LimitsError, OutputExistsError, PrimitiveError
-from swarmchoreo.limits import Limits
+from swarmchoreo.core.errors import ExportError, LimitsError, OutputExistsError, PrimitiveError
+from swarmchoreo.core.limits import Limits
 from swarmchoreo.primitives.motion import MotionPrimitive
 
 if TYPE_CHECKING:
@@ -260,8 +260,8 @@ def preview_primitive(
     aspect; ``limits`` adds the flight box. ``title`` replaces the default heading (name, drone
     count, frequencies in Hz, time window). The image is ``FIGSIZE * dpi`` pixels. Parent
     directories are created; an existing file is replaced atomically unless ``overwrite=False``,
-    which raises :class:`~swarmchoreo.errors.OutputExistsError`. Failures to write raise
-    :class:`~swarmchoreo.errors.ExportError`.
+    which raises :class:`~swarmchoreo.core.errors.OutputExistsError`. Failures to write raise
+    :class:`~swarmchoreo.core.errors.ExportError`.
     """
     if not isinstance(mp, MotionPrimitive):
         raise PrimitiveError(f"preview_primitive needs a MotionPrimitive, got {type(mp).__name__}")

@@ -7,7 +7,7 @@ moving the old one aside first, so the destination either holds the old complete
 (for an instant), or the new complete output.
 
 Existing outputs are never overwritten unless ``overwrite=True``; otherwise
-:class:`~swarmchoreo.errors.OutputExistsError` is raised before any work is done.
+:class:`~swarmchoreo.core.errors.OutputExistsError` is raised before any work is done.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-from swarmchoreo.errors import ExportError, OutputExistsError
+from swarmchoreo.core.errors import ExportError, OutputExistsError
 
 __all__ = ["atomic_directory", "atomic_file", "check_destination", "write_bytes_atomic", "write_text_atomic"]
 

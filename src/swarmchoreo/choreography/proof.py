@@ -1,9 +1,9 @@
 """Whole-show safety proof, independent of the planner.
 
 :func:`verify_choreography` checks every segment of a :class:`~swarmchoreo.choreography.Choreography`
-with :func:`swarmchoreo.safety.check_trajectory` (continuous time: certified lower bounds of the
+with :func:`swarmchoreo.core.proof.check_trajectory` (continuous time: certified lower bounds of the
 pairwise separation and the box margin, certified upper bounds of speed, acceleration, tilt and
-thrust — see :mod:`swarmchoreo.safety` for how), and the continuity of derivatives 0..4 at every
+thrust — see :mod:`swarmchoreo.core.proof` for how), and the continuity of derivatives 0..4 at every
 segment boundary. Drone ids in the report are show drone ids.
 """
 
@@ -18,9 +18,9 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmchoreo.limits import Ellipsoid, Limits
+from swarmchoreo.core.limits import Ellipsoid, Limits
+from swarmchoreo.core.proof import SEPARATION_REPORT_CAP, TrajectoryCheck, Violation, check_trajectory
 from swarmchoreo.primitives.motion import MotionPrimitive
-from swarmchoreo.safety import SEPARATION_REPORT_CAP, TrajectoryCheck, Violation, check_trajectory
 
 if TYPE_CHECKING:
     from swarmchoreo.choreography import Choreography
@@ -47,7 +47,7 @@ def bounded_pieces(trajectory: Any) -> list[Any]:
 
 
 def check_segment(trajectory: Any, *, limits: Limits, collision: Ellipsoid) -> TrajectoryCheck:
-    """:func:`~swarmchoreo.safety.check_trajectory` over the :func:`bounded_pieces` of a segment,
+    """:func:`~swarmchoreo.core.proof.check_trajectory` over the :func:`bounded_pieces` of a segment,
     merged into one result."""
     parts = [check_trajectory(p, limits=limits, collision=collision) for p in bounded_pieces(trajectory)]
     if len(parts) == 1:
@@ -271,7 +271,7 @@ def per_drone_figures(choreo: Choreography, rate_hz: float = PER_DRONE_RATE_HZ) 
     KD-tree on ``E^-1``-scaled positions, so it scales to thousands of drones)."""
     from scipy.spatial import cKDTree
 
-    from swarmchoreo.limits import GRAVITY
+    from swarmchoreo.core.limits import GRAVITY
 
     n = choreo.n_drones
     t = np.unique(np.append(np.arange(choreo.start, choreo.end, 1.0 / rate_hz), choreo.end))
@@ -391,7 +391,7 @@ def verify_choreography(choreo: Choreography) -> SafetyReport:
 
 def write_report(report: SafetyReport, out_dir: str | Path, *, figures: dict[str, str] | None = None) -> list[Path]:
     """Write ``safety.json`` and ``safety.md`` into ``out_dir`` atomically; returns the paths."""
-    from swarmchoreo.export.atomic import write_text_atomic
+    from swarmchoreo.core.files import write_text_atomic
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -2,8 +2,8 @@
 
 Every function takes a choreography -- any object with ``n_drones``, ``start``, ``end`` (show time,
 seconds), ``segments`` (contiguous ``Segment(name, kind, start, end)`` in time order) and
-``evaluate(t (T,), derivative=k) -> (T, N, 3)``; ``limits`` (:class:`~swarmchoreo.limits.Limits`) and
-``collision`` (:class:`~swarmchoreo.limits.Ellipsoid`) are used when present.
+``evaluate(t (T,), derivative=k) -> (T, N, 3)``; ``limits`` (:class:`~swarmchoreo.core.limits.Limits`) and
+``collision`` (:class:`~swarmchoreo.core.limits.Ellipsoid`) are used when present.
 
 - :func:`plot_overview` -- one 3D PNG per segment: the segment's trajectories coloured by show time.
 - :func:`plot_separation` -- minimum pairwise separation ``min_{i<j} ||E^-1 (p_i - p_j)||`` (ellipsoid
@@ -36,8 +36,8 @@ from typing import IO, TYPE_CHECKING, Any, Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from swarmchoreo.errors import ExportError, OutputExistsError
-from swarmchoreo.limits import GRAVITY, Ellipsoid, Limits
+from swarmchoreo.core.errors import ExportError, OutputExistsError
+from swarmchoreo.core.limits import GRAVITY, Ellipsoid, Limits
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -292,7 +292,7 @@ def atomic_write(path: Path, write: Callable[[IO[bytes]], object]) -> None:
     """Call ``write(fh)`` on a temporary file next to ``path``, then ``os.replace`` it onto ``path``.
 
     The file gets the mode of the file it replaces, or ``0o644``. Nothing is left behind on failure;
-    an ``OSError`` becomes :class:`~swarmchoreo.errors.ExportError`.
+    an ``OSError`` becomes :class:`~swarmchoreo.core.errors.ExportError`.
     """
     try:
         fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -425,7 +425,7 @@ def plot_overview(
     letters, digits, ``.``, ``_``, ``-`` become ``-``). The number of drawn line segments is capped
     (~30 000 per figure, ~15 samples per second): for big swarms the trajectories of an evenly spread
     subset of drones (at least 64, named in the subtitle) are drawn, and the markers of all of them.
-    ``overwrite=False`` refuses existing files (:class:`~swarmchoreo.errors.OutputExistsError`).
+    ``overwrite=False`` refuses existing files (:class:`~swarmchoreo.core.errors.OutputExistsError`).
     """
     _check_choreo(choreo, "plot_overview")
     lim = _limits(choreo, limits)
@@ -545,7 +545,7 @@ def plot_separation(
     a uniform grid of ``samples`` points (default ~50 per second, at most 4000, 1500 above 96 drones)
     plus every segment boundary. The threshold 1 is drawn in red with the unsafe region shaded;
     segments are shaded bands labelled with their name and their sampled minimum; the sampled minimum
-    is marked with its pair. If a ``report`` (:class:`~swarmchoreo.verify.SafetyReport`) is given, its
+    is marked with its pair. If a ``report`` (:class:`~swarmchoreo.choreography.proof.SafetyReport`) is given, its
     certified ``min_separation`` is drawn as a dotted line and its ``closest`` ``(i, j, t)`` is marked.
     """
     _check_choreo(choreo, "plot_separation")

@@ -6,7 +6,7 @@ norm bounds of its derivatives, and a bound on the norm of the relative derivati
 Motion primitives bound themselves analytically (sum over modes of ``w^k sqrt(|A|^2 + |B|^2)``),
 Bernstein polynomials by the convex hull of their control points.
 
-From those bounds :func:`check_trajectory` proves, with :func:`swarmchoreo.certify.certified_minimum`:
+From those bounds :func:`check_trajectory` proves, with :func:`swarmchoreo.core.certify.certified_minimum`:
 
 - minimum pairwise separation ``||E^-1 (x_i - x_j)||`` (lower bound; Lipschitz constant = bound on
   ``||E^-1 (v_i - v_j)||``), over candidate pairs whose position boxes come within
@@ -26,8 +26,8 @@ from typing import Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from swarmchoreo.certify import certified_minimum, overlapping_pairs
-from swarmchoreo.limits import GRAVITY, Ellipsoid, Limits
+from swarmchoreo.core.certify import certified_minimum, overlapping_pairs
+from swarmchoreo.core.limits import GRAVITY, Ellipsoid, Limits
 
 FloatArray = NDArray[np.float64]
 

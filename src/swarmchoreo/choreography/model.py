@@ -23,14 +23,14 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from swarmchoreo.errors import PlanningError
-from swarmchoreo.limits import Ellipsoid, Limits
+from swarmchoreo.core.errors import PlanningError
+from swarmchoreo.core.limits import Ellipsoid, Limits
 from swarmchoreo.planning import TransitionPlan, plan_transition
 from swarmchoreo.primitives.motion import MotionPrimitive
 
 if TYPE_CHECKING:
+    from swarmchoreo.choreography.proof import SafetyReport
     from swarmchoreo.show import Show
-    from swarmchoreo.verify import SafetyReport
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -200,10 +200,10 @@ class Choreography:
         return self if self.reference is None else CommandedShow(self, self.reference)
 
     def verify(self) -> SafetyReport:
-        """Prove the whole show safe (or say where it is not); see :mod:`swarmchoreo.verify`.
+        """Prove the whole show safe (or say where it is not); see :mod:`swarmchoreo.choreography.proof`.
         Independent of the planner; the result is cached."""
         if self._report is None:
-            from swarmchoreo.verify import verify_choreography
+            from swarmchoreo.choreography.proof import verify_choreography
 
             self._report = verify_choreography(self)
         return self._report

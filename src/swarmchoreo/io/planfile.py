@@ -25,8 +25,8 @@ from typing import Any
 import numpy as np
 
 from swarmchoreo.choreography import Choreography, Segment
-from swarmchoreo.errors import ChoreoError
-from swarmchoreo.limits import Ellipsoid, Limits
+from swarmchoreo.core.errors import ChoreoError
+from swarmchoreo.core.limits import Ellipsoid, Limits
 from swarmchoreo.planning.plan import TransitionPlan, TransitionReport
 from swarmchoreo.planning.trajectory import BernsteinTrajectory
 from swarmchoreo.primitives.motion import MotionPrimitive
@@ -156,7 +156,7 @@ def read_manifest(directory: str | Path) -> dict[str, Any]:
 
 def write_figures(choreo: Choreography, figures_dir: Path, report: Any = None) -> dict[str, str]:
     """The static figures of a plan into ``figures_dir``; returns {caption: path relative to the plan}."""
-    from swarmchoreo.viz.plots import plot_assignments, plot_dynamics, plot_overview, plot_separation
+    from swarmchoreo.report.plots import plot_assignments, plot_dynamics, plot_overview, plot_separation
 
     figures_dir.mkdir(parents=True, exist_ok=True)
     out: dict[str, str] = {}
@@ -187,11 +187,11 @@ def write_plan(
 ) -> Path:
     """Write a plan directory (module docstring) atomically: everything appears at once, or nothing.
 
-    ``report`` is the :class:`~swarmchoreo.verify.SafetyReport`; ``response`` the frequency response
+    ``report`` is the :class:`~swarmchoreo.choreography.proof.SafetyReport`; ``response`` the frequency response
     used by the sync mode (saved as ``response.csv``). ``extra(tmp_dir)`` may add more files (exports,
     a viewer) before the directory appears. An existing ``out_dir`` is replaced only with
     ``overwrite`` and only if it is an earlier plan (it has a ``manifest.json``)."""
-    from swarmchoreo.export.atomic import atomic_directory
+    from swarmchoreo.core.files import atomic_directory
 
     with atomic_directory(out_dir, overwrite=overwrite) as tmp:
         (tmp / "plan.npz").write_bytes(plan_arrays(choreo))

@@ -32,9 +32,9 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmchoreo.errors import ExportError
-from swarmchoreo.limits import Limits
-from swarmchoreo.viz.plots import _box_edges, _check_choreo, _limits, _target, atomic_write
+from swarmchoreo.core.errors import ExportError
+from swarmchoreo.core.limits import Limits
+from swarmchoreo.report.plots import _box_edges, _check_choreo, _limits, _target, atomic_write
 
 __all__ = ["VIEWER_DIV_ID", "ViewerTimeline", "viewer_figure", "viewer_timeline", "write_viewer"]
 
@@ -294,7 +294,7 @@ def write_viewer(
     ``limits.max_velocity`` or the peak speed). Axes are fixed to the flight box (``limits`` or
     ``choreo.limits``, widened to the trajectories) with equal aspect. plotly.js is inlined, so the file
     works offline. The file is written atomically; ``overwrite=False`` refuses an existing file
-    (:class:`~swarmchoreo.errors.OutputExistsError`).
+    (:class:`~swarmchoreo.core.errors.OutputExistsError`).
     """
     import plotly.io as pio
 

@@ -3,7 +3,7 @@
 Every function returns a new float array of exactly N points, shape (N, 3), in metres, and is
 deterministic (no randomness). Counts are positional; every other parameter is keyword-only.
 ``center`` is always a 3-tuple ``(x, y, z)`` in metres. Invalid arguments (non-positive counts or
-sizes, non-integer counts, non-finite values) raise :class:`swarmchoreo.errors.PrimitiveError`,
+sizes, non-integer counts, non-finite values) raise :class:`swarmchoreo.core.errors.PrimitiveError`,
 which is also a ``ValueError``.
 
 - :func:`grid` -- rectangular mesh at constant height (the paper's Fig. 2 wave carrier).
@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmchoreo.errors import PrimitiveError
+from swarmchoreo.core.errors import PrimitiveError
 
 __all__ = ["disc", "grid", "helix_on_cone", "helix_on_cylinder", "radial", "ring", "sphere"]
 

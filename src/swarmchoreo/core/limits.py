@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from swarmchoreo.errors import LimitsError
+from swarmchoreo.core.errors import LimitsError
 
 GRAVITY = 9.81
 """Standard gravity used for tilt and thrust figures, m/s^2."""

@@ -1,0 +1,1 @@
+"""Reading and writing swarmchoreo's own files: plan directories."""
