@@ -9,6 +9,7 @@ from collections.abc import Sequence
 from typing import Any
 
 from swarmchoreo.core.errors import ExportError
+from swarmchoreo.core.types import drone_names as default_drone_names
 from swarmchoreo.export._fit import ChoreographyLike
 
 UNVERIFIED_TEXT = (
@@ -38,8 +39,7 @@ def drone_names(n: int, names: Sequence[str] | None) -> list[str]:
     """``names`` checked (n unique identifiers: a letter, then letters, digits, underscores) or the
     default ``cf01, cf02, ...`` (zero-padded to at least two digits)."""
     if names is None:
-        width = max(2, len(str(n)))
-        return [f"cf{i + 1:0{width}d}" for i in range(n)]
+        return default_drone_names(n)
     out = [str(x) for x in names]
     if len(out) != n:
         raise ExportError(f"need {n} drone names, got {len(out)}")
