@@ -71,6 +71,15 @@ def error(text: str) -> None:
     typer.echo(f"error: {text}", err=True)
 
 
+def _say_replacing(dest: Path, overwrite: bool) -> None:
+    """With ``--overwrite``, say on stderr which existing output is about to be replaced."""
+    from swarmchoreo.core.files import describe_existing
+
+    what = describe_existing(dest) if overwrite else None
+    if what:
+        message(f"replacing {what}")
+
+
 def _debug() -> bool:
     return os.environ.get(DEBUG_ENV, "").strip().lower() not in ("", "0", "false", "no")
 
@@ -132,9 +141,12 @@ def report(exc: BaseException) -> ExitCode:
 
 
 def _choreo_exit_code(exc: ChoreoError) -> ExitCode:
-    """Exit code of a deliberate library error: all of them are input problems (a show, limit, file
-    or option the user can fix)."""
-    return ExitCode.INVALID
+    """Exit code of a deliberate library error, from its class: :class:`~swarmchoreo.core.errors.UnsafeError`
+    (well-formed but not proven safe, e.g. a plan directory whose files do not belong together) is
+    exit 3; every other one is an input problem (a show, limit, file or option the user can fix)."""
+    from swarmchoreo.core.errors import UnsafeError
+
+    return ExitCode.UNSAFE if isinstance(exc, UnsafeError) else ExitCode.INVALID
 
 
 def run(fn: Callable[[], int | None]) -> None:
@@ -524,22 +536,28 @@ def export_plan(
 
 
 def _do_export(plan_dir: Path, fmt: str, out: Path | None, force: bool, overwrite: bool) -> ExitCode:
+    from swarmchoreo.core.files import check_destination
     from swarmchoreo.io.planfile import read_manifest, read_plan
 
     if fmt not in FORMATS:
         error(f"unknown format {fmt!r}: use one of {', '.join(FORMATS)}")
         return ExitCode.INVALID
-    manifest = read_manifest(plan_dir)
+    name = read_manifest(plan_dir).get("name")  # read_plan checks it equals the plan's
+    dest = out or plan_dir / "exports" / (f"{name}.skyc" if fmt == "skyc" else fmt)
+    if dest.parent.is_dir():  # refuse an existing output before the proof runs
+        check_destination(dest, overwrite=overwrite, directory=fmt != "skyc", marker="manifest.json")
+    # The verdict is the proof run again on the loaded plan (read_plan has checked that its files
+    # belong together and carries show.yaml's limits); the manifest's `safe` flag is never trusted.
     choreo = read_plan(plan_dir)
-    safe = bool(manifest.get("safe")) and choreo.verify().safe
+    safe = choreo.verify().safe
     if not safe and not force:
         error(
             f"{plan_dir}: the plan is not proven safe (see {plan_dir / 'safety.md'}); refusing to export. "
             "Pass --force to export it anyway, stamped as UNVERIFIED."
         )
         return ExitCode.UNSAFE
-    dest = out or plan_dir / "exports" / (f"{choreo.name}.skyc" if fmt == "skyc" else fmt)
     dest.parent.mkdir(parents=True, exist_ok=True)
+    _say_replacing(dest, overwrite)
     message(export_plan(choreo, fmt, dest, unverified=not safe, overwrite=overwrite))
     if not safe:
         message("warning: exported an UNVERIFIED plan (--force)")

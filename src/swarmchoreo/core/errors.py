@@ -80,3 +80,22 @@ class ExportError(ChoreoError, RuntimeError):
 
 class OutputExistsError(ChoreoError, FileExistsError):
     """An output path already exists and overwriting it was not asked for."""
+
+
+class PlanFileError(ChoreoError, ValueError):
+    """A plan directory is missing, incomplete, malformed or from an incompatible version (a file
+    problem the user fixes by planning again: exit 2)."""
+
+
+class UnsafeError(ChoreoError):
+    """The input is well-formed but not proven safe, so nothing is flown or exported (exit 3)."""
+
+
+class PlanMismatchError(UnsafeError, ValueError):
+    """A plan directory's files do not belong together: a content hash, the limits or collision
+    radii, the segment spans or the trajectory windows differ between ``plan.npz``, ``show.yaml``
+    and ``manifest.json`` (edited or mixed up). ``differences`` lists each one."""
+
+    def __init__(self, message: str, *, differences: tuple[str, ...] = ()) -> None:
+        self.differences = differences
+        super().__init__(message)

@@ -40,7 +40,7 @@ import numpy as np
 import yaml
 
 from swarmchoreo.core.errors import ExportError
-from swarmchoreo.core.files import atomic_directory, check_destination
+from swarmchoreo.core.files import PRODUCER, atomic_directory, check_destination
 from swarmchoreo.export._common import (
     UNVERIFIED_TEXT,
     check_choreography,
@@ -492,6 +492,7 @@ def write_crazyswarm(
         measured = max(d.max_error for d in drones)
         manifest = {
             "format": "crazyswarm2-uav-trajectories",
+            "producer": PRODUCER,
             "generator": generator(),
             "choreography": title,
             "unverified": bool(unverified),

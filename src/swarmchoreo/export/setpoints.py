@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from swarmchoreo.core.errors import ExportError
-from swarmchoreo.core.files import atomic_directory, check_destination
+from swarmchoreo.core.files import PRODUCER, atomic_directory, check_destination
 from swarmchoreo.export._common import (
     UNVERIFIED_TEXT,
     check_choreography,
@@ -116,6 +116,7 @@ def write_setpoints(
 
     meta = {
         "format": "swarmchoreo-setpoints",
+        "producer": PRODUCER,
         "generator": generator(),
         "choreography": choreography_name(choreo),
         "unverified": bool(unverified),

@@ -2,22 +2,49 @@
 
 Layout of a plan directory::
 
-    manifest.json   what is here: show name, drones, duration, sync mode, safe flag, segments, files
+    manifest.json   what is here: format marker, show name, drones, duration, sync mode, the planner's
+                    safe flag (informative only), segments, files, and the sha256 of the evidence files
     plan.npz        the choreography itself: per segment its kind, times, drone order and trajectory
                     (a motion primitive's coefficients or a transition's Bernstein control points)
     show.yaml       a copy of the show file it was planned from
     response.csv    the frequency response used for synchronization (sync modes other than none)
-    safety.json     the independent safety proof (``safety.md`` is the human report)
+    safety.json     the safety proof at planning time (``safety.md`` is the human report)
     figures/        PNG figures
 
-:func:`write_plan_data` stores a :class:`~swarmchoreo.choreography.Choreography` exactly (arrays are
-saved bit for bit, so a reloaded plan evaluates identically) and :func:`read_plan` restores it.
+:func:`plan_arrays` stores a :class:`~swarmchoreo.choreography.Choreography` exactly (arrays are
+saved bit for bit, so a reloaded plan evaluates identically), :func:`write_plan` writes the
+directory and :func:`read_plan` restores the choreography.
+
+Plan files are evidence, not trust. :func:`read_plan` accepts a directory only when its files
+belong together, and otherwise raises :class:`~swarmchoreo.core.errors.PlanMismatchError` (exit 3)
+naming each difference:
+
+- the sha256 of ``plan.npz``, ``show.yaml`` (and ``response.csv``) equal those of the manifest
+  (manifest key ``sha256``);
+- the limits and collision radii stored in ``plan.npz`` equal those of ``show.yaml`` as loaded by
+  :func:`~swarmchoreo.show.load_show`, and the returned choreography carries the show's;
+- the segments (names, kinds, spans) equal the show's timeline and the manifest's, are contiguous,
+  and every stored trajectory window covers its segment's span.
+
+Malformed files (an unreadable, truncated or empty ``plan.npz``, missing keys, wrong shapes,
+non-finite values, drone indices that are not a permutation of the drones) raise
+:class:`~swarmchoreo.core.errors.PlanFileError` (exit 2) naming the file and the problem. The
+safety verdict is never read from the manifest: callers prove the loaded choreography again with
+:meth:`~swarmchoreo.choreography.Choreography.verify`.
+
+Manifest format (``format: swarmchoreo-plan``, ``version: 2``, ``producer: swarmchoreo``): version 2
+added the ``producer`` marker and the ``sha256`` table; version-1 plans are refused (plan again).
 """
 
 from __future__ import annotations
 
+import hashlib
 import io
+import itertools
 import json
+import math
+import zipfile
+import zlib
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -25,18 +52,40 @@ from typing import Any
 import numpy as np
 
 from swarmchoreo.choreography import Choreography, Segment
-from swarmchoreo.core.errors import ChoreoError
+from swarmchoreo.core.errors import ChoreoError, PlanFileError, PlanMismatchError
+from swarmchoreo.core.files import MANIFEST, PRODUCER, atomic_directory, is_temporary
+from swarmchoreo.core.jsonio import dumps
 from swarmchoreo.core.limits import Ellipsoid, Limits
 from swarmchoreo.planning.plan import TransitionPlan, TransitionReport
 from swarmchoreo.planning.trajectory import BernsteinTrajectory
 from swarmchoreo.primitives.motion import MotionPrimitive
 
+__all__ = [
+    "FORMAT",
+    "VERSION",
+    "PlanFileError",
+    "PlanMismatchError",
+    "plan_arrays",
+    "read_manifest",
+    "read_plan",
+    "write_figures",
+    "write_plan",
+]
+
 FORMAT = "swarmchoreo-plan"
-VERSION = 1
+VERSION = 2
+EVIDENCE = ("plan.npz", "show.yaml", "response.csv")
+"""The files whose sha256 the manifest records (``response.csv`` only when present)."""
+
+SPAN_TOLERANCE = 1e-9
+"""Largest gap (s) accepted between consecutive segments and between a window and its span."""
+
+SYNC_MODES = ("none", "primitives", "full")
 
 
-class PlanFileError(ChoreoError, ValueError):
-    """A plan directory is missing, incomplete or from an incompatible version."""
+def sha256(data: bytes) -> str:
+    """Hex sha256 of ``data`` (the manifest's ``sha256`` values)."""
+    return hashlib.sha256(data).hexdigest()
 
 
 def plan_arrays(choreo: Choreography) -> bytes:
@@ -72,68 +121,280 @@ def plan_arrays(choreo: Choreography) -> bytes:
             entry["plan"] = {"success": seg.plan.success, "reason": seg.plan.report.reason}
             arrays[f"s{k}_assignment"] = seg.plan.assignment
         meta["segments"].append(entry)
-    arrays["meta"] = np.frombuffer(json.dumps(meta, sort_keys=True).encode(), dtype=np.uint8)
+    arrays["meta"] = np.frombuffer(dumps(meta, indent=None, sort_keys=True).encode(), dtype=np.uint8)
     buf = io.BytesIO()
     np.savez(buf, **arrays)  # type: ignore[arg-type]
     return buf.getvalue()
 
 
-def read_plan(directory: str | Path, *, response: Any = None) -> Choreography:
-    """Load the choreography of a plan directory (see the module docstring).
+# -- reading: malformed files are PlanFileError (exit 2) ------------------------------------------------
+_UNREADABLE = (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error)
 
-    With ``sync: full`` the compensated reference is rebuilt from ``response.csv`` (deterministic).
-    Raises :class:`PlanFileError` when the directory is not a plan.
-    """
-    d = Path(directory)
-    path = d / "plan.npz"
-    if not d.is_dir():
-        raise PlanFileError(f"{d}: no such plan directory (write one with `swarmchoreo plan SHOW -o {d}`)")
-    if not path.is_file():
-        raise PlanFileError(f"{d}: not a plan directory: plan.npz is missing (write one with `swarmchoreo plan`)")
-    try:
-        with np.load(path, allow_pickle=False) as data:
-            arrays = {k: data[k] for k in data.files}
-        meta = json.loads(arrays["meta"].tobytes().decode())
-    except (OSError, ValueError, KeyError) as exc:
-        raise PlanFileError(f"{path}: unreadable plan data ({exc})") from None
-    if meta.get("format") != FORMAT or meta.get("version") != VERSION:
-        raise PlanFileError(f"{path}: not a version-{VERSION} swarmchoreo plan")
-    limits = Limits(**meta["limits"])
-    segments = []
-    for k, entry in enumerate(meta["segments"]):
-        t0, t1 = entry["window"]
-        if entry["trajectory"] == "primitive":
-            traj: Any = MotionPrimitive(
-                arrays[f"s{k}_points"],
-                center=arrays[f"s{k}_center"],
-                sin_amplitudes=arrays[f"s{k}_sin_amplitudes"],
-                cos_amplitudes=arrays[f"s{k}_cos_amplitudes"],
-                frequencies=arrays[f"s{k}_frequencies"],
-                start=t0,
-                end=t1,
-                name=entry["primitive_name"],
+
+class _PlanData:
+    """The arrays and metadata of one ``plan.npz``, each read through a check that names the file,
+    the key and the problem."""
+
+    def __init__(self, path: Path, data: bytes) -> None:
+        self.path = path
+        if not data:
+            raise self.error("the file is empty")
+        try:
+            with np.load(io.BytesIO(data), allow_pickle=False) as npz:
+                self.arrays = {k: npz[k] for k in npz.files}
+        except _UNREADABLE as exc:
+            raise self.error(f"not a readable plan archive (truncated or damaged?): {exc}") from None
+        raw = self.arrays.get("meta")
+        if raw is None:
+            raise self.error("missing key 'meta'")
+        if raw.dtype != np.uint8 or raw.ndim != 1:
+            raise self.error("'meta' is not UTF-8 JSON bytes")
+        try:
+            meta = json.loads(raw.tobytes().decode("utf-8"))
+        except ValueError as exc:
+            raise self.error(f"'meta' is not valid JSON ({exc})") from None
+        if not isinstance(meta, dict):
+            raise self.error("'meta' is not a JSON object")
+        self.meta: dict[str, Any] = meta
+
+    def error(self, problem: str) -> PlanFileError:
+        return PlanFileError(f"{self.path}: {problem} (plan the show again with `swarmchoreo plan`)")
+
+    def field(self, obj: dict[str, Any], key: str, kind: type | tuple[type, ...], where: str = "meta") -> Any:
+        if not isinstance(obj, dict) or key not in obj:
+            raise self.error(f"{where}: missing key {key!r}")
+        value = obj[key]
+        if not isinstance(value, kind) or (isinstance(value, bool) and kind in (int, float, (int, float))):
+            raise self.error(f"{where}.{key}: expected {_kind_name(kind)}, got {type(value).__name__}")
+        return value
+
+    def number(self, obj: dict[str, Any], key: str, where: str) -> float:
+        value = float(self.field(obj, key, (int, float), where))
+        if not math.isfinite(value):
+            raise self.error(f"{where}.{key}: not a finite number ({value})")
+        return value
+
+    def array(self, key: str, shape: tuple[int | None, ...], *, integer: bool = False) -> np.ndarray:
+        """The array ``key`` with the given shape (``None``: any length) of finite floats or integers."""
+        if key not in self.arrays:
+            raise self.error(f"missing key {key!r}")
+        arr = self.arrays[key]
+        want = "integer" if integer else "floating-point"
+        if arr.dtype.kind not in (("i", "u") if integer else ("f", "i", "u")):
+            raise self.error(f"{key}: expected {want} values, got dtype {arr.dtype}")
+        if arr.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, arr.shape, strict=True)):
+            text = ", ".join("*" if s is None else str(s) for s in shape)
+            raise self.error(f"{key}: expected shape ({text}), got {arr.shape}")
+        if not integer:
+            arr = arr.astype(float)
+            if not np.all(np.isfinite(arr)):
+                raise self.error(f"{key}: contains non-finite values")
+        return arr
+
+    def permutation(self, key: str, n: int) -> np.ndarray:
+        """The array ``key`` as drone indices: a permutation of ``0..n-1``."""
+        arr = self.array(key, (n,), integer=True)
+        bad = np.flatnonzero((arr < 0) | (arr >= n))
+        if bad.size:
+            k = int(bad[0])
+            raise self.error(f"{key}: drone index {int(arr[k])} at position {k} is out of range 0..{n - 1}")
+        counts = np.bincount(arr.astype(np.intp), minlength=n)
+        if np.any(counts != 1):
+            twice = int(np.flatnonzero(counts > 1)[0])
+            raise self.error(
+                f"{key}: not a permutation of the {n} drones (index {twice} appears {counts[twice]} times)"
             )
-        else:
-            traj = BernsteinTrajectory(arrays[f"s{k}_control_points"], start=t0, end=t1)
+        return arr.astype(np.intp)
+
+
+def _kind_name(kind: type | tuple[type, ...]) -> str:
+    kinds = kind if isinstance(kind, tuple) else (kind,)
+    names = {int: "a number", float: "a number", str: "a string", list: "a list", dict: "an object", bool: "true/false"}
+    return " or ".join(dict.fromkeys(names.get(k, k.__name__) for k in kinds))
+
+
+def _window(data: _PlanData, entry: dict[str, Any], where: str) -> tuple[float, float]:
+    window = data.field(entry, "window", list, where)
+    if len(window) != 2 or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in window):
+        raise data.error(f"{where}.window: expected [start, end], got {window!r}")
+    t0, t1 = float(window[0]), float(window[1])
+    if not (math.isfinite(t0) and math.isfinite(t1) and t0 < t1):
+        raise data.error(f"{where}.window: expected finite start < end, got {window!r}")
+    return t0, t1
+
+
+def _segments(data: _PlanData) -> list[Segment]:
+    entries = data.field(data.meta, "segments", list)
+    if not entries:
+        raise data.error("meta.segments: the plan has no segments")
+    n: int | None = None
+    segments = []
+    for k, entry in enumerate(entries):
+        where = f"meta.segments[{k}]"
+        if not isinstance(entry, dict):
+            raise data.error(f"{where}: expected an object")
+        name = data.field(entry, "name", str, where)
+        kind = data.field(entry, "kind", str, where)
+        start, end = data.number(entry, "start", where), data.number(entry, "end", where)
+        t0, t1 = _window(data, entry, where)
+        trajectory = data.field(entry, "trajectory", str, where)
+        try:
+            if trajectory == "primitive":
+                points = data.array(f"s{k}_points", (n, 3))
+                m = data.array(f"s{k}_frequencies", (None,)).shape[0]
+                nk = points.shape[0]
+                traj: Any = MotionPrimitive(
+                    points,
+                    center=data.array(f"s{k}_center", (nk, 3)),
+                    sin_amplitudes=data.array(f"s{k}_sin_amplitudes", (m, nk, 3)),
+                    cos_amplitudes=data.array(f"s{k}_cos_amplitudes", (m, nk, 3)),
+                    frequencies=data.array(f"s{k}_frequencies", (m,)),
+                    start=t0,
+                    end=t1,
+                    name=data.field(entry, "primitive_name", str, where),
+                )
+            elif trajectory == "bernstein":
+                traj = BernsteinTrajectory(data.array(f"s{k}_control_points", (n, None, 3)), start=t0, end=t1)
+            else:
+                raise data.error(f"{where}.trajectory: unknown kind {trajectory!r} (primitive or bernstein)")
+        except PlanFileError:
+            raise
+        except ChoreoError as exc:
+            raise data.error(f"{where}: {exc}") from None
+        if n is None:
+            n = int(traj.n_drones)
+            if n < 1:
+                raise data.error(f"{where}: the plan has no drones")
+        order = data.permutation(f"s{k}_order", n)
         plan = None
         if "plan" in entry:
-            ok, reason = bool(entry["plan"]["success"]), entry["plan"]["reason"]
+            info = data.field(entry, "plan", dict, where)
+            ok = bool(data.field(info, "success", bool, f"{where}.plan"))
+            reason = data.field(info, "reason", (str, type(None)), f"{where}.plan")
             plan = TransitionPlan(
                 traj,
-                assignment=arrays[f"s{k}_assignment"],
+                assignment=data.permutation(f"s{k}_assignment", n),
                 success=ok,
                 report=TransitionReport(success=ok, reason=reason),
             )
-        order = np.asarray(arrays[f"s{k}_order"], dtype=np.intp)
-        segments.append(Segment(entry["name"], entry["kind"], entry["start"], entry["end"], traj, order, plan))
-    choreo = Choreography(
-        segments,
-        limits=limits,
-        collision=Ellipsoid(meta["collision"]),
-        name=meta["name"],
-        home=arrays.get("home"),
-        sync=meta["sync"],
-    )
+        segments.append(Segment(name, kind, start, end, traj, order, plan))
+    return segments
+
+
+def read_manifest(directory: str | Path) -> dict[str, Any]:
+    """The ``manifest.json`` of a plan directory, checked to be one this version writes
+    (:class:`PlanFileError` otherwise). Its ``safe`` flag is informative only: never trust it."""
+    d = Path(directory)
+    _check_directory(d)
+    path = d / MANIFEST
+    if not path.is_file():
+        raise PlanFileError(f"{d}: not a plan directory ({MANIFEST} is missing; write one with `swarmchoreo plan`)")
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise PlanFileError(f"{path}: unreadable ({exc})") from None
+    if not isinstance(doc, dict) or doc.get("format") != FORMAT or doc.get("producer") != PRODUCER:
+        raise PlanFileError(f"{path}: not the manifest of a swarmchoreo plan")
+    if doc.get("version") != VERSION:
+        raise PlanFileError(
+            f"{path}: plan format version {doc.get('version')!r}, this swarmchoreo reads version {VERSION} "
+            "(plan the show again with `swarmchoreo plan`)"
+        )
+    hashes = doc.get("sha256")
+    if not isinstance(hashes, dict) or not all(isinstance(v, str) for v in hashes.values()):
+        raise PlanFileError(f"{path}: missing or malformed 'sha256' table")
+    return dict(doc)
+
+
+def _check_directory(d: Path) -> None:
+    if is_temporary(d):
+        raise PlanFileError(f"{d}: a temporary directory of an interrupted or running write, not a plan")
+    if not d.is_dir():
+        raise PlanFileError(f"{d}: no such plan directory (write one with `swarmchoreo plan SHOW -o {d}`)")
+
+
+def _read_bytes(path: Path, what: str) -> bytes:
+    if not path.is_file():
+        raise PlanFileError(f"{path}: missing ({what}; plan the show again with `swarmchoreo plan`)")
+    try:
+        return path.read_bytes()
+    except OSError as exc:
+        raise PlanFileError(f"{path}: unreadable ({exc.strerror or exc})") from None
+
+
+# -- reading: files that do not belong together are PlanMismatchError (exit 3) ---------------------------
+def read_plan(directory: str | Path, *, response: Any = None) -> Choreography:
+    """Load the choreography of a plan directory, checked as evidence (see the module docstring).
+
+    The result carries the limits and collision radii of the directory's ``show.yaml``; with
+    ``sync: full`` the compensated reference is rebuilt from ``response.csv`` (or ``response``, when
+    given, instead). Raises :class:`PlanFileError` when the directory is not a readable plan and
+    :class:`PlanMismatchError` when its files do not belong together. Prove it with ``verify()``.
+    """
+    from swarmchoreo.show import load_show
+
+    d = Path(directory)
+    manifest = read_manifest(d)
+    npz_path = d / "plan.npz"
+    blobs = {"plan.npz": _read_bytes(npz_path, "the choreography")}
+    data = _PlanData(npz_path, blobs["plan.npz"])
+    meta = data.meta
+    if meta.get("format") != FORMAT or meta.get("version") != VERSION:
+        raise data.error(f"not a version-{VERSION} swarmchoreo plan")
+    try:
+        stored_limits = Limits(**data.field(meta, "limits", dict))
+        stored_collision = Ellipsoid(data.field(meta, "collision", list))
+    except (TypeError, ChoreoError) as exc:
+        raise data.error(f"meta.limits / meta.collision: {exc}") from None
+    name = data.field(meta, "name", str)
+    sync = data.field(meta, "sync", str)
+    if sync not in SYNC_MODES:
+        raise data.error(f"meta.sync: unknown sync mode {sync!r}")
+    segments = _segments(data)
+    n = int(segments[0].order.shape[0])
+    home = None
+    if "home" in data.arrays:
+        home = data.array("home", (n, 3))
+
+    show_path = d / "show.yaml"
+    blobs["show.yaml"] = _read_bytes(show_path, "the show file the plan was made from")
+    show = load_show(show_path)
+    if (d / "response.csv").is_file() or "response.csv" in manifest["sha256"]:
+        blobs["response.csv"] = _read_bytes(d / "response.csv", "the frequency response of the sync mode")
+
+    differences: list[str] = []
+    for fname, blob in blobs.items():
+        recorded = manifest["sha256"].get(fname)
+        if recorded is None:
+            differences.append(f"{fname} is not recorded in {MANIFEST}")
+        elif recorded != sha256(blob):
+            differences.append(f"{fname} differs from the file the plan was written with (sha256 mismatch)")
+    differences += [f"{MANIFEST} records {f}, which is missing" for f in manifest["sha256"] if f not in blobs]
+    if stored_limits != show.limits:
+        differences += _limit_differences(stored_limits, show.limits)
+    if stored_collision != show.collision:
+        differences.append(
+            f"collision radii: plan.npz has {list(stored_collision.radii)}, show.yaml has {list(show.collision.radii)}"
+        )
+    if n != show.n_drones:
+        differences.append(f"drones: plan.npz has {n}, show.yaml has {show.n_drones}")
+    if manifest.get("name") != name:
+        differences.append(f"name: plan.npz has {name!r}, {MANIFEST} says {manifest.get('name')!r}")
+    if manifest.get("drones") != n:
+        differences.append(f"drones: plan.npz has {n}, {MANIFEST} says {manifest.get('drones')!r}")
+    differences += _span_differences(segments, show.timeline(), manifest.get("segments"))
+    if differences:
+        raise PlanMismatchError(
+            f"{d}: the plan's files do not belong together, refusing it: " + "; ".join(differences)
+            + " (plan the show again with `swarmchoreo plan`)",
+            differences=tuple(differences),
+        )
+    try:
+        choreo = Choreography(
+            segments, limits=show.limits, collision=show.collision, name=name, home=home, sync=sync
+        )
+    except ChoreoError as exc:
+        raise data.error(str(exc)) from None
     if choreo.sync == "full":
         from swarmchoreo.choreography import attach_full_sync
         from swarmchoreo.sync import FrequencyResponse
@@ -143,17 +404,45 @@ def read_plan(directory: str | Path, *, response: Any = None) -> Choreography:
     return choreo
 
 
-def read_manifest(directory: str | Path) -> dict[str, Any]:
-    """The ``manifest.json`` of a plan directory."""
-    path = Path(directory) / "manifest.json"
-    try:
-        return dict(json.loads(path.read_text(encoding="utf-8")))
-    except FileNotFoundError:
-        raise PlanFileError(f"{directory}: not a plan directory (manifest.json is missing)") from None
-    except (OSError, ValueError) as exc:
-        raise PlanFileError(f"{path}: unreadable ({exc})") from None
+def _limit_differences(stored: Limits, shown: Limits) -> list[str]:
+    a, b = stored.to_dict(), shown.to_dict()
+    return [f"limits.{k}: plan.npz has {a[k]!r}, show.yaml has {b[k]!r}" for k in a if a[k] != b[k]]
 
 
+def _span_differences(segments: list[Segment], timeline: list[Any], listed: Any) -> list[str]:
+    """What differs between the stored segments, the show's timeline and the manifest's segment list,
+    plus gaps between segments and trajectory windows that do not cover their segment's span."""
+    out: list[str] = []
+    stored = [(s.name, s.kind, s.start, s.end) for s in segments]
+    expected = [(s.name, str(s.kind), s.start, s.end) for s in timeline]
+    if stored != expected:
+        pairs = enumerate(zip(stored, expected, strict=False))
+        diff = next(
+            (f"segment {k}: plan.npz has {a}, show.yaml has {b}" for k, (a, b) in pairs if a != b),
+            f"plan.npz has {len(stored)} segments, show.yaml's timeline {len(expected)}",
+        )
+        out.append(f"segments: {diff}")
+    manifest_segments = None
+    if isinstance(listed, list):
+        try:
+            manifest_segments = [(e["name"], e["kind"], float(e["start"]), float(e["end"])) for e in listed]
+        except (TypeError, KeyError, ValueError):
+            manifest_segments = None
+    if manifest_segments != stored:
+        out.append(f"segments: {MANIFEST} lists other segments than plan.npz")
+    for a, b in itertools.pairwise(segments):
+        if abs(a.end - b.start) > SPAN_TOLERANCE:
+            out.append(f"segments {a.name!r} [{a.start:g}, {a.end:g}] and {b.name!r} [{b.start:g}, {b.end:g}] "
+                       "are not contiguous")
+    for s in segments:
+        t0, t1 = float(s.trajectory.start), float(s.trajectory.end)
+        if t0 > s.start + SPAN_TOLERANCE or t1 < s.end - SPAN_TOLERANCE:
+            out.append(f"segment {s.name!r}: its trajectory window [{t0:g}, {t1:g}] does not cover the span "
+                       f"[{s.start:g}, {s.end:g}] it is flown over")
+    return out
+
+
+# -- writing ------------------------------------------------------------------------------------------
 def write_figures(choreo: Choreography, figures_dir: Path, report: Any = None) -> dict[str, str]:
     """The static figures of a plan into ``figures_dir``; returns {caption: path relative to the plan}."""
     from swarmchoreo.report.plots import plot_assignments, plot_dynamics, plot_overview, plot_separation
@@ -187,12 +476,12 @@ def write_plan(
 ) -> Path:
     """Write a plan directory (module docstring) atomically: everything appears at once, or nothing.
 
-    ``report`` is the :class:`~swarmchoreo.choreography.proof.SafetyReport`; ``response`` the frequency response
-    used by the sync mode (saved as ``response.csv``). ``extra(tmp_dir)`` may add more files (exports,
-    a viewer) before the directory appears. An existing ``out_dir`` is replaced only with
-    ``overwrite`` and only if it is an earlier plan (it has a ``manifest.json``)."""
-    from swarmchoreo.core.files import atomic_directory
-
+    ``report`` is the :class:`~swarmchoreo.choreography.proof.SafetyReport`; ``show_source`` the show
+    file planned (copied as ``show.yaml``: :func:`read_plan` needs it); ``response`` the frequency
+    response used by the sync mode (saved as ``response.csv``). ``extra(tmp_dir)`` may add more files
+    (exports, a viewer) before the directory appears. An existing ``out_dir`` is replaced only with
+    ``overwrite`` and only if it is an earlier swarmchoreo output (its ``manifest.json`` carries the
+    ``producer`` marker)."""
     with atomic_directory(out_dir, overwrite=overwrite) as tmp:
         (tmp / "plan.npz").write_bytes(plan_arrays(choreo))
         files = ["plan.npz", "safety.json", "safety.md"]
@@ -208,6 +497,7 @@ def write_plan(
         manifest = {
             "format": FORMAT,
             "version": VERSION,
+            "producer": PRODUCER,
             "name": choreo.name,
             "drones": choreo.n_drones,
             "duration": choreo.duration,
@@ -217,8 +507,9 @@ def write_plan(
             "segments": [{"name": s.name, "kind": s.kind, "start": s.start, "end": s.end} for s in choreo.segments],
             "files": sorted(files),
             "figures": captions,
+            "sha256": {f: sha256((tmp / f).read_bytes()) for f in EVIDENCE if (tmp / f).is_file()},
         }
         if extra is not None:
             extra(tmp)
-        (tmp / "manifest.json").write_text(json.dumps(manifest, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+        (tmp / MANIFEST).write_text(dumps(manifest, indent=2, sort_keys=True) + "\n", encoding="utf-8")
     return Path(out_dir)

@@ -1,0 +1,63 @@
+"""The one JSON encoder of swarmchoreo: every JSON file or string the library writes goes through it.
+
+Policy (one way, everywhere):
+
+- numpy scalars become Python numbers or booleans, numpy arrays and tuples become lists, mapping
+  keys become strings, enums their value, paths their string;
+- **non-finite floats (``inf``, ``-inf``, ``nan``) are written as ``null``**: JSON has no infinity,
+  and a reader gets "no finite value" instead of a string where a number is expected. A field that
+  can be unbounded (e.g. the separation of a one-drone show) is documented as "number or null";
+- the output is strict JSON (``allow_nan=False``): a non-finite value that slipped past
+  :func:`jsonable` is a bug and raises, it is never written as ``Infinity``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from enum import Enum
+from pathlib import PurePath
+from typing import Any
+
+import numpy as np
+
+__all__ = ["dumps", "jsonable"]
+
+
+def jsonable(value: Any) -> Any:
+    """``value`` as plain JSON data under the module's policy (non-finite floats -> ``None``).
+
+    Objects of other types are written as their ``str`` (say, an exception in free-form metadata)."""
+    if isinstance(value, dict):
+        return {_key(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return jsonable(value.tolist())
+    if isinstance(value, np.generic):
+        return jsonable(value.item())
+    if isinstance(value, Enum):
+        return jsonable(value.value)
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if value is None or isinstance(value, (bool, int, str)):
+        return value
+    if isinstance(value, PurePath):
+        return str(value)
+    return str(value)
+
+
+def _key(key: Any) -> str:
+    if isinstance(key, Enum):
+        return str(key.value)
+    return str(key)
+
+
+def dumps(value: Any, *, indent: int | None = 2, sort_keys: bool = False, compact: bool = False) -> str:
+    """``value`` encoded under the module's policy. ``indent`` as :func:`json.dumps` (``None``: one
+    line); ``compact`` drops the spaces after separators (for embedded or zipped data). Files get a
+    final newline from their writer, not from here."""
+    separators = (",", ":") if compact else None
+    return json.dumps(
+        jsonable(value), indent=None if compact else indent, sort_keys=sort_keys, separators=separators, allow_nan=False
+    )
