@@ -457,3 +457,13 @@ def test_bad_arguments(tmp_path):
     with pytest.raises(ExportError, match="earlier export"):
         write_crazyswarm(line_choreo(), tmp_path / "notes", overwrite=True)
     assert (tmp_path / "notes" / "keep.txt").read_text() == "mine"
+
+
+def test_a_show_shorter_than_one_piece_is_refused_with_its_duration(tmp_path):
+    """A valid 1e-9 s show used to crash the piece fit (exit 1); it is an input the format cannot hold."""
+    coeffs = np.zeros((1, 1, 3))
+    coeffs[0, 0] = (0.0, 0.0, 1.0)
+    choreo = PolyChoreo(coeffs, (Segment("a", "primitive", 0.0, 1e-9),), name="blink")
+    with pytest.raises(ExportError, match=r"lasts 1e-09 s, shorter than one trajectory piece"):
+        write_crazyswarm(choreo, tmp_path / "out")
+    assert not (tmp_path / "out").exists()

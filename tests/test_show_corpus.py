@@ -53,6 +53,9 @@ EXPECTED: dict[str, tuple[str, int]] = {
     "36_missing_version.yaml": ("version", 1),
     "37_python_name_tag.yaml": ("drones", 3),
     "38_two_documents.yaml": ("single document", 7),
+    "39_five_thousand_digits.yaml": ("drones", 3),
+    "40_denormal_radius.yaml": ("collision.radii[1]", 5),
+    "41_speed_frequency.yaml": ("sequence[0].wave.speed", 11),
 }
 
 # the words that must appear in the message (what the problem is)
@@ -81,6 +84,9 @@ PROBLEM: dict[str, str] = {
     "33_infinite_value.yaml": "finite",
     "35_home_count.yaml": "4 drones",
     "37_python_name_tag.yaml": "never execute code",
+    "39_five_thousand_digits.yaml": "5000 characters",
+    "40_denormal_radius.yaml": ">= 0.001",
+    "41_speed_frequency.yaml": "353.6 Hz is above the 20 Hz limit",
 }
 
 
@@ -123,3 +129,37 @@ def test_unknown_key_hint_names_the_valid_key() -> None:
         sc.load_show(BAD / "05_unknown_key_duraton.yaml")
     assert info.value.field == "sequence[0].wave.duraton"
     assert info.value.hint is not None and "`duration`" in info.value.hint
+
+
+@pytest.mark.parametrize("kind", ["fifo", "directory", "device"])
+def test_check_refuses_non_regular_files_at_once(kind: str, tmp_path: Path) -> None:
+    """A FIFO without a writer used to block `check` forever; devices and directories are refused too."""
+    import os
+    import subprocess
+    import sys
+
+    if kind == "fifo":
+        if not hasattr(os, "mkfifo"):
+            pytest.skip("no FIFOs on this platform")
+        path = tmp_path / "show.yaml"
+        os.mkfifo(path)
+        word = "FIFO"
+    elif kind == "directory":
+        path = tmp_path / "show.yaml"
+        path.mkdir()
+        word = "directory"
+    else:
+        path = Path(os.devnull)
+        if not path.exists() or os.name == "nt":
+            pytest.skip("no device file")
+        word = "device"
+    proc = subprocess.run(
+        [sys.executable, "-m", "swarmchoreo.cli", "check", str(path)],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env={**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)},
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert f"{path}: a {word}" in proc.stderr and "not a show file" in proc.stderr
+    assert "Traceback" not in proc.stderr

@@ -63,6 +63,9 @@ MAX_PIECES = TRAJECTORY_MEMORY_BYTES // PIECE_BYTES  # 31
 #: Trajectory ids used for the (at most two) memory regions.
 TRAJECTORY_IDS = (1, 2)
 
+MIN_PIECE_SECONDS = 1e-3
+"""Shortest trajectory piece the fit produces (its time resolution), s: a shorter show cannot be written."""
+
 
 @dataclass(frozen=True)
 class UploadPart:
@@ -442,6 +445,11 @@ def write_crazyswarm(
     ``overwrite``. This function does not check safety: that is ``choreo.verify()``'s job.
     """
     n, start, end = check_choreography(choreo)
+    if end - start < MIN_PIECE_SECONDS:
+        raise ExportError(
+            f"the show lasts {end - start:.3g} s, shorter than one trajectory piece of the Crazyswarm export "
+            f"({MIN_PIECE_SECONDS * 1e3:g} ms time resolution); make it longer"
+        )
     if not (np.isfinite(max_error) and max_error > 0):
         raise ExportError(f"max_error must be a positive number of metres, got {max_error!r}")
     if max_pieces < 1:

@@ -204,12 +204,17 @@ class _Builder:
             hz = float(self.spec.tempo) / 60.0 / float(freq.beats)
         else:
             unit, hz = "rad_s", float(freq.rad_s) / (2 * math.pi)  # type: ignore[arg-type]
-        if abs(hz) > MAX_HZ:
-            raise self.fail((*path, unit), f"frequency {abs(hz):.4g} Hz is above the {MAX_HZ:g} Hz limit",
-                            hint="quadrotors follow a few Hz at most")
+        self.check_hz(hz, (*path, unit))
         if positive and hz <= 0:
             raise self.fail((*path, unit), f"frequency must be positive, got {hz:g} Hz")
         return 2 * math.pi * hz
+
+    def check_hz(self, hz: float, path: PathKey, *, how: str = "") -> None:
+        """The one frequency cap (:data:`MAX_HZ`), however the frequency was given (``how`` says how,
+        for frequencies derived from other fields)."""
+        if not math.isfinite(hz) or abs(hz) > MAX_HZ:
+            raise self.fail(path, f"{how}frequency {abs(hz):.4g} Hz is above the {MAX_HZ:g} Hz limit",
+                            hint="quadrotors follow a few Hz at most")
 
     # layouts -----------------------------------------------------------------------------------------
     def points(self, layout: Any, path: PathKey, *, what: str = "layout") -> FloatArray:
@@ -309,6 +314,10 @@ class _Builder:
                                       cos_amplitude=_t3(mode.cos)))
             except PrimitiveError as exc:
                 raise self.fail(mpath, str(exc)) from None
+            if body.speed is not None:  # the dispersion relation gives this mode's frequency
+                hz = modes[-1].dispersion_frequency(float(body.speed), _t2(size)) / (2 * math.pi)
+                self.check_hz(hz, (*path, "speed"),
+                              how=f"wave speed {body.speed:g} m/s gives mode {m} (mu {list(mode.mu)}) the ")
         try:
             return surface_wave(pts, size=_t2(size), origin=_t2(origin), modes=modes, speed=body.speed,
                                 frequencies=None if body.speed is not None else freqs, start=start, end=end,

@@ -15,6 +15,8 @@ are refused, duplicate keys are an error, and the file must be a single document
 
 from __future__ import annotations
 
+import os
+import stat
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -32,11 +34,16 @@ MAX_NODES = 1_000_000
 MAX_DEPTH = 64
 """Deepest nesting of mappings and sequences accepted."""
 
+MAX_NUMBER_CHARS = 100
+"""Longest number literal accepted (Python refuses to convert integers of more than 4300 digits)."""
+
 PathKey = tuple[str | int, ...]
 
 _STR = "tag:yaml.org,2002:str"
 _MAP = "tag:yaml.org,2002:map"
 _SEQ = "tag:yaml.org,2002:seq"
+_INT = "tag:yaml.org,2002:int"
+_FLOAT = "tag:yaml.org,2002:float"
 _MERGE = "tag:yaml.org,2002:merge"
 _SAFE_SCALARS = frozenset(
     "tag:yaml.org,2002:" + t for t in ("null", "bool", "int", "float", "str", "binary", "timestamp")
@@ -193,11 +200,16 @@ def _build(loader: _LineLoader, node: yaml.Node, path: PathKey, lines: LineMap, 
     if isinstance(node, yaml.ScalarNode):
         if node.tag not in _SAFE_SCALARS:
             raise _tag_error(node, path, file)
+        field = format_path(path) or None
+        if node.tag in (_INT, _FLOAT) and len(node.value) > MAX_NUMBER_CHARS:
+            raise ShowFileError(f"a number written with {len(node.value)} characters; numbers in a show file are at "
+                                f"most {MAX_NUMBER_CHARS} characters long", file=file, field=field, line=line)
         try:
             return loader.construct_object(node, deep=True)
-        except yaml.YAMLError as exc:
-            raise ShowFileError(f"invalid value {node.value!r}: {getattr(exc, 'problem', exc)}",
-                                file=file, field=format_path(path) or None, line=line) from None
+        except (yaml.YAMLError, ValueError, OverflowError) as exc:
+            shown = node.value if len(node.value) <= 40 else node.value[:37] + "..."
+            raise ShowFileError(f"invalid value {shown!r}: {getattr(exc, 'problem', None) or exc}",
+                                file=file, field=field, line=line) from None
     if isinstance(node, yaml.SequenceNode):
         if node.tag != _SEQ:
             raise _tag_error(node, path, file)
@@ -291,9 +303,33 @@ def read_yaml(path: str | Path) -> tuple[Any, LineMap, str]:
     Raises OSError when the file cannot be read and ShowFileError when it is not acceptable YAML.
     """
     file = str(path)
-    p = Path(path)
-    with p.open("rb") as handle:
-        data = handle.read(MAX_FILE_BYTES + 1)
+    data = _read_regular_file(Path(path), file)
     text = _decode(data, file)
     parsed, lines = parse_yaml(text, file=file)
     return parsed, lines, text
+
+
+def _read_regular_file(path: Path, file: str) -> bytes:
+    """The first ``MAX_FILE_BYTES + 1`` bytes of ``path``, refusing anything but a regular file.
+
+    The file is opened without blocking and checked on its descriptor before reading, so a FIFO
+    without a writer, a device or a directory is refused at once (reading one would block forever,
+    never end, or fail) and nothing can be swapped in between the check and the read."""
+    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0)
+    fd = os.open(path, flags)
+    try:
+        mode = os.fstat(fd).st_mode
+        if not stat.S_ISREG(mode):
+            kind = ("a directory" if stat.S_ISDIR(mode) else "a FIFO (named pipe)" if stat.S_ISFIFO(mode)
+                    else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else "a socket"
+                    if stat.S_ISSOCK(mode) else "not a regular file")
+            raise ShowFileError(f"{kind}, not a show file: only regular files are read", file=file,
+                                hint="give the path of a YAML file")
+        if hasattr(os, "set_blocking"):
+            os.set_blocking(fd, True)
+        with os.fdopen(fd, "rb", closefd=True) as handle:
+            fd = -1
+            return handle.read(MAX_FILE_BYTES + 1)
+    finally:
+        if fd >= 0:
+            os.close(fd)

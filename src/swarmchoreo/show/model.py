@@ -34,6 +34,10 @@ MAX_HZ = 20.0
 MAX_COORD = 10_000.0
 """Largest coordinate or length accepted, metres."""
 
+MIN_COLLISION_RADIUS = 1e-3
+"""Smallest collision radius accepted, m: below a millimetre the ellipsoid is not a vehicle (and
+its inverse overflows)."""
+
 MAX_TEMPO = 1_000.0
 """Fastest tempo accepted, beats per minute."""
 
@@ -56,7 +60,8 @@ Length = Annotated[float, Field(gt=0, le=MAX_COORD)]
 Vec3 = Annotated[list[Coord], Field(min_length=3, max_length=3)]
 Vec2 = Annotated[list[Coord], Field(min_length=2, max_length=2)]
 Size2 = Annotated[list[Length], Field(min_length=2, max_length=2)]
-Radii3 = Annotated[list[Length], Field(min_length=3, max_length=3)]
+Radius = Annotated[float, Field(ge=MIN_COLLISION_RADIUS, le=MAX_COORD)]
+Radii3 = Annotated[list[Radius], Field(min_length=3, max_length=3)]
 Duration = Annotated[float, Field(gt=0, le=MAX_SHOW_SECONDS)]
 Count = Annotated[int, Field(ge=1, le=MAX_DRONES)]
 Angle = Annotated[float, Field(ge=-360_000.0, le=360_000.0)]
