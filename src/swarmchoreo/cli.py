@@ -19,7 +19,6 @@ inside it, so ``swarmchoreo --help`` stays fast) and returns an :class:`ExitCode
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 import traceback
@@ -279,7 +278,9 @@ def _check_json(path: Path, show: Show, checks: Sequence[PrimitiveCheck]) -> str
         "timeline": timeline,
         "primitives": rows,
     }
-    return json.dumps(doc, indent=2)
+    from swarmchoreo.core.jsonio import dumps
+
+    return dumps(doc, indent=2)
 
 
 def _do_check(path: Path, as_json: bool) -> ExitCode:
@@ -322,12 +323,12 @@ def check(
 
 
 # -- preview ----------------------------------------------------------------------------------------
-def _do_preview(path: Path, out_dir: Path) -> ExitCode:
+def _do_preview(path: Path, out_dir: Path, overwrite: bool = False) -> ExitCode:
     from swarmchoreo.report.preview import preview_show
     from swarmchoreo.show import load_show
 
     show = load_show(path)
-    written = preview_show(show.primitives(), out_dir, limits=show.limits)
+    written = preview_show(show.primitives(), out_dir, limits=show.limits, overwrite=overwrite)
     for p in written:
         typer.echo(str(p))
     message(f"wrote {len(written)} figure(s) to {out_dir}")
@@ -343,9 +344,12 @@ def preview(
             "-o", "--out", metavar="DIR", help="Directory for the PNG figures (created if needed).", show_default=False
         ),
     ],
+    overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace existing figures of the same names.")] = False,
 ) -> None:
-    """Write a PNG figure of each primitive of a show (one file per primitive, in show order)."""
-    run(lambda: _do_preview(show, out))
+    """Write a PNG figure of each primitive of a show (one file per primitive, in show order).
+
+    Refuses (exit 2) to replace existing figures unless --overwrite."""
+    run(lambda: _do_preview(show, out, overwrite))
 
 
 # -- plan -------------------------------------------------------------------------------------------
@@ -470,6 +474,7 @@ def _do_plan(
     from swarmchoreo.io.planfile import write_plan
 
     check_destination(out, overwrite=overwrite, directory=True, marker="manifest.json")  # before the work
+    _say_replacing(out, overwrite)
     show = _load_show_for_plan(path, sync)
     choreo, resp = _plan(show, response_path=response, scheduler=scheduler, workers=workers)
     report = choreo.verify()
@@ -581,15 +586,19 @@ def export(
 
 
 # -- view -------------------------------------------------------------------------------------------
-def _do_view(plan_dir: Path, open_browser: bool, color_by: str) -> ExitCode:
-    from swarmchoreo.io.planfile import read_plan
+def _do_view(plan_dir: Path, open_browser: bool, color_by: str, overwrite: bool = False) -> ExitCode:
+    from swarmchoreo.core.files import check_destination
+    from swarmchoreo.io.planfile import read_manifest, read_plan
     from swarmchoreo.report.viewer import write_viewer
 
-    choreo = read_plan(plan_dir)
     if color_by not in ("segment", "speed"):
         error(f"--color-by must be segment or speed, not {color_by!r}")
         return ExitCode.INVALID
-    path = write_viewer(choreo, plan_dir / "viewer.html", color_by=color_by, overwrite=True)  # type: ignore[arg-type]
+    read_manifest(plan_dir)  # a plan directory at all, before its viewer.html is checked
+    target = check_destination(plan_dir / "viewer.html", overwrite=overwrite, directory=False)
+    choreo = read_plan(plan_dir)
+    _say_replacing(target, overwrite)
+    path = write_viewer(choreo, target, color_by=color_by, overwrite=overwrite)  # type: ignore[arg-type]
     typer.echo(str(path))
     if open_browser:
         import webbrowser
@@ -603,24 +612,34 @@ def view(
     plan_dir: PlanDir,
     open_browser: Annotated[bool, typer.Option("--open/--no-open", help="Open the viewer in a browser.")] = False,
     color_by: Annotated[str, typer.Option("--color-by", help="segment or speed.")] = "segment",
+    overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace an existing DIR/viewer.html.")] = False,
 ) -> None:
-    """Write the interactive 3D viewer (self-contained HTML) of a planned show to DIR/viewer.html."""
-    run(lambda: _do_view(plan_dir, open_browser, color_by))
+    """Write the interactive 3D viewer (self-contained HTML) of a planned show to DIR/viewer.html.
+
+    Refuses (exit 2) to replace an existing viewer.html unless --overwrite."""
+    run(lambda: _do_view(plan_dir, open_browser, color_by, overwrite))
 
 
 # -- identify ---------------------------------------------------------------------------------------
 def _do_identify(drone: str | None, log: Path | None, out: Path, overwrite: bool) -> ExitCode:
-    from swarmchoreo.core.files import atomic_file
+    from swarmchoreo.core.files import atomic_file, check_destination
     from swarmchoreo.report.plots import plot_bode
     from swarmchoreo.sync import identify, identify_from_log
 
     if (drone is None) == (log is None):
         error("give exactly one of --drone NAME (simulated tests) or --log FILE (a recorded flight)")
         return ExitCode.INVALID
+    bode_path = out.with_suffix(".png")
+    if bode_path == out:
+        error(f"{out}: the response CSV needs a name that is not .png (its Bode plot is written beside it as .png)")
+        return ExitCode.INVALID
+    for target in (out, bode_path):  # both outputs are refused before the identification runs
+        check_destination(target, overwrite=overwrite, directory=False)
+        _say_replacing(target, overwrite)
     response = identify_from_log(log) if log is not None else identify(drone=str(drone))
     with atomic_file(out, overwrite=overwrite) as tmp:
         response.to_csv(tmp)
-    bode = plot_bode(response, out.with_suffix(".png"), overwrite=True)
+    bode = plot_bode(response, bode_path, overwrite=overwrite)
     typer.echo(str(out))
     message(f"wrote {out} and the Bode plot {bode}")
     return ExitCode.OK
@@ -730,6 +749,7 @@ def _tracking_lines(runs: Sequence[Any]) -> list[str]:
 def _do_simulate(
     plan_dir: Path, sync: str | None, response: Path | None, variation: float, seed: int, overwrite: bool
 ) -> ExitCode:
+    from swarmchoreo.core.files import check_destination
     from swarmchoreo.io.planfile import read_manifest
 
     manifest = read_manifest(plan_dir)
@@ -739,6 +759,7 @@ def _do_simulate(
         return ExitCode.INVALID
     modes = list(SYNC_MODES) if mode == "all" else ["none"] if mode == "none" else ["none", mode]
     out = plan_dir / "simulation"
+    check_destination(out, overwrite=overwrite, directory=True)  # an earlier report: refused before flying
     runs = simulate_plan(
         plan_dir, modes, response_path=response, variation=variation, seed=seed, out=out, overwrite=overwrite
     )
@@ -842,6 +863,7 @@ def _do_demo(out: Path, overwrite: bool) -> ExitCode:
 
     started = time.perf_counter()
     check_destination(out, overwrite=overwrite, directory=True, marker="manifest.json")  # before the work
+    _say_replacing(out, overwrite)
     with resources.as_file(builtin_show_path()) as show_path:
         show = _load_show_for_plan(show_path, None)
         message(f"built-in show {show.name!r}: {show.n_drones} drones, {show.duration:g} s")

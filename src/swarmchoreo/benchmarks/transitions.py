@@ -52,7 +52,6 @@ matrix and compares it, at a smaller N, with solving every pair's equality-const
 
 from __future__ import annotations
 
-import json
 import math
 import multiprocessing
 import os
@@ -1232,6 +1231,8 @@ def main_cli(
     if json_path is not None:
         path = Path(json_path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(json.dumps(result.to_dict(), indent=1) + "\n")
+        from swarmchoreo.core.jsonio import dumps
+
+        path.write_text(dumps(result.to_dict(), indent=1) + "\n")
         out.print(f"wrote {path}")
     return result

@@ -10,7 +10,6 @@ segment boundary. Drone ids in the report are show drone ids.
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -18,6 +17,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from swarmchoreo.core.jsonio import jsonable as _jsonable
 from swarmchoreo.core.limits import Ellipsoid, Limits
 from swarmchoreo.core.proof import SEPARATION_REPORT_CAP, TrajectoryCheck, Violation, check_trajectory
 from swarmchoreo.primitives.motion import MotionPrimitive
@@ -152,7 +152,7 @@ class SafetyReport:
     per_drone: tuple[DroneSafety, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dictionary (infinities as strings)."""
+        """JSON-ready dictionary (non-finite values as ``None``: :mod:`swarmchoreo.core.jsonio`)."""
         return _jsonable(asdict(self))
 
     def to_json(self) -> str:
@@ -232,21 +232,6 @@ def _fmt_sep(value: float) -> str:
 
 def _fmt_opt(value: float | None) -> str:
     return "—" if value is None else f"{value:g}"
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, (np.floating, float)):
-        f = float(value)
-        return f if math.isfinite(f) else str(f)
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    return value
 
 
 def in_show_order(trajectory: Any, order: NDArray[np.intp]) -> Any:

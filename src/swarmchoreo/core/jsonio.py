@@ -47,16 +47,39 @@ def jsonable(value: Any) -> Any:
     return str(value)
 
 
+def _first_nonfinite(value: Any, where: str) -> str | None:
+    if isinstance(value, dict):
+        return next((w for k, v in value.items() if (w := _first_nonfinite(v, f"{where}.{k}")) is not None), None)
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return next((w for i, v in enumerate(value) if (w := _first_nonfinite(v, f"{where}[{i}]")) is not None), None)
+    if isinstance(value, (float, np.floating)) and not math.isfinite(float(value)):
+        return where
+    return None
+
+
 def _key(key: Any) -> str:
     if isinstance(key, Enum):
         return str(key.value)
     return str(key)
 
 
-def dumps(value: Any, *, indent: int | None = 2, sort_keys: bool = False, compact: bool = False) -> str:
+def dumps(
+    value: Any,
+    *,
+    indent: int | None = 2,
+    sort_keys: bool = False,
+    compact: bool = False,
+    require_finite: bool = False,
+) -> str:
     """``value`` encoded under the module's policy. ``indent`` as :func:`json.dumps` (``None``: one
     line); ``compact`` drops the spaces after separators (for embedded or zipped data). Files get a
-    final newline from their writer, not from here."""
+    final newline from their writer, not from here. ``require_finite`` (for flight data, where a
+    ``null`` coordinate would be a broken show): a non-finite value raises ValueError naming where
+    it is, instead of being written as ``null``."""
+    if require_finite:
+        where = _first_nonfinite(value, "$")
+        if where is not None:
+            raise ValueError(f"non-finite value at {where}")
     separators = (",", ":") if compact else None
     return json.dumps(
         jsonable(value), indent=None if compact else indent, sort_keys=sort_keys, separators=separators, allow_nan=False

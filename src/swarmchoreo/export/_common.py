@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 import math
 import re
 from collections.abc import Sequence
 from typing import Any
 
 from swarmchoreo.core.errors import ExportError
+from swarmchoreo.core.jsonio import dumps
 from swarmchoreo.core.types import drone_names as default_drone_names
 from swarmchoreo.export._fit import ChoreographyLike
 
@@ -62,5 +62,6 @@ def generator() -> str:
 
 
 def dumps_json(data: Any) -> str:
-    """Deterministic, readable JSON (sorted keys are not used: field order is meaningful)."""
-    return json.dumps(data, indent=2, allow_nan=False) + "\n"
+    """Deterministic, readable JSON through the one encoder (:mod:`swarmchoreo.core.jsonio`; sorted
+    keys are not used: field order is meaningful), ending in a newline."""
+    return dumps(data, indent=2) + "\n"

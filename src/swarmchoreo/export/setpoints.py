@@ -24,7 +24,6 @@ from coefficients, no finite differences).
 from __future__ import annotations
 
 import io
-import json
 import math
 import os
 from collections.abc import Sequence
@@ -36,6 +35,7 @@ import numpy as np
 
 from swarmchoreo.core.errors import ExportError
 from swarmchoreo.core.files import PRODUCER, atomic_directory, check_destination
+from swarmchoreo.core.jsonio import dumps
 from swarmchoreo.export._common import (
     UNVERIFIED_TEXT,
     check_choreography,
@@ -166,7 +166,8 @@ def write_setpoints(
             with open(tmp / "setpoints.npz", "wb") as fh:
                 np.savez(
                     fh, t=t, position=pos, velocity=vel, acceleration=acc, names=np.array(ids),
-                    rate_hz=np.float64(rate), unverified=np.bool_(unverified), metadata=np.array(json.dumps(meta)),
+                    rate_hz=np.float64(rate), unverified=np.bool_(unverified),
+                    metadata=np.array(dumps(meta, indent=None)),
                 )
         (tmp / "manifest.json").write_text(dumps_json(meta), encoding="utf-8")
         if unverified:

@@ -30,7 +30,6 @@ Lights: a constant colour for the whole show (bytecode ``SET_COLOR r g b <durati
 from __future__ import annotations
 
 import base64
-import json
 import math
 import os
 import zipfile
@@ -43,6 +42,7 @@ import numpy as np
 
 from swarmchoreo.core.errors import ExportError
 from swarmchoreo.core.files import atomic_file, check_destination
+from swarmchoreo.core.jsonio import dumps
 from swarmchoreo.export._common import (
     UNVERIFIED_TEXT,
     check_choreography,
@@ -243,7 +243,7 @@ def write_skyc(
         },
         "media": {},
     }
-    text = json.dumps(show, separators=(",", ":"), allow_nan=False)
+    text = dumps(show, compact=True, require_finite=True)
     with atomic_file(dest, overwrite=overwrite) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
         zf.writestr(zipfile.ZipInfo("show.json", date_time=_ZIP_TIME), text, compress_type=zipfile.ZIP_DEFLATED)
         if unverified:

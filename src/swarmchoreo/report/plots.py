@@ -17,7 +17,7 @@ seconds), ``segments`` (contiguous ``Segment(name, kind, start, end)`` in time o
 Units: metres, seconds, m/s, m/s^2; tilt in degrees (the angle between the thrust direction
 ``a + g e_z`` and vertical). matplotlib is imported inside the drawing functions only, and only its Agg
 canvas is used: no display is needed and the caller's pyplot state is left alone. Files are written
-atomically (a temporary file in the target directory, then ``os.replace``). The numeric helpers
+atomically (through :mod:`swarmchoreo.core.files`). The numeric helpers
 (:func:`separation_series`, :func:`dynamics_series`) do no I/O and scale to ~1000 drones (a KD-tree
 finds the closest pair at each time for large swarms).
 """
@@ -27,7 +27,6 @@ from __future__ import annotations
 import math
 import os
 import re
-import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,6 +36,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from swarmchoreo.core.errors import ExportError, OutputExistsError
+from swarmchoreo.core.files import write_stream_atomic
 from swarmchoreo.core.limits import GRAVITY, Ellipsoid, Limits
 
 if TYPE_CHECKING:
@@ -288,40 +288,22 @@ def _target(path: str | os.PathLike[str], overwrite: bool, what: str) -> Path:
     return out
 
 
-def atomic_write(path: Path, write: Callable[[IO[bytes]], object]) -> None:
-    """Call ``write(fh)`` on a temporary file next to ``path``, then ``os.replace`` it onto ``path``.
-
-    The file gets the mode of the file it replaces, or ``0o644``. Nothing is left behind on failure;
-    an ``OSError`` becomes :class:`~swarmchoreo.core.errors.ExportError`.
-    """
+def write_file(path: Path, write: Callable[[IO[bytes]], object]) -> None:
+    """Call ``write(fh)`` and put the result at ``path`` through the one atomic writer
+    (:func:`swarmchoreo.core.files.write_stream_atomic`, its permission policy included); the
+    overwrite decision was taken by :func:`_target`. An ``OSError`` becomes
+    :class:`~swarmchoreo.core.errors.ExportError`."""
     try:
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        write_stream_atomic(path, write, overwrite=True)
     except OSError as exc:
         raise ExportError(f"cannot write {path}: {exc}") from exc
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-        try:
-            mode = path.stat().st_mode & 0o777
-        except FileNotFoundError:
-            mode = 0o644
-        os.chmod(tmp, mode)
-        os.replace(tmp, path)
-    except BaseException as exc:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        if isinstance(exc, OSError):
-            raise ExportError(f"cannot write {path}: {exc}") from exc
-        raise
 
 
 def _save(fig: Figure, path: Path) -> Path:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     FigureCanvasAgg(fig)
-    atomic_write(path, lambda fh: fig.savefig(fh, format="png", metadata={"Software": None}))
+    write_file(path, lambda fh: fig.savefig(fh, format="png", metadata={"Software": None}))
     return path
 
 

@@ -10,7 +10,7 @@ Each preview has two 3D panels drawn with equal axis aspect and axes in metres:
   hollow markers at the beginning and solid markers at the end of the drawn interval.
 
 If flight ``limits`` are given, their box is drawn in both panels. Files are written atomically
-(a temporary file in the target directory, then ``os.replace``). matplotlib is imported only when a
+(through :mod:`swarmchoreo.core.files`). matplotlib is imported only when a
 preview is drawn, and only its Agg canvas is used: no display is needed and the caller's pyplot
 backend is left alone.
 """
@@ -20,7 +20,6 @@ from __future__ import annotations
 import math
 import os
 import re
-import secrets
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -29,13 +28,14 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarmchoreo.core.errors import ExportError, LimitsError, OutputExistsError, PrimitiveError
+from swarmchoreo.core.files import write_stream_atomic
 from swarmchoreo.core.limits import Limits
 from swarmchoreo.primitives.motion import MotionPrimitive
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-__all__ = ["has_rest_positions", "preview_primitive", "preview_show", "trajectory_window"]
+__all__ = ["has_rest_positions", "preview_paths", "preview_primitive", "preview_show", "trajectory_window"]
 
 FloatArray = NDArray[np.float64]
 
@@ -217,28 +217,11 @@ def _draw(mp: MotionPrimitive, limits: Limits | None, title: str | None, rest_ma
 
 # -- files ---------------------------------------------------------------------------------------------
 def _write_png(fig: Figure, path: Path) -> None:
-    """Render ``fig`` to ``path`` through a temporary file in the same directory and ``os.replace``."""
+    """Render ``fig`` to ``path`` through the one atomic writer (:mod:`swarmchoreo.core.files`)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     FigureCanvasAgg(fig)
-    # os.open with mode 0o666 (not tempfile.mkstemp, which forces 0o600) so the file gets the usual umask
-    while True:
-        tmp = str(path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp")
-        try:
-            fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
-            break
-        except FileExistsError:
-            continue
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fig.savefig(fh, format="png", metadata={"Software": None})
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
+    write_stream_atomic(path, lambda fh: fig.savefig(fh, format="png", metadata={"Software": None}), overwrite=True)
 
 
 def preview_primitive(
@@ -293,22 +276,31 @@ def preview_show(
     out_dir: str | os.PathLike[str],
     *,
     limits: Limits | None = None,
+    overwrite: bool = False,
 ) -> list[Path]:
     """Write one preview per primitive into ``out_dir`` (created if needed); returns the paths in order.
 
     Files are named ``NN-<name>.png``: ``NN`` is the 1-based position in ``primitives``, zero-padded to
     two digits (more for 100 or more primitives), and ``<name>`` is ``mp.name`` with every run of
-    characters other than letters, digits, ``.``, ``_`` and ``-`` replaced by ``-``. Existing files are
-    replaced atomically.
+    characters other than letters, digits, ``.``, ``_`` and ``-`` replaced by ``-``. If any of them
+    exists, :class:`~swarmchoreo.core.errors.OutputExistsError` is raised before anything is drawn,
+    unless ``overwrite`` (then they are replaced atomically).
     """
     items = list(primitives)
     for k, mp in enumerate(items):
         if not isinstance(mp, MotionPrimitive):
             raise PrimitiveError(f"primitives[{k}] is not a MotionPrimitive (got {type(mp).__name__})")
+    targets = preview_paths(items, out_dir)
+    existing = [t for t in targets if t.exists() or t.is_symlink()]
+    if existing and not overwrite:
+        more = f" and {len(existing) - 1} more" if len(existing) > 1 else ""
+        raise OutputExistsError(f"{existing[0]}{more} already exist(s) (pass overwrite=True to replace them)")
+    pairs = zip(items, targets, strict=True)
+    return [preview_primitive(mp, target, limits=limits, overwrite=True) for mp, target in pairs]
+
+
+def preview_paths(primitives: Sequence[MotionPrimitive], out_dir: str | os.PathLike[str]) -> list[Path]:
+    """The files :func:`preview_show` writes for ``primitives`` into ``out_dir``, in order."""
     folder = Path(out_dir)
-    width = max(2, len(str(len(items))))
-    paths = []
-    for k, mp in enumerate(items, start=1):
-        target = folder / f"{k:0{width}d}-{_slug(mp.name)}.png"
-        paths.append(preview_primitive(mp, target, limits=limits))
-    return paths
+    width = max(2, len(str(len(primitives))))
+    return [folder / f"{k:0{width}d}-{_slug(mp.name)}.png" for k, mp in enumerate(primitives, start=1)]

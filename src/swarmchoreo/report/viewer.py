@@ -22,7 +22,6 @@ a browser test or an embedding page can follow the playback.
 from __future__ import annotations
 
 import base64
-import json
 import math
 import os
 from dataclasses import dataclass
@@ -33,8 +32,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarmchoreo.core.errors import ExportError
+from swarmchoreo.core.jsonio import dumps
 from swarmchoreo.core.limits import Limits
-from swarmchoreo.report.plots import _box_edges, _check_choreo, _limits, _target, atomic_write
+from swarmchoreo.report.plots import _box_edges, _check_choreo, _limits, _target, write_file
 
 __all__ = ["VIEWER_DIV_ID", "ViewerTimeline", "viewer_figure", "viewer_timeline", "write_viewer"]
 
@@ -302,15 +302,15 @@ def write_viewer(
     out = _target(path, overwrite, "viewer")
     timeline, fig = _build(choreo, fps=fps, trails=trails, color_by=color_by, trail_seconds=trail_seconds,
                            max_frames=max_frames, limits=limits, title=title)
-    hook = _HOOK % {"times": json.dumps([round(float(t), 3) for t in timeline.times]),
-                    "duration": json.dumps(round(timeline.frame_duration_ms, 3)),
-                    "labels": json.dumps(list(timeline.labels), ensure_ascii=True).replace("<", "\\u003c")}
+    hook = _HOOK % {"times": dumps([round(float(t), 3) for t in timeline.times], indent=None),
+                    "duration": dumps(round(timeline.frame_duration_ms, 3), indent=None),
+                    "labels": dumps(list(timeline.labels), indent=None).replace("<", "\\u003c")}
     html = pio.to_html(fig, include_plotlyjs=True, full_html=True, auto_play=False, validate=False,
                        post_script=hook, div_id=VIEWER_DIV_ID, default_width="100%", default_height="96vh",
                        config={"responsive": True, "displaylogo": False, "scrollZoom": True})
     html = html.replace("<head>", f"<head><title>{_escape(fig['layout']['title']['text'])}</title>", 1)
     data = html.encode("utf-8")
-    atomic_write(out, lambda fh: fh.write(data))
+    write_file(out, lambda fh: fh.write(data))
     return out
 
 

@@ -40,6 +40,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from swarmchoreo.core.errors import CompensationError, PlanningError, SimulationError
+from swarmchoreo.core.jsonio import jsonable as _jsonable
 from swarmchoreo.core.limits import Ellipsoid, Limits
 
 if TYPE_CHECKING:
@@ -182,22 +183,6 @@ class ShowSimulation:
 
 def _rate(t: FloatArray) -> float:
     return float(1.0 / np.median(np.diff(t))) if t.size > 1 else float("nan")
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, np.generic):
-        return value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    if value is None or isinstance(value, (bool, int, float, str)):
-        return value
-    return str(value)
 
 
 # --------------------------------------------------------------------------------------------------
