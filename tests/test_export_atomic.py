@@ -123,6 +123,15 @@ def test_temporaries_of_killed_runs_are_cleaned_by_the_next_write(tmp_path):
     assert is_temporary(stale_dir) and is_temporary(old_legacy) and not is_temporary(unrelated)
 
 
+def test_an_output_moved_aside_by_a_killed_replacement_is_restored(tmp_path):
+    aside = tmp_path / f".plan.old-{_dead_pid()}-0123abcd"
+    (aside / "plan").mkdir(parents=True)
+    (aside / "plan" / "manifest.json").write_text(OURS)
+    write_text_atomic(tmp_path / "other.txt", "x")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["other.txt", "plan"]
+    assert (tmp_path / "plan" / "manifest.json").read_text() == OURS
+
+
 def test_temporary_names_are_never_outputs(tmp_path):
     with pytest.raises(ExportError, match="reserved"):
         write_text_atomic(tmp_path / ".a.txt.tmp-1-abc", "x")

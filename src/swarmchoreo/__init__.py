@@ -22,10 +22,13 @@ from swarmchoreo.core.errors import (
     LimitsError,
     LogFormatError,
     OutputExistsError,
+    PlanFileError,
+    PlanMismatchError,
     PlanningError,
     PrimitiveError,
     ShowFileError,
     SimulationError,
+    UnsafeError,
 )
 from swarmchoreo.core.limits import Ellipsoid, Limits
 from swarmchoreo.primitives import MotionPrimitive, WaveMode, rigid_rotation, surface_wave
@@ -90,10 +93,13 @@ __all__ = [
     "LogFormatError",
     "MotionPrimitive",
     "OutputExistsError",
+    "PlanFileError",
+    "PlanMismatchError",
     "PlanningError",
     "PrimitiveError",
     "ShowFileError",
     "SimulationError",
+    "UnsafeError",
     "WaveMode",
     "__version__",
     "rigid_rotation",

@@ -8,7 +8,8 @@ Each command parses its arguments, calls the library and maps errors to exit cod
 0     success (for ``check``: the show is valid and every primitive is safe)
 1     internal error (a bug: please report it), or an unexpected I/O failure
 2     invalid input: a malformed show file, a missing file, bad arguments
-3     valid but unsafe: e.g. drones of a primitive collide or leave the space
+3     valid but unsafe: e.g. drones of a primitive collide or leave the space, or a plan directory
+      whose files do not belong together (``UnsafeError``)
 130   interrupted (Ctrl-C)
 ====  =======================================================================
 

@@ -85,7 +85,9 @@ def clean_stale_temporaries(parent: str | os.PathLike[str]) -> list[Path]:
     """Delete the temporaries of killed writers in ``parent``; returns what was deleted.
 
     A temporary is stale when the process that made it no longer runs (or, for a name without a
-    process id, when it is older than :data:`STALE_SECONDS`); temporaries of running writers stay."""
+    process id, when it is older than :data:`STALE_SECONDS`); temporaries of running writers stay.
+    A previous output moved aside by a killed replacement (``.NAME.old-*``) is put back under
+    ``NAME`` when nothing took its place, instead of being deleted."""
     removed: list[Path] = []
     try:
         entries = list(Path(parent).iterdir())
@@ -103,6 +105,11 @@ def clean_stale_temporaries(parent: str | os.PathLike[str]) -> list[Path]:
                     continue
             elif now - entry.lstat().st_mtime < STALE_SECONDS:
                 continue
+            original = entry.parent / m.group("name")
+            if m.group("kind") == "old" and (entry / original.name).exists() and not original.exists():
+                # Killed between moving the previous output aside and putting the new one in place:
+                # the previous output is the only copy, so it goes back under its name.
+                os.replace(entry / original.name, original)
             if entry.is_dir() and not entry.is_symlink():
                 shutil.rmtree(entry)
             else:
