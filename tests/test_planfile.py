@@ -262,3 +262,33 @@ def test_a_temporary_directory_is_never_a_plan(planned: Path, tmp_path: Path) ->
     code, text = invoke("view", str(d))
     assert code == 2, text
     assert "temporary directory" in text and not (d / "viewer.html").exists()
+
+
+HOMED = """\
+version: 1
+name: homed
+drones: 4
+space: {min: [-2.5, -2.5, 0.0], max: [2.5, 2.5, 2.5]}
+collision: {radii: [0.14, 0.14, 0.35]}
+limits: {max_velocity: 3.0, max_acceleration: 12.0}
+home: {type: grid, rows: 2, cols: 2, size: [1.6, 1.6], center: [0, 0, 0]}
+sequence:
+  - wave:
+      duration: 4
+      layout: {type: grid, rows: 2, cols: 2, size: [1.6, 1.6], center: [0, 0, 1.2]}
+      modes: [{mu: [1, 1], sin: [0, 0, 0.1], frequency: {hz: 0.5}}]
+"""
+
+
+def test_home_positions_must_be_the_show_files(tmp_path: Path) -> None:
+    planned = _plan(tmp_path, HOMED, "homed")
+    assert read_plan(planned).home is not None  # an untouched plan with takeoff and landing loads
+
+    def move_home(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
+        arrays["home"] = arrays["home"] + np.array([0.0, 0.0, 0.5])
+
+    d = copy_plan(planned, tmp_path / "moved")
+    edit_plan(d, move_home, rehash=True)
+    code, text = invoke("export", str(d), "--format", "setpoints")
+    assert code == 3, text
+    assert "home: the home positions in plan.npz are not the home slots of show.yaml" in text

@@ -383,6 +383,7 @@ def read_plan(directory: str | Path, *, response: Any = None) -> Choreography:
     if manifest.get("drones") != n:
         differences.append(f"drones: plan.npz has {n}, {MANIFEST} says {manifest.get('drones')!r}")
     differences += _span_differences(segments, show.timeline(), manifest.get("segments"))
+    differences += _home_differences(home, show.home_points())
     if differences:
         raise PlanMismatchError(
             f"{d}: the plan's files do not belong together, refusing it: " + "; ".join(differences)
@@ -409,12 +410,34 @@ def _limit_differences(stored: Limits, shown: Limits) -> list[str]:
     return [f"limits.{k}: plan.npz has {a[k]!r}, show.yaml has {b[k]!r}" for k in a if a[k] != b[k]]
 
 
+def _home_differences(stored: np.ndarray | None, shown: np.ndarray | None) -> list[str]:
+    """The stored home positions (drone order) must be the show's home slots, in some order."""
+    if stored is None and shown is None:
+        return []
+    if stored is None or shown is None:
+        return [f"home: plan.npz has {'none' if stored is None else 'home positions'}, show.yaml has "
+                f"{'none' if shown is None else 'home positions'}"]
+
+    def rows(a: np.ndarray) -> np.ndarray:
+        a = np.asarray(a, dtype=float)
+        return a[np.lexsort(a.T[::-1])]
+
+    if stored.shape != np.shape(shown) or not np.array_equal(rows(stored), rows(shown)):
+        return ["home: the home positions in plan.npz are not the home slots of show.yaml"]
+    return []
+
+
+def _text(value: Any) -> str:
+    """An enum's value or a string, as stored in the plan's JSON."""
+    return str(getattr(value, "value", value))
+
+
 def _span_differences(segments: list[Segment], timeline: list[Any], listed: Any) -> list[str]:
     """What differs between the stored segments, the show's timeline and the manifest's segment list,
     plus gaps between segments and trajectory windows that do not cover their segment's span."""
     out: list[str] = []
-    stored = [(s.name, s.kind, s.start, s.end) for s in segments]
-    expected = [(s.name, str(s.kind), s.start, s.end) for s in timeline]
+    stored = [(s.name, _text(s.kind), s.start, s.end) for s in segments]
+    expected = [(s.name, _text(s.kind), s.start, s.end) for s in timeline]
     if stored != expected:
         pairs = enumerate(zip(stored, expected, strict=False))
         diff = next(
