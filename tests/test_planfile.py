@@ -292,3 +292,13 @@ def test_home_positions_must_be_the_show_files(tmp_path: Path) -> None:
     code, text = invoke("export", str(d), "--format", "setpoints")
     assert code == 3, text
     assert "home: the home positions in plan.npz are not the home slots of show.yaml" in text
+
+
+def test_the_exit_code_comes_from_the_error_class_not_its_text() -> None:
+    from swarmchoreo.cli import ExitCode, report
+    from swarmchoreo.core.errors import ShowFileError
+
+    assert report(PlanMismatchError("the files differ")) == ExitCode.UNSAFE
+    assert report(UnsafeError("x")) == ExitCode.UNSAFE
+    assert report(PlanFileError("tampered, unsafe, not proven safe")) == ExitCode.INVALID
+    assert report(ShowFileError("UNSAFE unsafe tampered")) == ExitCode.INVALID

@@ -1231,8 +1231,9 @@ def main_cli(
     if json_path is not None:
         path = Path(json_path)
         path.parent.mkdir(parents=True, exist_ok=True)
+        from swarmchoreo.core.files import write_text_atomic
         from swarmchoreo.core.jsonio import dumps
 
-        path.write_text(dumps(result.to_dict(), indent=1) + "\n")
+        write_text_atomic(path, dumps(result.to_dict(), indent=1) + "\n", overwrite=True)
         out.print(f"wrote {path}")
     return result

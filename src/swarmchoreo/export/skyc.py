@@ -243,7 +243,10 @@ def write_skyc(
         },
         "media": {},
     }
-    text = dumps(show, compact=True, require_finite=True)
+    try:
+        text = dumps(show, compact=True, require_finite=True)
+    except ValueError as exc:  # a null coordinate would be a broken show: refuse it
+        raise ExportError(f"cannot write {dest}: the show data has a {exc}") from None
     with atomic_file(dest, overwrite=overwrite) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
         zf.writestr(zipfile.ZipInfo("show.json", date_time=_ZIP_TIME), text, compress_type=zipfile.ZIP_DEFLATED)
         if unverified:
