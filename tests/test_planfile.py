@@ -302,3 +302,39 @@ def test_the_exit_code_comes_from_the_error_class_not_its_text() -> None:
     assert report(UnsafeError("x")) == ExitCode.UNSAFE
     assert report(PlanFileError("tampered, unsafe, not proven safe")) == ExitCode.INVALID
     assert report(ShowFileError("UNSAFE unsafe tampered")) == ExitCode.INVALID
+
+
+CLOSE_AT_12 = """\
+version: 1
+name: close-at-12
+drones: 2
+space: {min: [-2.5, -2.5, 0.0], max: [2.5, 2.5, 2.5]}
+collision: {radii: [0.14, 0.14, 0.35]}
+limits: {max_velocity: 3.0, max_acceleration: 12.0}
+sequence:
+  - fourier:
+      duration: 4
+      layout: {type: points, points: [[-0.6, 0, 1.2], [0.6, 0, 1.2]]}
+  - transition: {duration: 2}
+  - fourier:
+      duration: 8
+      layout: {type: points, points: [[-0.6, 0, 1.2], [0.6, 0, 1.2]]}
+      modes:
+        - frequency: {hz: 0.041666666666666664}
+          cos_per_drone: [[-0.55, 0, 0], [0.55, 0, 0]]
+"""
+
+
+def test_the_reported_forgery_is_refused(tmp_path: Path) -> None:
+    """The report: the last window cut from [6, 14] to [6, 7] and `safe: true` exported a show whose
+    drones come 0.10 m apart at t = 12 s as verified."""
+    planned = _plan(tmp_path, CLOSE_AT_12, "close")
+    # x = -+0.6 -+ 0.55 cos(2 pi t / 24): at t = 12 the drones are 0.10 m apart, at t = 6 1.2 m.
+    gap = read_plan(planned).evaluate(np.array([6.0, 12.0]))
+    assert np.linalg.norm(gap[:, 0] - gap[:, 1], axis=1) == pytest.approx([1.2, 0.1])
+    d = copy_plan(planned, tmp_path / "forged")
+    edit_plan(d, set_window, rehash=True)
+    code, text = invoke("export", str(d), "--format", "crazyswarm")
+    assert code == 3, text
+    assert "segment 'fourier-2': its trajectory window [6, 7] does not cover the span [6, 14]" in text
+    assert not (d / "exports").exists()
