@@ -125,6 +125,31 @@ class Limits:
             "max_thrust": self.max_thrust,
         }
 
+    def command_envelope(
+        self, *, max_velocity: float = 4.0, max_acceleration: float = 15.0, margin: float = 0.1
+    ) -> Limits:
+        """The envelope a *command* must stay in (a compensated reference, not a motion the drones fly).
+
+        A lag-compensated reference leads and overshoots the desired motion, so it is held to the
+        vehicle's physical limits rather than the show's: speed up to ``max_velocity`` m/s and
+        acceleration up to ``max_acceleration`` m/s^2 (never below the show's own limits), no tilt or
+        thrust limit (with position setpoints the drone never flies the command itself), and the box
+        grown by ``margin`` m on every side (room for the phase lead of an inverted landing near the
+        floor). Defaults: a Crazyflie 2.x class vehicle. The desired motion is still proven against
+        the show's limits (``self``)."""
+        pad = float(margin)
+        if not math.isfinite(pad) or pad < 0:
+            raise LimitsError(f"margin must be >= 0 m, got {margin!r}")
+        return Limits(
+            np.asarray(self.box_min) - pad,
+            np.asarray(self.box_max) + pad,
+            max(float(max_velocity), self.max_velocity),
+            max(float(max_acceleration), self.max_acceleration),
+            None,
+            self.mass,
+            None,
+        )
+
     @property
     def lower(self) -> NDArray[np.float64]:
         return np.asarray(self.box_min)
