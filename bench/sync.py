@@ -21,7 +21,7 @@ drones with +/- ``--variation`` (10 %) parameter variation (mass, thrust curve, 
    0.5 Hz, where the compensated references stay feasible; faster z waves at the same amplitude need
    close to 1 g of downward acceleration once compensated, and flown unchecked the simulated drones
    flip and fall — try ``--show`` with your own). Compensated references are checked against relaxed limits
-   (``relaxed_limits``: 4 m/s, 15 m/s^2, no tilt limit, the show's box grown by ``--box-margin`` 0.1 m:
+   (``Limits.command_envelope``: 4 m/s, 15 m/s^2, no tilt limit, the show's box grown by ``--box-margin`` 0.1 m:
    the full-show inversion leads the landing approach and dips up to a few cm under the floor).
 
 Usage: ``.venv/bin/python bench/sync.py [--json out.json] [--report DIR] [--quick]``
@@ -49,14 +49,10 @@ import yaml  # noqa: E402
 
 import swarmchoreo as sc  # noqa: E402
 from swarmchoreo.core.errors import ChoreoError  # noqa: E402
+from swarmchoreo.report.tracking import write_tracking_report  # noqa: E402
 from swarmchoreo.show import loads_show  # noqa: E402
 from swarmchoreo.sim import simulate  # noqa: E402
-from swarmchoreo.sim.tracking import (  # noqa: E402
-    ShowSimulation,
-    relaxed_limits,
-    simulate_show,
-    write_tracking_report,
-)
+from swarmchoreo.sim.tracking import ShowSimulation, simulate_show  # noqa: E402
 from swarmchoreo.sync import (  # noqa: E402
     FrequencyResponse,
     SineTestReference,
@@ -234,18 +230,18 @@ def bench_show(path: str | None, scale: float) -> sc.show.Show:
     return loads_show(yaml.safe_dump(doc, sort_keys=False), file=f"{path or 'paper_performance.yaml'} (x{scale:g})")
 
 
-def run_show(show: Any, response: FrequencyResponse, *, limits: Any, check: bool, variation: float, seed: int,
+def run_show(show: Any, response: FrequencyResponse, *, limits: Any, variation: float, seed: int,
              delay: float, settle: float) -> dict[str, ShowSimulation | str]:
-    t0 = time.perf_counter()
-    desired = sc.plan_show(dataclasses.replace(show, sync_mode="none"))  # the motion to be seen
-    print(f"\n## Show {show.name!r}: {show.n_drones} drones, {show.duration:g} s (planned in "
-          f"{time.perf_counter() - t0:.1f} s, success {desired.success})")
+    print(f"\n## Show {show.name!r}: {show.n_drones} drones, {show.duration:g} s")
     out: dict[str, ShowSimulation | str] = {}
     for mode in MODES:
         t0 = time.perf_counter()
         try:
-            out[mode] = simulate_show(show, desired=desired, sync=mode, response=response, variation=variation,
-                                      seed=seed, delay=delay, limits=limits, check=check, settle=settle)
+            # the one builder: the same desired motion in every mode, the command of that mode
+            choreo = sc.plan_show(dataclasses.replace(show, sync_mode=mode), sync_response=response,
+                                  command_limits=limits)
+            out[mode] = simulate_show(choreo, variation=variation, seed=seed, delay=delay, settle=settle,
+                                      response_source=response.source)
             print(f"  sync {mode}: {time.perf_counter() - t0:.1f} s")
         except ChoreoError as exc:
             out[mode] = f"{type(exc).__name__}: {exc}"
@@ -343,7 +339,7 @@ def main() -> int:
 
     if args.identify:
         t0 = time.perf_counter()
-        response = identify(frequencies_hz=np.round(np.arange(0.1, 2.01, 0.1), 10))
+        response = identify(frequencies_hz=np.round(np.arange(0.1, 2.01, 0.1), 10), simulator=simulate)
         print(f"identified on the nominal drone in {time.perf_counter() - t0:.1f} s: {response.source}")
     else:
         response = default_response()
@@ -368,10 +364,12 @@ def main() -> int:
 
     if not args.skip_show:
         show = bench_show(args.show, args.amplitude_scale)
-        limits = relaxed_limits(show.limits, margin=args.box_margin)
-        print(f"\ncompensated references checked against: {'nothing (--no-check)' if args.no_check else limits}")
-        runs = run_show(show, response, limits=limits, check=not args.no_check, variation=args.variation,
-                        seed=args.seed, delay=args.delay, settle=1.0)
+        limits = show.limits.command_envelope(margin=args.box_margin)
+        if args.no_check:  # an envelope nothing leaves
+            limits = show.limits.command_envelope(max_velocity=1e6, max_acceleration=1e9, margin=1e3)
+        print(f"\ncommands checked against: {'nothing (--no-check)' if args.no_check else limits}")
+        runs = run_show(show, response, limits=limits, variation=args.variation, seed=args.seed, delay=args.delay,
+                        settle=1.0)
         report["show"] = {"name": show.name, "amplitude_scale": args.amplitude_scale, "checked": not args.no_check,
                           "limits": str(limits), **print_show(runs)}
         sims = [s for s in runs.values() if isinstance(s, ShowSimulation)]

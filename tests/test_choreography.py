@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 import swarmchoreo as sc
-from swarmchoreo.choreography import Choreography, Segment
+from swarmchoreo.choreography import FULL_SYNC_MAX_AMPLIFICATION, Choreography, PlannedSegment
+from swarmchoreo.core.types import SyncMode
 from swarmchoreo.show import loads_show
 
 SHOW = """
@@ -124,7 +125,7 @@ def test_verify_catches_a_broken_show(choreo: Choreography) -> None:
     broken = Choreography(
         [
             *choreo.segments[:3],
-            Segment(seg.name, seg.kind, seg.start, seg.end, squeezed, seg.order),
+            PlannedSegment(seg.name, seg.kind, seg.start, seg.end, squeezed, seg.order),
             *choreo.segments[4:],
         ],
         limits=choreo.limits,
@@ -153,50 +154,81 @@ def test_primitives_pickle_for_process_pools(show: sc.Show) -> None:
     assert back.name == mp.name and np.array_equal(back.sin_amplitudes, mp.sin_amplitudes)
 
 
-def test_sync_primitives_plans_between_compensated_references(show: sc.Show) -> None:
+def test_sync_primitives_commands_compensated_references(show: sc.Show, choreo: Choreography) -> None:
     from swarmchoreo.sync import compensation_factors, default_response
 
     synced = loads_show(SHOW.replace("sequence:", "sync: {mode: primitives}\nsequence:"), file="synced.yaml")
-    choreo = sc.plan_show(synced, executor=ThreadPoolExecutor(2))
-    assert choreo.sync == "primitives" and choreo.success
+    comp = sc.plan_show(synced, executor=ThreadPoolExecutor(2))
+    assert comp.sync is SyncMode.PRIMITIVES and comp.success
     response = default_response()
     wave = show.primitives()[0]
-    planned = choreo.segments[1].trajectory
+    # The desired motion is the designed one; the command is the compensated primitive.
+    assert comp.segments[1].trajectory is not comp.segments[1].command
+    np.testing.assert_array_equal(comp.segments[1].trajectory.sin_amplitudes, wave.sin_amplitudes)
+    commanded = comp.segments[1].command
     kappa, _ = compensation_factors(wave, response)
     # The z amplitude of the wave is scaled by 1/|H(j w)| in z (paper eq. 7).
-    amp = np.hypot(planned.sin_amplitudes[0, :, 2], planned.cos_amplitudes[0, :, 2])
+    amp = np.hypot(commanded.sin_amplitudes[0, :, 2], commanded.cos_amplitudes[0, :, 2])
     np.testing.assert_allclose(amp, kappa[0, 2] * np.abs(wave.sin_amplitudes[0, :, 2]), rtol=1e-12)
     assert kappa[0, 2] > 1.0
-    assert choreo.verify().safe
+    # Same desired plans as without sync, command plans with the same assignments.
+    for a, b in zip(choreo.plans, comp.plans, strict=True):
+        np.testing.assert_array_equal(a.control_points, b.control_points)
+    assert len(comp.command_plans) == len(comp.plans)
+    for p, c in zip(comp.plans, comp.command_plans, strict=True):
+        np.testing.assert_array_equal(p.assignment, c.assignment)
+        assert c.success
+    assert comp.verify().safe
 
 
-def test_sync_full_attaches_a_feasible_compensated_reference() -> None:
+def test_a_choreography_is_immutable(choreo: Choreography) -> None:
+    with pytest.raises(AttributeError, match="immutable"):
+        choreo.reference = object()  # type: ignore[misc]
+    with pytest.raises(AttributeError, match="immutable"):
+        choreo.sync = SyncMode.FULL  # type: ignore[misc]
+    assert choreo.verify() is choreo.verify()  # proven once, cached out of sight
+    with pytest.raises(ValueError):
+        choreo.home[0, 0] = 5.0  # type: ignore[index]
+    back = pickle.loads(pickle.dumps(choreo))
+    t = np.linspace(choreo.start, choreo.end, 20)
+    np.testing.assert_array_equal(back.evaluate(t), choreo.evaluate(t))
+
+
+def test_sync_full_commands_a_feasible_compensated_reference(choreo: Choreography) -> None:
     # Without takeoff and landing: the inverted reference leads the motion, and near the floor that
     # lead can dip below the box (plan_show then refuses with a CompensationError naming time and drone).
     text = SHOW.replace("sequence:", "sync: {mode: full}\nsequence:")
     text = "\n".join(line for line in text.splitlines() if not line.startswith("home:"))
-    # Amplification needs headroom: the commanded reference moves faster than the designed motion.
-    text = (
-        text.replace("max_tilt_deg: 40", "max_tilt_deg: 60")
-        .replace("max_velocity: 3.0", "max_velocity: 4.5")
-        .replace("max_acceleration: 12.0", "max_acceleration: 16.0")
-    )
     synced = loads_show(text, file="synced.yaml")
-    choreo = sc.plan_show(synced, executor=ThreadPoolExecutor(2))
-    ref = choreo.command()
-    assert ref is not choreo and ref.reference is choreo.reference and choreo.reference is not None
-    assert ref.segments == choreo.segments
-    t = np.linspace(choreo.start, choreo.end, 50)
+    full = sc.plan_show(synced, executor=ThreadPoolExecutor(2))
+    assert full.sync is SyncMode.FULL and full.reference is not None
+    ref = full.command()
+    assert ref is not full and ref.reference is full.reference and ref.segments == full.segments
+    t = np.linspace(full.start, full.end, 50)
     assert ref.evaluate(t).shape == (50, 9, 3)
-    # The correction leads the motion: it differs from the plan where the drones move.
-    assert np.max(np.abs(ref.evaluate(t) - choreo.evaluate(t))) > 0.01
+    # The correction leads the motion: it differs from the desired motion where the drones move.
+    assert np.max(np.abs(ref.evaluate(t) - full.evaluate(t))) > 0.01
+    # One amplification constant: the band ends where the model gain falls to 1/FULL_SYNC_MAX_AMPLIFICATION.
+    model, bw = full.reference.model, full.reference.bandwidth_hz
+
+    def gain(f: float, axis: int) -> float:
+        return abs(complex(model.response(np.array([f]), axis=axis)[0]))
+
+    assert all(gain(bw, i) >= 1.0 / FULL_SYNC_MAX_AMPLIFICATION for i in full.reference.axes)
+    assert any(gain(bw + 0.002, i) < 1.0 / FULL_SYNC_MAX_AMPLIFICATION for i in full.reference.axes)
+    # The command stays inside the command envelope (the show's box grown by 0.1 m).
+    lo = np.asarray(full.command_limits.box_min) - 1e-6
+    assert np.all(ref.evaluate(np.linspace(full.start, full.end, 400)) >= lo)
+    assert full.command_limits == synced.limits.command_envelope()
 
 
 def test_builtin_response_matches_a_fresh_identification() -> None:
     from swarmchoreo.sync import default_response
 
     shipped = default_response()
-    fresh = sc.identify(frequencies_hz=[0.5, 1.0])
+    from swarmchoreo.sim import simulate
+
+    fresh = sc.identify(frequencies_hz=[0.5, 1.0], simulator=simulate)
     np.testing.assert_allclose(np.abs(fresh.at([0.5, 1.0])), np.abs(shipped.at([0.5, 1.0])), rtol=0.01)
 
 

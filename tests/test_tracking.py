@@ -1,7 +1,8 @@
-"""Closed-loop tracking of a whole show (swarmchoreo.sim.tracking)."""
+"""Closed-loop tracking of a whole show (swarmchoreo.sim.tracking) and its report (swarmchoreo.report.tracking)."""
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 
@@ -10,15 +11,10 @@ import pytest
 
 import swarmchoreo as sc
 from swarmchoreo.core.errors import SimulationError
+from swarmchoreo.core.types import SyncMode
+from swarmchoreo.report.tracking import write_tracking_report
 from swarmchoreo.show import loads_show
-from swarmchoreo.sim.tracking import (
-    ShowSimulation,
-    compensated_choreography,
-    min_separation,
-    relaxed_limits,
-    simulate_show,
-    write_tracking_report,
-)
+from swarmchoreo.sim.tracking import ShowSimulation, min_separation, simulate_show
 from swarmchoreo.sync import FrequencyResponse, compensate, default_response
 
 TINY = """
@@ -55,18 +51,24 @@ def show() -> sc.show.Show:
     return loads_show(TINY, file="tiny.yaml")
 
 
-@pytest.fixture(scope="module")
-def desired(show: sc.show.Show) -> sc.Choreography:
-    return sc.plan_show(show)
+def with_sync(show: sc.show.Show, mode: str) -> sc.show.Show:
+    return dataclasses.replace(show, sync_mode=mode)
 
 
 @pytest.fixture(scope="module")
-def runs(show: sc.show.Show, desired: sc.Choreography) -> dict[str, ShowSimulation]:
-    # nominal drones (no variation): the response was identified on the nominal drone. The whole-show
-    # inversion leads the landing and dips a few mm under the floor: check against a box grown by 5 cm.
-    lim = relaxed_limits(show.limits, margin=0.05)
-    return {m: simulate_show(show, desired=desired, sync=m, seed=0, limits=lim)
-            for m in ("none", "primitives", "full")}
+def choreos(show: sc.show.Show) -> dict[str, sc.Choreography]:
+    return {m: sc.plan_show(with_sync(show, m)) for m in ("none", "primitives", "full")}
+
+
+@pytest.fixture(scope="module")
+def desired(choreos: dict[str, sc.Choreography]) -> sc.Choreography:
+    return choreos["none"]
+
+
+@pytest.fixture(scope="module")
+def runs(choreos: dict[str, sc.Choreography]) -> dict[str, ShowSimulation]:
+    # nominal drones (no variation): the response was identified on the nominal drone
+    return {m: simulate_show(c, seed=0) for m, c in choreos.items()}
 
 
 def test_modes_run_and_share_the_desired_motion(runs: dict[str, ShowSimulation], desired: sc.Choreography) -> None:
@@ -148,62 +150,65 @@ def test_min_separation_large_swarm_path_agrees() -> None:
     assert fast.time == k
 
 
-def test_subset_of_drones(show: sc.show.Show, desired: sc.Choreography) -> None:
-    sim = simulate_show(show, desired=desired, sync="none", drones=[3, 1])
+def test_subset_of_drones(desired: sc.Choreography) -> None:
+    sim = simulate_show(desired, drones=[3, 1])
     assert sim.drones.tolist() == [3, 1]
     np.testing.assert_allclose(sim.desired, desired.evaluate(sim.t)[:, [3, 1]])
     assert set(sim.min_separation.drones) == {1, 3}
     with pytest.raises(SimulationError, match="distinct ids"):
-        simulate_show(show, desired=desired, drones=[0, 0])
+        simulate_show(desired, drones=[0, 0])
     with pytest.raises(SimulationError, match="distinct ids"):
-        simulate_show(show, desired=desired, drones=[4])
+        simulate_show(desired, drones=[4])
 
 
-def test_compensated_choreography_keeps_identities(desired: sc.Choreography) -> None:
+def test_sync_primitives_command_keeps_identities(choreos: dict[str, sc.Choreography]) -> None:
+    desired, comp = choreos["none"], choreos["primitives"]
     resp = default_response()
-    comp = compensated_choreography(desired, resp)
-    assert comp.sync == "primitives" and comp.success
+    assert comp.sync is SyncMode.PRIMITIVES and comp.success
     t = np.linspace(desired.start, desired.end, 500)
-    for a, b in zip(desired.segments, comp.segments, strict=True):
+    # the desired motion does not depend on the sync mode
+    np.testing.assert_array_equal(comp.evaluate(t), desired.evaluate(t))
+    command = comp.command()
+    for k, (a, b) in enumerate(zip(desired.segments, comp.segments, strict=True)):
         assert (a.name, a.kind, a.start, a.end) == (b.name, b.kind, b.start, b.end)
         np.testing.assert_array_equal(a.order, b.order)
+        tt = t[(t >= a.start) & (t < a.end)]
         if a.kind == "primitive":
-            tt = t[(t >= a.start) & (t < a.end)]
-            np.testing.assert_allclose(b.evaluate(tt), compensate(a.trajectory, resp).evaluate(tt)[:, a.order])
-    # continuous across segment boundaries (position and velocity), drone by drone
+            want = compensate(a.trajectory, resp).evaluate(tt)[:, a.order]
+            np.testing.assert_allclose(command.evaluate(tt), want)
+        else:  # planned between the compensated primitives with the desired motion's assignment
+            assert b.command_plan is not None and b.command_plan.success
+            np.testing.assert_array_equal(b.command_plan.assignment, a.plan.assignment)
+            assert np.max(np.abs(command.evaluate(tt) - desired.evaluate(tt))) > 1e-3, k
+    # the command is continuous across segment boundaries (position and velocity), drone by drone
     for seg in comp.segments[1:]:
-        left = comp.segments[comp.segments.index(seg) - 1]
         for k in (0, 1):
-            np.testing.assert_allclose(left.evaluate([seg.start], k), seg.evaluate([seg.start], k), atol=1e-6)
+            left = command.evaluate([seg.start - 1e-9], k)
+            np.testing.assert_allclose(left, command.evaluate([seg.start], k), atol=1e-5)
 
 
-def test_unity_response_reproduces_the_desired_show(desired: sc.Choreography) -> None:
+def test_unity_response_commands_the_desired_show(show: sc.show.Show, desired: sc.Choreography) -> None:
     unity = FrequencyResponse([0.05, 5.0], np.ones((3, 2)), np.zeros((3, 2)), source="unity")
-    comp = compensated_choreography(desired, unity)
+    comp = sc.plan_show(with_sync(show, "primitives"), sync_response=unity)
     t = np.linspace(desired.start, desired.end, 400)
-    np.testing.assert_allclose(comp.evaluate(t), desired.evaluate(t), atol=1e-9)
+    np.testing.assert_allclose(comp.command().evaluate(t), desired.evaluate(t), atol=1e-6)
 
 
-def test_bad_arguments(show: sc.show.Show, desired: sc.Choreography) -> None:
-    with pytest.raises(SimulationError, match="unknown sync mode"):
-        simulate_show(show, desired=desired, sync="bogus")  # type: ignore[arg-type]
-    with pytest.raises(SimulationError, match="needs a Show or a Choreography"):
+def test_bad_arguments(show: sc.show.Show) -> None:
+    with pytest.raises(SimulationError, match="needs a planned Choreography"):
+        simulate_show(show)  # type: ignore[arg-type]
+    with pytest.raises(SimulationError, match="needs a planned Choreography"):
         simulate_show(42)  # type: ignore[arg-type]
-    comp = compensated_choreography(desired, default_response())
-    with pytest.raises(SimulationError, match="already compensated"):
-        simulate_show(comp, sync="primitives")
 
 
-def test_choreography_input(desired: sc.Choreography, runs: dict[str, ShowSimulation]) -> None:
-    sim = simulate_show(desired, sync="primitives", limits=relaxed_limits(desired.limits, margin=0.05))
-    np.testing.assert_allclose(sim.actual, runs["primitives"].actual)
-
-
-def test_relaxed_limits(show: sc.show.Show) -> None:
-    lim = relaxed_limits(show.limits, margin=0.1)
-    assert lim.max_velocity == 4.0 and lim.max_acceleration == 15.0 and lim.max_tilt_deg is None
-    np.testing.assert_allclose(lim.lower, np.asarray(show.limits.box_min) - 0.1)
-    np.testing.assert_allclose(lim.upper, np.asarray(show.limits.box_max) + 0.1)
+def test_simulation_flies_the_command_it_is_given(choreos: dict[str, sc.Choreography],
+                                                   runs: dict[str, ShowSimulation]) -> None:
+    for mode, sim in runs.items():
+        np.testing.assert_array_equal(sim.commanded, choreos[mode].command().evaluate(sim.t))
+        assert sim.reference is not None and sim.desired_choreography is choreos[mode]
+    # the uncompensated baseline of a synchronized plan is its own desired motion, flown as it is
+    base = simulate_show(choreos["primitives"].desired_only())
+    np.testing.assert_array_equal(base.actual, runs["none"].actual)
 
 
 def test_report_files(runs: dict[str, ShowSimulation], tmp_path) -> None:  # type: ignore[no-untyped-def]

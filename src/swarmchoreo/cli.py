@@ -33,8 +33,10 @@ from typer.exceptions import TyperException
 
 if TYPE_CHECKING:
     from swarmchoreo.core.errors import ChoreoError
+    from swarmchoreo.core.types import SyncMode
     from swarmchoreo.primitives.checks import PrimitiveCheck
     from swarmchoreo.show import Show
+    from swarmchoreo.workflows import ExportResult, ProgressEvent
 
 DEBUG_ENV = "SWARMCHOREO_DEBUG"
 """Environment variable: when set (to anything but 0/false/no), errors also print their traceback."""
@@ -373,60 +375,50 @@ def _progress() -> Any:
     )
 
 
-def _load_show_for_plan(path: Path, sync: str | None) -> Show:
-    from dataclasses import replace
+class _StageProgress:
+    """Draws a workflow's progress events: a progress bar on a terminal, one line per stage (on
+    stderr) when piped."""
 
+    def __init__(self) -> None:
+        from rich.console import Console
+
+        self._bar = _progress() if Console(stderr=True).is_terminal else None
+        self._task: Any = None
+        self._last: tuple[str, str] | None = None
+
+    def __enter__(self) -> _StageProgress:
+        if self._bar is not None:
+            self._bar.__enter__()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self._bar is not None:
+            self._bar.__exit__(*exc)  # type: ignore[arg-type]
+
+    def __call__(self, event: ProgressEvent) -> None:
+        label = event.stage.value + (f" ({event.detail})" if event.detail else "")
+        if self._bar is not None:
+            if self._task is None:
+                self._task = self._bar.add_task(label, total=event.total)
+            self._bar.update(self._task, description=label, completed=event.done, total=event.total)
+            return
+        key = (event.stage.value, event.detail)
+        if self._last is None or (key != self._last and (event.detail or key[0] != self._last[0])):
+            message(f"{label} ...")
+            self._last = key
+
+
+def _sync_option(sync: str | None) -> SyncMode | None:
+    """The --sync option as a mode (a ShowFileError naming the option otherwise)."""
     from swarmchoreo.core.errors import ShowFileError
-    from swarmchoreo.show import load_show
+    from swarmchoreo.core.types import SyncMode
 
-    show = load_show(path)
-    if sync is not None:
-        if sync not in ("none", "primitives", "full"):
-            raise ShowFileError(f"unknown sync mode {sync!r}", file="--sync", hint="use none, primitives or full")
-        show = replace(show, sync_mode=sync)
-    return show
-
-
-def _plan(show: Show, *, response_path: Path | None, scheduler: str | None, workers: int | None) -> tuple[Any, Any]:
-    """Plan and verify ``show`` with progress bars; returns (choreography, response or None)."""
-    from concurrent.futures import ProcessPoolExecutor
-
-    from swarmchoreo.choreography import plan_show
-
-    response = None
-    if show.sync_mode != "none":
-        from swarmchoreo.sync import FrequencyResponse, default_response
-
-        response = FrequencyResponse.from_csv(response_path) if response_path else default_response()
-    executor: Any = None
-    client: Any = None
-    if scheduler:
-        try:
-            from dask.distributed import Client
-        except ImportError:
-            from swarmchoreo.core.errors import PlanningError
-
-            raise PlanningError("--scheduler needs dask.distributed: pip install 'swarmchoreo[cluster]'") from None
-        client = Client(scheduler)
-        executor = client.get_executor()
-    elif workers is not None:
-        executor = ProcessPoolExecutor(max_workers=max(1, workers))
+    if sync is None:
+        return None
     try:
-        with _progress() as bar:
-            task = bar.add_task("planning transitions", total=None)
-
-            def tick(done: int, total: int) -> None:
-                bar.update(task, completed=done, total=total)
-
-            choreo = plan_show(show, executor=executor, progress=tick, sync_response=response)
-            bar.update(task, description="proving the show safe", completed=0, total=None)
-            choreo.verify()
-    finally:
-        if client is not None:
-            client.close()
-        elif executor is not None:
-            executor.shutdown()
-    return choreo, response
+        return SyncMode.parse(sync)
+    except ValueError:
+        raise ShowFileError(f"unknown sync mode {sync!r}", file="--sync", hint="use none, primitives or full") from None
 
 
 def _summary(report: Any) -> str:
@@ -454,14 +446,21 @@ def _do_plan(
     scheduler: str | None,
     workers: int | None,
 ) -> ExitCode:
-    from swarmchoreo.core.files import check_destination
-    from swarmchoreo.io.planfile import write_plan
+    from swarmchoreo.workflows import plan_and_prove
 
-    check_destination(out, overwrite=overwrite, directory=True, marker="manifest.json")  # before the work
-    show = _load_show_for_plan(path, sync)
-    choreo, resp = _plan(show, response_path=response, scheduler=scheduler, workers=workers)
-    report = choreo.verify()
-    write_plan(choreo, out, report=report, show_source=path, response=resp, overwrite=overwrite)
+    mode = _sync_option(sync)
+    with _StageProgress() as progress:
+        result = plan_and_prove(
+            path,
+            out=out,
+            overwrite=overwrite,
+            sync=mode,
+            response=response,
+            scheduler=scheduler,
+            workers=workers,
+            progress=progress,
+        )
+    report = result.report
     if not report.safe:
         message(
             f"{path}: planned but UNSAFE ({len(report.violations)} violation(s)); report in {out / 'safety.md'}; "
@@ -502,46 +501,34 @@ def plan(
 
 
 # -- export -----------------------------------------------------------------------------------------
-FORMATS = ("crazyswarm", "setpoints", "skyc")
-
-
-def export_plan(
-    choreo: Any, fmt: str, dest: Path, *, unverified: bool, overwrite: bool, shown: Path | None = None
-) -> str:
-    """Write one export of a (verified or forced) choreography; returns a one-line summary naming
-    ``shown`` (default ``dest``: where the user will find it)."""
-    from swarmchoreo.export import write_crazyswarm, write_setpoints, write_skyc
-
-    target = choreo.command()
-    if fmt == "crazyswarm":
-        cs = write_crazyswarm(target, dest, unverified=unverified, overwrite=overwrite)
-        return f"crazyswarm: {shown or dest} ({len(cs.drones)} drones, max error {1000 * cs.max_error:.2f} mm)"
-    if fmt == "setpoints":
-        write_setpoints(target, dest, unverified=unverified, overwrite=overwrite)
-        return f"setpoints: {shown or dest}"
-    sk = write_skyc(target, dest, unverified=unverified, overwrite=overwrite)
-    return f"skyc: {shown or dest} (max error {1000 * sk.max_error:.2f} mm)"
+def _export_line(result: ExportResult) -> str:
+    """One line saying where an export is (and how closely its fit follows the command)."""
+    fit = "" if result.max_error is None else f"max error {1000 * result.max_error:.2f} mm"
+    if result.format.value == "crazyswarm":
+        fit = f" ({result.n_drones} drones, {fit})"
+    elif fit:
+        fit = f" ({fit})"
+    return f"{result.format.value}: {result.path}{fit}"
 
 
 def _do_export(plan_dir: Path, fmt: str, out: Path | None, force: bool, overwrite: bool) -> ExitCode:
-    from swarmchoreo.io.planfile import read_manifest, read_plan
+    from swarmchoreo.workflows import ExportFormat, export
 
-    if fmt not in FORMATS:
-        error(f"unknown format {fmt!r}: use one of {', '.join(FORMATS)}")
+    try:
+        form = ExportFormat.parse(fmt)
+    except ValueError as exc:
+        error(str(exc))
         return ExitCode.INVALID
-    manifest = read_manifest(plan_dir)
-    choreo = read_plan(plan_dir)
-    safe = bool(manifest.get("safe")) and choreo.verify().safe
-    if not safe and not force:
+    with _StageProgress() as progress:
+        result = export(plan_dir, form, out=out, force=force, overwrite=overwrite, progress=progress)
+    if result.refused:
         error(
             f"{plan_dir}: the plan is not proven safe (see {plan_dir / 'safety.md'}); refusing to export. "
             "Pass --force to export it anyway, stamped as UNVERIFIED."
         )
         return ExitCode.UNSAFE
-    dest = out or plan_dir / "exports" / (f"{choreo.name}.skyc" if fmt == "skyc" else fmt)
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    message(export_plan(choreo, fmt, dest, unverified=not safe, overwrite=overwrite))
-    if not safe:
+    message(_export_line(result))
+    if result.unverified:
         message("warning: exported an UNVERIFIED plan (--force)")
     return ExitCode.OK
 
@@ -599,7 +586,12 @@ def _do_identify(drone: str | None, log: Path | None, out: Path, overwrite: bool
     if (drone is None) == (log is None):
         error("give exactly one of --drone NAME (simulated tests) or --log FILE (a recorded flight)")
         return ExitCode.INVALID
-    response = identify_from_log(log) if log is not None else identify(drone=str(drone))
+    if log is not None:
+        response = identify_from_log(log)
+    else:
+        from swarmchoreo.sim import simulate as simulator
+
+        response = identify(drone=str(drone), simulator=simulator)
     with atomic_file(out, overwrite=overwrite) as tmp:
         response.to_csv(tmp)
     bode = plot_bode(response, out.with_suffix(".png"), overwrite=True)
@@ -633,64 +625,6 @@ def identify(
 
 
 # -- simulate ---------------------------------------------------------------------------------------
-SYNC_MODES = ("none", "primitives", "full")
-
-
-def simulate_plan(
-    plan_dir: Path,
-    modes: Sequence[str],
-    *,
-    response_path: Path | None,
-    variation: float,
-    seed: int,
-    out: Path,
-    overwrite: bool,
-) -> list[Any]:
-    """Fly the show of a plan directory on the simulator for each sync mode; write the tracking report."""
-    from dataclasses import replace
-
-    from swarmchoreo.choreography import plan_show
-    from swarmchoreo.io.planfile import read_plan
-    from swarmchoreo.show import load_show
-    from swarmchoreo.sim.tracking import relaxed_limits, simulate_show, write_tracking_report
-    from swarmchoreo.sync import FrequencyResponse, default_response
-
-    planned = read_plan(plan_dir)
-    response = (
-        FrequencyResponse.from_csv(response_path)
-        if response_path
-        else FrequencyResponse.from_csv(plan_dir / "response.csv")
-        if (plan_dir / "response.csv").is_file()
-        else default_response()
-    )
-    if planned.sync == "none":
-        desired = planned
-    else:  # the motion the audience should see: the same show planned without compensation
-        show = load_show(plan_dir / "show.yaml")
-        desired = plan_show(replace(show, sync_mode="none"))
-    # Compensated references are commands, not motions: checked against the drone's physical limits,
-    # with a little room below the floor for the phase lead of a fully inverted landing.
-    limits = relaxed_limits(desired.limits, margin=0.1)
-    runs = []
-    with _progress() as bar:
-        task = bar.add_task("simulating", total=len(modes))
-        for mode in modes:
-            bar.update(task, description=f"simulating (sync {mode})")
-            runs.append(
-                simulate_show(
-                    desired,
-                    sync=mode,  # type: ignore[arg-type]
-                    response=response,
-                    variation=variation,
-                    seed=seed,
-                    limits=limits,
-                )
-            )
-            bar.advance(task)
-    write_tracking_report(runs, out, overwrite=overwrite)
-    return runs
-
-
 def _tracking_lines(runs: Sequence[Any]) -> list[str]:
     base = next((r for r in runs if r.sync == "none"), None)
     lines = []
@@ -712,21 +646,29 @@ def _tracking_lines(runs: Sequence[Any]) -> list[str]:
 def _do_simulate(
     plan_dir: Path, sync: str | None, response: Path | None, variation: float, seed: int, overwrite: bool
 ) -> ExitCode:
+    from swarmchoreo.core.types import SyncMode
     from swarmchoreo.io.planfile import read_manifest
+    from swarmchoreo.workflows import simulate
 
-    manifest = read_manifest(plan_dir)
-    mode = sync or manifest.get("sync", "none")
-    if mode not in (*SYNC_MODES, "all"):
-        error(f"unknown sync mode {mode!r}: use none, primitives, full or all")
-        return ExitCode.INVALID
-    modes = list(SYNC_MODES) if mode == "all" else ["none"] if mode == "none" else ["none", mode]
-    out = plan_dir / "simulation"
-    runs = simulate_plan(
-        plan_dir, modes, response_path=response, variation=variation, seed=seed, out=out, overwrite=overwrite
-    )
-    for line in _tracking_lines(runs):
+    read_manifest(plan_dir)  # a plan directory, or exit 2 before any work
+    modes: list[SyncMode] | None = None
+    if sync == "all":
+        modes = list(SyncMode)
+    elif sync is not None:
+        try:
+            mode = SyncMode.parse(sync)
+        except ValueError:
+            error(f"unknown sync mode {sync!r}: use none, primitives, full or all")
+            return ExitCode.INVALID
+        modes = [SyncMode.NONE] if mode is SyncMode.NONE else [SyncMode.NONE, mode]
+    with _StageProgress() as progress:
+        result = simulate(
+            plan_dir, modes=modes, response=response, variation=variation, seed=seed, overwrite=overwrite,
+            progress=progress,
+        )
+    for line in _tracking_lines(result.runs):
         message(line)
-    message(f"wrote the tracking report to {out}")
+    message(f"wrote the tracking report to {result.out}")
     return ExitCode.OK
 
 
@@ -750,8 +692,9 @@ def simulate(
 ) -> None:
     """Fly a planned show on the closed-loop Crazyflie simulator and report how well the drones track it.
 
-    Writes DIR/simulation/: tracking.json, tracking.md and figures (desired vs compensated reference vs
-    actual, like the paper's Fig. 7; tracking error over time), and the simulated drones' closest approach."""
+    The plan's own sync mode flies exactly the command its exports write. Writes DIR/simulation/:
+    tracking.json, tracking.md and figures (desired vs commanded reference vs actual, like the paper's
+    Fig. 7; tracking error over time), and the simulated drones' closest approach."""
     run(lambda: _do_simulate(plan_dir, sync, response, variation, seed, overwrite))
 
 
@@ -808,69 +751,27 @@ def bench_transitions(
 
 
 # -- demo -------------------------------------------------------------------------------------------
-def builtin_show_path() -> Any:
-    from importlib import resources
-
-    return resources.files("swarmchoreo") / "data" / "paper_performance.yaml"
-
-
 def _do_demo(out: Path, overwrite: bool) -> ExitCode:
-    import time
-    from importlib import resources
+    from swarmchoreo.workflows import demo
 
-    from swarmchoreo.core.files import check_destination
-    from swarmchoreo.io.planfile import write_plan
-    from swarmchoreo.report.viewer import write_viewer
-
-    started = time.perf_counter()
-    check_destination(out, overwrite=overwrite, directory=True, marker="manifest.json")  # before the work
-    with resources.as_file(builtin_show_path()) as show_path:
-        show = _load_show_for_plan(show_path, None)
-        message(f"built-in show {show.name!r}: {show.n_drones} drones, {show.duration:g} s")
-        choreo, response = _plan(show, response_path=None, scheduler=None, workers=None)
-        report = choreo.verify()
-        lines: list[str] = []
-
-        def extras(tmp: Path) -> None:
-            if report.safe:
-                (tmp / "exports").mkdir()
-                for fmt, name in (
-                    ("crazyswarm", "crazyswarm"),
-                    ("setpoints", "setpoints"),
-                    ("skyc", f"{choreo.name}.skyc"),
-                ):
-                    lines.append(
-                        export_plan(
-                            choreo,
-                            fmt,
-                            tmp / "exports" / name,
-                            unverified=False,
-                            overwrite=False,
-                            shown=out / "exports" / name,
-                        )
-                    )
-            write_viewer(choreo, tmp / "viewer.html")
-            lines.append(f"viewer: {out / 'viewer.html'}")
-
-        write_plan(
-            choreo, out, report=report, show_source=show_path, response=response, overwrite=overwrite, extra=extras
-        )
-    for line in lines:
-        message(line)
-    if report.safe:
-        runs = simulate_plan(
-            out, SYNC_MODES, response_path=None, variation=0.0, seed=0, out=out / "simulation", overwrite=True
-        )
-        for line in _tracking_lines(runs):
+    with _StageProgress() as progress:
+        result = demo(out, overwrite=overwrite, progress=progress)
+    show = result.plan.show
+    report = result.plan.report
+    message(f"built-in show {show.name!r}: {show.n_drones} drones, {show.duration:g} s")
+    for exp in result.exports:
+        message(_export_line(exp))
+    message(f"viewer: {result.viewer}")
+    if result.simulation is not None:
+        for line in _tracking_lines(result.simulation.runs):
             message(line)
-        message(f"simulation report: {out / 'simulation' / 'tracking.md'}")
-    elapsed = time.perf_counter() - started
+        message(f"simulation report: {result.simulation.out / 'tracking.md'}")
     if not report.safe:
         message(f"the built-in show is NOT proven safe: see {out / 'safety.md'}")
         _print_violations(report)
         return ExitCode.UNSAFE
     message(f"proven safe: {_summary(report)}")
-    message(f"wrote {out} in {elapsed:.1f} s (open {out / 'viewer.html'} in a browser)")
+    message(f"wrote {out} in {result.elapsed:.1f} s (open {out / 'viewer.html'} in a browser)")
     return ExitCode.OK
 
 

@@ -1,21 +1,22 @@
-"""The one builder of a whole show (:func:`plan_show`) and its result, the :class:`Choreography`."""
+"""The one builder of a whole show (:func:`plan_show`) and its result, the :class:`Choreography`:
+per segment the flown span, the desired motion and the command."""
 
 from swarmchoreo.choreography.model import (
     FULL_SYNC_MAX_AMPLIFICATION,
     Choreography,
     CommandedShow,
-    Segment,
-    attach_full_sync,
+    PlannedSegment,
     plan_show,
     static_primitive,
+    with_full_sync,
 )
 
 __all__ = [
     "FULL_SYNC_MAX_AMPLIFICATION",
     "Choreography",
     "CommandedShow",
-    "Segment",
-    "attach_full_sync",
+    "PlannedSegment",
     "plan_show",
     "static_primitive",
+    "with_full_sync",
 ]

@@ -1,39 +1,57 @@
 """A whole planned show: primitives, the transitions between them, takeoff and landing.
 
-``plan_show(show)`` plans every transition of a validated :class:`~swarmchoreo.show.Show` (with the
-same planner and guarantees for takeoff from and landing on the ``home`` layout) and returns a
-:class:`Choreography`. Transitions are independent once their primitives are fixed, so they are
-planned concurrently on any :class:`concurrent.futures.Executor` (default: a local process pool).
+``plan_show(show)`` is the one builder of a :class:`Choreography`. It plans every transition of a
+validated :class:`~swarmchoreo.show.Show` (with the same planner and guarantees for takeoff from and
+landing on the ``home`` layout) and, for every segment, holds
+
+* the span it is flown over (``start``, ``end``, absolute show time in seconds);
+* the DESIRED motion (what the audience should see): the designed primitives and the transitions
+  planned between them, under the show's limits (``Choreography.limits``);
+* the COMMAND (what the drones are told, what exports write and the simulator flies): with sync
+  ``none`` the desired motion itself; with sync ``primitives`` (the paper) the compensated primitives
+  and the takeoff, transitions and landing planned between them *with the desired motion's
+  assignments* (drone ``n`` plays the same part in both) under the command envelope
+  (:meth:`~swarmchoreo.Limits.command_envelope`); with sync ``full`` the whole-show compensated
+  reference of the desired motion (one amplification constant,
+  :data:`FULL_SYNC_MAX_AMPLIFICATION`), checked against the command envelope.
+
+Transitions are independent once their primitives are fixed, so they are planned concurrently on any
+:class:`concurrent.futures.Executor` (default: a local process pool); the command's transitions go on
+the same executor after the desired ones (they take their assignments).
 
 Drone identity: drone ``n`` is point ``n`` of the first primitive for the whole show; each
 transition's assignment re-labels the points of the next primitive, and the compositions are kept
 per segment as an ``order`` array (``order[n]`` = index of drone ``n`` in that segment's own
-trajectory). With a ``home`` layout, drone ``n`` takes off from the home slot the takeoff
-assignment gives it (:attr:`Choreography.home`).
+trajectory, the same for the desired motion and the command). With a ``home`` layout, drone ``n``
+takes off from the home slot the takeoff assignment gives it (:attr:`Choreography.home`).
+
+A :class:`Choreography` is immutable once made: attributes cannot be set, and the proof
+(:meth:`Choreography.verify`) is computed once and cached out of sight.
 """
 
 from __future__ import annotations
 
+import itertools
 import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor
-from dataclasses import dataclass
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
+from swarmchoreo.choreography.proof import verify_choreography
 from swarmchoreo.core.errors import PlanningError
 from swarmchoreo.core.limits import Ellipsoid, Limits
+from swarmchoreo.core.types import FloatArray, IntArray, SyncMode
 from swarmchoreo.planning import TransitionPlan, plan_transition
 from swarmchoreo.primitives.motion import MotionPrimitive
+from swarmchoreo.sync import FrequencyResponse, compensate, compensate_reference, default_response
 
 if TYPE_CHECKING:
     from swarmchoreo.choreography.proof import SafetyReport
     from swarmchoreo.show import Show
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
 
 FULL_SYNC_MAX_AMPLIFICATION = 3.0
 """With ``sync: full`` the inversion stops where the drones' gain falls below 1/3: higher bands of
@@ -41,13 +59,17 @@ short transitions would otherwise be amplified up to 10x and command tilts no ve
 
 
 @dataclass(frozen=True)
-class Segment:
-    """One stretch of a planned show (absolute show time, seconds).
+class PlannedSegment:
+    """One stretch of a planned show, flown over ``[start, end]`` (absolute show time, seconds).
 
-    ``kind`` is ``"takeoff"``, ``"primitive"``, ``"transition"`` or ``"landing"``; ``trajectory`` is
-    the segment's own trajectory (a :class:`MotionPrimitive` or a transition's
-    :class:`~swarmchoreo.planning.BernsteinTrajectory`) in its own drone order, and ``order[n]`` is
-    the index of drone ``n`` in it. ``plan`` is the :class:`TransitionPlan` of planned segments.
+    ``kind`` is ``"takeoff"``, ``"primitive"``, ``"transition"`` or ``"landing"``. The DESIRED motion:
+    ``trajectory`` (a :class:`MotionPrimitive` or a transition's
+    :class:`~swarmchoreo.planning.BernsteinTrajectory`) in its own drone order, ``order[n]`` the index
+    of drone ``n`` in it, and ``plan`` the :class:`TransitionPlan` of planned segments. The COMMAND of
+    sync ``primitives``: ``command`` (the compensated primitive, or the transition planned between
+    compensated primitives with the same assignment; same ``order``) and ``command_plan``; ``None``
+    when the command over this segment is the desired motion (or, with sync ``full``, a whole-show
+    reference held by the :class:`Choreography`).
     """
 
     name: str
@@ -57,16 +79,30 @@ class Segment:
     trajectory: Any
     order: IntArray
     plan: TransitionPlan | None = None
+    command: Any = None
+    command_plan: TransitionPlan | None = None
 
     @property
     def duration(self) -> float:
         return self.end - self.start
 
+    @property
+    def command_trajectory(self) -> Any:
+        """The per-segment commanded trajectory (own drone order): ``command`` or the desired one."""
+        return self.trajectory if self.command is None else self.command
+
     def evaluate(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
-        """This segment's motion in show drone order: (T,) -> (T, N, 3)."""
-        return np.asarray(self.trajectory.evaluate(np.atleast_1d(np.asarray(t, dtype=float)), derivative))[
-            :, self.order
-        ]
+        """This segment's desired motion in show drone order: (T,) -> (T, N, 3)."""
+        return _in_order(self.trajectory, self.order, t, derivative)
+
+    def evaluate_command(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
+        """This segment's per-segment command in show drone order: (T,) -> (T, N, 3)."""
+        return _in_order(self.command_trajectory, self.order, t, derivative)
+
+
+def _in_order(trajectory: Any, order: IntArray, t: ArrayLike, derivative: int) -> FloatArray:
+    tt = np.atleast_1d(np.asarray(t, dtype=float))
+    return np.asarray(trajectory.evaluate(tt, derivative))[:, order]
 
 
 def static_primitive(points: ArrayLike, *, start: float, end: float, name: str) -> MotionPrimitive:
@@ -88,50 +124,89 @@ def static_primitive(points: ArrayLike, *, start: float, end: float, name: str) 
 class Choreography:
     """A planned show of ``n_drones`` drones on ``[start, end]`` made of contiguous segments.
 
-    ``evaluate(t, derivative)`` (T,) -> (T, N, 3) over the whole show, in show drone order;
-    ``segments`` in time order; ``limits``/``collision`` from the show; ``home`` (N, 3) ground
-    positions in drone order (or ``None``); ``success`` is true when every planned segment's plan
-    verified (the independent whole-show proof is :meth:`verify`).
+    ``evaluate(t, derivative)`` (T,) -> (T, N, 3) is the DESIRED motion over the whole show, in show
+    drone order; ``segments`` (:class:`PlannedSegment`) in time order; ``limits``/``collision`` from
+    the show (the desired motion is proven against them); ``command_limits`` the command envelope
+    (what the command is held to); ``home`` (N, 3) ground positions in drone order (or ``None``);
+    ``success`` is true when every planned segment's plan (desired and command) verified (the
+    independent whole-show proof is :meth:`verify`).
 
-    ``sync`` says how the commanded reference relates to the planned motion: ``"none"`` (they are
-    the same), ``"primitives"`` (the paper: the primitives were compensated before the transitions
-    were planned between them, so the planned, proven motion *is* the commanded reference) or
-    ``"full"`` (the planned motion is what the drones should do; ``reference`` is its band-limited
-    inversion through the drones' response, a :class:`~swarmchoreo.sync.CompensatedReference`
-    checked feasible). :meth:`command` gives what to stream or upload.
+    ``sync`` (:class:`~swarmchoreo.core.types.SyncMode`) says how the COMMAND relates to the desired
+    motion (module docstring); ``reference`` is the whole-show compensated reference of sync
+    ``full`` (``None`` otherwise). :meth:`command` gives what to stream, upload or simulate.
+
+    Immutable: setting an attribute raises :class:`AttributeError`.
     """
+
+    __slots__ = ("_cache", "_starts", "collision", "command_limits", "home", "limits", "name", "reference",
+                 "segments", "sync")
+
+    segments: tuple[PlannedSegment, ...]
+    limits: Limits
+    command_limits: Limits
+    collision: Ellipsoid
+    name: str
+    sync: SyncMode
+    reference: Any
+    home: FloatArray | None
+    _starts: FloatArray
+    _cache: dict[str, Any]
 
     def __init__(
         self,
-        segments: Sequence[Segment],
+        segments: Sequence[PlannedSegment],
         *,
         limits: Limits,
         collision: Ellipsoid,
         name: str = "show",
         home: ArrayLike | None = None,
-        sync: str = "none",
+        sync: SyncMode | str = SyncMode.NONE,
         reference: Any = None,
+        command_limits: Limits | None = None,
     ) -> None:
         if not segments:
             raise PlanningError("a choreography needs at least one segment")
-        self.segments: tuple[Segment, ...] = tuple(segments)
-        for a, b in zip(self.segments, self.segments[1:], strict=False):
+        segs = tuple(segments)
+        for a, b in itertools.pairwise(segs):
             if abs(a.end - b.start) > 1e-9:
                 raise PlanningError(f"segments {a.name!r} and {b.name!r} are not contiguous")
-        self.limits = limits
-        self.collision = collision
-        self.name = name
-        self.sync = sync
-        self.reference = reference
-        self.home = None if home is None else np.asarray(home, dtype=float)
-        self._starts = np.array([s.start for s in self.segments])
-        self._report: SafetyReport | None = None
+        mode = SyncMode.parse(sync)
+        if (reference is not None) != (mode is SyncMode.FULL):
+            raise PlanningError("a whole-show reference goes with sync 'full' and only with it")
+        if mode is not SyncMode.PRIMITIVES and any(s.command is not None for s in segs):
+            raise PlanningError(f"per-segment commands go with sync 'primitives', not {mode.value!r}")
+        hm = None if home is None else np.array(home, dtype=float)
+        if hm is not None:
+            hm.setflags(write=False)
+        starts = np.array([s.start for s in segs])
+        starts.setflags(write=False)
+        init = object.__setattr__
+        init(self, "segments", segs)
+        init(self, "limits", limits)
+        init(self, "command_limits", limits.command_envelope() if command_limits is None else command_limits)
+        init(self, "collision", collision)
+        init(self, "name", name)
+        init(self, "sync", mode)
+        init(self, "reference", reference)
+        init(self, "home", hm)
+        init(self, "_starts", starts)
+        init(self, "_cache", {})
+
+    def __setattr__(self, key: str, value: Any) -> None:
+        raise AttributeError(f"a Choreography is immutable: cannot set {key!r}")
+
+    def __delattr__(self, key: str) -> None:
+        raise AttributeError(f"a Choreography is immutable: cannot delete {key!r}")
 
     def __repr__(self) -> str:
         return (
             f"Choreography(name={self.name!r}, drones={self.n_drones}, segments={len(self.segments)}, "
-            f"start={self.start:g}, end={self.end:g})"
+            f"start={self.start:g}, end={self.end:g}, sync={self.sync.value!r})"
         )
+
+    def __reduce__(self) -> Any:
+        return (_rebuild, (self.segments, self.limits, self.collision, self.name, self.home, self.sync,
+                           self.reference, self.command_limits))
 
     @property
     def n_drones(self) -> int:
@@ -151,12 +226,17 @@ class Choreography:
 
     @property
     def plans(self) -> list[TransitionPlan]:
-        """The planned segments' plans (takeoff, transitions, landing) in time order."""
+        """The desired motion's planned segments' plans (takeoff, transitions, landing) in time order."""
         return [s.plan for s in self.segments if s.plan is not None]
 
     @property
+    def command_plans(self) -> list[TransitionPlan]:
+        """The command's own plans (sync ``primitives``: transitions between compensated primitives)."""
+        return [s.command_plan for s in self.segments if s.command_plan is not None]
+
+    @property
     def success(self) -> bool:
-        return all(p.success for p in self.plans)
+        return all(p.success for p in (*self.plans, *self.command_plans))
 
     def segment_index(self, t: ArrayLike) -> IntArray:
         """Index of the segment each time falls in (boundaries belong to the later segment, the
@@ -167,11 +247,18 @@ class Choreography:
         idx = np.searchsorted(self._starts, tt, side="right") - 1
         return np.asarray(np.clip(idx, 0, len(self.segments) - 1), dtype=np.intp)
 
-    def segment_at(self, t: float) -> Segment:
+    def segment_at(self, t: float) -> PlannedSegment:
         return self.segments[int(self.segment_index(np.array([t]))[0])]
 
     def evaluate(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
-        """k-th time derivative of every drone's position: (T,) -> (T, N, 3); scalar -> (N, 3)."""
+        """k-th time derivative of every drone's desired position: (T,) -> (T, N, 3); scalar -> (N, 3)."""
+        return self._by_segment(t, derivative, command=False)
+
+    def sample(self, t: ArrayLike, drones: ArrayLike, derivative: int = 0) -> FloatArray:
+        """Desired motion of drone ``drones[k]`` at ``t[k]`` for paired (K,) arrays -> (K, 3)."""
+        return self._sample_by_segment(t, drones, derivative, command=False)
+
+    def _by_segment(self, t: ArrayLike, derivative: int, *, command: bool) -> FloatArray:
         tt = np.asarray(t, dtype=float)
         scalar = tt.ndim == 0
         tt = np.atleast_1d(tt)
@@ -179,11 +266,11 @@ class Choreography:
         out = np.empty((tt.size, self.n_drones, 3))
         for k in np.unique(idx):
             mask = idx == k
-            out[mask] = self.segments[k].evaluate(tt[mask], derivative)
+            seg = self.segments[k]
+            out[mask] = seg.evaluate_command(tt[mask], derivative) if command else seg.evaluate(tt[mask], derivative)
         return out[0] if scalar else out
 
-    def sample(self, t: ArrayLike, drones: ArrayLike, derivative: int = 0) -> FloatArray:
-        """Drone ``drones[k]`` at ``t[k]`` for paired (K,) arrays -> (K, 3)."""
+    def _sample_by_segment(self, t: ArrayLike, drones: ArrayLike, derivative: int, *, command: bool) -> FloatArray:
         tt = np.asarray(t, dtype=float)
         dd = np.asarray(drones, dtype=np.intp)
         idx = self.segment_index(tt)
@@ -191,44 +278,71 @@ class Choreography:
         for k in np.unique(idx):
             mask = idx == k
             seg = self.segments[k]
-            out[mask] = seg.trajectory.sample(tt[mask], seg.order[dd[mask]], derivative)
+            traj = seg.command_trajectory if command else seg.trajectory
+            out[mask] = traj.sample(tt[mask], seg.order[dd[mask]], derivative)
         return out
 
     def command(self) -> Choreography | CommandedShow:
-        """What the drones are to be commanded (for exports and simulation): the choreography itself,
-        or with full compensation its ``reference`` on the same segments."""
-        return self if self.reference is None else CommandedShow(self, self.reference)
+        """What the drones are commanded (what exports write and the simulator flies): the
+        choreography itself with sync ``none``, otherwise a :class:`CommandedShow` over its segments."""
+        return self if self.sync is SyncMode.NONE else CommandedShow(self)
+
+    def desired_only(self) -> Choreography:
+        """This show's desired motion as a sync-``none`` choreography (commanded as it is): the
+        uncompensated baseline a tracking comparison flies. Plans nothing."""
+        if self.sync is SyncMode.NONE:
+            return self
+        segs = [replace(s, command=None, command_plan=None) for s in self.segments]
+        return Choreography(segs, limits=self.limits, collision=self.collision, name=self.name, home=self.home,
+                            command_limits=self.command_limits)
 
     def verify(self) -> SafetyReport:
         """Prove the whole show safe (or say where it is not); see :mod:`swarmchoreo.choreography.proof`.
-        Independent of the planner; the result is cached."""
-        if self._report is None:
-            from swarmchoreo.choreography.proof import verify_choreography
+        Independent of the planner; computed once (the cache is not observable state)."""
+        report = self._cache.get("report")
+        if report is None:
+            report = self._cache["report"] = verify_choreography(self)
+        return report
 
-            self._report = verify_choreography(self)
-        return self._report
+
+def _rebuild(segments: tuple[PlannedSegment, ...], limits: Limits, collision: Ellipsoid, name: str,
+             home: FloatArray | None, sync: SyncMode, reference: Any, command_limits: Limits) -> Choreography:
+    return Choreography(segments, limits=limits, collision=collision, name=name, home=home, sync=sync,
+                        reference=reference, command_limits=command_limits)
 
 
 class CommandedShow:
-    """A choreography's segments and drones with another trajectory commanded over them (the fully
-    compensated reference): the same interface the exporters and the simulator read."""
+    """The COMMAND of a synchronized :class:`Choreography` on its segments and drones: the interface
+    the exporters and the simulator read (``segments``, ``n_drones``, ``start``, ``end``, ``name``,
+    ``home``, ``evaluate``, ``sample``). ``limits`` is the command envelope the command is held to;
+    ``choreography`` the show it commands (whose ``evaluate`` is the desired motion)."""
 
-    def __init__(self, choreo: Choreography, reference: Any) -> None:
+    def __init__(self, choreo: Choreography) -> None:
         self.choreography = choreo
-        self.reference = reference
+        self.sync = choreo.sync
+        self.reference = choreo.reference
         self.segments = choreo.segments
         self.n_drones = choreo.n_drones
         self.start = choreo.start
         self.end = choreo.end
-        self.limits = choreo.limits
+        self.limits = choreo.command_limits
         self.collision = choreo.collision
         self.name = choreo.name
         self.home = choreo.home
 
+    def __repr__(self) -> str:
+        return f"CommandedShow({self.choreography!r})"
+
     def evaluate(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
+        """k-th time derivative of every drone's commanded position: (T,) -> (T, N, 3); scalar -> (N, 3)."""
+        if self.reference is None:
+            return self.choreography._by_segment(t, derivative, command=True)
         return np.asarray(self.reference.evaluate(t, derivative))
 
     def sample(self, t: ArrayLike, drones: ArrayLike, derivative: int = 0) -> FloatArray:
+        """Commanded drone ``drones[k]`` at ``t[k]`` for paired (K,) arrays -> (K, 3)."""
+        if self.reference is None:
+            return self.choreography._sample_by_segment(t, drones, derivative, command=True)
         tt = np.asarray(t, dtype=float)
         dd = np.asarray(drones, dtype=np.intp)
         out = np.empty((tt.size, 3))
@@ -244,7 +358,8 @@ class CommandedShow:
 
 @dataclass(frozen=True)
 class _Job:
-    """One planner call: everything a worker process needs (picklable)."""
+    """One planner call: everything a worker process needs (picklable). ``assignment`` ``None``:
+    the planner chooses it."""
 
     mp1: MotionPrimitive
     mp2: MotionPrimitive
@@ -254,9 +369,13 @@ class _Job:
     collision: Ellipsoid
     seed: int
     options: tuple[tuple[str, Any], ...]
+    assignment: IntArray | None = None
 
 
 def _run_job(job: _Job) -> TransitionPlan:
+    options = dict(job.options)
+    if job.assignment is not None:
+        options["assignment"] = job.assignment
     return plan_transition(
         job.mp1,
         job.mp2,
@@ -265,7 +384,7 @@ def _run_job(job: _Job) -> TransitionPlan:
         limits=job.limits,
         collision=job.collision,
         seed=job.seed,
-        **dict(job.options),
+        **options,
     )
 
 
@@ -281,57 +400,76 @@ def plan_show(
     executor: Executor | None = None,
     progress: Callable[[int, int], None] | None = None,
     seed: int = 0,
-    sync_response: Any = None,
+    sync_response: FrequencyResponse | None = None,
+    command_limits: Limits | None = None,
     **planner_options: Any,
 ) -> Choreography:
-    """Plan every transition (and takeoff/landing) of ``show`` and assemble the :class:`Choreography`.
+    """Plan every transition (and takeoff/landing) of ``show`` and assemble the :class:`Choreography`:
+    the desired motion and the command of every segment (module docstring).
 
     ``executor``: any :class:`concurrent.futures.Executor` (a Dask ``client.get_executor()`` works);
     default a local process pool sized to the cores (in-process when there is a single job).
-    ``progress(done, total)`` is called as plans finish. ``planner_options`` go to
-    :func:`~swarmchoreo.planning.plan_transition` (e.g. ``backend``, ``degree``). The result is
-    deterministic: the same show and options give the same plans, whatever the executor.
+    ``progress(done, total)`` is called as plans finish (desired and command plans together).
+    ``planner_options`` go to :func:`~swarmchoreo.planning.plan_transition` (e.g. ``backend``,
+    ``degree``). The result is deterministic: the same show and options give the same plans, whatever
+    the executor.
 
-    The show's ``sync`` mode uses ``sync_response`` (a :class:`~swarmchoreo.sync.FrequencyResponse`;
-    default the built-in response of the simulated Crazyflie): ``"primitives"`` compensates every
-    primitive (paper eq. 7) before the transitions are planned between the compensated references,
-    ``"full"`` plans the designed motion and attaches its whole-show compensated reference.
-    Compensation that makes a reference infeasible raises :class:`~swarmchoreo.CompensationError`
-    naming the primitive (or time), frequency and axis.
+    The show's ``sync`` mode (:class:`~swarmchoreo.core.types.SyncMode`) uses ``sync_response`` (a
+    :class:`~swarmchoreo.sync.FrequencyResponse`; default the built-in response of the simulated
+    Crazyflie) and holds the command to ``command_limits`` (default
+    ``show.limits.command_envelope()``). The desired motion is the same whatever the mode.
+    Compensation that takes a command outside the envelope raises
+    :class:`~swarmchoreo.CompensationError` naming the primitive (or time), frequency and axis.
     """
+    mode = SyncMode.parse(show.sync_mode)
+    envelope = show.limits.command_envelope() if command_limits is None else command_limits
     response = None
-    if show.sync_mode != "none":
-        from swarmchoreo.sync import default_response
-
+    if mode is not SyncMode.NONE:
         response = sync_response if sync_response is not None else default_response()
-    primitives = _references(show, response)
+    designed = show.primitives()
     timeline = show.timeline()
     home = show.home_points()
     options = tuple(sorted(planner_options.items()))
+    compensated: list[MotionPrimitive] | None = None
+    if mode is SyncMode.PRIMITIVES:
+        assert response is not None
+        compensated = [compensate(mp, response, limits=envelope) for mp in designed]
 
     # The sequence of motions to connect: home (static), primitives..., home (static).
-    prims_iter = iter(primitives)
+    prims_iter = iter(range(len(designed)))
     jobs: list[_Job] = []
+    command_ends: list[tuple[MotionPrimitive, MotionPrimitive]] = []  # the command's (mp1, mp2) per job
     plan_slots: list[int] = []  # timeline index of each job
-    current: MotionPrimitive | None = None
+    current: int | None = None  # index of the last primitive, -1 for a static home
+    static: MotionPrimitive | None = None
     pending: int | None = None
-    motions: dict[int, MotionPrimitive] = {}
+    motions: dict[int, int] = {}
+
+    def ends(index: int | None, fallback: MotionPrimitive | None) -> tuple[MotionPrimitive, MotionPrimitive]:
+        if index is None or index < 0:
+            assert fallback is not None
+            return fallback, fallback
+        return designed[index], (compensated[index] if compensated is not None else designed[index])
+
     for k, seg in enumerate(timeline):
         if seg.kind == "primitive":
-            mp = next(prims_iter)
-            motions[k] = mp
+            i = next(prims_iter)
+            motions[k] = i
             if pending is not None:
                 if current is None:
                     raise PlanningError("a transition must follow a primitive or takeoff")
                 gap = timeline[pending]
-                jobs.append(_Job(current, mp, gap.start, gap.end, show.limits, show.collision, seed + pending, options))
+                (d1, c1), (d2, c2) = ends(current, static), ends(i, None)
+                jobs.append(_Job(d1, d2, gap.start, gap.end, show.limits, show.collision, seed + pending, options))
+                command_ends.append((c1, c2))
                 plan_slots.append(pending)
                 pending = None
-            current = mp
+            current = i
         elif seg.kind == "takeoff":
             if home is None:
                 raise PlanningError("takeoff needs home positions")
-            current = static_primitive(home, start=seg.start - 1.0, end=seg.start, name="home")
+            static = static_primitive(home, start=seg.start - 1.0, end=seg.start, name="home")
+            current = -1
             pending = k
         elif seg.kind == "transition":
             pending = k
@@ -339,34 +477,54 @@ def plan_show(
             if home is None or current is None:
                 raise PlanningError("landing needs home positions and a primitive before it")
             ground = static_primitive(home, start=seg.end, end=seg.end + 1.0, name="home")
-            jobs.append(_Job(current, ground, seg.start, seg.end, show.limits, show.collision, seed + k, options))
+            d1, c1 = ends(current, static)
+            jobs.append(_Job(d1, ground, seg.start, seg.end, show.limits, show.collision, seed + k, options))
+            command_ends.append((c1, ground))
             plan_slots.append(k)
-            current = ground
+            current, static = -1, ground
 
-    plans = _run_all(jobs, executor, progress)
+    n_command = len(jobs) if mode is SyncMode.PRIMITIVES else 0
+    total = len(jobs) + n_command
+    own = None
+    if executor is None and total > 1:
+        own = ProcessPoolExecutor(max_workers=min(len(jobs), os.cpu_count() or 1))
+        executor = own
+    try:
+        plans = _run_all(jobs, executor, progress, offset=0, total=total)
+        command_plans: list[TransitionPlan] = []
+        if n_command:
+            # The command between compensated primitives keeps the desired motion's assignments.
+            cjobs = [
+                replace(job, mp1=c1, mp2=c2, limits=envelope, assignment=plan.assignment)
+                for job, (c1, c2), plan in zip(jobs, command_ends, plans, strict=True)
+            ]
+            command_plans = _run_all(cjobs, executor, progress, offset=len(jobs), total=total)
+    finally:
+        if own is not None:
+            own.shutdown(cancel_futures=True)
     by_slot = dict(zip(plan_slots, plans, strict=True))
+    command_by_slot = dict(zip(plan_slots, command_plans, strict=False))
 
     # Compose drone identities: sigma[n] = index of drone n in the current primitive's points.
     n = show.n_drones
     sigma = np.arange(n, dtype=np.intp)
-    segments: list[Segment] = []
+    segments: list[PlannedSegment] = []
     home_order: FloatArray | None = None
     takeoff_plan = by_slot.get(0) if timeline[0].kind == "takeoff" else None
+
+    def command_of(slot: int) -> dict[str, Any]:
+        cp = command_by_slot.get(slot)
+        return {} if cp is None else {"command": cp.trajectory, "command_plan": cp}
+
     if takeoff_plan is not None:
         # Drone n (point n of the first primitive) starts at the home slot assigned to point n.
         inv = _invert(takeoff_plan.assignment)
         assert home is not None
         home_order = home[inv]
+        tk = timeline[0]
         segments.append(
-            Segment(
-                timeline[0].name,
-                "takeoff",
-                timeline[0].start,
-                timeline[0].end,
-                takeoff_plan.trajectory,
-                inv,
-                takeoff_plan,
-            )
+            PlannedSegment(tk.name, "takeoff", tk.start, tk.end, takeoff_plan.trajectory, inv, takeoff_plan,
+                           **command_of(0))
         )
     elif home is not None:
         home_order = home
@@ -374,68 +532,64 @@ def plan_show(
         if seg.kind == "takeoff":
             continue
         if seg.kind == "primitive":
-            segments.append(Segment(seg.name, "primitive", seg.start, seg.end, motions[k], sigma.copy()))
+            i = motions[k]
+            command = compensated[i] if compensated is not None else None
+            segments.append(
+                PlannedSegment(seg.name, "primitive", seg.start, seg.end, designed[i], sigma.copy(), command=command)
+            )
             continue
         plan = by_slot[k]
-        segments.append(Segment(seg.name, seg.kind, seg.start, seg.end, plan.trajectory, sigma.copy(), plan))
+        segments.append(
+            PlannedSegment(seg.name, seg.kind, seg.start, seg.end, plan.trajectory, sigma.copy(), plan, **command_of(k))
+        )
         sigma = plan.assignment[sigma]
-    choreo = Choreography(
-        segments, limits=show.limits, collision=show.collision, name=show.name, home=home_order, sync=show.sync_mode
+    desired = Choreography(
+        segments, limits=show.limits, collision=show.collision, name=show.name, home=home_order,
+        sync=mode if mode is not SyncMode.FULL else SyncMode.NONE, command_limits=envelope,
     )
-    if show.sync_mode == "full":
-        attach_full_sync(choreo, response)
-    return choreo
+    if mode is SyncMode.FULL:
+        assert response is not None
+        return with_full_sync(desired, response)
+    return desired
 
 
-def attach_full_sync(choreo: Choreography, response: Any) -> None:
-    """Set ``choreo.reference`` to the band-limited inversion of the whole planned show through
-    ``response`` (checked feasible against the show's limits; deterministic)."""
-    from swarmchoreo.sync import compensate_reference
-
-    choreo.reference = compensate_reference(
-        choreo,
+def with_full_sync(choreo: Choreography, response: FrequencyResponse) -> Choreography:
+    """``choreo``'s desired motion with sync ``full``: the command is the band-limited inversion of
+    the whole desired show through ``response`` (:data:`FULL_SYNC_MAX_AMPLIFICATION`, hold padding),
+    checked against ``choreo.command_limits``; deterministic. Plans nothing; returns a new choreography."""
+    desired = choreo.desired_only()
+    reference = compensate_reference(
+        desired,
         response,
-        t_start=choreo.start,
-        t_end=choreo.end,
-        limits=choreo.limits,
+        t_start=desired.start,
+        t_end=desired.end,
+        limits=desired.command_limits,
         pad_mode="hold",
         max_amplification=FULL_SYNC_MAX_AMPLIFICATION,
     )
-
-
-def _references(show: Show, response: Any) -> list[MotionPrimitive]:
-    """The primitives to connect: as designed, or compensated for the closed-loop response."""
-    if show.sync_mode != "primitives":
-        return show.primitives()
-    from swarmchoreo.sync import compensate
-
-    return [compensate(mp, response, limits=show.limits) for mp in show.primitives()]
+    return Choreography(desired.segments, limits=desired.limits, collision=desired.collision, name=desired.name,
+                        home=desired.home, sync=SyncMode.FULL, reference=reference,
+                        command_limits=desired.command_limits)
 
 
 def _run_all(
-    jobs: list[_Job], executor: Executor | None, progress: Callable[[int, int], None] | None
+    jobs: list[_Job],
+    executor: Executor | None,
+    progress: Callable[[int, int], None] | None,
+    *,
+    offset: int,
+    total: int,
 ) -> list[TransitionPlan]:
-    total = len(jobs)
-    results: list[TransitionPlan | None] = [None] * total
-    own = None
-    if executor is None and total > 1:
-        own = ProcessPoolExecutor(max_workers=min(total, os.cpu_count() or 1))
-        executor = own
-    try:
-        if executor is None:
-            for i, job in enumerate(jobs):
-                results[i] = _run_job(job)
-                if progress:
-                    progress(i + 1, total)
-        else:
-            futures = {executor.submit(_run_job, job): i for i, job in enumerate(jobs)}
-            from concurrent.futures import as_completed
-
-            for done, fut in enumerate(as_completed(futures), start=1):
-                results[futures[fut]] = fut.result()
-                if progress:
-                    progress(done, total)
-    finally:
-        if own is not None:
-            own.shutdown(cancel_futures=True)
+    results: list[TransitionPlan | None] = [None] * len(jobs)
+    if executor is None:
+        for i, job in enumerate(jobs):
+            results[i] = _run_job(job)
+            if progress:
+                progress(offset + i + 1, total)
+    else:
+        futures = {executor.submit(_run_job, job): i for i, job in enumerate(jobs)}
+        for done, fut in enumerate(as_completed(futures), start=1):
+            results[futures[fut]] = fut.result()
+            if progress:
+                progress(offset + done, total)
     return [r for r in results if r is not None]

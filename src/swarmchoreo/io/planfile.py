@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from swarmchoreo.choreography import Choreography, Segment
+from swarmchoreo.choreography import Choreography, PlannedSegment, with_full_sync
 from swarmchoreo.core.errors import ChoreoError
 from swarmchoreo.core.limits import Ellipsoid, Limits
 from swarmchoreo.planning.plan import TransitionPlan, TransitionReport
@@ -57,25 +57,50 @@ def plan_arrays(choreo: Choreography) -> bytes:
     for k, seg in enumerate(choreo.segments):
         entry: dict[str, Any] = {"name": seg.name, "kind": seg.kind, "start": seg.start, "end": seg.end}
         arrays[f"s{k}_order"] = seg.order
-        traj = seg.trajectory
-        if isinstance(traj, MotionPrimitive):
-            entry["trajectory"] = "primitive"
-            entry["primitive_name"] = traj.name
-            entry["window"] = [traj.start, traj.end]
-            for field in ("points", "center", "sin_amplitudes", "cos_amplitudes", "frequencies"):
-                arrays[f"s{k}_{field}"] = getattr(traj, field)
-        else:
-            entry["trajectory"] = "bernstein"
-            entry["window"] = [traj.start, traj.end]
-            arrays[f"s{k}_control_points"] = traj.control_points
+        entry.update(_store_trajectory(seg.trajectory, f"s{k}_", arrays))
         if seg.plan is not None:
             entry["plan"] = {"success": seg.plan.success, "reason": seg.plan.report.reason}
             arrays[f"s{k}_assignment"] = seg.plan.assignment
+        if seg.command is not None:  # sync primitives: the command over this segment
+            entry["command"] = _store_trajectory(seg.command, f"s{k}_command_", arrays)
+        if seg.command_plan is not None:
+            entry["command_plan"] = {"success": seg.command_plan.success, "reason": seg.command_plan.report.reason}
         meta["segments"].append(entry)
     arrays["meta"] = np.frombuffer(json.dumps(meta, sort_keys=True).encode(), dtype=np.uint8)
     buf = io.BytesIO()
     np.savez(buf, **arrays)  # type: ignore[arg-type]
     return buf.getvalue()
+
+
+def _store_trajectory(traj: Any, prefix: str, arrays: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Put ``traj``'s arrays into ``arrays`` under ``prefix``; returns its metadata entry."""
+    if isinstance(traj, MotionPrimitive):
+        for field in ("points", "center", "sin_amplitudes", "cos_amplitudes", "frequencies"):
+            arrays[f"{prefix}{field}"] = getattr(traj, field)
+        return {"trajectory": "primitive", "primitive_name": traj.name, "window": [traj.start, traj.end]}
+    arrays[f"{prefix}control_points"] = traj.control_points
+    return {"trajectory": "bernstein", "window": [traj.start, traj.end]}
+
+
+def _load_trajectory(entry: dict[str, Any], prefix: str, arrays: dict[str, np.ndarray]) -> Any:
+    t0, t1 = entry["window"]
+    if entry["trajectory"] == "primitive":
+        return MotionPrimitive(
+            arrays[f"{prefix}points"],
+            center=arrays[f"{prefix}center"],
+            sin_amplitudes=arrays[f"{prefix}sin_amplitudes"],
+            cos_amplitudes=arrays[f"{prefix}cos_amplitudes"],
+            frequencies=arrays[f"{prefix}frequencies"],
+            start=t0,
+            end=t1,
+            name=entry["primitive_name"],
+        )
+    return BernsteinTrajectory(arrays[f"{prefix}control_points"], start=t0, end=t1)
+
+
+def _load_plan(traj: Any, info: dict[str, Any], assignment: Any) -> TransitionPlan:
+    ok, reason = bool(info["success"]), info["reason"]
+    return TransitionPlan(traj, assignment=assignment, success=ok, report=TransitionReport(success=ok, reason=reason))
 
 
 def read_plan(directory: str | Path, *, response: Any = None) -> Choreography:
@@ -101,45 +126,32 @@ def read_plan(directory: str | Path, *, response: Any = None) -> Choreography:
     limits = Limits(**meta["limits"])
     segments = []
     for k, entry in enumerate(meta["segments"]):
-        t0, t1 = entry["window"]
-        if entry["trajectory"] == "primitive":
-            traj: Any = MotionPrimitive(
-                arrays[f"s{k}_points"],
-                center=arrays[f"s{k}_center"],
-                sin_amplitudes=arrays[f"s{k}_sin_amplitudes"],
-                cos_amplitudes=arrays[f"s{k}_cos_amplitudes"],
-                frequencies=arrays[f"s{k}_frequencies"],
-                start=t0,
-                end=t1,
-                name=entry["primitive_name"],
-            )
-        else:
-            traj = BernsteinTrajectory(arrays[f"s{k}_control_points"], start=t0, end=t1)
-        plan = None
-        if "plan" in entry:
-            ok, reason = bool(entry["plan"]["success"]), entry["plan"]["reason"]
-            plan = TransitionPlan(
-                traj,
-                assignment=arrays[f"s{k}_assignment"],
-                success=ok,
-                report=TransitionReport(success=ok, reason=reason),
-            )
+        traj = _load_trajectory(entry, f"s{k}_", arrays)
+        assignment = arrays.get(f"s{k}_assignment")
+        plan = None if "plan" not in entry else _load_plan(traj, entry["plan"], assignment)
+        command = None if "command" not in entry else _load_trajectory(entry["command"], f"s{k}_command_", arrays)
+        command_plan = None
+        if "command_plan" in entry:  # the command keeps the desired motion's assignment
+            command_plan = _load_plan(command, entry["command_plan"], assignment)
         order = np.asarray(arrays[f"s{k}_order"], dtype=np.intp)
-        segments.append(Segment(entry["name"], entry["kind"], entry["start"], entry["end"], traj, order, plan))
+        segments.append(
+            PlannedSegment(entry["name"], entry["kind"], entry["start"], entry["end"], traj, order, plan, command,
+                           command_plan)
+        )
+    full = meta["sync"] == "full"
     choreo = Choreography(
         segments,
         limits=limits,
         collision=Ellipsoid(meta["collision"]),
         name=meta["name"],
         home=arrays.get("home"),
-        sync=meta["sync"],
+        sync="none" if full else meta["sync"],
     )
-    if choreo.sync == "full":
-        from swarmchoreo.choreography import attach_full_sync
+    if full:
         from swarmchoreo.sync import FrequencyResponse
 
         resp = response if response is not None else FrequencyResponse.from_csv(d / "response.csv")
-        attach_full_sync(choreo, resp)
+        choreo = with_full_sync(choreo, resp)
     return choreo
 
 
@@ -154,26 +166,6 @@ def read_manifest(directory: str | Path) -> dict[str, Any]:
         raise PlanFileError(f"{path}: unreadable ({exc})") from None
 
 
-def write_figures(choreo: Choreography, figures_dir: Path, report: Any = None) -> dict[str, str]:
-    """The static figures of a plan into ``figures_dir``; returns {caption: path relative to the plan}."""
-    from swarmchoreo.report.plots import plot_assignments, plot_dynamics, plot_overview, plot_separation
-
-    figures_dir.mkdir(parents=True, exist_ok=True)
-    out: dict[str, str] = {}
-    rel = figures_dir.name
-    plot_separation(choreo, figures_dir / "separation.png", report=report)
-    out["Pairwise separation over time"] = f"{rel}/separation.png"
-    plot_dynamics(choreo, figures_dir / "dynamics.png")
-    out["Speed, acceleration and tilt over time"] = f"{rel}/dynamics.png"
-    moves = [(s.name, s.evaluate([s.start])[0], s.evaluate([s.end])[0]) for s in choreo.segments if s.plan is not None]
-    if moves:
-        plot_assignments(moves, figures_dir / "assignments.png", limits=choreo.limits)
-        out["Assignments of the transitions"] = f"{rel}/assignments.png"
-    for path in plot_overview(choreo, figures_dir / "segments"):
-        out[f"Segment {path.stem}"] = f"{rel}/segments/{path.name}"
-    return out
-
-
 def write_plan(
     choreo: Choreography,
     out_dir: str | Path,
@@ -181,14 +173,16 @@ def write_plan(
     report: Any,
     show_source: str | Path | None = None,
     response: Any = None,
-    figures: bool = True,
+    figures: Callable[[Choreography, Path, Any], dict[str, str]] | None = None,
     overwrite: bool = False,
     extra: Callable[[Path], None] | None = None,
 ) -> Path:
     """Write a plan directory (module docstring) atomically: everything appears at once, or nothing.
 
     ``report`` is the :class:`~swarmchoreo.choreography.proof.SafetyReport`; ``response`` the frequency response
-    used by the sync mode (saved as ``response.csv``). ``extra(tmp_dir)`` may add more files (exports,
+    used by the sync mode (saved as ``response.csv``). ``figures(choreo, figures_dir, report)`` draws the
+figures into ``figures/`` and returns {caption: path relative to the plan} (e.g.
+:func:`swarmchoreo.report.figures.write_figures`; none without it). ``extra(tmp_dir)`` may add more files (exports,
     a viewer) before the directory appears. An existing ``out_dir`` is replaced only with
     ``overwrite`` and only if it is an earlier plan (it has a ``manifest.json``)."""
     from swarmchoreo.core.files import atomic_directory
@@ -202,7 +196,7 @@ def write_plan(
         if response is not None:
             response.to_csv(tmp / "response.csv")
             files.append("response.csv")
-        captions = write_figures(choreo, tmp / "figures", report) if figures else {}
+        captions = figures(choreo, tmp / "figures", report) if figures is not None else {}
         (tmp / "safety.json").write_text(report.to_json() + "\n", encoding="utf-8")
         (tmp / "safety.md").write_text(report.to_markdown(captions), encoding="utf-8")
         manifest = {

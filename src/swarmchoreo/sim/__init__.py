@@ -31,11 +31,8 @@ from swarmchoreo.sim.tracking import (
     SegmentError,
     Separation,
     ShowSimulation,
-    compensated_choreography,
     min_separation,
-    relaxed_limits,
     simulate_show,
-    write_tracking_report,
 )
 
 __all__ = [
@@ -47,11 +44,8 @@ __all__ = [
     "ShowSimulation",
     "SimResult",
     "available_drones",
-    "compensated_choreography",
     "min_separation",
-    "relaxed_limits",
     "run_simulation",
     "simulate",
     "simulate_show",
-    "write_tracking_report",
 ]

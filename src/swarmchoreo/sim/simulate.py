@@ -317,7 +317,8 @@ def run_simulation(
     if not isinstance(seed, np.random.Generator) and not isinstance(seed, (int, np.integer)):
         raise SimulationError(f"seed must be an int or a numpy Generator, got {seed!r}")
 
-    t = np.minimum(t0 + np.arange(n_cmd + 1) * COMMAND_PERIOD, t1)
+    # k / rate, not k * period: the same ticks, bit for bit, as the setpoint export's stream
+    t = np.minimum(t0 + np.arange(n_cmd + 1) / POSITION_RATE_HZ, t1)
     ref_pos = _evaluate(reference, t, 0, None)
     n = ref_pos.shape[1]
     setpoint = np.zeros((t.shape[0], n, 9))

@@ -3,13 +3,16 @@
 * :class:`FrequencyResponse` — per-axis gain/phase look-up table (paper), with a fitted
   :class:`ResponseModel` (second order with delay, third order with delay or rational; one
   :class:`AxisModel` per axis) and a CSV round trip.
-* :func:`identify` — sinusoidal tests on the closed-loop simulator; :func:`identify_from_log` — the
-  same from a recorded flight log.
+* :func:`identify` — sinusoidal tests on a closed-loop simulator passed in (sync never imports sim);
+  :func:`identify_from_log` — the same from a recorded flight log.
 * :func:`compensate` — the paper's amplitude scaling and phase shift of a motion primitive (eq. 7);
   :func:`compensate_reference` — band-limited, non-causal inversion of a whole reference, transitions
   included (:class:`CompensatedReference`).
 """
 
+from importlib import resources
+
+from swarmchoreo.core.errors import CompensationError
 from swarmchoreo.sync.compensate import (
     CompensatedReference,
     compensate,
@@ -38,10 +41,6 @@ def default_response(drone: str = "cf2x_L250") -> FrequencyResponse:
     """The built-in response of ``drone`` (position-only setpoints, 20 ms delay), identified on the
     simulator with ``identify(drone=drone, frequencies_hz=0.1, 0.2, ..., 2.0)`` and shipped with the
     package (``swarmchoreo/data/<drone>_position.csv``)."""
-    from importlib import resources
-
-    from swarmchoreo.core.errors import CompensationError
-
     ref = resources.files("swarmchoreo") / "data" / f"{drone}_position.csv"
     if not ref.is_file():
         raise CompensationError(

@@ -2,8 +2,9 @@
 
 Two sources of data:
 
-* :func:`identify` runs the tests on the closed-loop simulator (``swarmchoreo.sim.simulate`` or any
-  function with the same signature): one drone per (axis, frequency) pair, all in one batched call,
+* :func:`identify` runs the tests on a closed-loop simulator passed in (``swarmchoreo.sim.simulate``
+  or any function with the same signature; this package never imports the simulator): one drone
+  per (axis, frequency) pair, all in one batched call,
   each following its own smoothly ramped sinusoid (:class:`SineTestReference`).
 * :func:`identify_from_log` reads a recorded flight log.
 
@@ -173,16 +174,9 @@ def whole_cycles_window(t: FloatArray, start: float, f_hz: float) -> tuple[NDArr
 # Identification on the simulator
 # --------------------------------------------------------------------------------------------------
 Simulator = Callable[..., Any]
-
-
-def _default_simulator() -> Simulator:
-    try:
-        from swarmchoreo.sim import simulate
-    except ImportError as exc:
-        raise SimulationError(
-            f"the closed-loop simulator (swarmchoreo.sim) is not available ({exc}); pass simulator=..."
-        ) from None
-    return simulate  # type: ignore[no-any-return]
+"""A closed-loop simulator: ``simulator(reference, t_start=, t_end=, drone=, setpoints=, delay=,
+variation=, seed=)`` returning an object with ``t`` (T,), ``positions`` (T, N, 3) and optionally
+``reference`` (T, N, 3), like :func:`swarmchoreo.sim.simulate` (sync never imports sim: pass it)."""
 
 
 def _check_frequencies(frequencies_hz: ArrayLike) -> FloatArray:
@@ -210,6 +204,7 @@ def default_amplitudes(
 
 def identify(
     *,
+    simulator: Simulator,
     drone: str = "cf2x_L250",
     frequencies_hz: ArrayLike = DEFAULT_FREQUENCIES_HZ,
     axes: str | Sequence[str | int] = "xyz",
@@ -224,14 +219,13 @@ def identify(
     max_amplitude: float = 0.3,
     spacing: float = 1.0,
     height: float = 1.0,
-    simulator: Simulator | None = None,
 ) -> FrequencyResponse:
     """Identify the closed-loop frequency response on the simulator with sinusoidal tests.
 
     One simulated drone per (axis, frequency) pair, all in a single batched ``simulator`` call
-    (``swarmchoreo.sim.simulate`` unless given; same keyword signature: ``reference, t_start,
-    t_end, drone, setpoints, delay, variation, seed``; it returns an object with ``t`` (T,),
-    ``positions`` (T, N, 3) and optionally ``reference`` (T, N, 3)). Drone centres sit on a grid with
+    (:data:`Simulator`, e.g. ``swarmchoreo.sim.simulate``: keywords ``reference, t_start, t_end,
+    drone, setpoints, delay, variation, seed``; it returns an object with ``t`` (T,), ``positions``
+    (T, N, 3) and optionally ``reference`` (T, N, 3)). Drone centres sit on a grid with
     ``spacing`` (m) at ``height`` (m). Each drone's amplitude ramps in smoothly over
     ``min(settle / 2, 2 / f)`` s; after ``settle`` s the desired and actual positions of the excited
     axis are fitted over the largest whole number of cycles (at least ``cycles``; the simulation
@@ -254,7 +248,9 @@ def identify(
         amp = np.broadcast_to(np.asarray(amplitude, dtype=float), f.shape).copy()
         if not np.all(np.isfinite(amp)) or np.any(amp <= 0):
             raise CompensationError(f"amplitude must be > 0 m, got {np.atleast_1d(amplitude).tolist()}")
-    sim = _default_simulator() if simulator is None else simulator
+    if not callable(simulator):
+        raise SimulationError(f"simulator must be callable (e.g. swarmchoreo.sim.simulate), got {simulator!r}")
+    sim = simulator
 
     n_f = f.size
     n = len(ax) * n_f

@@ -1,0 +1,37 @@
+"""Workflows: the pipeline's end-to-end tasks as library functions (the CLI only calls them).
+
+Each takes paths or objects and options, owns the executors and Dask clients it creates, reports
+progress through a callback (:class:`ProgressEvent`) and returns a typed result:
+
+* :func:`plan_and_prove` -> :class:`PlanResult` (plan directory, proof);
+* :func:`export` -> :class:`ExportResult` (flight files of the command);
+* :func:`simulate` -> :class:`SimulationResult` (the command flown on the simulator, tracking report);
+* :func:`demo` -> :class:`DemoResult` (the built-in show end to end).
+"""
+
+from swarmchoreo.workflows.demo import DemoResult, demo
+from swarmchoreo.workflows.export import ExportFormat, ExportResult, export, export_choreography
+from swarmchoreo.workflows.plan import PlanResult, builtin_show_path, load_response, plan_and_prove, planning_executor
+from swarmchoreo.workflows.progress import Progress, ProgressEvent, Stage
+from swarmchoreo.workflows.simulate import SimulationResult, choreography_for, default_modes, simulate
+
+__all__ = [
+    "DemoResult",
+    "ExportFormat",
+    "ExportResult",
+    "PlanResult",
+    "Progress",
+    "ProgressEvent",
+    "SimulationResult",
+    "Stage",
+    "builtin_show_path",
+    "choreography_for",
+    "default_modes",
+    "demo",
+    "export",
+    "export_choreography",
+    "load_response",
+    "plan_and_prove",
+    "planning_executor",
+    "simulate",
+]

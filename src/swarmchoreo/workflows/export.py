@@ -1,0 +1,102 @@
+"""The export workflow: a plan directory (or a choreography) in, flight files of its COMMAND out."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import StrEnum
+from pathlib import Path
+from typing import Any
+
+from swarmchoreo.choreography import Choreography
+from swarmchoreo.export import write_crazyswarm, write_setpoints, write_skyc
+from swarmchoreo.io.planfile import read_manifest, read_plan
+from swarmchoreo.workflows.progress import Progress, Stage, emit
+
+
+class ExportFormat(StrEnum):
+    """The flight-file formats: Crazyswarm2 trajectories, a setpoint stream, a Skybrush show."""
+
+    CRAZYSWARM = "crazyswarm"
+    SETPOINTS = "setpoints"
+    SKYC = "skyc"
+
+    @classmethod
+    def parse(cls, value: str | ExportFormat) -> ExportFormat:
+        """The format named ``value``; :class:`ValueError` naming the valid ones otherwise."""
+        try:
+            return cls(value)
+        except ValueError:
+            raise ValueError(f"unknown format {value!r}: use one of {', '.join(f.value for f in cls)}") from None
+
+    def default_name(self, show_name: str) -> str:
+        """The file or directory name of this export inside ``exports/``."""
+        return f"{show_name}.skyc" if self is ExportFormat.SKYC else self.value
+
+
+@dataclass(frozen=True)
+class ExportResult:
+    """One export: its ``format``, where it was written (``path``; ``None`` when ``refused``),
+    whether it is stamped ``unverified``, the drones written and, for fitted formats (crazyswarm,
+    skyc), the largest fitting error against the command (``max_error`` m; ``None`` for setpoints,
+    which are sampled exactly). ``refused``: the plan is not proven safe and ``force`` was not given,
+    so nothing was written."""
+
+    format: ExportFormat
+    path: Path | None
+    unverified: bool
+    n_drones: int
+    max_error: float | None
+    refused: bool = False
+
+
+def export_choreography(
+    choreo: Choreography,
+    fmt: ExportFormat | str,
+    dest: str | Path,
+    *,
+    unverified: bool,
+    overwrite: bool = False,
+) -> ExportResult:
+    """Write ``choreo``'s command (``choreo.command()``: exactly what the simulator flies) as ``fmt``
+    to ``dest``. ``unverified`` stamps the export as not proven safe."""
+    form = ExportFormat.parse(fmt)
+    target: Any = choreo.command()  # read through the exporters' ChoreographyLike protocol
+    path = Path(dest)
+    if form is ExportFormat.CRAZYSWARM:
+        cs = write_crazyswarm(target, path, unverified=unverified, overwrite=overwrite)
+        return ExportResult(form, path, unverified, len(cs.drones), float(cs.max_error))
+    if form is ExportFormat.SETPOINTS:
+        sp = write_setpoints(target, path, unverified=unverified, overwrite=overwrite)
+        return ExportResult(form, path, unverified, sp.n_drones, None)
+    sk = write_skyc(target, path, unverified=unverified, overwrite=overwrite)
+    return ExportResult(form, path, unverified, choreo.n_drones, float(sk.max_error))
+
+
+def export(
+    plan_dir: str | Path,
+    fmt: ExportFormat | str,
+    *,
+    out: str | Path | None = None,
+    force: bool = False,
+    overwrite: bool = False,
+    progress: Progress | None = None,
+) -> ExportResult:
+    """Export the plan in ``plan_dir`` as ``fmt`` to ``out`` (default ``plan_dir/exports/<name>``).
+
+    The plan is proven again (:meth:`~swarmchoreo.Choreography.verify`); a plan that is not proven
+    safe is refused (``refused`` True, nothing written) unless ``force``, which writes it stamped
+    UNVERIFIED."""
+    form = ExportFormat.parse(fmt)
+    d = Path(plan_dir)
+    manifest = read_manifest(d)
+    choreo = read_plan(d)
+    emit(progress, Stage.PROVE, 0, None)
+    safe = bool(manifest.get("safe")) and choreo.verify().safe
+    if not safe and not force:
+        return ExportResult(form, None, True, choreo.n_drones, None, refused=True)
+    dest = Path(out) if out is not None else d / "exports" / form.default_name(choreo.name)
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    emit(progress, Stage.EXPORT, 0, 1, form.value)
+    result = export_choreography(choreo, form, dest, unverified=not safe, overwrite=overwrite)
+    emit(progress, Stage.EXPORT, 1, 1, form.value)
+    return result

@@ -1,0 +1,145 @@
+"""The plan-and-prove workflow: a show file in, a planned, proven choreography (and plan directory) out."""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable, Iterator
+from concurrent.futures import Executor, ProcessPoolExecutor
+from contextlib import contextmanager
+from dataclasses import dataclass
+from importlib import resources
+from importlib.resources.abc import Traversable
+from pathlib import Path
+
+from swarmchoreo.choreography import Choreography, plan_show
+from swarmchoreo.choreography.proof import SafetyReport
+from swarmchoreo.core.errors import PlanningError
+from swarmchoreo.core.files import check_destination
+from swarmchoreo.core.types import SyncMode
+from swarmchoreo.io.planfile import write_plan
+from swarmchoreo.report.figures import write_figures
+from swarmchoreo.show import Show, load_show
+from swarmchoreo.sync import FrequencyResponse, default_response
+from swarmchoreo.workflows.progress import Progress, Stage, emit
+
+
+@dataclass(frozen=True, eq=False)
+class PlanResult:
+    """A planned show: the ``show`` planned, its ``choreography`` (desired motion and command), the
+    proof ``report``, the frequency ``response`` the command was compensated with (``None`` for sync
+    none) and ``out``, the plan directory written (or ``None``)."""
+
+    show: Show
+    choreography: Choreography
+    report: SafetyReport
+    response: FrequencyResponse | None
+    out: Path | None
+
+    @property
+    def safe(self) -> bool:
+        return bool(self.report.safe)
+
+
+def builtin_show_path() -> Traversable:
+    """The built-in show (the paper's one-minute 25-drone performance) in the package data."""
+    return resources.files("swarmchoreo") / "data" / "paper_performance.yaml"
+
+
+def load_response(path: str | Path | None) -> FrequencyResponse:
+    """The frequency response in the CSV ``path``, or the built-in one of the simulated Crazyflie."""
+    return FrequencyResponse.from_csv(path) if path is not None else default_response()
+
+
+@contextmanager
+def planning_executor(*, scheduler: str | None = None, workers: int | None = None) -> Iterator[Executor | None]:
+    """The executor to plan on, closed on exit: a Dask cluster at ``scheduler`` (needs the
+    ``cluster`` extra), a pool of ``workers`` local processes, or ``None`` (plan_show's own pool)."""
+    if scheduler:
+        try:
+            from dask.distributed import Client  # optional dependency: imported where used
+        except ImportError:
+            raise PlanningError("--scheduler needs dask.distributed: pip install 'swarmchoreo[cluster]'") from None
+        client = Client(scheduler)
+        try:
+            yield client.get_executor()
+        finally:
+            client.close()
+    elif workers is not None:
+        pool = ProcessPoolExecutor(max_workers=max(1, int(workers)))
+        try:
+            yield pool
+        finally:
+            pool.shutdown()
+    else:
+        yield None
+
+
+def plan_and_prove(
+    show: str | Path | Show,
+    *,
+    out: str | Path | None = None,
+    overwrite: bool = False,
+    sync: SyncMode | str | None = None,
+    response: FrequencyResponse | str | Path | None = None,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    executor: Executor | None = None,
+    progress: Progress | None = None,
+    extra: Callable[[Path, PlanResult], None] | None = None,
+) -> PlanResult:
+    """Plan ``show`` (a show file or a loaded :class:`~swarmchoreo.show.Show`) with
+    :func:`~swarmchoreo.plan_show`, prove it (:meth:`~swarmchoreo.Choreography.verify`) and, with
+    ``out``, write the plan directory (:func:`~swarmchoreo.io.planfile.write_plan`, with figures and
+    a copy of the show file).
+
+    ``sync`` overrides the show's sync mode; ``response`` is the frequency response (a
+    :class:`~swarmchoreo.sync.FrequencyResponse` or a CSV path; default the built-in one) used
+    when the mode is not ``none``. The planner runs on ``executor`` if given (the caller owns it),
+    else on a Dask cluster at ``scheduler`` or ``workers`` local processes (created and closed
+    here), else plan_show's default pool. An existing ``out`` is checked before any work
+    (replaced only with ``overwrite``). ``extra(tmp_dir, result)`` may add files to the plan
+    directory before it appears. An unsafe show is still written (with its safety report): the
+    result says ``safe`` False.
+    """
+    if out is not None:
+        check_destination(out, overwrite=overwrite, directory=True, marker="manifest.json")  # before the work
+    source: Path | None
+    if isinstance(show, Show):
+        loaded, source = show, show.source
+    else:
+        source = Path(show)
+        loaded = load_show(source)
+    if sync is not None:
+        loaded = dataclasses.replace(loaded, sync_mode=SyncMode.parse(sync).value)
+    mode = SyncMode.parse(loaded.sync_mode)
+    resp: FrequencyResponse | None = None
+    if mode is not SyncMode.NONE:
+        resp = response if isinstance(response, FrequencyResponse) else load_response(response)
+
+    def tick(done: int, total: int) -> None:
+        emit(progress, Stage.PLAN, done, total)
+
+    emit(progress, Stage.PLAN, 0, None)
+    if executor is not None:
+        choreo = plan_show(loaded, executor=executor, progress=tick, sync_response=resp)
+    else:
+        with planning_executor(scheduler=scheduler, workers=workers) as ex:
+            choreo = plan_show(loaded, executor=ex, progress=tick, sync_response=resp)
+    emit(progress, Stage.PROVE, 0, None)
+    report = choreo.verify()
+    result = PlanResult(show=loaded, choreography=choreo, report=report, response=resp, out=None)
+    if out is None:
+        return result
+    emit(progress, Stage.WRITE, 0, None)
+    done = dataclasses.replace(result, out=Path(out))
+    write_plan(
+        choreo,
+        out,
+        report=report,
+        show_source=source if source is not None and source.is_file() else None,
+        response=resp,
+        figures=write_figures,
+        overwrite=overwrite,
+        extra=None if extra is None else (lambda tmp: extra(tmp, done)),
+    )
+    return done
