@@ -73,6 +73,9 @@ from scipy.spatial.distance import pdist
 
 from swarmchoreo.core.errors import ChoreoError, PlanningError, PrimitiveError
 from swarmchoreo.core.limits import GRAVITY, Ellipsoid, Limits
+from swarmchoreo.planning import plan_transition
+from swarmchoreo.planning.basis import evaluation_matrix, snap_hessian
+from swarmchoreo.planning.cost import min_snap_cost_matrix
 from swarmchoreo.primitives import layouts
 from swarmchoreo.primitives.checks import check_primitive
 from swarmchoreo.primitives.motion import MotionPrimitive
@@ -914,8 +917,6 @@ def _float(value: Any) -> float:
 
 def _plan_case(task: _Task) -> tuple[list[BenchRow], GeneratorStats]:
     """Worker body: draw case ``task.index`` and plan it with every (backend, assignment) combination."""
-    from swarmchoreo.planning import plan_transition
-
     stats = GeneratorStats()
     try:
         bench = case(task.index, seed=task.seed, n_drones=task.n_drones, collision=Ellipsoid(task.radii), stats=stats)
@@ -1106,10 +1107,6 @@ def _boundary_derivatives(bench: BenchCase) -> tuple[FloatArray, FloatArray]:
 
 
 def _cost_matrix_function() -> tuple[Callable[..., FloatArray], str]:
-    try:
-        from swarmchoreo.planning.cost import min_snap_cost_matrix
-    except ImportError as exc:  # pragma: no cover - the planner ships it
-        raise PlanningError(f"the planner's min-snap cost matrix is not available: {exc}") from None
     return min_snap_cost_matrix, "swarmchoreo.planning.cost.min_snap_cost_matrix"
 
 
@@ -1121,8 +1118,6 @@ def pairwise_min_snap_costs(start_derivs: FloatArray, end_derivs: FloatArray, *,
     of a degree-``degree`` curve subject to the 10 boundary conditions (tau-derivatives 0..4 of both
     ends, ``s_k = T^k x^(k)``), by solving ``[[2H, A^T], [A, 0]] [c; lambda] = [0; d]`` for the three axes
     at once, and scales the optimum by ``T^-7``. Slow on purpose: the baseline of the closed form."""
-    from swarmchoreo.planning.basis import evaluation_matrix, snap_hessian
-
     p = degree
     h = np.asarray(snap_hessian(p))
     a = np.vstack([evaluation_matrix(p, k, (0.0,)) for k in range(5)] + [evaluation_matrix(p, k, (1.0,))

@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from swarmchoreo.core.errors import CompensationError, LogFormatError
+from swarmchoreo.sync._table import read_table
 from swarmchoreo.sync.model import AXES, MODEL_KINDS, ResponseModel, axis_index, fit_axis
 
 FloatArray = NDArray[np.float64]
@@ -306,8 +307,6 @@ class FrequencyResponse:
         Raises :class:`LogFormatError` naming the file and line for a missing file, a missing or
         unknown column, a non-numeric, non-finite, negative or duplicate value; and for an empty table.
         """
-        from swarmchoreo.sync._table import read_table
-
         p = Path(path)
         table, comments = read_table(p, CSV_COLUMNS, numeric=CSV_COLUMNS[1:], what="frequency response file")
         source = next((c[len("source:"):].strip() for c in comments if c.startswith("source:")), "")
