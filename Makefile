@@ -25,6 +25,7 @@ demo: $(STAMP)
 lint: $(TESTSTAMP)
 	$(BIN)/ruff check src tests bench
 	$(BIN)/mypy
+	$(BIN)/lint-imports
 
 test: lint
 	$(BIN)/python -m pytest -n 2 -q
