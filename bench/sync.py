@@ -42,13 +42,14 @@ import sys  # noqa: E402
 import time  # noqa: E402
 from importlib import resources  # noqa: E402
 from pathlib import Path  # noqa: E402
-from typing import Any, Literal  # noqa: E402
+from typing import Any  # noqa: E402
 
 import numpy as np  # noqa: E402
 import yaml  # noqa: E402
 
 import swarmchoreo as sc  # noqa: E402
 from swarmchoreo.core.errors import ChoreoError  # noqa: E402
+from swarmchoreo.core.types import SyncMode  # noqa: E402
 from swarmchoreo.report.tracking import write_tracking_report  # noqa: E402
 from swarmchoreo.show import loads_show  # noqa: E402
 from swarmchoreo.sim import simulate  # noqa: E402
@@ -64,7 +65,7 @@ from swarmchoreo.sync import (  # noqa: E402
 )
 
 AXES = "xyz"
-MODES: tuple[Literal["none", "primitives", "full"], ...] = ("none", "primitives", "full")
+MODES: tuple[str, ...] = tuple(m.value for m in SyncMode)
 TARGET_AMP = 0.03  # residual amplitude error, fraction
 TARGET_PHASE_DEG = 3.0
 TARGET_PRIMITIVES = 5.0  # RMS reduction over the primitives

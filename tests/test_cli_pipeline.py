@@ -198,3 +198,19 @@ def test_primitive_putting_drones_together_exits_3_and_names_them(tmp_path: Path
     seps = [v for v in report["violations"] if v["kind"] == "separation"]
     assert any(v["message"].startswith("wave-2:") and len(v["drones"]) == 2 for v in seps), seps
     assert not (out / "exports").exists()
+
+
+def test_simulate_flies_the_plan_and_reports_tracking(planned: Path) -> None:
+    code, text = invoke("simulate", str(planned))
+    assert code == 0, text
+    # piped: one line per stage, then a line per sync mode (the plan's mode compared with none)
+    assert "simulating (sync none) ..." in text and "simulating (sync primitives) ..." in text
+    assert re.search(r"sync primitives\s*: RMS tracking error [\d.]+ cm on primitives", text), text
+    doc = json.loads((planned / "simulation" / "tracking.json").read_text())
+    assert [r["sync"] for r in doc["runs"]] == ["none", "primitives"]
+    none, prim = (r["rms"]["primitives"] for r in doc["runs"])
+    assert prim < 0.5 * none  # the compensated command tracks the desired motion better
+    code, text = invoke("simulate", str(planned))
+    assert code == 2 and "--overwrite" in text
+    code, text = invoke("simulate", str(planned), "--sync", "sideways")
+    assert code == 2 and "unknown sync mode" in text

@@ -109,3 +109,11 @@ def test_export_refuses_an_unproven_plan(planned: Path, tmp_path: Path) -> None:
     assert refused.refused and refused.path is None and not (broken / "exports").exists()
     forced = export(broken, "skyc", force=True)
     assert forced.unverified and forced.path == broken / "exports" / "tiny.skyc" and forced.path.is_file()
+
+
+def test_the_show_files_sync_modes_are_the_enums() -> None:
+    from typing import get_args
+
+    from swarmchoreo.show.model import SyncSpec
+
+    assert get_args(SyncSpec.model_fields["mode"].annotation) == tuple(m.value for m in SyncMode)
