@@ -42,7 +42,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from swarmchoreo.choreography.proof import verify_choreography
-from swarmchoreo.core.errors import PlanningError
+from swarmchoreo.core.errors import CompensationError, PlanningError
 from swarmchoreo.core.limits import Ellipsoid, Limits
 from swarmchoreo.core.types import FloatArray, IntArray, SyncMode
 from swarmchoreo.planning import TransitionPlan, plan_transition
@@ -419,7 +419,9 @@ def plan_show(
     Crazyflie) and holds the command to ``command_limits`` (default
     ``show.limits.command_envelope()``). The desired motion is the same whatever the mode.
     Compensation that takes a command outside the envelope raises
-    :class:`~swarmchoreo.CompensationError` naming the primitive (or time), frequency and axis.
+    :class:`~swarmchoreo.CompensationError` naming the primitive (or time), frequency and axis, as
+    does a command transition (sync ``primitives``) that cannot be planned within the envelope while
+    its desired transition can (when the desired one fails too, the show is unsafe anyway).
     """
     mode = SyncMode.parse(show.sync_mode)
     envelope = show.limits.command_envelope() if command_limits is None else command_limits
@@ -504,6 +506,13 @@ def plan_show(
             own.shutdown(cancel_futures=True)
     by_slot = dict(zip(plan_slots, plans, strict=True))
     command_by_slot = dict(zip(plan_slots, command_plans, strict=False))
+    for slot, cp in command_by_slot.items():
+        if not cp.success and by_slot[slot].success:
+            # A command the drones cannot be given is a compensation problem, not an unsafe show.
+            raise CompensationError(
+                f"sync primitives: the command's {timeline[slot].name} ({timeline[slot].kind}) between the "
+                f"compensated primitives cannot be planned within the command envelope: {cp.report.reason}"
+            )
 
     # Compose drone identities: sigma[n] = index of drone n in the current primitive's points.
     n = show.n_drones
