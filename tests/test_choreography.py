@@ -262,3 +262,21 @@ def test_per_drone_table_matches_brute_force(choreo: Choreography) -> None:
         assert row.min_separation >= report.min_separation - 1e-12
         assert row.peak_speed <= report.peak_speed + 1e-12
     assert "## Per drone" in report.to_markdown()
+
+
+def test_a_choreography_holds_commands_only_for_its_sync_mode(choreo: Choreography) -> None:
+    from swarmchoreo.core.errors import PlanningError
+
+    with pytest.raises(PlanningError, match="whole-show reference"):
+        Choreography(choreo.segments, limits=choreo.limits, collision=choreo.collision, reference=object())
+    with pytest.raises(PlanningError, match="whole-show reference"):
+        Choreography(choreo.segments, limits=choreo.limits, collision=choreo.collision, sync="full")
+    seg = choreo.segments[1]
+    commanded = [*choreo.segments[:1], PlannedSegment(seg.name, seg.kind, seg.start, seg.end, seg.trajectory,
+                                                      seg.order, command=seg.trajectory), *choreo.segments[2:]]
+    with pytest.raises(PlanningError, match="per-segment commands"):
+        Choreography(commanded, limits=choreo.limits, collision=choreo.collision, sync="none")
+    with pytest.raises(ValueError, match="unknown sync mode"):
+        Choreography(choreo.segments, limits=choreo.limits, collision=choreo.collision, sync="sideways")
+    # without sync the command is the desired motion itself
+    assert choreo.command() is choreo and choreo.desired_only() is choreo

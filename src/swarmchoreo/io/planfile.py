@@ -3,8 +3,11 @@
 Layout of a plan directory::
 
     manifest.json   what is here: show name, drones, duration, sync mode, safe flag, segments, files
-    plan.npz        the choreography itself: per segment its kind, times, drone order and trajectory
-                    (a motion primitive's coefficients or a transition's Bernstein control points)
+    plan.npz        the choreography itself: per segment its kind, times, drone order and desired
+                    trajectory (a motion primitive's coefficients or a transition's Bernstein control
+                    points) and, with sync primitives, its command (``s<k>_command_*``); with sync
+                    full the command is the deterministic inversion of the desired motion through
+                    ``response.csv``, rebuilt on reading
     show.yaml       a copy of the show file it was planned from
     response.csv    the frequency response used for synchronization (sync modes other than none)
     safety.json     the independent safety proof (``safety.md`` is the human report)
