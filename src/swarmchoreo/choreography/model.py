@@ -36,22 +36,19 @@ import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, replace
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from swarmchoreo.choreography.proof import verify_choreography
+from swarmchoreo.choreography.proof import SafetyReport, verify_choreography
 from swarmchoreo.core.errors import CompensationError, PlanningError
 from swarmchoreo.core.limits import Ellipsoid, Limits
 from swarmchoreo.core.types import FloatArray, IntArray, SyncMode
 from swarmchoreo.planning import TransitionPlan, plan_transition
 from swarmchoreo.primitives.motion import MotionPrimitive
+from swarmchoreo.show import Show
 from swarmchoreo.sync import FrequencyResponse, compensate, compensate_reference, default_response
-
-if TYPE_CHECKING:
-    from swarmchoreo.choreography.proof import SafetyReport
-    from swarmchoreo.show import Show
 
 FULL_SYNC_MAX_AMPLIFICATION = 3.0
 """With ``sync: full`` the inversion stops where the drones' gain falls below 1/3: higher bands of
