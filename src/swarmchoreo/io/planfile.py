@@ -4,8 +4,11 @@ Layout of a plan directory::
 
     manifest.json   what is here: format marker, show name, drones, duration, sync mode, the planner's
                     safe flag (informative only), segments, files, and the sha256 of the evidence files
-    plan.npz        the choreography itself: per segment its kind, times, drone order and trajectory
-                    (a motion primitive's coefficients or a transition's Bernstein control points)
+    plan.npz        the choreography itself: per segment its kind, times, drone order and desired
+                    trajectory (a motion primitive's coefficients or a transition's Bernstein control
+                    points) and, with sync primitives, its command (``s<k>_command_*``); with sync
+                    full the command is the deterministic inversion of the desired motion through
+                    ``response.csv``, rebuilt on reading
     show.yaml       a copy of the show file it was planned from
     response.csv    the frequency response used for synchronization (sync modes other than none)
     safety.json     the safety proof at planning time (``safety.md`` is the human report)
@@ -51,11 +54,12 @@ from typing import Any
 
 import numpy as np
 
-from swarmchoreo.choreography import Choreography, Segment
+from swarmchoreo.choreography import Choreography, PlannedSegment, with_full_sync
 from swarmchoreo.core.errors import ChoreoError, PlanFileError, PlanMismatchError
 from swarmchoreo.core.files import MANIFEST, PRODUCER, atomic_directory, is_temporary
 from swarmchoreo.core.jsonio import dumps
 from swarmchoreo.core.limits import Ellipsoid, Limits
+from swarmchoreo.core.types import SyncMode
 from swarmchoreo.planning.plan import TransitionPlan, TransitionReport
 from swarmchoreo.planning.trajectory import BernsteinTrajectory
 from swarmchoreo.primitives.motion import MotionPrimitive
@@ -68,7 +72,6 @@ __all__ = [
     "plan_arrays",
     "read_manifest",
     "read_plan",
-    "write_figures",
     "write_plan",
 ]
 
@@ -80,7 +83,6 @@ EVIDENCE = ("plan.npz", "show.yaml", "response.csv")
 SPAN_TOLERANCE = 1e-9
 """Largest gap (s) accepted between consecutive segments and between a window and its span."""
 
-SYNC_MODES = ("none", "primitives", "full")
 
 
 def sha256(data: bytes) -> str:
@@ -106,25 +108,29 @@ def plan_arrays(choreo: Choreography) -> bytes:
     for k, seg in enumerate(choreo.segments):
         entry: dict[str, Any] = {"name": seg.name, "kind": seg.kind, "start": seg.start, "end": seg.end}
         arrays[f"s{k}_order"] = seg.order
-        traj = seg.trajectory
-        if isinstance(traj, MotionPrimitive):
-            entry["trajectory"] = "primitive"
-            entry["primitive_name"] = traj.name
-            entry["window"] = [traj.start, traj.end]
-            for field in ("points", "center", "sin_amplitudes", "cos_amplitudes", "frequencies"):
-                arrays[f"s{k}_{field}"] = getattr(traj, field)
-        else:
-            entry["trajectory"] = "bernstein"
-            entry["window"] = [traj.start, traj.end]
-            arrays[f"s{k}_control_points"] = traj.control_points
+        entry.update(_store_trajectory(seg.trajectory, f"s{k}_", arrays))
         if seg.plan is not None:
             entry["plan"] = {"success": seg.plan.success, "reason": seg.plan.report.reason}
             arrays[f"s{k}_assignment"] = seg.plan.assignment
+        if seg.command is not None:  # sync primitives: the command over this segment
+            entry["command"] = _store_trajectory(seg.command, f"s{k}_command_", arrays)
+        if seg.command_plan is not None:
+            entry["command_plan"] = {"success": seg.command_plan.success, "reason": seg.command_plan.report.reason}
         meta["segments"].append(entry)
     arrays["meta"] = np.frombuffer(dumps(meta, indent=None, sort_keys=True).encode(), dtype=np.uint8)
     buf = io.BytesIO()
     np.savez(buf, **arrays)  # type: ignore[arg-type]
     return buf.getvalue()
+
+
+def _store_trajectory(traj: Any, prefix: str, arrays: dict[str, np.ndarray]) -> dict[str, Any]:
+    """Put ``traj``'s arrays into ``arrays`` under ``prefix``; returns its metadata entry."""
+    if isinstance(traj, MotionPrimitive):
+        for field in ("points", "center", "sin_amplitudes", "cos_amplitudes", "frequencies"):
+            arrays[f"{prefix}{field}"] = getattr(traj, field)
+        return {"trajectory": "primitive", "primitive_name": traj.name, "window": [traj.start, traj.end]}
+    arrays[f"{prefix}control_points"] = traj.control_points
+    return {"trajectory": "bernstein", "window": [traj.start, traj.end]}
 
 
 # -- reading: malformed files are PlanFileError (exit 2) ------------------------------------------------
@@ -223,7 +229,43 @@ def _window(data: _PlanData, entry: dict[str, Any], where: str) -> tuple[float, 
     return t0, t1
 
 
-def _segments(data: _PlanData) -> list[Segment]:
+def _trajectory(data: _PlanData, entry: dict[str, Any], prefix: str, n: int | None, where: str) -> Any:
+    """The trajectory stored under ``prefix`` (a motion primitive or Bernstein control points) of
+    ``n`` drones (``None``: any number), every array checked."""
+    t0, t1 = _window(data, entry, where)
+    kind = data.field(entry, "trajectory", str, where)
+    try:
+        if kind == "primitive":
+            points = data.array(f"{prefix}points", (n, 3))
+            m = data.array(f"{prefix}frequencies", (None,)).shape[0]
+            nk = points.shape[0]
+            return MotionPrimitive(
+                points,
+                center=data.array(f"{prefix}center", (nk, 3)),
+                sin_amplitudes=data.array(f"{prefix}sin_amplitudes", (m, nk, 3)),
+                cos_amplitudes=data.array(f"{prefix}cos_amplitudes", (m, nk, 3)),
+                frequencies=data.array(f"{prefix}frequencies", (m,)),
+                start=t0,
+                end=t1,
+                name=data.field(entry, "primitive_name", str, where),
+            )
+        if kind == "bernstein":
+            return BernsteinTrajectory(data.array(f"{prefix}control_points", (n, None, 3)), start=t0, end=t1)
+    except PlanFileError:
+        raise
+    except ChoreoError as exc:
+        raise data.error(f"{where}: {exc}") from None
+    raise data.error(f"{where}.trajectory: unknown kind {kind!r} (primitive or bernstein)")
+
+
+def _plan(data: _PlanData, entry: dict[str, Any], key: str, traj: Any, assignment: Any, where: str) -> TransitionPlan:
+    info = data.field(entry, key, dict, where)
+    ok = bool(data.field(info, "success", bool, f"{where}.{key}"))
+    reason = data.field(info, "reason", (str, type(None)), f"{where}.{key}")
+    return TransitionPlan(traj, assignment=assignment, success=ok, report=TransitionReport(success=ok, reason=reason))
+
+
+def _segments(data: _PlanData) -> list[PlannedSegment]:
     entries = data.field(data.meta, "segments", list)
     if not entries:
         raise data.error("meta.segments: the plan has no segments")
@@ -236,48 +278,23 @@ def _segments(data: _PlanData) -> list[Segment]:
         name = data.field(entry, "name", str, where)
         kind = data.field(entry, "kind", str, where)
         start, end = data.number(entry, "start", where), data.number(entry, "end", where)
-        t0, t1 = _window(data, entry, where)
-        trajectory = data.field(entry, "trajectory", str, where)
-        try:
-            if trajectory == "primitive":
-                points = data.array(f"s{k}_points", (n, 3))
-                m = data.array(f"s{k}_frequencies", (None,)).shape[0]
-                nk = points.shape[0]
-                traj: Any = MotionPrimitive(
-                    points,
-                    center=data.array(f"s{k}_center", (nk, 3)),
-                    sin_amplitudes=data.array(f"s{k}_sin_amplitudes", (m, nk, 3)),
-                    cos_amplitudes=data.array(f"s{k}_cos_amplitudes", (m, nk, 3)),
-                    frequencies=data.array(f"s{k}_frequencies", (m,)),
-                    start=t0,
-                    end=t1,
-                    name=data.field(entry, "primitive_name", str, where),
-                )
-            elif trajectory == "bernstein":
-                traj = BernsteinTrajectory(data.array(f"s{k}_control_points", (n, None, 3)), start=t0, end=t1)
-            else:
-                raise data.error(f"{where}.trajectory: unknown kind {trajectory!r} (primitive or bernstein)")
-        except PlanFileError:
-            raise
-        except ChoreoError as exc:
-            raise data.error(f"{where}: {exc}") from None
+        traj = _trajectory(data, entry, f"s{k}_", n, where)
         if n is None:
             n = int(traj.n_drones)
             if n < 1:
                 raise data.error(f"{where}: the plan has no drones")
         order = data.permutation(f"s{k}_order", n)
-        plan = None
-        if "plan" in entry:
-            info = data.field(entry, "plan", dict, where)
-            ok = bool(data.field(info, "success", bool, f"{where}.plan"))
-            reason = data.field(info, "reason", (str, type(None)), f"{where}.plan")
-            plan = TransitionPlan(
-                traj,
-                assignment=data.permutation(f"s{k}_assignment", n),
-                success=ok,
-                report=TransitionReport(success=ok, reason=reason),
-            )
-        segments.append(Segment(name, kind, start, end, traj, order, plan))
+        assignment = data.permutation(f"s{k}_assignment", n) if "plan" in entry else None
+        plan = None if assignment is None else _plan(data, entry, "plan", traj, assignment, where)
+        command = command_plan = None
+        if "command" in entry:  # sync primitives: the command over this segment
+            command = _trajectory(data, data.field(entry, "command", dict, where), f"s{k}_command_", n,
+                                  f"{where}.command")
+        if "command_plan" in entry:  # the command keeps the desired motion's assignment
+            if command is None or assignment is None:
+                raise data.error(f"{where}.command_plan: needs a command and a plan")
+            command_plan = _plan(data, entry, "command_plan", command, assignment, where)
+        segments.append(PlannedSegment(name, kind, start, end, traj, order, plan, command, command_plan))
     return segments
 
 
@@ -348,7 +365,7 @@ def read_plan(directory: str | Path, *, response: Any = None) -> Choreography:
         raise data.error(f"meta.limits / meta.collision: {exc}") from None
     name = data.field(meta, "name", str)
     sync = data.field(meta, "sync", str)
-    if sync not in SYNC_MODES:
+    if sync not in {m.value for m in SyncMode}:
         raise data.error(f"meta.sync: unknown sync mode {sync!r}")
     segments = _segments(data)
     n = int(segments[0].order.shape[0])
@@ -390,18 +407,23 @@ def read_plan(directory: str | Path, *, response: Any = None) -> Choreography:
             + " (plan the show again with `swarmchoreo plan`)",
             differences=tuple(differences),
         )
+    full = sync == SyncMode.FULL
     try:
         choreo = Choreography(
-            segments, limits=show.limits, collision=show.collision, name=name, home=home, sync=sync
+            segments,
+            limits=show.limits,
+            collision=show.collision,
+            name=name,
+            home=home,
+            sync=SyncMode.NONE if full else SyncMode(sync),
         )
     except ChoreoError as exc:
         raise data.error(str(exc)) from None
-    if choreo.sync == "full":
-        from swarmchoreo.choreography import attach_full_sync
+    if full:  # the command is the deterministic inversion of the desired motion
         from swarmchoreo.sync import FrequencyResponse
 
         resp = response if response is not None else FrequencyResponse.from_csv(d / "response.csv")
-        attach_full_sync(choreo, resp)
+        choreo = with_full_sync(choreo, resp)
     return choreo
 
 
@@ -432,7 +454,7 @@ def _text(value: Any) -> str:
     return str(getattr(value, "value", value))
 
 
-def _span_differences(segments: list[Segment], timeline: list[Any], listed: Any) -> list[str]:
+def _span_differences(segments: list[PlannedSegment], timeline: list[Any], listed: Any) -> list[str]:
     """What differs between the stored segments, the show's timeline and the manifest's segment list,
     plus gaps between segments and trajectory windows that do not cover their segment's span."""
     out: list[str] = []
@@ -466,26 +488,6 @@ def _span_differences(segments: list[Segment], timeline: list[Any], listed: Any)
 
 
 # -- writing ------------------------------------------------------------------------------------------
-def write_figures(choreo: Choreography, figures_dir: Path, report: Any = None) -> dict[str, str]:
-    """The static figures of a plan into ``figures_dir``; returns {caption: path relative to the plan}."""
-    from swarmchoreo.report.plots import plot_assignments, plot_dynamics, plot_overview, plot_separation
-
-    figures_dir.mkdir(parents=True, exist_ok=True)
-    out: dict[str, str] = {}
-    rel = figures_dir.name
-    plot_separation(choreo, figures_dir / "separation.png", report=report)
-    out["Pairwise separation over time"] = f"{rel}/separation.png"
-    plot_dynamics(choreo, figures_dir / "dynamics.png")
-    out["Speed, acceleration and tilt over time"] = f"{rel}/dynamics.png"
-    moves = [(s.name, s.evaluate([s.start])[0], s.evaluate([s.end])[0]) for s in choreo.segments if s.plan is not None]
-    if moves:
-        plot_assignments(moves, figures_dir / "assignments.png", limits=choreo.limits)
-        out["Assignments of the transitions"] = f"{rel}/assignments.png"
-    for path in plot_overview(choreo, figures_dir / "segments"):
-        out[f"Segment {path.stem}"] = f"{rel}/segments/{path.name}"
-    return out
-
-
 def write_plan(
     choreo: Choreography,
     out_dir: str | Path,
@@ -493,7 +495,7 @@ def write_plan(
     report: Any,
     show_source: str | Path | None = None,
     response: Any = None,
-    figures: bool = True,
+    figures: Callable[[Choreography, Path, Any], dict[str, str]] | None = None,
     overwrite: bool = False,
     extra: Callable[[Path], None] | None = None,
 ) -> Path:
@@ -501,8 +503,10 @@ def write_plan(
 
     ``report`` is the :class:`~swarmchoreo.choreography.proof.SafetyReport`; ``show_source`` the show
     file planned (copied as ``show.yaml``: :func:`read_plan` needs it); ``response`` the frequency
-    response used by the sync mode (saved as ``response.csv``). ``extra(tmp_dir)`` may add more files
-    (exports, a viewer) before the directory appears. An existing ``out_dir`` is replaced only with
+    response used by the sync mode (saved as ``response.csv``). ``figures(choreo, figures_dir, report)``
+    draws the figures into ``figures/`` and returns {caption: path relative to the plan} (e.g.
+    :func:`swarmchoreo.report.figures.write_figures`; none without it). ``extra(tmp_dir)`` may add
+    more files (exports, a viewer) before the directory appears. An existing ``out_dir`` is replaced only with
     ``overwrite`` and only if it is an earlier swarmchoreo output (its ``manifest.json`` carries the
     ``producer`` marker)."""
     with atomic_directory(out_dir, overwrite=overwrite) as tmp:
@@ -514,7 +518,7 @@ def write_plan(
         if response is not None:
             response.to_csv(tmp / "response.csv")
             files.append("response.csv")
-        captions = write_figures(choreo, tmp / "figures", report) if figures else {}
+        captions = figures(choreo, tmp / "figures", report) if figures is not None else {}
         (tmp / "safety.json").write_text(report.to_json() + "\n", encoding="utf-8")
         (tmp / "safety.md").write_text(report.to_markdown(captions), encoding="utf-8")
         manifest = {
