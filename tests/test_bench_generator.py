@@ -10,6 +10,7 @@ import pytest
 
 import swarmchoreo as sc
 from swarmchoreo.benchmarks import transitions as bt
+from swarmchoreo.planning.outcome import FailureReason
 from swarmchoreo.primitives.checks import check_primitive
 
 ARRAYS = ("points", "center", "sin_amplitudes", "cos_amplitudes", "frequencies")
@@ -210,12 +211,13 @@ def test_pairwise_reference_matches_closed_form_and_scales() -> None:
     assert unit > 0
 
 
-def test_reason_categories_drop_figures() -> None:
-    assert bt.reason_category("collision resolution did not converge at K=10 samples (2 colliding pairs left)") == (
-        "collision resolution did not converge")
-    assert bt.reason_category("separation not proven (lower bound 0.998 < 1 at K=160); speed bound 3.1 m/s "
-                              "exceeds the limit") == "separation not proven; speed bound exceeds the limit"
+def test_reason_categories_are_the_typed_failure_reasons() -> None:
+    from swarmchoreo.planning.outcome import FailureReason
+
+    assert bt.reason_category(str(FailureReason.COLLISION_UNRESOLVED)) == "collision unresolved"
+    assert bt.reason_category(str(FailureReason.VERIFICATION_FAILED)) == "verification failed"
     assert bt.reason_category("error: ValueError: boom 3") == "error: ValueError"
+    assert bt.reason_category("generation: no valid wave") == "generation failed"
 
 
 def _check_rows(result: bt.BenchResult, pairs: int, radii: tuple[str, ...], combos: int) -> None:
@@ -230,6 +232,7 @@ def _check_rows(result: bt.BenchResult, pairs: int, radii: tuple[str, ...], comb
             assert row.reason == "ok"
         else:
             assert row.reason and row.reason != "ok"
+            assert row.reason.startswith(("error: ", "generation: ")) or row.reason in {str(f) for f in FailureReason}
 
 
 def test_tiny_benchmark_run_in_process() -> None:

@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 import swarmchoreo as sc
 from swarmchoreo.core.certify import certified_minimum, overlapping_pairs
+from swarmchoreo.core.proof import ViolationKind
 from swarmchoreo.primitives.checks import check_primitive
 
 LIMITS = sc.Limits(box_min=(-3, -3, 0), box_max=(3, 3, 3), max_velocity=4.0, max_acceleration=15.0)
@@ -90,7 +91,9 @@ def test_colliding_wave_is_flagged() -> None:
     # Closest approach 0.5 - 0.4 = 0.1 m in x, i.e. 0.5 ellipsoid radii, at sin(2t) = 1.
     assert res.min_separation_sampled == pytest.approx(0.5, abs=1e-4)
     assert math.sin(2 * res.closest_time) == pytest.approx(1.0, abs=1e-3)  # type: ignore[operator]
-    assert any("closer than the collision ellipsoid" in v for v in res.violations)
+    sep = next(v for v in res.violations if v.kind is ViolationKind.SEPARATION)
+    assert sep.measured and sep.drones == (0, 1) and sep.value == pytest.approx(0.5, abs=1e-4) and sep.limit == 1.0
+    assert "cf01 and cf02" in sep.message and "measured" in sep.message
 
 
 def test_box_and_dynamic_limits_are_flagged() -> None:
@@ -108,8 +111,13 @@ def test_box_and_dynamic_limits_are_flagged() -> None:
     assert res.box_margin == pytest.approx(-0.3, abs=1e-3)
     assert res.peak_speed == pytest.approx(4.8, abs=1e-3)
     assert res.peak_acceleration == pytest.approx(28.8, abs=1e-2)
-    text = " ".join(res.violations)
-    assert "leaves the flight space above the x limit" in text and "max_velocity" in text and "max_acceleration" in text
+    by_kind = {v.kind: v for v in res.violations}
+    box = by_kind[ViolationKind.BOX]
+    assert box.axis == 0 and box.measured and box.value == pytest.approx(-0.3, abs=1e-3) and box.drones == (0,)
+    speed, acc = by_kind[ViolationKind.SPEED], by_kind[ViolationKind.ACCELERATION]
+    assert speed.measured and speed.value == pytest.approx(4.8, abs=1e-3) and speed.limit == LIMITS.max_velocity
+    assert acc.measured and acc.value == pytest.approx(28.8, abs=1e-2) and acc.limit == LIMITS.max_acceleration
+    assert "x box margin" in box.message and "cf01" in speed.message
 
 
 def test_tilt_and_thrust_of_horizontal_circle() -> None:
@@ -152,7 +160,8 @@ def test_checks_are_consistent_with_dense_sampling(seed: int, n: int, m: int, sc
     assert res.min_separation <= dense["sep"] + 1e-9 or res.min_separation >= 3.0
     assert res.peak_speed >= dense["speed"] - 1e-9
     assert res.peak_acceleration >= dense["acc"] - 1e-9
-    if not any("cannot be bounded" in v for v in res.violations):
+    unbounded_tilt = any(v.kind is ViolationKind.TILT and not v.measured for v in res.violations)
+    if not unbounded_tilt:
         assert res.peak_tilt_deg >= dense["tilt"] - 1e-6
     assert res.box_margin <= dense["margin"] + 1e-9
     # ... and are tight (within the refinement tolerance plus the dense grid's own sampling error).
@@ -166,7 +175,7 @@ def test_checks_are_consistent_with_dense_sampling(seed: int, n: int, m: int, sc
     if clearly_bad:
         assert not res.safe
     if clearly_good:
-        assert all("cannot be bounded" in v for v in res.violations), res.violations
+        assert all(v.kind is ViolationKind.TILT and not v.measured for v in res.violations), res.violations
 
 
 def test_negative_frequencies_are_checked_like_positive_ones() -> None:

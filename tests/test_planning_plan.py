@@ -6,8 +6,10 @@ import numpy as np
 import pytest
 
 import swarmchoreo as sc
+from swarmchoreo.core.proof import ViolationKind
 from swarmchoreo.planning import BernsteinTrajectory, plan_transition, verify_transition
 from swarmchoreo.planning.basis import bernstein_matrix
+from swarmchoreo.planning.outcome import FailureReason
 from swarmchoreo.planning.verify import boundary_derivatives
 
 LIMITS = sc.Limits(box_min=(-2.5, -2.5, 0.0), box_max=(2.5, 2.5, 2.0), max_velocity=3.0, max_acceleration=10.0)
@@ -89,7 +91,7 @@ def test_backends_resolve_crossing_transitions(backend: str, seed: int) -> None:
     cand_check = verify_transition(plan.candidate, start_derivs=boundary_derivatives(mp1, TS),
                                    end_derivs=boundary_derivatives(mp2, TE, plan.assignment), limits=LIMITS,
                                    collision=ELL)
-    assert not cand_check.separation_ok
+    assert ViolationKind.SEPARATION in cand_check.failed() and cand_check.pair_separations.colliding.size
     # ... and the plan is verified and passes independent dense checks.
     assert plan.success, plan.report.reason
     assert plan.report.resolved_drones > 0
@@ -141,11 +143,13 @@ def test_verification_catches_collision_between_samples() -> None:
                                bad.evaluate(np.array([TS + tau * (TE - TS)]))[0, 1], atol=1e-9)
     ver = verify_transition(bad, start_derivs=sd, end_derivs=ed, limits=sc.Limits(
         box_min=(-50, -50, -50), box_max=(50, 50, 50), max_velocity=1e3, max_acceleration=1e5), collision=ELL)
-    assert ver.continuity_ok
-    assert not ver.separation_ok and not ver.ok
-    assert [0, 1] in ver.colliding_pairs.tolist()
+    assert ver.continuity_error <= 1e-9
+    assert ver.failed() == {ViolationKind.SEPARATION} and not ver.safe
+    sep = next(v for v in ver.violations if v.kind is ViolationKind.SEPARATION)
+    assert sep.measured and sep.value < 0.01  # the drones meet: separation 0 (sampled to the tolerance)
+    assert [0, 1] in ver.pair_separations.colliding.tolist()
     good = verify_transition(plan.trajectory, start_derivs=sd, end_derivs=ed, limits=LIMITS, collision=ELL)
-    assert good.ok
+    assert good.safe
 
 
 def test_too_short_transition_fails_with_reason() -> None:
@@ -153,7 +157,8 @@ def test_too_short_transition_fails_with_reason() -> None:
     mp2 = _static(np.array([[2.0, 2.0, 1.0], [-2.0, -2.0, 1.0]]), 1.3, 3.0)
     plan = plan_transition(mp1, mp2, start=1.0, end=1.3, limits=LIMITS, collision=ELL, assignment=np.array([0, 1]))
     assert not plan.success
-    assert plan.report.reason is not None and "limits" in plan.report.reason
+    assert plan.report.failure is FailureReason.AVERAGE_SPEED and plan.report.failure.is_limits
+    assert plan.report.reason is not None and "average speed" in plan.report.reason
     assert set(plan.report.drones) == {0, 1}
     assert plan.evaluate(np.array([1.0, 1.3])).shape == (2, 2, 3)
 
@@ -163,6 +168,7 @@ def test_overlapping_primitives_fail_with_reason() -> None:
     mp2 = _static(np.array([[0.0, 1.0, 1.0], [1.0, 0.0, 1.0], [-1.0, 0.0, 1.0]]), 4.0, 5.0)
     plan = plan_transition(mp1, mp2, start=1.0, end=4.0, limits=LIMITS, collision=ELL)
     assert not plan.success
+    assert plan.report.failure is FailureReason.BOUNDARY_COLLISION
     assert "collide" in (plan.report.reason or "")
     assert set(plan.report.drones) == {0, 1}
 
@@ -232,7 +238,7 @@ def test_degree_repair_rescues_a_tight_limits_case() -> None:
     mp1 = _static(np.array([[-2.0, 0.0, 1.0]]), 0.0, 1.0)
     mp2 = _static(np.array([[2.0, 0.0, 1.0]]), 2.95, 5.0)
     plain = plan_transition(mp1, mp2, start=1.0, end=2.95, limits=LIMITS, collision=ELL, repair=False)
-    assert not plain.success and "limits" in (plain.report.reason or "")
+    assert not plain.success and plain.report.failure is not None and plain.report.failure.is_limits
     plan = plan_transition(mp1, mp2, start=1.0, end=2.95, limits=LIMITS, collision=ELL)
     assert plan.success, plan.report.reason
     assert plan.degree == 18 and plan.control_points.shape == (1, 19, 3)

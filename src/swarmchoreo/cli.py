@@ -253,7 +253,7 @@ def _check_json(path: Path, show: Show, checks: Sequence[PrimitiveCheck]) -> str
                 "peak_acceleration": c.peak_acceleration,
                 "peak_tilt_deg": c.peak_tilt_deg,
                 "box_margin": c.box_margin,
-                "violations": list(c.violations),
+                "violations": [v.message for v in c.violations],
                 "safe": c.safe,
             }
         )
@@ -287,7 +287,7 @@ def _do_check(path: Path, as_json: bool) -> ExitCode:
         console.print(_check_table(show, checks))
         for c in unsafe:
             for v in c.violations:
-                console.print(f"  {c.name}: {v}", markup=False)
+                console.print(f"  {c.name}: {v.message}", markup=False)
     if unsafe:
         names = ", ".join(c.name for c in unsafe)
         message(f"{path}: valid but UNSAFE: {len(unsafe)} of {len(checks)} primitive(s) violate limits ({names})")

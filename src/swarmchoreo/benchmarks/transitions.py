@@ -56,7 +56,6 @@ import json
 import math
 import multiprocessing
 import os
-import re
 import sys
 import time
 from collections import Counter
@@ -73,6 +72,7 @@ from scipy.spatial.distance import pdist
 
 from swarmchoreo.core.errors import ChoreoError, PlanningError, PrimitiveError
 from swarmchoreo.core.limits import GRAVITY, Ellipsoid, Limits
+from swarmchoreo.core.proof import Violation, ViolationKind
 from swarmchoreo.primitives import layouts
 from swarmchoreo.primitives.checks import check_primitive
 from swarmchoreo.primitives.motion import MotionPrimitive
@@ -493,21 +493,12 @@ def _rotation(rng: np.random.Generator, ctx: _Context, kind: str) -> MotionPrimi
                           start=ctx.start, end=ctx.end, name=name)
 
 
-def _violation_reason(text: str) -> str:
-    lowered = text.lower()
-    for key, reason in (
-        ("free fall", "free-fall"),
-        ("closer than", "separation"),
-        ("separation", "separation"),
-        ("speed", "speed"),
-        ("acceleration", "acceleration"),
-        ("flight space", "box"),
-        ("tilt", "tilt"),
-        ("thrust", "thrust"),
-    ):
-        if key in lowered:
-            return reason
-    return "other"
+def _violation_reason(v: Violation) -> str:
+    """The rejection tag of a primitive's first violation: its kind (``tilt`` not bounded because the
+    thrust may vanish counts as ``free-fall``)."""
+    if v.kind is ViolationKind.TILT and not v.measured and v.value >= 90.0:
+        return "free-fall"
+    return str(v.kind)
 
 
 def _available_kinds(n: int, kinds: Sequence[str]) -> list[str]:
@@ -674,7 +665,8 @@ THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"
 class BenchRow:
     """One planned transition. ``time_s`` is the wall time of ``plan_transition`` alone (s);
     ``min_separation`` the plan's reported minimum separation (ellipsoid units, NaN if unknown);
-    ``reason`` the planner's reason (``"error: ..."`` when it raised, ``"generation: ..."`` when no case
+    ``reason`` the plan's :class:`~swarmchoreo.planning.outcome.FailureReason` value (``"ok"`` on success,
+    ``"error: ..."`` when it raised, ``"generation: ..."`` when no case
     could be drawn). ``iterations``, ``peak_speed`` (m/s) and ``peak_acceleration`` (m/s^2) come from the
     plan report when it has them."""
 
@@ -857,23 +849,14 @@ class BenchResult:
 
 
 def reason_category(reason: str) -> str:
-    """A planner's failure reason without its figures, for counting: parenthesized details dropped,
-    numbers and ``K=...`` removed, e.g. ``"collision resolution did not converge at K=10 samples (2
-    colliding pairs left)"`` -> ``"collision resolution did not converge"``. Several reasons joined by
-    ``"; "`` keep their order; a crash counts as ``"error: <exception type>"``."""
+    """The category of a row's failure for counting: the plan's :class:`FailureReason` value (the row
+    stores it as its ``reason``); a crash counts as ``"error: <exception type>"``, a case that could not
+    be drawn as ``"generation failed"``."""
     if reason.startswith("error: "):
         return "error: " + reason[len("error: "):].split(":")[0]
     if reason.startswith("generation: "):
         return "generation failed"
-    parts = []
-    for part in reason.split(";"):
-        text = re.sub(r"\([^)]*\)", "", part)
-        text = re.sub(r"\bat K=\S+( samples)?", "", text)
-        text = re.sub(r"[-+]?\d+(\.\d+)?(e[-+]?\d+)?( ?(m/s\^2|m/s|m|s)\b)?", "", text)
-        text = " ".join(text.split()).strip(" :,")
-        if text and text not in parts:
-            parts.append(text)
-    return "; ".join(parts) or reason.strip() or "unknown"
+    return reason.strip() or "unknown"
 
 
 def _fmt(value: float, digits: int) -> str:
@@ -942,7 +925,8 @@ def _plan_case(task: _Task) -> tuple[list[BenchRow], GeneratorStats]:
             elapsed = time.perf_counter() - t0
             report = getattr(plan, "report", None)
             success = bool(plan.success)
-            reason = str(_report_value(report, "reason") or ("ok" if success else "unknown"))
+            failure = _report_value(report, "failure")
+            reason = "ok" if success else str(failure) if failure is not None else "unknown"
         iterations = _report_value(report, "iterations")
         rows.append(BenchRow(
             radii=task.radii_label, case=task.index, backend=backend, assignment=assignment, success=success,

@@ -1,14 +1,22 @@
 """Whole-show safety proof, independent of the planner.
 
 :func:`verify_choreography` checks every segment of a :class:`~swarmchoreo.choreography.Choreography`
-with :func:`swarmchoreo.core.proof.check_trajectory` (continuous time: certified lower bounds of the
-pairwise separation and the box margin, certified upper bounds of speed, acceleration, tilt and
-thrust — see :mod:`swarmchoreo.core.proof` for how), and the continuity of derivatives 0..4 at every
-segment boundary. Drone ids in the report are show drone ids.
+with the one certified engine, :func:`swarmchoreo.core.proof.check_trajectory` (continuous time:
+certified lower bounds of the pairwise separation and the box margin, certified upper bounds of speed,
+acceleration, tilt and thrust — see :mod:`swarmchoreo.core.proof` for how), and the continuity of
+derivatives 0..4 at every segment boundary (:func:`swarmchoreo.core.proof.continuity_check`). Drone ids
+in the report are show drone ids.
+
+Each segment is proven over the span it is flown over, ``[seg.start, seg.end]``, not over its
+trajectory's stored window: a motion primitive is re-windowed to the span (its formula holds at every
+time); a polynomial transition is restricted to the span when the span lies within the window it was
+planned on, and a span reaching outside that window is a ``span`` violation (the polynomial is not
+the planned motion there, so nothing about it is proven).
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 from dataclasses import asdict, dataclass
@@ -19,7 +27,17 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarmchoreo.core.limits import Ellipsoid, Limits
-from swarmchoreo.core.proof import SEPARATION_REPORT_CAP, TrajectoryCheck, Violation, check_trajectory
+from swarmchoreo.core.proof import (
+    CONTINUITY_TOLERANCE,
+    SEPARATION_REPORT_CAP,
+    TrajectoryCheck,
+    Violation,
+    ViolationKind,
+    check_trajectory,
+    continuity_check,
+)
+from swarmchoreo.planning.trajectory import BernsteinTrajectory
+from swarmchoreo.planning.verify import check_polynomial
 from swarmchoreo.primitives.motion import MotionPrimitive
 
 if TYPE_CHECKING:
@@ -27,60 +45,31 @@ if TYPE_CHECKING:
 
 FloatArray = NDArray[np.float64]
 
-CONTINUITY_TOLERANCE = 1e-9
-"""Largest relative jump of derivatives 0..4 accepted at a segment boundary."""
-
-
-HULL_PIECES = 8
-"""Polynomial segments are checked as this many sub-curves: each sub-curve's control points hug
-it much more tightly than the whole curve's (de Casteljau subdivision), which sharpens every
-Lipschitz and curvature bound and so cuts the refinement work."""
-
-
-def bounded_pieces(trajectory: Any) -> list[Any]:
-    """Pieces covering ``trajectory``'s window that bound themselves: a motion primitive as it is
-    (its analytic bounds do not improve by splitting), a Bernstein trajectory as ``HULL_PIECES``
-    sub-curves (:meth:`~swarmchoreo.planning.BernsteinTrajectory.pieces`)."""
-    if isinstance(trajectory, MotionPrimitive):
-        return [trajectory]
-    return list(trajectory.pieces(HULL_PIECES))
-
-
 def check_segment(trajectory: Any, *, limits: Limits, collision: Ellipsoid) -> TrajectoryCheck:
-    """:func:`~swarmchoreo.core.proof.check_trajectory` over the :func:`bounded_pieces` of a segment,
-    merged into one result."""
-    parts = [check_trajectory(p, limits=limits, collision=collision) for p in bounded_pieces(trajectory)]
-    if len(parts) == 1:
-        return parts[0]
-    closest = min(parts, key=lambda r: r.min_separation_sampled)
-    return TrajectoryCheck(
-        start=parts[0].start,
-        end=parts[-1].end,
-        n_drones=parts[0].n_drones,
-        min_separation=min(r.min_separation for r in parts),
-        min_separation_sampled=closest.min_separation_sampled,
-        closest_pair=closest.closest_pair,
-        closest_time=closest.closest_time,
-        peak_speed=max(r.peak_speed for r in parts),
-        peak_acceleration=max(r.peak_acceleration for r in parts),
-        peak_tilt_deg=max(r.peak_tilt_deg for r in parts),
-        peak_thrust=max(r.peak_thrust for r in parts),
-        box_margin=min(r.box_margin for r in parts),
-        violations=_worst_per_kind(v for r in parts for v in r.violations),
+    """The certified check of one segment's trajectory over its window: a motion primitive as it is
+    (one period of it when periodic), a Bernstein trajectory as sub-curves
+    (:func:`~swarmchoreo.planning.verify.check_polynomial`)."""
+    if isinstance(trajectory, BernsteinTrajectory):
+        return check_polynomial(trajectory, limits=limits, collision=collision)
+    return check_trajectory(trajectory, limits=limits, collision=collision)
+
+
+def flown(trajectory: Any, start: float, end: float) -> tuple[Any, Violation | None]:
+    """``trajectory`` on the flown span ``[start, end]`` (see the module docstring), or, when it is not
+    defined there, the trajectory on its own window and a ``span`` violation."""
+    if (trajectory.start, trajectory.end) == (start, end):
+        return trajectory, None
+    if isinstance(trajectory, MotionPrimitive):
+        return trajectory.over(start, end), None
+    slack = 1e-9 * (trajectory.end - trajectory.start)
+    if start >= trajectory.start - slack and end <= trajectory.end + slack:
+        return trajectory.over(start, end), None
+    outside = start if start < trajectory.start - slack else end
+    return trajectory, Violation(
+        ViolationKind.SPAN, (), outside, outside, trajectory.start if outside == start else trajectory.end, True,
+        None, trajectory.n_drones,
+        note=f"flown over [{start:g}, {end:g}] s but planned on [{trajectory.start:g}, {trajectory.end:g}] s only",
     )
-
-
-_LOWER_IS_WORSE = {"separation", "unproven-separation", "box", "unproven-box"}
-
-
-def _worst_per_kind(violations: Any) -> tuple[Violation, ...]:
-    """One violation per kind, the worst one (pieces of one segment report the same problem)."""
-    worst: dict[str, Violation] = {}
-    for v in violations:
-        old = worst.get(v.kind)
-        if old is None or (v.value < old.value if v.kind in _LOWER_IS_WORSE else v.value > old.value):
-            worst[v.kind] = v
-    return tuple(worst.values())
 
 
 @dataclass(frozen=True)
@@ -262,10 +251,6 @@ def in_show_order(trajectory: Any, order: NDArray[np.intp]) -> Any:
     return trajectory.reordered(order)
 
 
-def _named(v: Violation, segment: str) -> Violation:
-    return Violation(v.kind, v.drones, v.time, v.value, v.limit, f"{segment}: {v.message}")
-
-
 def per_drone_figures(choreo: Choreography, rate_hz: float = PER_DRONE_RATE_HZ) -> tuple[DroneSafety, ...]:
     """The sampled per-drone table of :class:`DroneSafety` (nearest neighbour per sample time by a
     KD-tree on ``E^-1``-scaled positions, so it scales to thousands of drones)."""
@@ -320,7 +305,10 @@ def verify_choreography(choreo: Choreography) -> SafetyReport:
     per: list[SegmentSafety] = []
     checks: list[TrajectoryCheck] = []
     for seg in choreo.segments:
-        res = check_segment(in_show_order(seg.trajectory, seg.order), limits=choreo.limits, collision=choreo.collision)
+        traj, span = flown(in_show_order(seg.trajectory, seg.order), seg.start, seg.end)
+        res = check_segment(traj, limits=choreo.limits, collision=choreo.collision)
+        if span is not None:
+            res = dataclasses.replace(res, violations=(*res.violations, span))
         checks.append(res)
         closest = None
         if res.closest_pair is not None and res.closest_time is not None:
@@ -341,28 +329,16 @@ def verify_choreography(choreo: Choreography) -> SafetyReport:
                 res.safe,
             )
         )
-        violations += [_named(v, seg.name) for v in res.violations]
+        violations += [dataclasses.replace(v, context=seg.name) for v in res.violations]
 
     worst_jump = 0.0
     for a, b in zip(choreo.segments, choreo.segments[1:], strict=False):
-        for k in range(5):
-            left, right = a.evaluate([a.end], k)[0], b.evaluate([b.start], k)[0]
-            scale = max(1.0, float(np.max(np.abs(left))), float(np.max(np.abs(right))))
-            jump = np.max(np.abs(left - right), axis=1) / scale
-            worst_jump = max(worst_jump, float(jump.max()))
-            if jump.max() > CONTINUITY_TOLERANCE:
-                d = int(np.argmax(jump))
-                violations.append(
-                    Violation(
-                        "continuity",
-                        (d,),
-                        b.start,
-                        float(jump.max()),
-                        CONTINUITY_TOLERANCE,
-                        f"derivative {k} jumps by {jump.max():.2e} (relative) between {a.name} and {b.name} at "
-                        f"t={b.start:.3f} s for drone {d}",
-                    )
-                )
+        left = np.stack([a.evaluate([a.end], k)[0] for k in range(5)])
+        right = np.stack([b.evaluate([b.start], k)[0] for k in range(5)])
+        jump, v = continuity_check(left, right, time=b.start, context=f"{a.name} -> {b.name}")
+        worst_jump = max(worst_jump, jump)
+        if v is not None:
+            violations.append(v)
 
     best = min(per, key=lambda s: s.min_separation)
     sampled = min(c.min_separation_sampled for c in checks)

@@ -38,7 +38,10 @@ class CertifiedMinimum:
     ``lower_bound`` is proven: ``f_p(t) >= lower_bound`` for every item and every t in the window.
     ``value`` is the smallest sampled value (so the true minimum lies in ``[lower_bound, value]``),
     reached by item ``item`` at time ``time``. ``item_minimum`` (P,) is the smallest sampled value
-    per item. ``evaluations`` counts signal evaluations.
+    per item and ``item_lower_bound`` (P,) the proven lower bound per item. ``evaluations`` counts
+    signal evaluations. ``exhausted`` is true when the refinement budget (``max_rounds`` or
+    ``max_intervals``) ran out before the bound reached its target: ``lower_bound`` is then still a
+    proof, but possibly a loose one (it must be reported as a bound, never as a measured value).
     """
 
     lower_bound: float
@@ -47,6 +50,8 @@ class CertifiedMinimum:
     time: float
     item_minimum: NDArray[np.float64]
     evaluations: int
+    item_lower_bound: NDArray[np.float64]
+    exhausted: bool = False
 
     def proves_at_least(self, threshold: float) -> bool:
         """True when the minimum is proven to be at least ``threshold``."""
@@ -63,6 +68,7 @@ def certified_minimum(
     initial_samples: int = 64,
     tolerance: float = 1e-4,
     threshold: float | None = None,
+    require: float | None = None,
     max_rounds: int = 60,
     max_intervals: int = 4_000_000,
     chunk: int = 2_000_000,
@@ -74,11 +80,15 @@ def certified_minimum(
     Intervals are refined while their bound is below
     ``min(best sample, threshold) - tolerance``; when ``threshold`` is given, intervals already
     proven above it are left alone (cheaper when only "is it at least threshold?" matters).
+    ``require`` is a value the minimum must be proven to reach: when the best sample is at least
+    ``require``, intervals are refined until their bound reaches it even if that is tighter than
+    ``tolerance`` (a figure within ``tolerance`` of a limit is then still proven on the right side
+    of it); when a sample is below it, the ordinary tolerance applies.
     """
     lip = np.asarray(lipschitz, dtype=float).ravel()
     n_items = lip.size
     if n_items == 0:
-        return CertifiedMinimum(np.inf, np.inf, -1, float(start), np.zeros(0), 0)
+        return CertifiedMinimum(np.inf, np.inf, -1, float(start), np.zeros(0), 0, np.zeros(0))
     curv = None if curvature is None else np.broadcast_to(np.asarray(curvature, dtype=float).ravel(), lip.shape)
     if not np.all(np.isfinite(lip)) or np.any(lip < 0):
         raise ValueError("Lipschitz bounds must be finite and non-negative")
@@ -111,18 +121,25 @@ def certified_minimum(
     fb = values[:, 1:].ravel()
     del values
     proven = np.inf  # lower bound over intervals dropped from refinement
+    item_lower = np.full(n_items, np.inf)
+    exhausted = False
     for _ in range(max_rounds + 1):
         h = b - a
         bound = 0.5 * (fa + fb) - lip[it] * 0.5 * h
         if curv is not None:
             bound = np.maximum(bound, np.minimum(fa, fb) - curv[it] * (h * h / 8.0))
         target = best_value - tolerance if threshold is None else min(best_value - tolerance, threshold)
+        if require is not None and best_value >= require:
+            target = max(target, require)
         live = bound < target
         if np.any(~live):
             proven = min(proven, float(bound[~live].min()))
+            np.minimum.at(item_lower, it[~live], bound[~live])
         if not np.any(live) or _ == max_rounds or 2 * int(np.count_nonzero(live)) > max_intervals:
             if np.any(live):
                 proven = min(proven, float(bound[live].min()))
+                np.minimum.at(item_lower, it[live], bound[live])
+                exhausted = True
             break
         it, a, b, fa, fb = it[live], a[live], b[live], fa[live], fb[live]
         mid = 0.5 * (a + b)
@@ -136,7 +153,10 @@ def certified_minimum(
         a, b = np.concatenate([a, mid]), np.concatenate([mid, b])
         fa, fb = np.concatenate([fa, fm]), np.concatenate([fm, fb])
     lower = min(proven, best_value)
-    return CertifiedMinimum(float(lower), best_value, best_item, best_time, item_min, int(evaluations))
+    item_lower = np.minimum(item_lower, item_min)
+    return CertifiedMinimum(
+        float(lower), best_value, best_item, best_time, item_min, int(evaluations), item_lower, exhausted
+    )
 
 
 def overlapping_pairs(lo: ArrayLike, hi: ArrayLike, margin: ArrayLike) -> tuple[NDArray[np.intp], NDArray[np.intp]]:

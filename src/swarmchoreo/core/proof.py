@@ -1,4 +1,4 @@
-"""Certified safety figures of any swarm trajectory that can bound itself.
+"""The one certified engine: every safety figure of any swarm trajectory that can bound itself.
 
 A trajectory qualifies (:class:`BoundedTrajectory`) when, besides paired evaluation ``sample``, it
 gives bounds valid over its whole window ``[start, end]``: a position box per drone, per-axis and
@@ -6,35 +6,51 @@ norm bounds of its derivatives, and a bound on the norm of the relative derivati
 Motion primitives bound themselves analytically (sum over modes of ``w^k sqrt(|A|^2 + |B|^2)``),
 Bernstein polynomials by the convex hull of their control points.
 
-From those bounds :func:`check_trajectory` proves, with :func:`swarmchoreo.core.certify.certified_minimum`:
+From those bounds :func:`check_trajectory` proves, with :func:`swarmchoreo.core.certify.certified_minimum`,
+one small function per figure:
 
-- minimum pairwise separation ``||E^-1 (x_i - x_j)||`` (lower bound; Lipschitz constant = bound on
-  ``||E^-1 (v_i - v_j)||``), over candidate pairs whose position boxes come within
-  ``SEPARATION_REPORT_CAP`` radii (others are farther than that: the figure is capped there);
+- minimum pairwise separation ``||E^-1 (x_i - x_j)||`` (:func:`separation_figures`; the squared
+  distance is refined with Lipschitz and curvature bounds), over candidate pairs whose position boxes
+  come within ``SEPARATION_REPORT_CAP`` radii (others are farther than that: the figure is capped
+  there); the per-pair proven bound and sampled minimum are kept (:class:`PairSeparations`), which is
+  what the planner's collision resolution works from;
 - peak speed and acceleration (upper bounds; Lipschitz = acceleration and jerk bounds);
 - peak collective thrust ``m ||a + g e_z||`` and tilt (angle of ``a + g e_z`` from vertical; its rate
   is at most ``|jerk| / |a + g e_z|``, bounded while the acceleration stays below g);
-- the margin to the walls of the flight box (lower bound; Lipschitz = per-axis speed bound).
+- the margin to the walls of the flight box (lower bound; Lipschitz = per-axis speed bound);
+- and, at the joint of two trajectories, the continuity of derivatives 0..4 (:func:`continuity_check`,
+  one metric and one tolerance, ``CONTINUITY_TOLERANCE``).
+
+Every failed requirement is a :class:`Violation` record. Its ``value`` is either *measured* (a sampled
+value that the trajectory really attains: the requirement is refuted) or only a certified *bound* that
+could not be tightened below the limit (the requirement is not proven); messages say which.
+
+Periodic trajectories (:class:`PeriodicTrajectory`, e.g. motion primitives whose frequencies have
+rational ratios) are proven over one period when their window is longer: every phase of the motion
+occurs within one period, so the figures over one period are the figures over the whole window.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from typing import Protocol
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from enum import StrEnum
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from swarmchoreo.core.certify import certified_minimum, overlapping_pairs
+from swarmchoreo.core.certify import CertifiedMinimum, certified_minimum, overlapping_pairs
 from swarmchoreo.core.limits import GRAVITY, Ellipsoid, Limits
-
-FloatArray = NDArray[np.float64]
+from swarmchoreo.core.types import FloatArray, IntArray, drone_name
 
 SEPARATION_REPORT_CAP = 3.0
 """Pairs whose position boxes stay this many ellipsoid radii apart on some axis are not examined:
 the reported minimum separation is exact below this value and means "at least this" at it."""
 
+SEPARATION_TOLERANCE = 1e-4
+"""Accuracy of the certified minimum of the squared separation (ellipsoid units squared)."""
 
 TILT_TOLERANCE_DEG = 0.05
 """Accuracy of the certified peak tilt: the bound is at most about this far above the true peak."""
@@ -43,6 +59,98 @@ BOX_TOLERANCE = 1e-6
 """Metres a proven box margin may fall below zero and still pass: a drone resting exactly on the
 floor of the box (a home position at z = box_min) touches the wall, which bisection can only prove
 up to a tolerance."""
+
+LIMIT_RTOL = 1e-9
+"""Relative slack of the speed, acceleration, tilt and thrust limits: a figure passes when it is at
+most ``limit * (1 + LIMIT_RTOL)`` (a primitive flown exactly at its limit is proven, not refuted by
+rounding)."""
+
+CONTINUITY_TOLERANCE = 1e-9
+"""Largest relative jump of derivatives 0..4 accepted where two trajectories meet (the metric is
+:func:`continuity_error`)."""
+
+
+class ViolationKind(StrEnum):
+    """The requirement a :class:`Violation` is about (its value is the JSON spelling)."""
+
+    SEPARATION = "separation"
+    BOX = "box"
+    SPEED = "speed"
+    ACCELERATION = "acceleration"
+    TILT = "tilt"
+    THRUST = "thrust"
+    CONTINUITY = "continuity"
+    SPAN = "span"
+    """A trajectory is flown over a span on which it is not defined (a polynomial outside its window)."""
+
+
+_LOWER_IS_WORSE = frozenset({ViolationKind.SEPARATION, ViolationKind.BOX})
+_FIGURE: dict[ViolationKind, tuple[str, str, int]] = {
+    ViolationKind.SEPARATION: ("separation", "", 4),
+    ViolationKind.BOX: ("box margin", " m", 4),
+    ViolationKind.SPEED: ("speed", " m/s", 3),
+    ViolationKind.ACCELERATION: ("acceleration", " m/s^2", 3),
+    ViolationKind.TILT: ("tilt", " deg", 1),
+    ViolationKind.THRUST: ("thrust", " N", 3),
+    ViolationKind.CONTINUITY: ("relative jump", "", -1),
+    ViolationKind.SPAN: ("span end", " s", 3),
+}
+AXES = "xyz"
+
+
+@dataclass(frozen=True)
+class Violation:
+    """One failed requirement, as a typed record.
+
+    ``kind``: which requirement; ``drones``: 0-based drone indices in the checked trajectory's order
+    (named ``cf01``.. in ``message``); ``axis``: 0, 1, 2 for x, y, z when the requirement is per axis
+    (the box), else None; ``time``: show time of the worst case (s); ``value`` and ``limit`` in the
+    figure's unit (separation in ellipsoid units, box margin in m with limit 0, speed m/s,
+    acceleration m/s^2, tilt deg, thrust N, continuity relative jump); ``measured``: True when
+    ``value`` is attained by the trajectory (a sampled extremum: the requirement is refuted), False
+    when it is only a certified bound that could not be tightened (the requirement is not proven).
+    ``n_drones`` sets the width of drone names, ``context`` (e.g. a segment name) and ``note``
+    only add to the message. ``message`` is derived from the fields, for display only.
+    """
+
+    kind: ViolationKind
+    drones: tuple[int, ...]
+    time: float | None
+    value: float
+    limit: float
+    measured: bool
+    axis: int | None = None
+    n_drones: int = 0
+    context: str = ""
+    note: str = ""
+    message: str = field(init=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "message", self._message())
+
+    def _message(self) -> str:
+        name, unit, digits = _FIGURE[self.kind]
+        who = " and ".join(drone_name(d, self.n_drones) for d in self.drones) or "swarm"
+        if self.axis is not None:
+            name = f"{AXES[self.axis]} {name}"
+        fmt = (lambda x: f"{x:.2e}") if digits < 0 else (lambda x: f"{x:.{digits}f}")
+        op = ">=" if self.kind in _LOWER_IS_WORSE else "<="
+        how = "measured" if self.measured else "bound, not proven within the limit"
+        at = "" if self.time is None else f" at t={self.time:.3f} s"
+        text = f"{who}: {name} {fmt(self.value)}{unit} ({how}){at}; required {op} {self.limit:g}{unit}"
+        if self.note:
+            text += f" ({self.note})"
+        return f"{self.context}: {text}" if self.context else text
+
+    @property
+    def lower_is_worse(self) -> bool:
+        return self.kind in _LOWER_IS_WORSE
+
+    def worse_than(self, other: Violation) -> bool:
+        """True when this violation of the same kind is the worse one (measured beats bound)."""
+        if self.measured != other.measured:
+            return self.measured
+        return self.value < other.value if self.lower_is_worse else self.value > other.value
 
 
 class BoundedTrajectory(Protocol):
@@ -74,23 +182,55 @@ class BoundedTrajectory(Protocol):
     def suggested_samples(self) -> int: ...
 
 
-@dataclass(frozen=True)
-class Violation:
-    """One violated requirement: ``kind`` is one of separation, unproven-separation, box,
-    unproven-box, speed, acceleration, tilt, unbounded-tilt, thrust, continuity; ``drones`` are
-    drone indices (in the checked trajectory's order), ``time`` the show time of the worst case."""
+@runtime_checkable
+class PeriodicTrajectory(Protocol):
+    """A trajectory that may repeat: ``period`` (s) is a common period of its motion, or None when it
+    has none (then it is proven over its whole window); ``over(start, end)`` is the same motion on
+    another window."""
 
-    kind: str
-    drones: tuple[int, ...]
-    time: float | None
-    value: float
-    limit: float
-    message: str
+    @property
+    def period(self) -> float | None: ...
+
+    def over(self, start: float, end: float) -> BoundedTrajectory: ...
+
+
+@dataclass(frozen=True)
+class PairSeparations:
+    """Per candidate pair ``(pairs[p, 0], pairs[p, 1])`` (0-based drone indices, (P, 2)): the proven
+    lower bound ``lower[p]`` and the smallest sampled value ``sampled[p]`` of the separation
+    (ellipsoid units). Pairs not listed are at least ``SEPARATION_REPORT_CAP`` apart."""
+
+    pairs: IntArray
+    lower: FloatArray
+    sampled: FloatArray
+
+    @property
+    def colliding(self) -> IntArray:
+        """(C, 2) pairs whose sampled separation is below 1: they really collide."""
+        return self.pairs[self.sampled < 1.0]
+
+    @property
+    def unproven(self) -> IntArray:
+        """(U, 2) pairs not proven separated (colliding ones included)."""
+        return self.pairs[self.lower < 1.0]
+
+
+_NO_PAIRS = PairSeparations(np.zeros((0, 2), dtype=np.intp), np.zeros(0), np.zeros(0))
 
 
 @dataclass(frozen=True)
 class TrajectoryCheck:
-    """Certified figures of one trajectory over ``[start, end]`` (see the module docstring)."""
+    """Certified figures of one trajectory over ``[start, end]`` (see the module docstring): a motion
+    primitive, a transition candidate, a resolved transition or a flown segment.
+
+    ``min_separation`` proven lower bound (ellipsoid units, capped at ``SEPARATION_REPORT_CAP``; nan
+    when collisions were not checked), ``min_separation_sampled`` the smallest sample;
+    ``peak_*`` proven upper bounds; ``box_margin`` (m) proven lower bound; ``continuity_error`` the
+    largest relative jump at the trajectory's joints (nan when no joint was checked);
+    ``pair_separations`` the per-pair figures; ``budget_exhausted`` the figures whose refinement
+    budget ran out (their bounds are proofs but may be loose); ``proven_window`` the window actually
+    refined (one period of a periodic motion). ``name`` and ``frequencies_hz`` describe a primitive.
+    """
 
     start: float
     end: float
@@ -105,18 +245,55 @@ class TrajectoryCheck:
     peak_thrust: float
     box_margin: float
     violations: tuple[Violation, ...]
+    continuity_error: float = math.nan
+    pair_separations: PairSeparations = _NO_PAIRS
+    budget_exhausted: tuple[ViolationKind, ...] = ()
+    proven_window: tuple[float, float] | None = None
+    name: str = ""
+    frequencies_hz: tuple[float, ...] = ()
 
     @property
     def safe(self) -> bool:
         return not self.violations
 
+    def failed(self) -> frozenset[ViolationKind]:
+        """The kinds of the violations."""
+        return frozenset(v.kind for v in self.violations)
 
-def _squared_peak(traj: BoundedTrajectory, k: int, offset: FloatArray | None = None) -> tuple[float, float, int, float]:
+    def violators(self) -> tuple[int, ...]:
+        """Sorted 0-based indices of the drones named by any violation."""
+        return tuple(sorted({d for v in self.violations for d in v.drones}))
+
+
+# -- figures -----------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class _Figure:
+    """One certified figure: the proven bound, the sampled extremum, where, and the violation."""
+
+    bound: float
+    sampled: float
+    drone: int
+    time: float
+    exhausted: bool
+    violation: Violation | None = None
+
+
+def _limit_violation(
+    kind: ViolationKind, bound: float, sampled: float, limit: float | None, drones: tuple[int, ...], time: float,
+    n: int, *, axis: int | None = None, note: str = "",
+) -> Violation | None:
+    """The violation of an upper limit by a figure with proven ``bound`` and attained ``sampled``."""
+    if limit is None or bound <= limit * (1 + LIMIT_RTOL):
+        return None
+    measured = sampled > limit * (1 + LIMIT_RTOL)
+    return Violation(kind, drones, time, sampled if measured else bound, limit, measured, axis, n, note=note)
+
+
+def _squared_peak(traj: BoundedTrajectory, k: int, limit: float | None, offset: FloatArray | None = None) -> _Figure:
     """Certified ``max_n max_t ||x_n^(k)(t) + offset||`` via ``f = -||.||^2``, whose derivative is at most
     ``2 X Y`` and second derivative at most ``2 (Y^2 + X Z)`` with ``X, Y, Z`` the norm bounds of the
-    k-th, (k+1)-th and (k+2)-th derivatives (``offset`` adds its norm to ``X``).
-
-    Returns (upper bound, sampled maximum, drone, time)."""
+    k-th, (k+1)-th and (k+2)-th derivatives (``offset`` adds its norm to ``X``). ``limit``, when given,
+    is proven (or refuted) even when it lies within the tolerance of the peak."""
     drones = np.arange(traj.n_drones, dtype=np.intp)
     shift = np.zeros(3) if offset is None else np.asarray(offset, dtype=float)
     x = traj.norm_bound(k) + float(np.linalg.norm(shift))
@@ -134,20 +311,169 @@ def _squared_peak(traj: BoundedTrajectory, k: int, offset: FloatArray | None = N
         end=traj.end,
         initial_samples=traj.suggested_samples(),
         tolerance=1e-6 * max(1.0, float(np.max(x)) ** 2),
+        require=None if limit is None else -((limit * (1 + LIMIT_RTOL)) ** 2),
     )
-    return math.sqrt(max(0.0, -res.lower_bound)), math.sqrt(max(0.0, -res.value)), res.item, res.time
+    return _Figure(math.sqrt(max(0.0, -res.lower_bound)), math.sqrt(max(0.0, -res.value)), res.item, res.time,
+                   res.exhausted)
 
 
-def separation_check(traj: BoundedTrajectory, collision: Ellipsoid, *, tolerance: float = 1e-4):  # type: ignore[no-untyped-def]
-    """Certified minimum of ``||E^-1 (x_i - x_j)||^2`` over candidate pairs: ``(CertifiedMinimum | None, i, j)``.
+def speed_figure(traj: BoundedTrajectory, limits: Limits) -> _Figure:
+    """Peak speed (m/s) and its violation of ``max_velocity``."""
+    f = _squared_peak(traj, 1, limits.max_velocity)
+    v = _limit_violation(ViolationKind.SPEED, f.bound, f.sampled, limits.max_velocity, (f.drone,), f.time,
+                         traj.n_drones)
+    return _Figure(f.bound, f.sampled, f.drone, f.time, f.exhausted, v)
+
+
+def acceleration_figure(traj: BoundedTrajectory, limits: Limits) -> _Figure:
+    """Peak acceleration (m/s^2) and its violation of ``max_acceleration``."""
+    f = _squared_peak(traj, 2, limits.max_acceleration)
+    v = _limit_violation(ViolationKind.ACCELERATION, f.bound, f.sampled, limits.max_acceleration, (f.drone,),
+                         f.time, traj.n_drones)
+    return _Figure(f.bound, f.sampled, f.drone, f.time, f.exhausted, v)
+
+
+_GVEC = np.array([0.0, 0.0, GRAVITY])
+
+
+def thrust_figure(traj: BoundedTrajectory, limits: Limits) -> _Figure:
+    """Peak collective thrust ``m ||a + g e_z||`` (N) and its violation of ``max_thrust``."""
+    lim = None if limits.max_thrust is None else limits.max_thrust / limits.mass
+    f = _squared_peak(traj, 2, lim, offset=_GVEC)
+    bound, sampled = limits.mass * f.bound, limits.mass * f.sampled
+    v = _limit_violation(ViolationKind.THRUST, bound, sampled, limits.max_thrust, (f.drone,), f.time, traj.n_drones)
+    return _Figure(bound, sampled, f.drone, f.time, f.exhausted, v)
+
+
+def tilt_figure(traj: BoundedTrajectory, limits: Limits, peak_acceleration: float) -> _Figure:
+    """Peak tilt (deg) of the thrust direction ``w = a + g e_z`` and its violation of ``max_tilt_deg``.
+
+    ``sin^2(theta) = |a_h|^2 / |w|^2`` with ``a_h`` the horizontal acceleration. With per-drone bounds
+    H, Jh, Sh of ``|a_h|`` and its two derivatives, J, S of ``|jerk|``, ``|snap|``, W >= ``|w|`` and
+    F <= ``|w|`` (the larger of the certified minimum of ``a_z + g`` and ``g - max |a|``), the
+    quotient rule bounds f' and f''; flights without horizontal acceleration (H = Jh = 0) then need
+    no refinement at all. When F may fall below 5 % of g the thrust direction cannot be bounded:
+    the figure is then the bound 90 deg (a violation that is not measured, unless a sample already
+    exceeds ``max_tilt_deg``)."""
+    n = traj.n_drones
+    drones = np.arange(n, dtype=np.intp)
+    # F <= |w|: |w| >= w_z = a_z + g (certified per drone) and |w| >= g - |a|.
+    ax2, ax3, ax4 = traj.axis_bounds(2), traj.axis_bounds(3), traj.axis_bounds(4)
+
+    def w_z(items: NDArray[np.intp], t: FloatArray) -> FloatArray:
+        return traj.sample(t, drones[items], 2)[:, 2] + GRAVITY
+
+    vertical = certified_minimum(
+        w_z, ax3[:, 2], curvature=ax4[:, 2], start=traj.start, end=traj.end,
+        initial_samples=traj.suggested_samples(), tolerance=0.01 * GRAVITY,
+    )
+    floor_n = np.maximum(vertical.item_lower_bound, GRAVITY - traj.norm_bound(2))
+    floor = float(floor_n.min())
+    limit = limits.max_tilt_deg
+    if floor <= 0.05 * GRAVITY:
+        t = np.linspace(traj.start, traj.end, 20 * traj.suggested_samples())
+        w = traj.sample(np.repeat(t, n), np.tile(drones, t.size), 2).reshape(t.size, n, 3) + _GVEC
+        tilts = np.arctan2(np.hypot(w[..., 0], w[..., 1]), w[..., 2])
+        k = np.unravel_index(int(np.argmax(tilts)), tilts.shape)
+        sampled, drone, time = math.degrees(float(tilts[k])), int(k[1]), float(t[k[0]])
+        measured = limit is not None and sampled > limit * (1 + LIMIT_RTOL)
+        v = Violation(
+            ViolationKind.TILT, (drone,), time, sampled if measured else 90.0, 90.0 if limit is None else limit,
+            measured, None, n,
+            note=f"the thrust magnitude may fall to {max(floor, 0.0):.2f} m/s^2 per kg (acceleration bound "
+            f"{peak_acceleration:.2f} m/s^2): its direction cannot be bounded",
+        )
+        return _Figure(90.0, sampled, drone, time, False, v)
+    big_h, jh, sh = (np.hypot(b[:, 0], b[:, 1]) for b in (ax2, ax3, ax4))
+    jerk, snap = traj.norm_bound(3), traj.norm_bound(4)
+    big_w, f2 = GRAVITY + traj.norm_bound(2), floor_n * floor_n
+    dp, ddp = 2 * big_h * jh, 2 * jh * jh + 2 * big_h * sh
+    dq, ddq = 2 * big_w * jerk, 2 * jerk * jerk + 2 * big_w * snap
+    p_max = big_h * big_h
+    lip = dp / f2 + p_max * dq / f2**2
+    curv = ddp / f2 + 2 * dp * dq / f2**2 + p_max * ddq / f2**2 + 2 * p_max * dq * dq / f2**3
+
+    def neg_sin2(items: NDArray[np.intp], t: FloatArray) -> FloatArray:
+        w = traj.sample(t, drones[items], 2) + _GVEC
+        return -(w[:, 0] ** 2 + w[:, 1] ** 2) / np.einsum("ij,ij->i", w, w)
+
+    # Tolerance set in angle: TILT_TOLERANCE_DEG above the largest tilt seen on a coarse grid.
+    grid = np.linspace(traj.start, traj.end, traj.suggested_samples())
+    coarse = float(-neg_sin2(np.repeat(drones, grid.size), np.tile(grid, n)).min())
+    theta0 = math.asin(math.sqrt(min(1.0, max(0.0, coarse))))
+    tol = math.sin(min(math.pi / 2, theta0 + math.radians(TILT_TOLERANCE_DEG))) ** 2 - coarse
+    require = None
+    if limit is not None:
+        require = -math.sin(min(math.pi / 2, math.radians(limit * (1 + LIMIT_RTOL)))) ** 2
+    res = certified_minimum(
+        neg_sin2, lip, curvature=curv, start=traj.start, end=traj.end,
+        initial_samples=traj.suggested_samples(), tolerance=max(tol, 1e-12), require=require,
+    )
+
+    def deg(neg: float) -> float:
+        return math.degrees(math.asin(math.sqrt(min(1.0, max(0.0, -neg)))))
+
+    bound, sampled = deg(res.lower_bound), deg(res.value)
+    found = _limit_violation(ViolationKind.TILT, bound, sampled, limit, (res.item,), res.time, n)
+    return _Figure(bound, sampled, res.item, res.time, res.exhausted, found)
+
+
+def box_figure(traj: BoundedTrajectory, limits: Limits) -> _Figure:
+    """Smallest margin (m) to the walls of the flight box (negative: outside) and its violation.
+
+    Items are (drone, axis, side); f = distance to that wall, ``|f'|`` <= axis speed,
+    ``|f''|`` <= axis acceleration. The violation names the axis."""
+    n = traj.n_drones
+    drones = np.arange(n, dtype=np.intp)
+    item_drone = np.repeat(drones, 6)
+    item_axis = np.tile(np.repeat(np.arange(3), 2), n)
+    item_upper = np.tile(np.array([False, True] * 3), n)
+    lo, hi = limits.lower, limits.upper
+
+    def wall(items: NDArray[np.intp], t: FloatArray) -> FloatArray:
+        ax = item_axis[items]
+        x = traj.sample(t, item_drone[items])[np.arange(items.size), ax]
+        return np.where(item_upper[items], hi[ax] - x, x - lo[ax])
+
+    res = certified_minimum(
+        wall,
+        traj.axis_bounds(1)[item_drone, item_axis],
+        curvature=traj.axis_bounds(2)[item_drone, item_axis],
+        start=traj.start,
+        end=traj.end,
+        initial_samples=traj.suggested_samples(),
+        tolerance=BOX_TOLERANCE / 10,
+        require=-BOX_TOLERANCE,
+    )
+    v = None
+    if res.lower_bound < -BOX_TOLERANCE:
+        # The worst item by its proven bound (the sampled worst when a sample is outside).
+        p = res.item if res.value < -BOX_TOLERANCE else int(np.argmin(res.item_lower_bound))
+        measured = res.value < -BOX_TOLERANCE
+        side = "above the upper" if item_upper[p] else "below the lower"
+        v = Violation(
+            ViolationKind.BOX, (int(item_drone[p]),), res.time if measured else None,
+            res.value if measured else res.lower_bound, 0.0, measured, int(item_axis[p]), n,
+            note=f"{side} {AXES[int(item_axis[p])]} wall",
+        )
+    return _Figure(res.lower_bound, res.value, int(item_drone[max(res.item, 0)]), res.time, res.exhausted, v)
+
+
+def separation_figures(
+    traj: BoundedTrajectory, collision: Ellipsoid, *, threshold: float | None = None
+) -> tuple[CertifiedMinimum | None, PairSeparations, Violation | None]:
+    """Certified minimum of ``||E^-1 (x_i - x_j)||`` over the candidate pairs (boxes within
+    ``SEPARATION_REPORT_CAP`` radii), per pair and overall, with the violation of ``>= 1``.
 
     Per pair, with ``D``, ``V``, ``A`` bounds of the scaled relative position, velocity and
-    acceleration norms: ``|f'| <= 2 D V`` and ``|f''| <= 2 (V^2 + D A)``."""
+    acceleration norms, ``f = ||.||^2`` has ``|f'| <= 2 D V`` and ``|f''| <= 2 (V^2 + D A)``.
+    ``threshold`` (ellipsoid units), when given, leaves alone the intervals already proven above it:
+    the figures above it are then valid but loose bounds (the planner only needs ">= 1")."""
     inv = collision.inverse
     lo, hi = traj.position_bounds()
     i, j = overlapping_pairs(lo, hi, SEPARATION_REPORT_CAP * np.asarray(collision.radii))
     if i.size == 0:
-        return None, i, j
+        return None, _NO_PAIRS, None
     reach = np.maximum(hi[i] - lo[j], hi[j] - lo[i])
     dist = np.linalg.norm(reach * inv, axis=1)
     vel = traj.relative_norm_bound(1, i, j, scale=inv)
@@ -164,217 +490,205 @@ def separation_check(traj: BoundedTrajectory, collision: Ellipsoid, *, tolerance
         start=traj.start,
         end=traj.end,
         initial_samples=traj.suggested_samples(),
-        tolerance=tolerance,
+        tolerance=SEPARATION_TOLERANCE,
+        threshold=None if threshold is None else threshold**2,
+        require=1.0,
     )
-    return res, i, j
+    pairs = PairSeparations(
+        np.stack([i, j], axis=1), np.sqrt(np.maximum(res.item_lower_bound, 0.0)), np.sqrt(res.item_minimum)
+    )
+    lower, sampled = math.sqrt(max(res.lower_bound, 0.0)), math.sqrt(res.value)
+    v = None
+    if lower < 1.0:
+        measured = sampled < 1.0
+        p = res.item if measured else int(np.argmin(pairs.lower))
+        count = int(np.count_nonzero(pairs.sampled < 1.0 if measured else pairs.lower < 1.0))
+        v = Violation(
+            ViolationKind.SEPARATION, (int(i[p]), int(j[p])), res.time if measured else None,
+            sampled if measured else float(pairs.lower[p]), 1.0, measured, None, traj.n_drones,
+            note=f"{count} pair(s) {'closer than the collision ellipsoid' if measured else 'not proven separated'}",
+        )
+    return res, pairs, v
 
 
-def check_trajectory(traj: BoundedTrajectory, *, limits: Limits, collision: Ellipsoid | None) -> TrajectoryCheck:
+def one_period(traj: BoundedTrajectory) -> BoundedTrajectory:
+    """``traj`` restricted to its first period when it is periodic and its window is longer than
+    one period (the figures are the same: every phase occurs within one period), else ``traj``."""
+    if isinstance(traj, PeriodicTrajectory):
+        period = traj.period
+        if period is not None and math.isfinite(period) and 0 < period < traj.end - traj.start:
+            return traj.over(traj.start, traj.start + period)
+    return traj
+
+
+def check_trajectory(
+    traj: BoundedTrajectory, *, limits: Limits, collision: Ellipsoid | None, separation_threshold: float | None = None
+) -> TrajectoryCheck:
     """Prove (or refute) that ``traj`` respects ``limits`` and ``collision`` on its whole window
-    (``collision=None`` checks the limits only; the separation figures are then ``nan``)."""
-    out: list[Violation] = []
-    n = traj.n_drones
+    (``collision=None`` checks the limits only; the separation figures are then ``nan``).
 
-    sep, pi, pj = (None, None, None) if collision is None else separation_check(traj, collision)
+    A periodic trajectory is proven over one period (:func:`one_period`); times in the result and its
+    violations then lie in that first period. ``separation_threshold`` see :func:`separation_figures`."""
+    full = (traj.start, traj.end)
+    traj = one_period(traj)
+    n = traj.n_drones
+    out: list[Violation] = []
+    exhausted: list[ViolationKind] = []
+
     min_sep = min_sep_sampled = SEPARATION_REPORT_CAP if collision is not None else math.nan
     closest: tuple[int, int] | None = None
     closest_time: float | None = None
-    if sep is not None and pi is not None and pj is not None:
-        lower, sampled = math.sqrt(max(sep.lower_bound, 0.0)), math.sqrt(sep.value)
-        min_sep, min_sep_sampled = min(lower, SEPARATION_REPORT_CAP), min(sampled, SEPARATION_REPORT_CAP)
-        closest, closest_time = (int(pi[sep.item]), int(pj[sep.item])), sep.time
-        if sampled < 1.0:
-            bad = np.flatnonzero(sep.item_minimum < 1.0)
-            out.append(
-                Violation(
-                    "separation",
-                    closest,
-                    sep.time,
-                    sampled,
-                    1.0,
-                    f"{bad.size} drone pair(s) closer than the collision ellipsoid; worst: drones {closest[0]} and "
-                    f"{closest[1]} at t={sep.time:.3f} s (separation {sampled:.3f} < 1)",
-                )
-            )
-        elif lower < 1.0:
-            out.append(
-                Violation(
-                    "unproven-separation",
-                    closest,
-                    sep.time,
-                    lower,
-                    1.0,
-                    f"separation not proven: sampled minimum {sampled:.4f}, certified bound {lower:.4f} < 1",
-                )
-            )
+    pairs = _NO_PAIRS
+    if collision is not None:
+        sep, pairs, v = separation_figures(traj, collision, threshold=separation_threshold)
+        if sep is not None:
+            lower, sampled = math.sqrt(max(sep.lower_bound, 0.0)), math.sqrt(sep.value)
+            min_sep, min_sep_sampled = min(lower, SEPARATION_REPORT_CAP), min(sampled, SEPARATION_REPORT_CAP)
+            closest, closest_time = (int(pairs.pairs[sep.item, 0]), int(pairs.pairs[sep.item, 1])), sep.time
+            if sep.exhausted:
+                exhausted.append(ViolationKind.SEPARATION)
+        if v is not None:
+            out.append(v)
 
-    peak_v, v_sampled, v_drone, v_time = _squared_peak(traj, 1)
-    peak_a, a_sampled, a_drone, a_time = _squared_peak(traj, 2)
-    if peak_v > limits.max_velocity:
-        out.append(
-            Violation(
-                "speed",
-                (v_drone,),
-                v_time,
-                peak_v,
-                limits.max_velocity,
-                f"drone {v_drone} reaches {v_sampled:.3f} m/s at t={v_time:.3f} s "
-                f"(max_velocity {limits.max_velocity:g} m/s)",
-            )
-        )
-    if peak_a > limits.max_acceleration:
-        out.append(
-            Violation(
-                "acceleration",
-                (a_drone,),
-                a_time,
-                peak_a,
-                limits.max_acceleration,
-                f"drone {a_drone} reaches {a_sampled:.3f} m/s^2 at t={a_time:.3f} s "
-                f"(max_acceleration {limits.max_acceleration:g} m/s^2)",
-            )
-        )
-
-    # Thrust and tilt from w = a + g e_z (its derivatives are the jerk and the snap).
-    gvec = np.array([0.0, 0.0, GRAVITY])
-    w_max, w_sampled, w_drone, w_time = _squared_peak(traj, 2, offset=gvec)
-    peak_thrust = limits.mass * w_max
-    if limits.max_thrust is not None and peak_thrust > limits.max_thrust:
-        out.append(
-            Violation(
-                "thrust",
-                (w_drone,),
-                w_time,
-                peak_thrust,
-                limits.max_thrust,
-                f"drone {w_drone} needs {limits.mass * w_sampled:.3f} N at t={w_time:.3f} s "
-                f"(max_thrust {limits.max_thrust:g} N)",
-            )
-        )
-
-    # Tilt: sin^2(theta) = |a_h|^2 / |w|^2 with a_h the horizontal acceleration and w = a + g e_z.
-    # With per-drone bounds H, Jh, Sh of |a_h| and its two derivatives, J, S of |jerk|, |snap|,
-    # W >= |w| and F <= |w| (F = g - peak |a| > 0), the quotient rule bounds f' and f''; flights
-    # without horizontal acceleration (H = Jh = 0) then need no refinement at all.
-    floor = GRAVITY - peak_a
-    drones = np.arange(n, dtype=np.intp)
-    if floor > 0.05 * GRAVITY:
-        ax2, ax3, ax4 = traj.axis_bounds(2), traj.axis_bounds(3), traj.axis_bounds(4)
-        big_h, jh, sh = (np.hypot(b[:, 0], b[:, 1]) for b in (ax2, ax3, ax4))
-        jerk, snap = traj.norm_bound(3), traj.norm_bound(4)
-        big_w, f2 = GRAVITY + traj.norm_bound(2), floor * floor
-        dp, ddp = 2 * big_h * jh, 2 * jh * jh + 2 * big_h * sh
-        dq, ddq = 2 * big_w * jerk, 2 * jerk * jerk + 2 * big_w * snap
-        p_max = big_h * big_h
-        lip = dp / f2 + p_max * dq / f2**2
-        curv = ddp / f2 + 2 * dp * dq / f2**2 + p_max * ddq / f2**2 + 2 * p_max * dq * dq / f2**3
-
-        def neg_sin2(items: NDArray[np.intp], t: FloatArray) -> FloatArray:
-            w = traj.sample(t, drones[items], 2) + gvec
-            return -(w[:, 0] ** 2 + w[:, 1] ** 2) / np.einsum("ij,ij->i", w, w)
-
-        # Tolerance set in angle: TILT_TOLERANCE_DEG above the largest tilt seen on a coarse grid.
-        grid = np.linspace(traj.start, traj.end, traj.suggested_samples())
-        coarse = float(-neg_sin2(np.repeat(drones, grid.size), np.tile(grid, n)).min())
-        theta0 = math.asin(math.sqrt(min(1.0, max(0.0, coarse))))
-        tol = math.sin(min(math.pi / 2, theta0 + math.radians(TILT_TOLERANCE_DEG))) ** 2 - coarse
-        tilt = certified_minimum(
-            neg_sin2,
-            lip,
-            curvature=curv,
-            start=traj.start,
-            end=traj.end,
-            initial_samples=traj.suggested_samples(),
-            tolerance=max(tol, 1e-12),
-        )
-        peak_tilt = math.degrees(math.asin(math.sqrt(min(1.0, max(0.0, -tilt.lower_bound)))))
-        tilt_drone, tilt_time = tilt.item, tilt.time
-    else:
-        t = np.linspace(traj.start, traj.end, 20 * traj.suggested_samples())
-        w = traj.sample(np.repeat(t, n), np.tile(drones, t.size), 2).reshape(t.size, n, 3) + gvec
-        tilts = np.arctan2(np.hypot(w[..., 0], w[..., 1]), w[..., 2])
-        k = np.unravel_index(int(np.argmax(tilts)), tilts.shape)
-        peak_tilt, tilt_drone, tilt_time = math.degrees(float(tilts[k])), int(k[1]), float(t[k[0]])
-        out.append(
-            Violation(
-                "unbounded-tilt",
-                (tilt_drone,),
-                tilt_time,
-                peak_a,
-                GRAVITY,
-                f"acceleration may reach {peak_a:.2f} m/s^2 >= g: thrust direction (tilt) cannot be bounded",
-            )
-        )
-    if limits.max_tilt_deg is not None and peak_tilt > limits.max_tilt_deg:
-        out.append(
-            Violation(
-                "tilt",
-                (tilt_drone,),
-                tilt_time,
-                peak_tilt,
-                limits.max_tilt_deg,
-                f"drone {tilt_drone} tilts {peak_tilt:.1f} deg at t={tilt_time:.3f} s "
-                f"(max_tilt_deg {limits.max_tilt_deg:g})",
-            )
-        )
-
-    # Box: items (drone, axis, side); f = distance to that wall, |f'| <= axis speed, |f''| <= axis acc.
-    item_drone = np.repeat(drones, 6)
-    item_axis = np.tile(np.repeat(np.arange(3), 2), n)
-    item_upper = np.tile(np.array([False, True] * 3), n)
-    lo, hi = limits.lower, limits.upper
-
-    def wall(items: NDArray[np.intp], t: FloatArray) -> FloatArray:
-        ax = item_axis[items]
-        x = traj.sample(t, item_drone[items])[np.arange(items.size), ax]
-        return np.where(item_upper[items], hi[ax] - x, x - lo[ax])
-
-    box = certified_minimum(
-        wall,
-        traj.axis_bounds(1)[item_drone, item_axis],
-        curvature=traj.axis_bounds(2)[item_drone, item_axis],
-        start=traj.start,
-        end=traj.end,
-        initial_samples=traj.suggested_samples(),
-        tolerance=BOX_TOLERANCE / 10,
-    )
-    if box.value < 0:
-        d, ax = int(item_drone[box.item]), "xyz"[int(item_axis[box.item])]
-        side = "above" if item_upper[box.item] else "below"
-        out.append(
-            Violation(
-                "box",
-                (d,),
-                box.time,
-                box.value,
-                0.0,
-                f"drone {d} leaves the flight space {side} the {ax} limit by {-box.value:.3f} m at t={box.time:.3f} s",
-            )
-        )
-    elif box.lower_bound < -BOX_TOLERANCE:
-        out.append(
-            Violation(
-                "unproven-box",
-                (int(item_drone[box.item]),),
-                box.time,
-                box.lower_bound,
-                0.0,
-                f"staying inside the flight space is not proven (bound {box.lower_bound:.5f} m)",
-            )
-        )
+    speed = speed_figure(traj, limits)
+    acc = acceleration_figure(traj, limits)
+    thrust = thrust_figure(traj, limits)
+    tilt = tilt_figure(traj, limits, acc.bound)
+    box = box_figure(traj, limits)
+    for kind, fig in (
+        (ViolationKind.SPEED, speed), (ViolationKind.ACCELERATION, acc), (ViolationKind.THRUST, thrust),
+        (ViolationKind.TILT, tilt), (ViolationKind.BOX, box),
+    ):
+        if fig.violation is not None:
+            out.append(fig.violation)
+        if fig.exhausted:
+            exhausted.append(kind)
 
     return TrajectoryCheck(
-        start=traj.start,
-        end=traj.end,
+        start=full[0],
+        end=full[1],
         n_drones=n,
         min_separation=float(min_sep),
         min_separation_sampled=float(min_sep_sampled),
         closest_pair=closest,
         closest_time=closest_time,
-        peak_speed=float(peak_v),
-        peak_acceleration=float(peak_a),
-        peak_tilt_deg=float(peak_tilt),
-        peak_thrust=float(peak_thrust),
-        box_margin=float(box.lower_bound),
+        peak_speed=float(speed.bound),
+        peak_acceleration=float(acc.bound),
+        peak_tilt_deg=float(tilt.bound),
+        peak_thrust=float(thrust.bound),
+        box_margin=float(box.bound),
         violations=tuple(out),
+        pair_separations=pairs,
+        budget_exhausted=tuple(exhausted),
+        proven_window=(traj.start, traj.end),
     )
+
+
+def worst_per_kind(violations: Iterable[Violation]) -> tuple[Violation, ...]:
+    """One violation per kind, the worst one (pieces of one trajectory report the same problem)."""
+    worst: dict[ViolationKind, Violation] = {}
+    for v in violations:
+        old = worst.get(v.kind)
+        if old is None or v.worse_than(old):
+            worst[v.kind] = v
+    return tuple(worst.values())
+
+
+def _merge_pairs(parts: Sequence[PairSeparations], n: int) -> PairSeparations:
+    if all(p.pairs.shape[0] == 0 for p in parts):
+        return _NO_PAIRS
+    pairs = np.concatenate([p.pairs for p in parts])
+    key = pairs[:, 0].astype(np.int64) * max(n, 1) + pairs[:, 1]
+    order = np.argsort(key, kind="stable")
+    key, pairs = key[order], pairs[order]
+    first = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+    lower = np.minimum.reduceat(np.concatenate([p.lower for p in parts])[order], first)
+    sampled = np.minimum.reduceat(np.concatenate([p.sampled for p in parts])[order], first)
+    return PairSeparations(pairs[first], lower, sampled)
+
+
+def merge_checks(parts: Sequence[TrajectoryCheck], *, extra: Iterable[Violation] = ()) -> TrajectoryCheck:
+    """One check of a trajectory from the checks of consecutive pieces of it (plus ``extra``
+    violations, e.g. of continuity): minima of lower bounds, maxima of upper bounds, the worst
+    violation per kind."""
+    if not parts:
+        raise ValueError("no checks to merge")
+    extra = tuple(extra)
+    if len(parts) == 1 and not extra:
+        return parts[0]
+    closest = min(parts, key=lambda r: r.min_separation_sampled)
+    exhausted = tuple(dict.fromkeys(k for r in parts for k in r.budget_exhausted))
+    cont = [r.continuity_error for r in parts if not math.isnan(r.continuity_error)]
+    return TrajectoryCheck(
+        start=parts[0].start,
+        end=parts[-1].end,
+        n_drones=parts[0].n_drones,
+        min_separation=min(r.min_separation for r in parts),
+        min_separation_sampled=closest.min_separation_sampled,
+        closest_pair=closest.closest_pair,
+        closest_time=closest.closest_time,
+        peak_speed=max(r.peak_speed for r in parts),
+        peak_acceleration=max(r.peak_acceleration for r in parts),
+        peak_tilt_deg=max(r.peak_tilt_deg for r in parts),
+        peak_thrust=max(r.peak_thrust for r in parts),
+        box_margin=min(r.box_margin for r in parts),
+        violations=worst_per_kind(v for r in parts for v in r.violations) + extra,
+        continuity_error=max(cont) if cont else math.nan,
+        pair_separations=_merge_pairs([r.pair_separations for r in parts], parts[0].n_drones),
+        budget_exhausted=exhausted,
+        name=parts[0].name,
+        frequencies_hz=parts[0].frequencies_hz,
+    )
+
+
+# -- continuity --------------------------------------------------------------------------------------
+def continuity_error(left: ArrayLike, right: ArrayLike) -> tuple[float, int, int]:
+    """The metric of continuity where two trajectories meet: with ``left`` and ``right`` the
+    derivatives 0..4 of both sides at the joint, (5, N, 3), the largest over k and drones of
+    ``||left_k - right_k|| / max(1, ||left_k||, ||right_k||)`` (per drone, Euclidean over the axes).
+    Returns (error, drone, derivative k) of the worst case."""
+    a = np.asarray(left, dtype=float)
+    b = np.asarray(right, dtype=float)
+    scale = np.maximum(1.0, np.maximum(np.linalg.norm(a, axis=-1), np.linalg.norm(b, axis=-1)))
+    err = np.linalg.norm(a - b, axis=-1) / scale  # (5, N)
+    if err.size == 0:
+        return 0.0, -1, 0
+    k, d = np.unravel_index(int(np.argmax(err)), err.shape)
+    return float(err[k, d]), int(d), int(k)
+
+
+def continuity_check(
+    left: ArrayLike, right: ArrayLike, *, time: float, context: str = "", drones: IntArray | None = None
+) -> tuple[float, Violation | None]:
+    """:func:`continuity_error` against ``CONTINUITY_TOLERANCE``: (error, violation or None).
+    ``drones`` maps the rows to the drone indices to report (default: row index)."""
+    err, d, k = continuity_error(left, right)
+    if err <= CONTINUITY_TOLERANCE:
+        return err, None
+    n = np.asarray(left).shape[1]
+    drone = int(d if drones is None else drones[d])
+    return err, Violation(
+        ViolationKind.CONTINUITY, (drone,), time, err, CONTINUITY_TOLERANCE, True, None, n, context,
+        note=f"derivative {k} jumps",
+    )
+
+
+__all__ = [
+    "BOX_TOLERANCE",
+    "CONTINUITY_TOLERANCE",
+    "LIMIT_RTOL",
+    "SEPARATION_REPORT_CAP",
+    "BoundedTrajectory",
+    "PairSeparations",
+    "PeriodicTrajectory",
+    "TrajectoryCheck",
+    "Violation",
+    "ViolationKind",
+    "check_trajectory",
+    "continuity_check",
+    "continuity_error",
+    "merge_checks",
+    "one_period",
+    "separation_figures",
+    "worst_per_kind",
+]

@@ -7,13 +7,12 @@ trajectories are single-piece Bernstein polynomials (:class:`BernsteinTrajectory
 from swarmchoreo.planning.cost import min_snap_cost, min_snap_cost_matrix
 from swarmchoreo.planning.plan import TransitionPlan, TransitionReport, plan_transition
 from swarmchoreo.planning.trajectory import BernsteinTrajectory
-from swarmchoreo.planning.verify import Verification, verify_transition
+from swarmchoreo.planning.verify import verify_transition
 
 __all__ = [
     "BernsteinTrajectory",
     "TransitionPlan",
     "TransitionReport",
-    "Verification",
     "min_snap_cost",
     "min_snap_cost_matrix",
     "plan_transition",

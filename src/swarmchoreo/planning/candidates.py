@@ -16,16 +16,18 @@ import numpy as np
 from swarmchoreo.core.limits import Limits
 from swarmchoreo.planning.basis import FloatArray, basis_data, control_points_from
 from swarmchoreo.planning.bounds import LinearBounds, violations
+from swarmchoreo.planning.outcome import FailureReason
 from swarmchoreo.planning.qp import solve_with_bounds
 
 
 @dataclass
 class CandidateResult:
-    """Candidate control points (N, P+1, 3), which drones failed and why."""
+    """Candidate control points (N, P+1, 3), which drones failed and why: ``failed[n]`` is the typed
+    reason and a text for display."""
 
     control_points: FloatArray
     free: FloatArray  # (N, 3, nf) free control points
-    failed: dict[int, str] = field(default_factory=dict)
+    failed: dict[int, tuple[FailureReason, str]] = field(default_factory=dict)
     qp_drones: int = 0
     qp_solves: int = 0
 
@@ -55,20 +57,21 @@ def candidates(d: FloatArray, *, duration: float, limits: Limits, degree: int) -
     avg = np.linalg.norm(d[:, :, 5] - d[:, :, 0], axis=1) / duration
     for n in bad.tolist():
         if avg[n] > limits.max_velocity:
-            res.failed[n] = (f"limits: the move needs an average speed above max_velocity "
+            res.failed[n] = (FailureReason.AVERAGE_SPEED, f"the move needs an average speed above max_velocity "
                              f"(worst {float(avg[bad].max()):.2f} > {limits.max_velocity:g} m/s)")
             continue
         lb = LinearBounds(d[n], duration, limits, degree)
         reason = lb.fixed_violation()
         if reason is not None:
-            res.failed[n] = reason
+            res.failed[n] = (FailureReason.BOUNDARY_LIMITS, reason)
             continue
         hess, grad = snap_qp_terms(d[n], degree)
         out = solve_with_bounds(hess, grad, lb, z[n].reshape(-1))
         res.qp_drones += 1
         res.qp_solves += out.solves
         if not out.ok:
-            res.failed[n] = f"limits infeasible for this transition time (QP status {out.status})"
+            res.failed[n] = (FailureReason.LIMITS_INFEASIBLE,
+                             f"limits infeasible for this transition time (QP status {out.status})")
             continue
         z[n] = out.x.reshape(3, -1)
     res.control_points = control_points_from(d, z, degree)

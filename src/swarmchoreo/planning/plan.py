@@ -11,12 +11,14 @@ from numpy.typing import ArrayLike
 
 from swarmchoreo.core.errors import PlanningError
 from swarmchoreo.core.limits import Ellipsoid, Limits
+from swarmchoreo.core.proof import TrajectoryCheck, ViolationKind
 from swarmchoreo.planning.assignment import IntArray, check_assignment, cost_matrix, solve_assignment
 from swarmchoreo.planning.basis import FloatArray, basis_data, boundary_vector, control_points_from
-from swarmchoreo.planning.candidates import candidates
-from swarmchoreo.planning.resolve import SAMPLE_MARGIN, ResolveProblem, resolve
+from swarmchoreo.planning.candidates import candidates, unconstrained_free
+from swarmchoreo.planning.outcome import FailureReason
+from swarmchoreo.planning.resolve import SAMPLE_MARGIN, ResolveProblem, resolve, sample_collisions
 from swarmchoreo.planning.trajectory import BernsteinTrajectory
-from swarmchoreo.planning.verify import Verification, boundary_derivatives, verify_transition
+from swarmchoreo.planning.verify import boundary_derivatives, verify_transition
 from swarmchoreo.primitives.motion import MotionPrimitive
 
 MAX_SAMPLES = 160
@@ -27,14 +29,19 @@ MAX_SAMPLES = 160
 class TransitionReport:
     """What happened while planning a transition.
 
-    ``min_separation``: proven lower bound on ``min_t min_{i<j} ||E^-1 (x_i - x_j)||`` (ellipsoid units;
-    ``inf`` when no pair can come within one radius); ``sampled_min_separation``: smallest value seen.
-    ``peak_speed`` (m/s) and ``peak_acceleration`` (m/s^2): certified upper bounds (Bernstein hull).
-    ``iterations``: resolution passes in total; ``samples``: K used at the end; ``times``: seconds per
-    stage; ``reason``/``drones``: why it failed and the drones involved (mp1 order), when it did;
-    ``repairs``: the repairs tried, in order, with their outcomes."""
+    ``failure``: the typed reason a failed plan failed (None on success; it drives the repairs);
+    ``reason``: the same in words with its figures, for display only; ``drones``: the drones involved
+    (mp1 order, 0-based). ``check``: the certified check of the returned trajectory (the one record of a
+    trajectory's figures, :class:`~swarmchoreo.core.proof.TrajectoryCheck`), when verification ran;
+    ``min_separation``: its proven lower bound on ``min_t min_{i<j} ||E^-1 (x_i - x_j)||`` (ellipsoid
+    units; proven up to 1 only, so above 1 it may be loose; ``inf`` when no pair can come within
+    ``SEPARATION_REPORT_CAP`` radii), ``sampled_min_separation`` the smallest value seen,
+    ``peak_speed`` (m/s) and ``peak_acceleration`` (m/s^2) certified upper bounds, ``continuity_error``
+    the relative jump at the ends. ``iterations``: resolution passes in total; ``samples``: K used at
+    the end; ``times``: seconds per stage; ``repairs``: the repairs tried, in order, with outcomes."""
 
     success: bool
+    failure: FailureReason | None = None
     reason: str | None = None
     drones: tuple[int, ...] = ()
     min_separation: float = float("nan")
@@ -52,7 +59,7 @@ class TransitionReport:
     ipopt_solves: int = 0
     backend: str = ""
     repairs: list[str] = field(default_factory=list)
-    verification: Verification | None = None
+    check: TrajectoryCheck | None = None
 
 
 class TransitionPlan:
@@ -138,8 +145,6 @@ def _check_args(
 
 
 def _boundary_collisions(p: FloatArray, radii: FloatArray) -> list[int]:
-    from swarmchoreo.planning.resolve import sample_collisions
-
     pairs, _ = sample_collisions(p[:, None, :], radii, 1.0)
     return sorted({int(v) for v in pairs.ravel()})
 
@@ -213,19 +218,21 @@ def plan_transition(
     for label, pos in (("start", s_der[0]), ("end", e_all[0][assign])):
         bad = _boundary_collisions(pos, radii)
         if bad:
-            return _failed(mp1, ts, te, degree, s_der, e_all, assign, report, times,
+            return _failed(ts, te, degree, s_der, e_all, assign, report, times, FailureReason.BOUNDARY_COLLISION,
                            f"drones collide at the {label} of the transition (primitives overlap)", bad)
 
     def run(a: IntArray, deg: int, order_seed: int | None) -> TransitionPlan:
         rep = TransitionReport(success=False, backend=backend, assignment_cost=float(cmat[np.arange(n), a].sum()))
         rep.times.update(times)
-        return _attempt(mp1, s_der, e_all, a, ts, te, limits, radii, collision, w, deg, samples, backend,
-                        order_seed, rep, rep.times)
+        options = _Attempt(start=ts, end=te, limits=limits, collision=collision, weights=w, degree=deg,
+                           samples=samples, backend=backend, order_seed=order_seed)
+        return _attempt(s_der, e_all, a, options, rep)
 
     first = run(assign, degree, None)
     first.report.repairs = list(pre_repairs)
-    reason = first.report.reason or ""
-    hopeless = reason.startswith("drones collide") or ("average speed" in reason and "QP status" not in reason)
+    failure = first.report.failure
+    hopeless = failure in (FailureReason.BOUNDARY_COLLISION, FailureReason.AVERAGE_SPEED)
+    limits_failure = failure is not None and failure.is_limits
     if first.success or not repair or hopeless:
         first.report.times["total"] = time.perf_counter() - t0
         return first
@@ -233,7 +240,7 @@ def plan_transition(
     # only be helped by more freedom (higher degree: the hull bounds get tighter too); collision failures
     # also try other drone orders and a collision-aware re-assignment.
     repairs: list[tuple[str, IntArray, int, int | None]] = []
-    if reason.startswith("limits") and isinstance(assignment, str) and first.report.drones:
+    if limits_failure and isinstance(assignment, str) and first.report.drones:
         # Limits-aware re-assignment: the failing pairings set a speed threshold (the slowest failing
         # straight-line average speed); exclude every pairing at least that fast and re-solve.
         failing = np.asarray(first.report.drones, dtype=np.intp)
@@ -243,7 +250,7 @@ def plan_transition(
         a2 = solve_assignment(penal)
         if not np.array_equal(a2, assign) and float(dist[np.arange(n), a2].max()) < threshold:
             repairs.append(("limits-aware assignment", a2, degree, None))
-    if not reason.startswith("limits"):
+    if not limits_failure:
         involved = list(first.report.drones)
         if involved and isinstance(assignment, str):
             penal = cmat.copy()
@@ -252,7 +259,7 @@ def plan_transition(
             if not np.array_equal(a2, assign):
                 repairs.append(("collision-aware assignment", a2, degree, None))
     repairs.append((f"degree {degree + 4}", assign, degree + 4, None))
-    if not reason.startswith("limits"):
+    if not limits_failure:
         rng = np.random.default_rng(seed)
         repairs.append(("drone order", assign, degree, int(rng.integers(1 << 31))))
     log: list[str] = list(pre_repairs)
@@ -270,14 +277,13 @@ def plan_transition(
 
 
 def _failed(
-    mp1: MotionPrimitive, ts: float, te: float, degree: int, s_der: FloatArray, e_all: FloatArray, assign: IntArray,
-    report: TransitionReport, times: dict[str, float], reason: str, drones: list[int]
+    ts: float, te: float, degree: int, s_der: FloatArray, e_all: FloatArray, assign: IntArray,
+    report: TransitionReport, times: dict[str, float], failure: FailureReason, reason: str, drones: list[int]
 ) -> TransitionPlan:
     d = boundary_vector(s_der, e_all[:, assign], te - ts)
-    from swarmchoreo.planning.candidates import unconstrained_free
-
     cp = control_points_from(d, unconstrained_free(d, degree), degree)
     report.success = False
+    report.failure = failure
     report.reason = reason
     report.drones = tuple(int(i) for i in drones)
     report.times.update(times)
@@ -285,11 +291,27 @@ def _failed(
     return TransitionPlan(BernsteinTrajectory(cp, start=ts, end=te), assignment=assign, success=False, report=report)
 
 
+@dataclass(frozen=True)
+class _Attempt:
+    """The options of one planning attempt (one assignment, degree and drone order)."""
+
+    start: float
+    end: float
+    limits: Limits
+    collision: Ellipsoid
+    weights: FloatArray
+    degree: int
+    samples: int
+    backend: str
+    order_seed: int | None
+
+
 def _attempt(
-    mp1: MotionPrimitive, s_der: FloatArray, e_all: FloatArray, assign: IntArray, ts: float, te: float,
-    limits: Limits, radii: FloatArray, collision: Ellipsoid, w: FloatArray, degree: int, samples: int,
-    backend: str, order_seed: int | None, report: TransitionReport, times: dict[str, float],
+    s_der: FloatArray, e_all: FloatArray, assign: IntArray, opt: _Attempt, report: TransitionReport
 ) -> TransitionPlan:
+    """Candidates, collision resolution with the paper's K doubling, and the certified verification."""
+    times = report.times
+    ts, te, limits, degree = opt.start, opt.end, opt.limits, opt.degree
     duration = te - ts
     e_der = e_all[:, assign]
     d = boundary_vector(s_der, e_der, duration)
@@ -299,23 +321,26 @@ def _attempt(
     report.candidate_qp_drones += cand.qp_drones
     cand_traj = BernsteinTrajectory(cand.control_points, start=ts, end=te)
     if cand.failed:
+        kinds = {f for f, _ in cand.failed.values()}
         report.success = False
-        drones = sorted(cand.failed)
-        reason = sorted({r.removeprefix("limits: ") for r in cand.failed.values()})
-        report.reason = "limits: " + "; ".join(reason)
-        report.drones = tuple(drones)
-        report.times.update(times)
+        report.failure = (
+            FailureReason.LIMITS_INFEASIBLE if FailureReason.LIMITS_INFEASIBLE in kinds
+            else FailureReason.AVERAGE_SPEED if FailureReason.AVERAGE_SPEED in kinds
+            else FailureReason.BOUNDARY_LIMITS
+        )
+        report.reason = "limits: " + "; ".join(sorted({text for _, text in cand.failed.values()}))
+        report.drones = tuple(sorted(cand.failed))
         return TransitionPlan(cand_traj, assignment=assign, success=False, report=report, candidate=cand_traj)
     prob = ResolveProblem(
-        d=d, z_cand=cand.free.copy(), z=cand.free.copy(), duration=duration, limits=limits, radii=radii,
-        weights=w, degree=degree,
+        d=d, z_cand=cand.free.copy(), z=cand.free.copy(), duration=duration, limits=limits,
+        radii=np.asarray(opt.collision.radii), weights=opt.weights, degree=degree,
     )
-    k = samples
-    ver: Verification | None = None
+    k = opt.samples
+    ver: TrajectoryCheck | None = None
     traj = cand_traj
     while True:
         t1 = time.perf_counter()
-        clear, pairs, stats = resolve(prob, samples=k, backend=backend, order_seed=order_seed)
+        clear, pairs, stats = resolve(prob, samples=k, backend=opt.backend, order_seed=opt.order_seed)
         times["resolve"] = times.get("resolve", 0.0) + time.perf_counter() - t1
         report.iterations += stats.iterations
         report.qp_solves += stats.qp_solves
@@ -324,54 +349,42 @@ def _attempt(
         report.samples = k
         traj = BernsteinTrajectory(control_points_from(prob.d, prob.z, degree), start=ts, end=te)
         if not clear:
+            report.failure = FailureReason.COLLISION_UNRESOLVED
             report.reason = (
                 f"collision resolution did not converge at K={k} samples ({len(pairs)} colliding pairs left)"
             )
             report.drones = tuple(sorted({int(v) for v in pairs.ravel()}))
             break
         t2 = time.perf_counter()
-        ver = verify_transition(traj, start_derivs=s_der, end_derivs=e_der, limits=limits, collision=collision)
+        ver = verify_transition(traj, start_derivs=s_der, end_derivs=e_der, limits=limits, collision=opt.collision)
         times["verify"] = times.get("verify", 0.0) + time.perf_counter() - t2
-        if ver.ok:
+        if ver.safe:
+            report.failure = None
             report.reason = None
             report.drones = ()
             break
-        if (not ver.separation_ok and ver.box_ok and ver.speed_ok and ver.acceleration_ok and ver.tilt_ok
-                and k * 2 <= MAX_SAMPLES):
+        if ver.failed() == {ViolationKind.SEPARATION} and k * 2 <= MAX_SAMPLES:
             k *= 2  # the paper's K doubling: a collision hides between samples
             continue
-        report.reason = _reason(ver, k)
-        bad = ver.unproven_pairs.ravel().tolist() + ver.box_violators.tolist()
+        report.failure = FailureReason.VERIFICATION_FAILED
+        report.reason = f"verification failed at K={k}: " + "; ".join(v.message for v in ver.violations)
+        bad = ver.pair_separations.unproven.ravel().tolist() + [
+            d for v in ver.violations if v.kind is ViolationKind.BOX for d in v.drones
+        ]
         report.drones = tuple(sorted(set(int(b) for b in bad)))
         break
     if ver is not None:
-        report.verification = ver
-        report.min_separation = ver.min_separation
-        report.sampled_min_separation = ver.sampled_min_separation
+        report.check = ver
+        report.min_separation = ver.min_separation if ver.pair_separations.pairs.size else float("inf")
+        report.sampled_min_separation = (
+            ver.min_separation_sampled if ver.pair_separations.pairs.size else float("inf")
+        )
         report.peak_speed = ver.peak_speed
         report.peak_acceleration = ver.peak_acceleration
         report.continuity_error = ver.continuity_error
-    success = ver is not None and ver.ok
+    success = ver is not None and ver.safe
     report.success = success
-    report.times.update(times)
     return TransitionPlan(traj, assignment=assign, success=success, report=report, candidate=cand_traj)
 
 
-def _reason(ver: Verification, k: int) -> str:
-    parts = []
-    if not ver.separation_ok:
-        parts.append(f"separation not proven (lower bound {ver.min_separation:.3f} < 1 at K={k})")
-    if not ver.box_ok:
-        parts.append("flight box violated")
-    if not ver.speed_ok:
-        parts.append(f"speed bound {ver.peak_speed:.3f} m/s exceeds the limit")
-    if not ver.acceleration_ok:
-        parts.append(f"acceleration bound {ver.peak_acceleration:.3f} m/s^2 exceeds the limit")
-    if not ver.tilt_ok:
-        parts.append("tilt bound exceeds max_tilt_deg")
-    if not ver.continuity_ok:
-        parts.append(f"boundary continuity error {ver.continuity_error:.2e}")
-    return "; ".join(parts)
-
-
-__all__ = ["SAMPLE_MARGIN", "TransitionPlan", "TransitionReport", "basis_data", "plan_transition"]
+__all__ = ["SAMPLE_MARGIN", "FailureReason", "TransitionPlan", "TransitionReport", "basis_data", "plan_transition"]

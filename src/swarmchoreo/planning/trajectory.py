@@ -143,6 +143,26 @@ class BernsteinTrajectory:
             for k in range(count)
         ]
 
+    def over(self, start: float, end: float) -> BernsteinTrajectory:
+        """The same polynomial on the sub-window ``[start, end]`` of its window (de Casteljau).
+
+        The polynomial is only defined on its window: a span reaching outside it (by more than
+        ``1e-9`` of the duration, a rounding allowance) raises :class:`PlanningError`."""
+        a, b = float(start), float(end)
+        slack = 1e-9 * self.duration
+        if not (b > a and a >= self.start - slack and b <= self.end + slack):
+            raise PlanningError(
+                f"span [{a:g}, {b:g}] s is not within the trajectory's window [{self.start:g}, {self.end:g}] s"
+            )
+        u0 = min(max((a - self.start) / self.duration, 0.0), 1.0)
+        u1 = min(max((b - self.start) / self.duration, 0.0), 1.0)
+        if u0 <= 1e-12 and u1 >= 1.0 - 1e-12:
+            return self if (a, b) == (self.start, self.end) else BernsteinTrajectory(self._cp, start=a, end=b)
+        breaks = tuple(x for x in (0.0, u0, u1, 1.0) if 0.0 < x < 1.0)
+        split = subdivision_matrices(self.degree, (0.0, *breaks, 1.0))
+        piece = 0 if u0 <= 1e-12 else 1
+        return BernsteinTrajectory(np.einsum("pq,nqd->npd", split[piece], self._cp), start=a, end=b)
+
     def reordered(self, order: ArrayLike) -> BernsteinTrajectory:
         """The same trajectory with drone ``n`` being this one's drone ``order[n]``."""
         return BernsteinTrajectory(self._cp[np.asarray(order, dtype=np.intp)], start=self.start, end=self.end)

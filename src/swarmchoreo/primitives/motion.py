@@ -12,6 +12,9 @@ coefficients.
 
 from __future__ import annotations
 
+import math
+from fractions import Fraction
+from functools import reduce
 from typing import Any
 
 import numpy as np
@@ -22,6 +25,12 @@ from swarmchoreo.core.errors import PrimitiveError
 FloatArray = NDArray[np.float64]
 
 # d^k/dt^k of (sin, cos)(w t) is w^k times (sign_s * trig_s, sign_c * trig_c) with this 4-cycle.
+PERIOD_MAX_DENOMINATOR = 1000
+"""Frequency ratios are recognized as rational with denominators up to this (see :func:`common_period`)."""
+
+PERIOD_RTOL = 1e-12
+"""Relative tolerance within which a frequency ratio must equal its rational approximation."""
+
 _SIN_CYCLE = ((1.0, "sin"), (1.0, "cos"), (-1.0, "sin"), (-1.0, "cos"))
 _COS_CYCLE = ((1.0, "cos"), (-1.0, "sin"), (-1.0, "cos"), (1.0, "sin"))
 
@@ -130,6 +139,16 @@ class MotionPrimitive:
     def duration(self) -> float:
         return self.end - self.start
 
+    @property
+    def period(self) -> float | None:
+        """A common period (s) of all modes, or None when the frequencies are incommensurate (or
+        there are no moving modes): see :func:`common_period`."""
+        return common_period(self.frequencies)
+
+    def over(self, start: float, end: float) -> MotionPrimitive:
+        """The same motion on the window ``[start, end]``."""
+        return self.replace(start=float(start), end=float(end))
+
     def replace(self, **changes: Any) -> MotionPrimitive:
         """A copy with some constructor arguments changed (e.g. ``start``/``end``)."""
         args = self._arguments()
@@ -236,6 +255,34 @@ class MotionPrimitive:
         b = (self.cos_amplitudes[:, ii] - self.cos_amplitudes[:, jj]) * s
         per_mode = np.sqrt(np.sum(a**2 + b**2, axis=-1))
         return np.asarray(np.tensordot(np.abs(self.frequencies) ** k, per_mode, axes=(0, 0)))
+
+
+def common_period(frequencies: ArrayLike) -> float | None:
+    """The smallest common period (s) of modes ``sin/cos(w_m t)``, or None when there is none.
+
+    Zero frequencies are constant and ignored; signs do not matter. With ``w_0`` the smallest
+    non-zero ``|w_m|``, every ratio ``|w_m| / w_0`` must equal a fraction ``p_m / q_m`` with
+    ``q_m <= PERIOD_MAX_DENOMINATOR`` to a relative ``PERIOD_RTOL`` (``Fraction.limit_denominator``);
+    then ``w_m = n_m w_f`` with integers ``n_m`` and ``w_f = w_0 / lcm(q_m)``, and the period is
+    ``2 pi / (gcd(n_m) w_f)``. Otherwise the frequencies count as incommensurate (None) and a proof
+    covers the whole window. A ratio accepted within ``PERIOD_RTOL`` makes the motion periodic up
+    to a phase drift of at most ``PERIOD_RTOL * |w_m| * duration`` rad (8.6e-7 rad for 10 rad/s over
+    24 h, sub-micrometre for metre amplitudes), the order of the rounding of ``w t`` itself."""
+    w = np.abs(np.asarray(frequencies, dtype=float).ravel())
+    w = w[w > 0]
+    if w.size == 0 or not np.all(np.isfinite(w)):
+        return None
+    base = float(w.min())
+    ratios = []
+    for x in (w / base).tolist():
+        f = Fraction(x).limit_denominator(PERIOD_MAX_DENOMINATOR)
+        if abs(float(f) - x) > PERIOD_RTOL * x:
+            return None
+        ratios.append(f)
+    den = reduce(math.lcm, (f.denominator for f in ratios), 1)
+    ints = [int(f * den) for f in ratios]
+    g = reduce(math.gcd, ints)
+    return 2 * math.pi * den / (g * base)
 
 
 def _restore(args: dict[str, Any]) -> MotionPrimitive:

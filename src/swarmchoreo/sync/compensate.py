@@ -31,6 +31,7 @@ from scipy.interpolate import BSpline, make_interp_spline
 
 from swarmchoreo.core.errors import ChoreoError, CompensationError
 from swarmchoreo.core.limits import GRAVITY, Limits
+from swarmchoreo.core.proof import ViolationKind, check_trajectory
 from swarmchoreo.primitives import MotionPrimitive
 from swarmchoreo.sync.response import AXES, FrequencyResponse, ResponseModel, parse_axes
 
@@ -169,20 +170,21 @@ def _check_primitive(original: MotionPrimitive, comp: MotionPrimitive, kappa: Fl
         )
 
     # Certified continuous-time figures of the compensated primitive (the same proof as `check`).
-    from swarmchoreo.core.proof import check_trajectory
-
     result = check_trajectory(comp, limits=limits, collision=None)
     if not result.violations:
         return
     v = result.violations[0]
     drone = v.drones[0] if v.drones else 0
-    orders = {"box": 0, "unproven-box": 0, "speed": 1, "acceleration": 2}
-    names = {"box": "box", "unproven-box": "box", "speed": "max_velocity", "acceleration": "max_acceleration",
-             "tilt": "max_tilt_deg", "unbounded-tilt": "max_tilt_deg", "thrust": "max_thrust"}
-    axes: tuple[int, ...] = (0, 1, 2)
-    if v.kind in ("box", "unproven-box"):
-        axes = tuple(i for i, c in enumerate(AXES) if f" {c} limit" in v.message) or axes
-    raise fail(names.get(v.kind, v.kind), drone, v.message, orders.get(v.kind, 2), axes)
+    axes: tuple[int, ...] = (0, 1, 2) if v.axis is None else (v.axis,)
+    raise fail(_LIMIT_NAMES.get(v.kind, str(v.kind)), drone, v.message, _ORDERS.get(v.kind, 2), axes)
+
+
+_ORDERS = {ViolationKind.BOX: 0, ViolationKind.SPEED: 1, ViolationKind.ACCELERATION: 2}
+"""The derivative order whose amplification a violation of each kind blames."""
+_LIMIT_NAMES = {
+    ViolationKind.BOX: "box", ViolationKind.SPEED: "max_velocity", ViolationKind.ACCELERATION: "max_acceleration",
+    ViolationKind.TILT: "max_tilt_deg", ViolationKind.THRUST: "max_thrust",
+}
 
 
 # --------------------------------------------------------------------------------------------------
