@@ -1,0 +1,142 @@
+"""The one certified engine (core.proof): typed violations, periodic primitives proven over one
+period, the refinement budget, and the whole-show proof over the flown spans."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import swarmchoreo as sc
+from swarmchoreo.choreography import Choreography, Segment
+from swarmchoreo.core.certify import certified_minimum
+from swarmchoreo.core.proof import Violation, ViolationKind, continuity_error
+from swarmchoreo.planning import BernsteinTrajectory
+from swarmchoreo.primitives.motion import common_period
+from swarmchoreo.show import loads_show
+
+EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "paper-fig2-wave.yaml"
+
+
+def _fig2(duration: float) -> sc.Show:
+    text = EXAMPLE.read_text().replace("duration: 12", f"duration: {duration:g}")
+    assert f"duration: {duration:g}" in text
+    return loads_show(text, file="fig2.yaml")
+
+
+def test_common_period_of_rational_and_incommensurate_frequencies() -> None:
+    w = 2 * math.pi
+    assert common_period([0.75 * w, 0.25 * w]) == pytest.approx(4.0, rel=1e-12)
+    assert common_period([-0.75 * w, 0.5 * w, 0.0]) == pytest.approx(4.0, rel=1e-12)  # signs, constant modes
+    assert common_period([2.0]) == pytest.approx(math.pi, rel=1e-12)
+    assert common_period([1.0, math.sqrt(2.0)]) is None
+    assert common_period([]) is None and common_period([0.0]) is None
+
+
+@pytest.mark.parametrize("duration", [3600.0, 86_400.0])
+def test_fig2_wave_over_long_windows_gives_the_12_s_figures(duration: float) -> None:
+    # Issue 8: over 3600 s the old check reported "drone 30 tilts 49.0 deg" (true peak 28.9 deg), over
+    # 86,400 s "acceleration may reach 10.90 m/s^2" (true 5.05); both exited 3 although the wave is safe.
+    short = _fig2(12).check()[0]
+    t0 = time.perf_counter()
+    long = _fig2(duration).check()[0]
+    elapsed = time.perf_counter() - t0
+    assert elapsed < 10.0
+    assert short.safe and long.safe, [v.message for v in long.violations]
+    assert long.peak_tilt_deg == pytest.approx(28.9, abs=0.06)
+    assert long.peak_acceleration == pytest.approx(5.05, abs=0.01)
+    for name in ("min_separation", "peak_speed", "peak_acceleration", "peak_tilt_deg", "peak_thrust", "box_margin"):
+        assert getattr(long, name) == pytest.approx(getattr(short, name), abs=1e-6), name
+    assert long.end - long.start == duration and long.budget_exhausted == ()
+    assert long.proven_window == pytest.approx((0.0, 4.0))  # 0.75 Hz and 0.25 Hz: one period is 4 s
+
+
+def test_incommensurate_primitive_is_proven_over_its_whole_window() -> None:
+    w = 2 * math.pi
+    pts = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 1.0]])
+    amp = np.zeros((2, 2, 3))
+    amp[0, 0, 0], amp[1, 0, 0] = 0.2, 0.2
+    mp = sc.MotionPrimitive(pts, center=pts, sin_amplitudes=amp, cos_amplitudes=np.zeros((2, 2, 3)),
+                            frequencies=[0.5 * w, 0.5 * math.sqrt(2) * w], start=0.0, end=30.0)
+    assert mp.period is None
+    limits = sc.Limits((-3, -3, 0), (3, 3, 3), 3.0, 12.0)
+    res = sc.check_primitive(mp, limits=limits, collision=sc.Ellipsoid((0.2,) * 3))
+    assert res.proven_window == (0.0, 30.0)
+    # Both velocity terms 0.2 w_m cos(w_m t) peak together at t = 0: 0.2 pi (1 + sqrt 2) m/s.
+    exact = 0.2 * math.pi * (1 + math.sqrt(2))
+    assert exact - 1e-9 <= res.peak_speed <= exact + 1e-3
+
+
+def test_exhausted_budget_is_flagged_and_printed_as_a_bound() -> None:
+    def f(items: np.ndarray, t: np.ndarray) -> np.ndarray:
+        return np.sin(40.0 * t)
+
+    full = certified_minimum(f, [40.0], curvature=[1600.0], start=0.0, end=10.0, initial_samples=8)
+    cut = certified_minimum(f, [40.0], curvature=[1600.0], start=0.0, end=10.0, initial_samples=8, max_rounds=2)
+    assert not full.exhausted and full.lower_bound == pytest.approx(-1.0, abs=1e-3)
+    assert cut.exhausted and cut.lower_bound < -1.5  # still a proof, but a loose one
+    assert cut.item_lower_bound[0] == cut.lower_bound
+    bound = Violation(ViolationKind.TILT, (29,), 1.0, 49.0, 35.0, False, n_drones=49)
+    seen = Violation(ViolationKind.SPEED, (2,), 1.0, 3.5, 3.0, True, n_drones=49)
+    assert "cf30" in bound.message and "bound" in bound.message and "measured" not in bound.message
+    assert "cf03" in seen.message and "measured" in seen.message
+
+
+def test_continuity_metric_is_relative_per_drone() -> None:
+    a = np.zeros((5, 2, 3))
+    b = a.copy()
+    b[3, 1, 0] = 1e-6  # drone 1, third derivative
+    err, drone, k = continuity_error(a, b)
+    assert (err, drone, k) == (pytest.approx(1e-6), 1, 3)
+    a[2, 0, 2], b[2, 0, 2] = 100.0, 100.0 + 1e-6  # relative to a large value
+    assert continuity_error(a, a + 0.0)[0] == 0.0
+    assert continuity_error(a, b)[0] == pytest.approx(1e-6)
+
+
+LIMITS = sc.Limits((-2.5, -2.5, 0.0), (2.5, 2.5, 2.5), 3.0, 12.0)
+ELL = sc.Ellipsoid((0.28, 0.28, 0.85))
+
+
+def _slow_pass() -> sc.MotionPrimitive:
+    """Drone 0 swings in x with a 16 s period and comes within 0.1 m of drone 1 at t = 12 s only."""
+    om = 2 * math.pi / 16
+    pts = np.array([[0.0, 0.0, 1.2], [1.0, 0.0, 1.2]])
+    sin_a, cos_a = np.zeros((1, 2, 3)), np.zeros((1, 2, 3))
+    # x0 = 0.9 cos(om (t - 12))
+    sin_a[0, 0, 0], cos_a[0, 0, 0] = 0.9 * math.sin(12 * om), 0.9 * math.cos(12 * om)
+    return sc.MotionPrimitive(pts, center=pts, sin_amplitudes=sin_a, cos_amplitudes=cos_a,
+                              frequencies=[om], start=6.0, end=7.0)
+
+
+def test_whole_show_proof_covers_the_flown_span_of_a_primitive() -> None:
+    mp = _slow_pass()
+    assert sc.check_primitive(mp, limits=LIMITS, collision=ELL).safe  # its stored window [6, 7] is safe
+    tampered = Choreography([Segment("hold", "primitive", 6.0, 14.0, mp, np.arange(2))], limits=LIMITS,
+                            collision=ELL, name="tampered")
+    report = tampered.verify()
+    assert not report.safe
+    sep = next(v for v in report.violations if v.kind is ViolationKind.SEPARATION)
+    assert sep.measured and sep.drones == (0, 1) and sep.time == pytest.approx(12.0, abs=0.05)
+    assert sep.value == pytest.approx(0.1 / 0.28, abs=1e-3)
+    assert sep.message.startswith("hold: cf01 and cf02")
+
+
+def test_whole_show_proof_refuses_a_polynomial_flown_outside_its_window() -> None:
+    cp = np.zeros((2, 15, 3))
+    cp[:, :, 2] = 1.2
+    cp[1, :, 0] = 1.0
+    curve = BernsteinTrajectory(cp, start=6.0, end=7.0)
+    ok = Choreography([Segment("move", "transition", 6.0, 7.0, curve, np.arange(2))], limits=LIMITS,
+                      collision=ELL, name="ok").verify()
+    assert ok.safe, ok.violations
+    inner = Choreography([Segment("move", "transition", 6.25, 6.75, curve, np.arange(2))], limits=LIMITS,
+                         collision=ELL, name="inner").verify()
+    assert inner.safe and inner.per_segment[0].start == 6.25
+    bad = Choreography([Segment("move", "transition", 6.0, 14.0, curve, np.arange(2))], limits=LIMITS,
+                       collision=ELL, name="tampered").verify()
+    assert not bad.safe
+    span = next(v for v in bad.violations if v.kind is ViolationKind.SPAN)
+    assert span.time == 14.0 and span.limit == 7.0 and "planned on [6, 7]" in span.message
