@@ -140,3 +140,15 @@ def test_whole_show_proof_refuses_a_polynomial_flown_outside_its_window() -> Non
     assert not bad.safe
     span = next(v for v in bad.violations if v.kind is ViolationKind.SPAN)
     assert span.time == 14.0 and span.limit == 7.0 and "planned on [6, 7]" in span.message
+
+
+def test_a_24_h_show_of_a_periodic_wave_proves_like_its_12_s_version() -> None:
+    short = sc.plan_show(_fig2(12)).verify()
+    t0 = time.perf_counter()
+    day = sc.plan_show(_fig2(86_400)).verify()
+    assert time.perf_counter() - t0 < 20.0
+    assert day.safe and day.duration == 86_400
+    for name in ("min_separation", "peak_speed", "peak_acceleration", "peak_tilt_deg", "box_margin"):
+        assert getattr(day, name) == pytest.approx(getattr(short, name), abs=1e-6), name
+    # The sampled per-drone table covers one period of the wave, which every later period repeats.
+    assert [d.min_separation for d in day.per_drone] == pytest.approx([d.min_separation for d in short.per_drone])

@@ -26,7 +26,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmchoreo.core.limits import Ellipsoid, Limits
+from swarmchoreo.core.limits import GRAVITY, Ellipsoid, Limits
 from swarmchoreo.core.proof import (
     CONTINUITY_TOLERANCE,
     SEPARATION_REPORT_CAP,
@@ -251,15 +251,28 @@ def in_show_order(trajectory: Any, order: NDArray[np.intp]) -> Any:
     return trajectory.reordered(order)
 
 
+def _sample_times(choreo: Choreography, rate_hz: float) -> FloatArray:
+    """Sample times at ``rate_hz`` over every segment's span, one period of a periodic primitive."""
+    parts = []
+    for seg in choreo.segments:
+        end = seg.end
+        if isinstance(seg.trajectory, MotionPrimitive):
+            period = seg.trajectory.period
+            if period is not None and period < seg.end - seg.start:
+                end = seg.start + period
+        parts.append(np.append(np.arange(seg.start, end, 1.0 / rate_hz), end))
+    return np.unique(np.concatenate(parts)) if parts else np.zeros(0)
+
+
 def per_drone_figures(choreo: Choreography, rate_hz: float = PER_DRONE_RATE_HZ) -> tuple[DroneSafety, ...]:
     """The sampled per-drone table of :class:`DroneSafety` (nearest neighbour per sample time by a
-    KD-tree on ``E^-1``-scaled positions, so it scales to thousands of drones)."""
+    KD-tree on ``E^-1``-scaled positions, so it scales to thousands of drones). A periodic primitive
+    is sampled over its first period only (every later period repeats it), so a long show of
+    periodic motions costs about as much as its distinct motions."""
     from scipy.spatial import cKDTree
 
-    from swarmchoreo.core.limits import GRAVITY
-
     n = choreo.n_drones
-    t = np.unique(np.append(np.arange(choreo.start, choreo.end, 1.0 / rate_hz), choreo.end))
+    t = _sample_times(choreo, rate_hz)
     inv = choreo.collision.inverse
     lo, hi = choreo.limits.lower, choreo.limits.upper
     sep = np.full(n, np.inf)
