@@ -33,7 +33,7 @@ occurs within one period, so the figures over one period are the figures over th
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
 from typing import Protocol, runtime_checkable
@@ -278,6 +278,50 @@ class _Figure:
     violation: Violation | None = None
 
 
+def _certify(
+    func: Callable[[NDArray[np.intp], FloatArray], FloatArray],
+    lipschitz: FloatArray,
+    curvature: FloatArray,
+    traj: BoundedTrajectory,
+    *,
+    tolerance: float,
+    require: float | None = None,
+    threshold: float | None = None,
+    floor: FloatArray | None = None,
+) -> CertifiedMinimum:
+    """:func:`~swarmchoreo.core.certify.certified_minimum` of the items ``p`` over ``traj``'s window.
+
+    With ``floor`` (an a-priori lower bound per item, e.g. from the trajectory's bounds) and
+    ``threshold``, items whose floor already reaches the threshold are proven without a sample (they
+    count at their floor, with no sampled value: ``item_minimum`` inf); the others are refined."""
+    lip = np.asarray(lipschitz, dtype=float)
+    curv = np.broadcast_to(np.asarray(curvature, dtype=float), lip.shape)
+    active = np.arange(lip.size, dtype=np.intp)
+    if floor is not None and threshold is not None:
+        active = np.flatnonzero(floor < threshold).astype(np.intp)
+    if active.size == lip.size:
+        return certified_minimum(func, lip, curvature=curv, start=traj.start, end=traj.end,
+                                 initial_samples=traj.suggested_samples(), tolerance=tolerance, require=require,
+                                 threshold=threshold)
+    assert floor is not None
+    item_lower = np.asarray(floor, dtype=float).copy()
+    item_min = np.full(lip.size, np.inf)
+    if active.size == 0:
+        return CertifiedMinimum(float(item_lower.min(initial=np.inf)), np.inf, -1, traj.start, item_min, 0,
+                                item_lower)
+
+    def sub(items: NDArray[np.intp], t: FloatArray) -> FloatArray:
+        return func(active[items], t)
+
+    res = certified_minimum(sub, lip[active], curvature=curv[active], start=traj.start, end=traj.end,
+                            initial_samples=traj.suggested_samples(), tolerance=tolerance, require=require,
+                            threshold=threshold)
+    item_lower[active] = res.item_lower_bound
+    item_min[active] = res.item_minimum
+    return CertifiedMinimum(min(res.lower_bound, float(item_lower.min())), res.value, int(active[res.item]), res.time,
+                            item_min, res.evaluations, item_lower, res.exhausted)
+
+
 def _limit_violation(
     kind: ViolationKind, bound: float, sampled: float, limit: float | None, drones: tuple[int, ...], time: float,
     n: int, *, axis: int | None = None, note: str = "",
@@ -289,11 +333,15 @@ def _limit_violation(
     return Violation(kind, drones, time, sampled if measured else bound, limit, measured, axis, n, note=note)
 
 
-def _squared_peak(traj: BoundedTrajectory, k: int, limit: float | None, offset: FloatArray | None = None) -> _Figure:
+def _squared_peak(
+    traj: BoundedTrajectory, k: int, limit: float | None, offset: FloatArray | None = None, *, tight: bool = True
+) -> _Figure:
     """Certified ``max_n max_t ||x_n^(k)(t) + offset||`` via ``f = -||.||^2``, whose derivative is at most
     ``2 X Y`` and second derivative at most ``2 (Y^2 + X Z)`` with ``X, Y, Z`` the norm bounds of the
     k-th, (k+1)-th and (k+2)-th derivatives (``offset`` adds its norm to ``X``). ``limit``, when given,
-    is proven (or refuted) even when it lies within the tolerance of the peak."""
+    is proven (or refuted) even when it lies within the tolerance of the peak. ``tight=False`` only
+    proves the limit: drones whose bound ``X`` is within it are not sampled, and the figure is then a
+    valid but possibly loose bound."""
     drones = np.arange(traj.n_drones, dtype=np.intp)
     shift = np.zeros(3) if offset is None else np.asarray(offset, dtype=float)
     x = traj.norm_bound(k) + float(np.linalg.norm(shift))
@@ -303,31 +351,29 @@ def _squared_peak(traj: BoundedTrajectory, k: int, limit: float | None, offset: 
         v = traj.sample(t, drones[items], k) + shift
         return -np.einsum("ij,ij->i", v, v)
 
-    res = certified_minimum(
-        f,
-        2 * x * y,
-        curvature=2 * (y * y + x * z),
-        start=traj.start,
-        end=traj.end,
-        initial_samples=traj.suggested_samples(),
+    require = None if limit is None else -((limit * (1 + LIMIT_RTOL)) ** 2)
+    res = _certify(
+        f, 2 * x * y, 2 * (y * y + x * z), traj,
         tolerance=1e-6 * max(1.0, float(np.max(x)) ** 2),
-        require=None if limit is None else -((limit * (1 + LIMIT_RTOL)) ** 2),
+        require=require,
+        threshold=None if tight else (-np.inf if require is None else require),
+        floor=None if tight else -(x * x),
     )
     return _Figure(math.sqrt(max(0.0, -res.lower_bound)), math.sqrt(max(0.0, -res.value)), res.item, res.time,
                    res.exhausted)
 
 
-def speed_figure(traj: BoundedTrajectory, limits: Limits) -> _Figure:
+def speed_figure(traj: BoundedTrajectory, limits: Limits, *, tight: bool = True) -> _Figure:
     """Peak speed (m/s) and its violation of ``max_velocity``."""
-    f = _squared_peak(traj, 1, limits.max_velocity)
+    f = _squared_peak(traj, 1, limits.max_velocity, tight=tight)
     v = _limit_violation(ViolationKind.SPEED, f.bound, f.sampled, limits.max_velocity, (f.drone,), f.time,
                          traj.n_drones)
     return _Figure(f.bound, f.sampled, f.drone, f.time, f.exhausted, v)
 
 
-def acceleration_figure(traj: BoundedTrajectory, limits: Limits) -> _Figure:
+def acceleration_figure(traj: BoundedTrajectory, limits: Limits, *, tight: bool = True) -> _Figure:
     """Peak acceleration (m/s^2) and its violation of ``max_acceleration``."""
-    f = _squared_peak(traj, 2, limits.max_acceleration)
+    f = _squared_peak(traj, 2, limits.max_acceleration, tight=tight)
     v = _limit_violation(ViolationKind.ACCELERATION, f.bound, f.sampled, limits.max_acceleration, (f.drone,),
                          f.time, traj.n_drones)
     return _Figure(f.bound, f.sampled, f.drone, f.time, f.exhausted, v)
@@ -336,16 +382,16 @@ def acceleration_figure(traj: BoundedTrajectory, limits: Limits) -> _Figure:
 _GVEC = np.array([0.0, 0.0, GRAVITY])
 
 
-def thrust_figure(traj: BoundedTrajectory, limits: Limits) -> _Figure:
+def thrust_figure(traj: BoundedTrajectory, limits: Limits, *, tight: bool = True) -> _Figure:
     """Peak collective thrust ``m ||a + g e_z||`` (N) and its violation of ``max_thrust``."""
     lim = None if limits.max_thrust is None else limits.max_thrust / limits.mass
-    f = _squared_peak(traj, 2, lim, offset=_GVEC)
+    f = _squared_peak(traj, 2, lim, offset=_GVEC, tight=tight)
     bound, sampled = limits.mass * f.bound, limits.mass * f.sampled
     v = _limit_violation(ViolationKind.THRUST, bound, sampled, limits.max_thrust, (f.drone,), f.time, traj.n_drones)
     return _Figure(bound, sampled, f.drone, f.time, f.exhausted, v)
 
 
-def tilt_figure(traj: BoundedTrajectory, limits: Limits, peak_acceleration: float) -> _Figure:
+def tilt_figure(traj: BoundedTrajectory, limits: Limits, peak_acceleration: float, *, tight: bool = True) -> _Figure:
     """Peak tilt (deg) of the thrust direction ``w = a + g e_z`` and its violation of ``max_tilt_deg``.
 
     ``sin^2(theta) = |a_h|^2 / |w|^2`` with ``a_h`` the horizontal acceleration. With per-drone bounds
@@ -354,22 +400,25 @@ def tilt_figure(traj: BoundedTrajectory, limits: Limits, peak_acceleration: floa
     quotient rule bounds f' and f''; flights without horizontal acceleration (H = Jh = 0) then need
     no refinement at all. When F may fall below 5 % of g the thrust direction cannot be bounded:
     the figure is then the bound 90 deg (a violation that is not measured, unless a sample already
-    exceeds ``max_tilt_deg``)."""
+    exceeds ``max_tilt_deg``). ``tight=False`` only proves the limit (drones with ``H / F`` within it
+    are not sampled; without a limit the figure is the a-priori bound ``asin(H / F)``)."""
     n = traj.n_drones
     drones = np.arange(n, dtype=np.intp)
-    # F <= |w|: |w| >= w_z = a_z + g (certified per drone) and |w| >= g - |a|.
+    limit = limits.max_tilt_deg
     ax2, ax3, ax4 = traj.axis_bounds(2), traj.axis_bounds(3), traj.axis_bounds(4)
+    big_h, jh, sh = (np.hypot(b[:, 0], b[:, 1]) for b in (ax2, ax3, ax4))
 
+    # F <= |w|: |w| >= w_z = a_z + g (certified per drone) and |w| >= g - |a|.
     def w_z(items: NDArray[np.intp], t: FloatArray) -> FloatArray:
         return traj.sample(t, drones[items], 2)[:, 2] + GRAVITY
 
-    vertical = certified_minimum(
-        w_z, ax3[:, 2], curvature=ax4[:, 2], start=traj.start, end=traj.end,
-        initial_samples=traj.suggested_samples(), tolerance=0.01 * GRAVITY,
+    prior = np.maximum(GRAVITY - ax2[:, 2], GRAVITY - traj.norm_bound(2))
+    vertical = _certify(
+        w_z, ax3[:, 2], ax4[:, 2], traj, tolerance=0.01 * GRAVITY,
+        threshold=None if tight else 0.2 * GRAVITY, floor=None if tight else prior,
     )
-    floor_n = np.maximum(vertical.item_lower_bound, GRAVITY - traj.norm_bound(2))
+    floor_n = np.maximum(vertical.item_lower_bound, prior)
     floor = float(floor_n.min())
-    limit = limits.max_tilt_deg
     if floor <= 0.05 * GRAVITY:
         t = np.linspace(traj.start, traj.end, 20 * traj.suggested_samples())
         w = traj.sample(np.repeat(t, n), np.tile(drones, t.size), 2).reshape(t.size, n, 3) + _GVEC
@@ -384,7 +433,10 @@ def tilt_figure(traj: BoundedTrajectory, limits: Limits, peak_acceleration: floa
             f"{peak_acceleration:.2f} m/s^2): its direction cannot be bounded",
         )
         return _Figure(90.0, sampled, drone, time, False, v)
-    big_h, jh, sh = (np.hypot(b[:, 0], b[:, 1]) for b in (ax2, ax3, ax4))
+    prior_sin2 = np.minimum(1.0, (big_h / floor_n) ** 2)
+    if not tight and limit is None:
+        deg = math.degrees(math.asin(math.sqrt(float(prior_sin2.max(initial=0.0)))))
+        return _Figure(deg, 0.0, int(np.argmax(prior_sin2)) if n else 0, traj.start, False)
     jerk, snap = traj.norm_bound(3), traj.norm_bound(4)
     big_w, f2 = GRAVITY + traj.norm_bound(2), floor_n * floor_n
     dp, ddp = 2 * big_h * jh, 2 * jh * jh + 2 * big_h * sh
@@ -397,32 +449,36 @@ def tilt_figure(traj: BoundedTrajectory, limits: Limits, peak_acceleration: floa
         w = traj.sample(t, drones[items], 2) + _GVEC
         return -(w[:, 0] ** 2 + w[:, 1] ** 2) / np.einsum("ij,ij->i", w, w)
 
-    # Tolerance set in angle: TILT_TOLERANCE_DEG above the largest tilt seen on a coarse grid.
-    grid = np.linspace(traj.start, traj.end, traj.suggested_samples())
-    coarse = float(-neg_sin2(np.repeat(drones, grid.size), np.tile(grid, n)).min())
-    theta0 = math.asin(math.sqrt(min(1.0, max(0.0, coarse))))
-    tol = math.sin(min(math.pi / 2, theta0 + math.radians(TILT_TOLERANCE_DEG))) ** 2 - coarse
     require = None
     if limit is not None:
         require = -math.sin(min(math.pi / 2, math.radians(limit * (1 + LIMIT_RTOL)))) ** 2
-    res = certified_minimum(
-        neg_sin2, lip, curvature=curv, start=traj.start, end=traj.end,
-        initial_samples=traj.suggested_samples(), tolerance=max(tol, 1e-12), require=require,
+    if tight:
+        # Tolerance set in angle: TILT_TOLERANCE_DEG above the largest tilt seen on a coarse grid.
+        grid = np.linspace(traj.start, traj.end, traj.suggested_samples())
+        coarse = float(-neg_sin2(np.repeat(drones, grid.size), np.tile(grid, n)).min())
+        theta0 = math.asin(math.sqrt(min(1.0, max(0.0, coarse))))
+        tol = math.sin(min(math.pi / 2, theta0 + math.radians(TILT_TOLERANCE_DEG))) ** 2 - coarse
+    else:
+        tol = math.sin(math.radians(TILT_TOLERANCE_DEG)) ** 2
+    res = _certify(
+        neg_sin2, lip, curv, traj, tolerance=max(tol, 1e-12), require=require,
+        threshold=None if tight else require, floor=None if tight else -prior_sin2,
     )
 
-    def deg(neg: float) -> float:
+    def deg_of(neg: float) -> float:
         return math.degrees(math.asin(math.sqrt(min(1.0, max(0.0, -neg)))))
 
-    bound, sampled = deg(res.lower_bound), deg(res.value)
+    bound, sampled = deg_of(res.lower_bound), deg_of(res.value)
     found = _limit_violation(ViolationKind.TILT, bound, sampled, limit, (res.item,), res.time, n)
     return _Figure(bound, sampled, res.item, res.time, res.exhausted, found)
 
 
-def box_figure(traj: BoundedTrajectory, limits: Limits) -> _Figure:
+def box_figure(traj: BoundedTrajectory, limits: Limits, *, tight: bool = True) -> _Figure:
     """Smallest margin (m) to the walls of the flight box (negative: outside) and its violation.
 
     Items are (drone, axis, side); f = distance to that wall, ``|f'|`` <= axis speed,
-    ``|f''|`` <= axis acceleration. The violation names the axis."""
+    ``|f''|`` <= axis acceleration. The violation names the axis. ``tight=False`` only proves the box:
+    items whose position bounds are inside are not sampled."""
     n = traj.n_drones
     drones = np.arange(n, dtype=np.intp)
     item_drone = np.repeat(drones, 6)
@@ -435,15 +491,16 @@ def box_figure(traj: BoundedTrajectory, limits: Limits) -> _Figure:
         x = traj.sample(t, item_drone[items])[np.arange(items.size), ax]
         return np.where(item_upper[items], hi[ax] - x, x - lo[ax])
 
-    res = certified_minimum(
-        wall,
-        traj.axis_bounds(1)[item_drone, item_axis],
-        curvature=traj.axis_bounds(2)[item_drone, item_axis],
-        start=traj.start,
-        end=traj.end,
-        initial_samples=traj.suggested_samples(),
-        tolerance=BOX_TOLERANCE / 10,
-        require=-BOX_TOLERANCE,
+    prior = None
+    if not tight:
+        plo, phi = traj.position_bounds()
+        prior = np.where(
+            item_upper, hi[item_axis] - phi[item_drone, item_axis], plo[item_drone, item_axis] - lo[item_axis]
+        )
+    res = _certify(
+        wall, traj.axis_bounds(1)[item_drone, item_axis], traj.axis_bounds(2)[item_drone, item_axis], traj,
+        tolerance=BOX_TOLERANCE / 10, require=-BOX_TOLERANCE,
+        threshold=None if tight else -BOX_TOLERANCE, floor=prior,
     )
     v = None
     if res.lower_bound < -BOX_TOLERANCE:
@@ -460,18 +517,20 @@ def box_figure(traj: BoundedTrajectory, limits: Limits) -> _Figure:
 
 
 def separation_figures(
-    traj: BoundedTrajectory, collision: Ellipsoid, *, threshold: float | None = None
+    traj: BoundedTrajectory, collision: Ellipsoid, *, tight: bool = True
 ) -> tuple[CertifiedMinimum | None, PairSeparations, Violation | None]:
     """Certified minimum of ``||E^-1 (x_i - x_j)||`` over the candidate pairs (boxes within
     ``SEPARATION_REPORT_CAP`` radii), per pair and overall, with the violation of ``>= 1``.
 
     Per pair, with ``D``, ``V``, ``A`` bounds of the scaled relative position, velocity and
     acceleration norms, ``f = ||.||^2`` has ``|f'| <= 2 D V`` and ``|f''| <= 2 (V^2 + D A)``.
-    ``threshold`` (ellipsoid units), when given, leaves alone the intervals already proven above it:
-    the figures above it are then valid but loose bounds (the planner only needs ">= 1")."""
+    ``tight=False`` only proves ``>= 1`` (what the planner needs): candidate pairs are those whose
+    boxes come within one radius, and intervals already proven above 1 are not refined, so the
+    figures above 1 are valid but loose bounds."""
     inv = collision.inverse
     lo, hi = traj.position_bounds()
-    i, j = overlapping_pairs(lo, hi, SEPARATION_REPORT_CAP * np.asarray(collision.radii))
+    cap = SEPARATION_REPORT_CAP if tight else 1.0
+    i, j = overlapping_pairs(lo, hi, cap * np.asarray(collision.radii))
     if i.size == 0:
         return None, _NO_PAIRS, None
     reach = np.maximum(hi[i] - lo[j], hi[j] - lo[i])
@@ -483,16 +542,9 @@ def separation_figures(
         d = (traj.sample(t, i[items]) - traj.sample(t, j[items])) * inv
         return np.einsum("ij,ij->i", d, d)
 
-    res = certified_minimum(
-        f,
-        2 * dist * vel,
-        curvature=2 * (vel * vel + dist * acc),
-        start=traj.start,
-        end=traj.end,
-        initial_samples=traj.suggested_samples(),
-        tolerance=SEPARATION_TOLERANCE,
-        threshold=None if threshold is None else threshold**2,
-        require=1.0,
+    res = _certify(
+        f, 2 * dist * vel, 2 * (vel * vel + dist * acc), traj,
+        tolerance=SEPARATION_TOLERANCE, threshold=None if tight else 1.0, require=1.0,
     )
     pairs = PairSeparations(
         np.stack([i, j], axis=1), np.sqrt(np.maximum(res.item_lower_bound, 0.0)), np.sqrt(res.item_minimum)
@@ -522,39 +574,46 @@ def one_period(traj: BoundedTrajectory) -> BoundedTrajectory:
 
 
 def check_trajectory(
-    traj: BoundedTrajectory, *, limits: Limits, collision: Ellipsoid | None, separation_threshold: float | None = None
+    traj: BoundedTrajectory, *, limits: Limits, collision: Ellipsoid | None, tight: bool = True
 ) -> TrajectoryCheck:
     """Prove (or refute) that ``traj`` respects ``limits`` and ``collision`` on its whole window
     (``collision=None`` checks the limits only; the separation figures are then ``nan``).
 
     A periodic trajectory is proven over one period (:func:`one_period`); times in the result and its
-    violations then lie in that first period. ``separation_threshold`` see :func:`separation_figures`."""
+    violations then lie in that first period. ``tight=True`` (reports) refines every figure to its
+    tolerance; ``tight=False`` (the planner's inner loop) proves or refutes the same requirements
+    with the same engine but leaves alone what the trajectory's own bounds already prove, so its
+    figures are valid bounds that may be loose (a separation above 1 may read as about 1, with no
+    pair examined it reads 1)."""
     full = (traj.start, traj.end)
     traj = one_period(traj)
     n = traj.n_drones
     out: list[Violation] = []
     exhausted: list[ViolationKind] = []
 
-    min_sep = min_sep_sampled = SEPARATION_REPORT_CAP if collision is not None else math.nan
+    cap = SEPARATION_REPORT_CAP if tight else 1.0
+    min_sep = min_sep_sampled = cap if collision is not None else math.nan
     closest: tuple[int, int] | None = None
     closest_time: float | None = None
     pairs = _NO_PAIRS
     if collision is not None:
-        sep, pairs, v = separation_figures(traj, collision, threshold=separation_threshold)
+        sep, pairs, v = separation_figures(traj, collision, tight=tight)
         if sep is not None:
-            lower, sampled = math.sqrt(max(sep.lower_bound, 0.0)), math.sqrt(sep.value)
-            min_sep, min_sep_sampled = min(lower, SEPARATION_REPORT_CAP), min(sampled, SEPARATION_REPORT_CAP)
-            closest, closest_time = (int(pairs.pairs[sep.item, 0]), int(pairs.pairs[sep.item, 1])), sep.time
+            lower = math.sqrt(max(sep.lower_bound, 0.0))
+            min_sep = min(lower, cap)
+            if sep.item >= 0:
+                min_sep_sampled = min(math.sqrt(sep.value), SEPARATION_REPORT_CAP)
+                closest, closest_time = (int(pairs.pairs[sep.item, 0]), int(pairs.pairs[sep.item, 1])), sep.time
             if sep.exhausted:
                 exhausted.append(ViolationKind.SEPARATION)
         if v is not None:
             out.append(v)
 
-    speed = speed_figure(traj, limits)
-    acc = acceleration_figure(traj, limits)
-    thrust = thrust_figure(traj, limits)
-    tilt = tilt_figure(traj, limits, acc.bound)
-    box = box_figure(traj, limits)
+    speed = speed_figure(traj, limits, tight=tight)
+    acc = acceleration_figure(traj, limits, tight=tight)
+    thrust = thrust_figure(traj, limits, tight=tight)
+    tilt = tilt_figure(traj, limits, acc.bound, tight=tight)
+    box = box_figure(traj, limits, tight=tight)
     for kind, fig in (
         (ViolationKind.SPEED, speed), (ViolationKind.ACCELERATION, acc), (ViolationKind.THRUST, thrust),
         (ViolationKind.TILT, tilt), (ViolationKind.BOX, box),

@@ -80,7 +80,7 @@ def evaluate_tau(control_points: FloatArray, tau: ArrayLike, k: int = 0) -> Floa
 def derivative_control_points(control_points: FloatArray, k: int) -> FloatArray:
     """Control points of the k-th ``tau`` derivative: (..., P+1, 3) -> (..., P+1-k, 3)."""
     degree = control_points.shape[-2] - 1
-    return np.asarray(np.einsum("qp,...pd->...qd", derivative_matrix(degree, k), control_points))
+    return np.asarray(np.matmul(derivative_matrix(degree, k), control_points))
 
 
 @lru_cache(maxsize=64)

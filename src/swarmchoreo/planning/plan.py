@@ -33,22 +33,14 @@ class TransitionReport:
     ``reason``: the same in words with its figures, for display only; ``drones``: the drones involved
     (mp1 order, 0-based). ``check``: the certified check of the returned trajectory (the one record of a
     trajectory's figures, :class:`~swarmchoreo.core.proof.TrajectoryCheck`), when verification ran;
-    ``min_separation``: its proven lower bound on ``min_t min_{i<j} ||E^-1 (x_i - x_j)||`` (ellipsoid
-    units; proven up to 1 only, so above 1 it may be loose; ``inf`` when no pair can come within
-    ``SEPARATION_REPORT_CAP`` radii), ``sampled_min_separation`` the smallest value seen,
-    ``peak_speed`` (m/s) and ``peak_acceleration`` (m/s^2) certified upper bounds, ``continuity_error``
-    the relative jump at the ends. ``iterations``: resolution passes in total; ``samples``: K used at
-    the end; ``times``: seconds per stage; ``repairs``: the repairs tried, in order, with outcomes."""
+    the properties ``min_separation`` etc. read it (nan without a check). ``iterations``: resolution
+    passes in total; ``samples``: K used at the end; ``times``: seconds per stage; ``repairs``: the
+    repairs tried, in order, with their outcomes."""
 
     success: bool
     failure: FailureReason | None = None
     reason: str | None = None
     drones: tuple[int, ...] = ()
-    min_separation: float = float("nan")
-    sampled_min_separation: float = float("nan")
-    peak_speed: float = float("nan")
-    peak_acceleration: float = float("nan")
-    continuity_error: float = float("nan")
     iterations: int = 0
     samples: int = 0
     times: dict[str, float] = field(default_factory=dict)
@@ -60,6 +52,38 @@ class TransitionReport:
     backend: str = ""
     repairs: list[str] = field(default_factory=list)
     check: TrajectoryCheck | None = None
+
+    @property
+    def min_separation(self) -> float:
+        """Proven lower bound on ``min_t min_{i<j} ||E^-1 (x_i - x_j)||`` (ellipsoid units). The planner
+        proves separations up to 1 only, so above 1 it may be loose; ``inf`` when no pair can come
+        within ``SEPARATION_REPORT_CAP`` radii."""
+        if self.check is None:
+            return float("nan")
+        return self.check.min_separation if self.check.pair_separations.pairs.size else float("inf")
+
+    @property
+    def sampled_min_separation(self) -> float:
+        """The smallest sampled separation (ellipsoid units; ``inf`` as for ``min_separation``)."""
+        if self.check is None:
+            return float("nan")
+        return self.check.min_separation_sampled if self.check.pair_separations.pairs.size else float("inf")
+
+    @property
+    def peak_speed(self) -> float:
+        """Certified upper bound of the speed (m/s)."""
+        return float("nan") if self.check is None else self.check.peak_speed
+
+    @property
+    def peak_acceleration(self) -> float:
+        """Certified upper bound of the acceleration (m/s^2)."""
+        return float("nan") if self.check is None else self.check.peak_acceleration
+
+    @property
+    def continuity_error(self) -> float:
+        """Largest relative jump of derivatives 0..4 at the two ends
+        (:func:`~swarmchoreo.core.proof.continuity_error`)."""
+        return float("nan") if self.check is None else self.check.continuity_error
 
 
 class TransitionPlan:
@@ -373,15 +397,7 @@ def _attempt(
         ]
         report.drones = tuple(sorted(set(int(b) for b in bad)))
         break
-    if ver is not None:
-        report.check = ver
-        report.min_separation = ver.min_separation if ver.pair_separations.pairs.size else float("inf")
-        report.sampled_min_separation = (
-            ver.min_separation_sampled if ver.pair_separations.pairs.size else float("inf")
-        )
-        report.peak_speed = ver.peak_speed
-        report.peak_acceleration = ver.peak_acceleration
-        report.continuity_error = ver.continuity_error
+    report.check = ver
     success = ver is not None and ver.safe
     report.success = success
     return TransitionPlan(traj, assignment=assign, success=success, report=report, candidate=cand_traj)

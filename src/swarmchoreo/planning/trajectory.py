@@ -20,9 +20,11 @@ class BernsteinTrajectory:
     derivative (N, P+1-k, 3), in m/s^k (the curve lies in their convex hull).
     """
 
-    __slots__ = ("_cp", "_dcp", "end", "start")
+    __slots__ = ("_bounds", "_cp", "_dcp", "_samples", "end", "start")
 
-    def __init__(self, control_points: ArrayLike, *, start: float, end: float) -> None:
+    def __init__(
+        self, control_points: ArrayLike, *, start: float, end: float, samples: int | None = None
+    ) -> None:
         cp = np.array(control_points, dtype=float)
         if cp.ndim != 3 or cp.shape[2] != 3 or cp.shape[1] < 1:
             raise PlanningError(f"control_points must have shape (N, P+1, 3), got {cp.shape}")
@@ -33,6 +35,8 @@ class BernsteinTrajectory:
         cp.setflags(write=False)
         self._cp = cp
         self._dcp: dict[int, FloatArray] = {}
+        self._bounds: dict[tuple[str, int], FloatArray] = {}
+        self._samples = None if samples is None else max(2, int(samples))
         self.start = float(start)
         self.end = float(end)
 
@@ -98,7 +102,7 @@ class BernsteinTrajectory:
         if k > self.degree:
             return np.zeros((tt.shape[0], 3))
         cp = self.derivative_control_points(k)[idx]
-        return np.asarray(np.einsum("kp,kpd->kd", self._basis(tt, k), cp))
+        return np.asarray(np.matmul(self._basis(tt, k)[:, None, :], cp)[:, 0, :])
 
     # -- bounds over [start, end] (the protocol of swarmchoreo.core.proof.BoundedTrajectory) -------------
     # Each derivative's curve lies in the convex hull of its control points.
@@ -108,12 +112,24 @@ class BernsteinTrajectory:
 
     def axis_bounds(self, derivative: int) -> FloatArray:
         """Per drone and axis a bound (N, 3) on ``|x^(k)_axis(t)|`` over the window."""
-        return np.asarray(np.abs(self.derivative_control_points(derivative)).max(axis=1))
+        key = ("axis", int(derivative))
+        if key not in self._bounds:  # cached: every figure of a proof asks for the same bounds
+            out = np.asarray(np.abs(self.derivative_control_points(derivative)).max(axis=1))
+            out.setflags(write=False)
+            self._bounds[key] = out
+        return self._bounds[key]
 
     def norm_bound(
         self, derivative: int, drones: ArrayLike | None = None, scale: ArrayLike | None = None
     ) -> FloatArray:
         """Per drone a bound on ``||S x^(k)(t)||`` over the window (``S = diag(scale)``)."""
+        if drones is None and scale is None:
+            key = ("norm", int(derivative))
+            if key not in self._bounds:
+                out = self.norm_bound(derivative, np.arange(self.n_drones), None)
+                out.setflags(write=False)
+                self._bounds[key] = out
+            return self._bounds[key]
         cp = self.derivative_control_points(derivative)
         if drones is not None:
             cp = cp[np.asarray(drones, dtype=np.intp)]
@@ -130,16 +146,20 @@ class BernsteinTrajectory:
         return np.asarray(np.linalg.norm(d, axis=2).max(axis=1))
 
     def suggested_samples(self) -> int:
-        """Initial uniform samples for certified extrema: 8 per coefficient, at least 64."""
-        return max(64, 8 * (self.degree + 1))
+        """Initial uniform samples for certified extrema: 8 per coefficient, at least 64 (a piece of
+        :meth:`pieces` takes its share of its parent's)."""
+        return self._samples if self._samples is not None else max(64, 8 * (self.degree + 1))
 
     def pieces(self, count: int) -> list[BernsteinTrajectory]:
         """The same motion as ``count`` sub-trajectories on equal sub-windows (de Casteljau): their
         control points hug the curve much more tightly, which sharpens every hull bound."""
         split = subdivision_matrices(self.degree, count)
         edges = np.linspace(self.start, self.end, count + 1)
+        share = max(8, -(-self.suggested_samples() // (2 * count)))
         return [
-            BernsteinTrajectory(np.einsum("pq,nqd->npd", split[k], self._cp), start=edges[k], end=edges[k + 1])
+            BernsteinTrajectory(
+                np.matmul(split[k], self._cp), start=edges[k], end=edges[k + 1], samples=share
+            )
             for k in range(count)
         ]
 

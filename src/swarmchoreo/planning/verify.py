@@ -27,13 +27,12 @@ HULL_PIECES = 8
 
 
 def check_polynomial(
-    traj: BernsteinTrajectory, *, limits: Limits, collision: Ellipsoid | None, separation_threshold: float | None = None
+    traj: BernsteinTrajectory, *, limits: Limits, collision: Ellipsoid | None, tight: bool = True
 ) -> TrajectoryCheck:
     """:func:`~swarmchoreo.core.proof.check_trajectory` over the :data:`HULL_PIECES` sub-curves of
     ``traj``, merged into one check of its whole window."""
     parts = [
-        check_trajectory(p, limits=limits, collision=collision, separation_threshold=separation_threshold)
-        for p in traj.pieces(HULL_PIECES)
+        check_trajectory(p, limits=limits, collision=collision, tight=tight) for p in traj.pieces(HULL_PIECES)
     ]
     return merge_checks(parts)
 
@@ -56,13 +55,14 @@ def verify_transition(
     end_derivs: FloatArray,
     limits: Limits,
     collision: Ellipsoid,
-    separation_threshold: float | None = 1.0,
+    tight: bool = False,
 ) -> TrajectoryCheck:
     """Check a swarm transition against the limits, the ellipsoid and the boundary states (5, N, 3).
 
-    ``separation_threshold=1.0`` (the planner's default) only proves separations up to 1: above it,
-    ``min_separation`` is a valid but possibly loose lower bound; pass None for the tight figure."""
-    body = check_polynomial(traj, limits=limits, collision=collision, separation_threshold=separation_threshold)
+    ``tight=False`` (the planner's default) proves or refutes every requirement but leaves alone what
+    the trajectory's hull bounds already prove, so the figures are valid but possibly loose bounds
+    (see :func:`~swarmchoreo.core.proof.check_trajectory`); ``tight=True`` refines every figure."""
+    body = check_polynomial(traj, limits=limits, collision=collision, tight=tight)
     err0, v0 = continuity_check(end_derivatives(traj, traj.start), start_derivs, time=traj.start)
     err1, v1 = continuity_check(end_derivatives(traj, traj.end), end_derivs, time=traj.end)
     extra = tuple(v for v in (v0, v1) if v is not None)
