@@ -167,6 +167,8 @@ class BoundedTrajectory(Protocol):
 
     def sample(self, t: ArrayLike, drones: ArrayLike, derivative: int = 0) -> FloatArray: ...
 
+    def sample_difference(self, t: ArrayLike, i: ArrayLike, j: ArrayLike, derivative: int = 0) -> FloatArray: ...
+
     def position_bounds(self) -> tuple[FloatArray, FloatArray]: ...
 
     def axis_bounds(self, derivative: int) -> FloatArray: ...
@@ -278,6 +280,9 @@ class _Figure:
     violation: Violation | None = None
 
 
+_NO_FIGURE = _Figure(math.nan, math.nan, -1, math.nan, False)
+
+
 def _certify(
     func: Callable[[NDArray[np.intp], FloatArray], FloatArray],
     lipschitz: FloatArray,
@@ -345,13 +350,16 @@ def _squared_peak(
     drones = np.arange(traj.n_drones, dtype=np.intp)
     shift = np.zeros(3) if offset is None else np.asarray(offset, dtype=float)
     x = traj.norm_bound(k) + float(np.linalg.norm(shift))
+    require = None if limit is None else -((limit * (1 + LIMIT_RTOL)) ** 2)
+    if not tight and (require is None or float(np.max(x, initial=0.0)) ** 2 <= -require):
+        # The trajectory's own bounds prove the limit: nothing to sample.
+        return _Figure(float(np.max(x, initial=0.0)), 0.0, int(np.argmax(x)) if x.size else -1, traj.start, False)
     y, z = traj.norm_bound(k + 1), traj.norm_bound(k + 2)
 
     def f(items: NDArray[np.intp], t: FloatArray) -> FloatArray:
         v = traj.sample(t, drones[items], k) + shift
         return -np.einsum("ij,ij->i", v, v)
 
-    require = None if limit is None else -((limit * (1 + LIMIT_RTOL)) ** 2)
     res = _certify(
         f, 2 * x * y, 2 * (y * y + x * z), traj,
         tolerance=1e-6 * max(1.0, float(np.max(x)) ** 2),
@@ -413,11 +421,14 @@ def tilt_figure(traj: BoundedTrajectory, limits: Limits, peak_acceleration: floa
         return traj.sample(t, drones[items], 2)[:, 2] + GRAVITY
 
     prior = np.maximum(GRAVITY - ax2[:, 2], GRAVITY - traj.norm_bound(2))
-    vertical = _certify(
-        w_z, ax3[:, 2], ax4[:, 2], traj, tolerance=0.01 * GRAVITY,
-        threshold=None if tight else 0.2 * GRAVITY, floor=None if tight else prior,
-    )
-    floor_n = np.maximum(vertical.item_lower_bound, prior)
+    if not tight and float(prior.min(initial=GRAVITY)) >= 0.2 * GRAVITY:
+        floor_n = prior
+    else:
+        vertical = _certify(
+            w_z, ax3[:, 2], ax4[:, 2], traj, tolerance=0.01 * GRAVITY,
+            threshold=None if tight else 0.2 * GRAVITY, floor=None if tight else prior,
+        )
+        floor_n = np.maximum(vertical.item_lower_bound, prior)
     floor = float(floor_n.min())
     if floor <= 0.05 * GRAVITY:
         t = np.linspace(traj.start, traj.end, 20 * traj.suggested_samples())
@@ -434,7 +445,8 @@ def tilt_figure(traj: BoundedTrajectory, limits: Limits, peak_acceleration: floa
         )
         return _Figure(90.0, sampled, drone, time, False, v)
     prior_sin2 = np.minimum(1.0, (big_h / floor_n) ** 2)
-    if not tight and limit is None:
+    if not tight and (limit is None or float(prior_sin2.max(initial=0.0)) <= math.sin(
+            min(math.pi / 2, math.radians(limit * (1 + LIMIT_RTOL)))) ** 2):
         deg = math.degrees(math.asin(math.sqrt(float(prior_sin2.max(initial=0.0)))))
         return _Figure(deg, 0.0, int(np.argmax(prior_sin2)) if n else 0, traj.start, False)
     jerk, snap = traj.norm_bound(3), traj.norm_bound(4)
@@ -497,6 +509,9 @@ def box_figure(traj: BoundedTrajectory, limits: Limits, *, tight: bool = True) -
         prior = np.where(
             item_upper, hi[item_axis] - phi[item_drone, item_axis], plo[item_drone, item_axis] - lo[item_axis]
         )
+        if float(prior.min(initial=0.0)) >= -BOX_TOLERANCE:
+            return _Figure(float(prior.min(initial=np.inf)), math.inf, int(item_drone[int(np.argmin(prior))]),
+                           traj.start, False)
     res = _certify(
         wall, traj.axis_bounds(1)[item_drone, item_axis], traj.axis_bounds(2)[item_drone, item_axis], traj,
         tolerance=BOX_TOLERANCE / 10, require=-BOX_TOLERANCE,
@@ -539,7 +554,7 @@ def separation_figures(
     acc = traj.relative_norm_bound(2, i, j, scale=inv)
 
     def f(items: NDArray[np.intp], t: FloatArray) -> FloatArray:
-        d = (traj.sample(t, i[items]) - traj.sample(t, j[items])) * inv
+        d = traj.sample_difference(t, i[items], j[items]) * inv
         return np.einsum("ij,ij->i", d, d)
 
     res = _certify(
@@ -574,10 +589,11 @@ def one_period(traj: BoundedTrajectory) -> BoundedTrajectory:
 
 
 def check_trajectory(
-    traj: BoundedTrajectory, *, limits: Limits, collision: Ellipsoid | None, tight: bool = True
+    traj: BoundedTrajectory, *, limits: Limits | None, collision: Ellipsoid | None, tight: bool = True
 ) -> TrajectoryCheck:
     """Prove (or refute) that ``traj`` respects ``limits`` and ``collision`` on its whole window
-    (``collision=None`` checks the limits only; the separation figures are then ``nan``).
+    (``collision=None`` checks the limits only, ``limits=None`` the separation only; the figures not
+    checked are ``nan``).
 
     A periodic trajectory is proven over one period (:func:`one_period`); times in the result and its
     violations then lie in that first period. ``tight=True`` (reports) refines every figure to its
@@ -609,11 +625,14 @@ def check_trajectory(
         if v is not None:
             out.append(v)
 
-    speed = speed_figure(traj, limits, tight=tight)
-    acc = acceleration_figure(traj, limits, tight=tight)
-    thrust = thrust_figure(traj, limits, tight=tight)
-    tilt = tilt_figure(traj, limits, acc.bound, tight=tight)
-    box = box_figure(traj, limits, tight=tight)
+    if limits is None:
+        speed = acc = thrust = tilt = box = _NO_FIGURE
+    else:
+        speed = speed_figure(traj, limits, tight=tight)
+        acc = acceleration_figure(traj, limits, tight=tight)
+        thrust = thrust_figure(traj, limits, tight=tight)
+        tilt = tilt_figure(traj, limits, acc.bound, tight=tight)
+        box = box_figure(traj, limits, tight=tight)
     for kind, fig in (
         (ViolationKind.SPEED, speed), (ViolationKind.ACCELERATION, acc), (ViolationKind.THRUST, thrust),
         (ViolationKind.TILT, tilt), (ViolationKind.BOX, box),
@@ -667,32 +686,41 @@ def _merge_pairs(parts: Sequence[PairSeparations], n: int) -> PairSeparations:
 
 
 def merge_checks(parts: Sequence[TrajectoryCheck], *, extra: Iterable[Violation] = ()) -> TrajectoryCheck:
-    """One check of a trajectory from the checks of consecutive pieces of it (plus ``extra``
-    violations, e.g. of continuity): minima of lower bounds, maxima of upper bounds, the worst
-    violation per kind."""
+    """One check of a trajectory from checks of pieces of it (plus ``extra`` violations, e.g. of
+    continuity): minima of lower bounds, maxima of upper bounds (figures a part did not check, nan,
+    are left out), the worst violation per kind."""
     if not parts:
         raise ValueError("no checks to merge")
     extra = tuple(extra)
     if len(parts) == 1 and not extra:
         return parts[0]
-    closest = min(parts, key=lambda r: r.min_separation_sampled)
+    checked = [r for r in parts if not math.isnan(r.min_separation)]
+    closest = min(checked, key=lambda r: r.min_separation_sampled) if checked else parts[0]
     exhausted = tuple(dict.fromkeys(k for r in parts for k in r.budget_exhausted))
-    cont = [r.continuity_error for r in parts if not math.isnan(r.continuity_error)]
+
+    def lowest(name: str) -> float:
+        values = [getattr(r, name) for r in parts if not math.isnan(getattr(r, name))]
+        return min(values) if values else math.nan
+
+    def highest(name: str) -> float:
+        values = [getattr(r, name) for r in parts if not math.isnan(getattr(r, name))]
+        return max(values) if values else math.nan
+
     return TrajectoryCheck(
-        start=parts[0].start,
-        end=parts[-1].end,
+        start=min(r.start for r in parts),
+        end=max(r.end for r in parts),
         n_drones=parts[0].n_drones,
-        min_separation=min(r.min_separation for r in parts),
+        min_separation=lowest("min_separation"),
         min_separation_sampled=closest.min_separation_sampled,
         closest_pair=closest.closest_pair,
         closest_time=closest.closest_time,
-        peak_speed=max(r.peak_speed for r in parts),
-        peak_acceleration=max(r.peak_acceleration for r in parts),
-        peak_tilt_deg=max(r.peak_tilt_deg for r in parts),
-        peak_thrust=max(r.peak_thrust for r in parts),
-        box_margin=min(r.box_margin for r in parts),
+        peak_speed=highest("peak_speed"),
+        peak_acceleration=highest("peak_acceleration"),
+        peak_tilt_deg=highest("peak_tilt_deg"),
+        peak_thrust=highest("peak_thrust"),
+        box_margin=lowest("box_margin"),
         violations=worst_per_kind(v for r in parts for v in r.violations) + extra,
-        continuity_error=max(cont) if cont else math.nan,
+        continuity_error=highest("continuity_error"),
         pair_separations=_merge_pairs([r.pair_separations for r in parts], parts[0].n_drones),
         budget_exhausted=exhausted,
         name=parts[0].name,

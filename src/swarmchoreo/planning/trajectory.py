@@ -76,11 +76,20 @@ class BernsteinTrajectory:
         return self._dcp[k]
 
     def _basis(self, t: FloatArray, k: int) -> FloatArray:
+        """Bernstein basis of degree P-k at times t, (T, P+1-k); each distinct time computed once."""
+        if t.size > 64:
+            u, inverse = np.unique(t, return_inverse=True)
+            if u.size < t.size // 2:
+                return self._basis(u, k)[inverse.ravel()]
         tau = (t - self.start) / self.duration
         m = self.degree - k
-        i = np.arange(m + 1)
-        binom = np.array([comb(m, j) for j in i], dtype=float)
-        return np.asarray(binom * np.power.outer(tau, i) * np.power.outer(1.0 - tau, m - i))
+        binom = np.array([comb(m, j) for j in range(m + 1)], dtype=float)
+        up = np.ones((tau.size, m + 1))
+        down = np.ones((tau.size, m + 1))
+        if m:
+            up[:, 1:] = np.cumprod(np.broadcast_to(tau[:, None], (tau.size, m)), axis=1)
+            down[:, 1:] = np.cumprod(np.broadcast_to((1.0 - tau)[:, None], (tau.size, m)), axis=1)
+        return np.asarray(binom * up * down[:, ::-1])
 
     def evaluate(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
         """k-th time derivative at times t: (T,) -> (T, N, 3), scalar -> (N, 3). Meant for t in [start, end]."""
@@ -103,6 +112,16 @@ class BernsteinTrajectory:
             return np.zeros((tt.shape[0], 3))
         cp = self.derivative_control_points(k)[idx]
         return np.asarray(np.matmul(self._basis(tt, k)[:, None, :], cp)[:, 0, :])
+
+    def sample_difference(self, t: ArrayLike, i: ArrayLike, j: ArrayLike, derivative: int = 0) -> FloatArray:
+        """``x_i - x_j`` (k-th derivative) for paired (K,) arrays of times and drone indices -> (K, 3)."""
+        k = _check_k(derivative)
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        if k > self.degree:
+            return np.zeros((tt.shape[0], 3))
+        cp = self.derivative_control_points(k)
+        diff = cp[np.asarray(i, dtype=np.intp)] - cp[np.asarray(j, dtype=np.intp)]
+        return np.asarray(np.matmul(self._basis(tt, k)[:, None, :], diff)[:, 0, :])
 
     # -- bounds over [start, end] (the protocol of swarmchoreo.core.proof.BoundedTrajectory) -------------
     # Each derivative's curve lies in the convex hull of its control points.
@@ -150,17 +169,20 @@ class BernsteinTrajectory:
         :meth:`pieces` takes its share of its parent's)."""
         return self._samples if self._samples is not None else max(64, 8 * (self.degree + 1))
 
-    def pieces(self, count: int) -> list[BernsteinTrajectory]:
-        """The same motion as ``count`` sub-trajectories on equal sub-windows (de Casteljau): their
+    def pieces(self, count: int | tuple[float, ...]) -> list[BernsteinTrajectory]:
+        """The same motion as ``count`` sub-trajectories on equal sub-windows, or on the sub-windows
+        between increasing breakpoints ``(0, ..., 1)`` of normalized time (de Casteljau): their
         control points hug the curve much more tightly, which sharpens every hull bound."""
         split = subdivision_matrices(self.degree, count)
-        edges = np.linspace(self.start, self.end, count + 1)
-        share = max(8, -(-self.suggested_samples() // (2 * count)))
+        breaks = np.linspace(0.0, 1.0, count + 1) if isinstance(count, int) else np.asarray(count, dtype=float)
+        edges = self.start + breaks * self.duration
+        edges[-1] = self.end
+        share = max(8, -(-self.suggested_samples() // (2 * (breaks.size - 1))))
         return [
             BernsteinTrajectory(
                 np.matmul(split[k], self._cp), start=edges[k], end=edges[k + 1], samples=share
             )
-            for k in range(count)
+            for k in range(breaks.size - 1)
         ]
 
     def over(self, start: float, end: float) -> BernsteinTrajectory:

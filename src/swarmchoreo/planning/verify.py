@@ -19,21 +19,36 @@ import numpy as np
 from swarmchoreo.core.limits import Ellipsoid, Limits
 from swarmchoreo.core.proof import TrajectoryCheck, check_trajectory, continuity_check, merge_checks
 from swarmchoreo.core.types import FloatArray
+from swarmchoreo.planning.bounds import BOUND_PIECES
 from swarmchoreo.planning.trajectory import BernsteinTrajectory
 from swarmchoreo.primitives.motion import MotionPrimitive
 
 HULL_PIECES = 8
 """Polynomial trajectories are proven as this many sub-curves (de Casteljau subdivision)."""
 
+PLANNER_SEPARATION_PIECES = 4
+"""Sub-curves of the planner's separation proof (only ">= 1" is proven there; 4 measured fastest)."""
+
 
 def check_polynomial(
     traj: BernsteinTrajectory, *, limits: Limits, collision: Ellipsoid | None, tight: bool = True
 ) -> TrajectoryCheck:
-    """:func:`~swarmchoreo.core.proof.check_trajectory` over the :data:`HULL_PIECES` sub-curves of
-    ``traj``, merged into one check of its whole window."""
-    parts = [
-        check_trajectory(p, limits=limits, collision=collision, tight=tight) for p in traj.pieces(HULL_PIECES)
-    ]
+    """:func:`~swarmchoreo.core.proof.check_trajectory` of ``traj``, merged into one check of its window.
+
+    ``tight=True``: every figure over the :data:`HULL_PIECES` sub-curves. ``tight=False`` (the
+    planner): the limits over the sub-curves between the breakpoints ``BOUND_PIECES`` of the
+    candidates' QP constraints (so what those constraints enforce is already proven by the hull and
+    needs no sample), the separation over :data:`PLANNER_SEPARATION_PIECES` sub-curves."""
+    if tight:
+        parts = [check_trajectory(p, limits=limits, collision=collision) for p in traj.pieces(HULL_PIECES)]
+        return merge_checks(parts)
+    breaks = BOUND_PIECES if isinstance(BOUND_PIECES, int) else tuple(BOUND_PIECES)
+    parts = [check_trajectory(p, limits=limits, collision=None, tight=False) for p in traj.pieces(breaks)]
+    if collision is not None:
+        parts += [
+            check_trajectory(p, limits=None, collision=collision, tight=False)
+            for p in traj.pieces(PLANNER_SEPARATION_PIECES)
+        ]
     return merge_checks(parts)
 
 

@@ -195,6 +195,20 @@ class MotionPrimitive:
             out = out + self.center[idx]
         return np.asarray(out)
 
+    def sample_difference(self, t: ArrayLike, i: ArrayLike, j: ArrayLike, derivative: int = 0) -> FloatArray:
+        """``x_i - x_j`` (k-th derivative) for paired (K,) arrays of times and drone indices -> (K, 3)."""
+        k = _check_derivative(derivative)
+        tt = np.asarray(t, dtype=float)
+        ii = np.asarray(i, dtype=np.intp)
+        jj = np.asarray(j, dtype=np.intp)
+        fs, fc = self._trig(tt, k)
+        out = np.einsum("km,mkd->kd", fs, self.sin_amplitudes[:, ii] - self.sin_amplitudes[:, jj]) + np.einsum(
+            "km,mkd->kd", fc, self.cos_amplitudes[:, ii] - self.cos_amplitudes[:, jj]
+        )
+        if k == 0:
+            out = out + self.center[ii] - self.center[jj]
+        return np.asarray(out)
+
     # -- analytic bounds over all time ---------------------------------------------------------------
     def amplitude_envelope(self, derivative: int = 0) -> FloatArray:
         """Per drone and axis, an upper bound on ``|x^(k)(t) - [k == 0] C|`` over all t, (N, 3).
