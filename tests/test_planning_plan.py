@@ -159,6 +159,7 @@ def test_too_short_transition_fails_with_reason() -> None:
     assert not plan.success
     assert plan.report.failure is FailureReason.AVERAGE_SPEED and plan.report.failure.is_limits
     assert plan.report.reason is not None and "average speed" in plan.report.reason
+    assert plan.report.repairs == []  # the typed reason says no repair can help: none is tried
     assert set(plan.report.drones) == {0, 1}
     assert plan.evaluate(np.array([1.0, 1.3])).shape == (2, 2, 3)
 
