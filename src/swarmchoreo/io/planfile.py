@@ -60,6 +60,7 @@ from swarmchoreo.core.files import MANIFEST, PRODUCER, atomic_directory, is_temp
 from swarmchoreo.core.jsonio import dumps
 from swarmchoreo.core.limits import Ellipsoid, Limits
 from swarmchoreo.core.types import SyncMode
+from swarmchoreo.planning.outcome import FailureReason
 from swarmchoreo.planning.plan import TransitionPlan, TransitionReport
 from swarmchoreo.planning.trajectory import BernsteinTrajectory
 from swarmchoreo.primitives.motion import MotionPrimitive
@@ -110,17 +111,27 @@ def plan_arrays(choreo: Choreography) -> bytes:
         arrays[f"s{k}_order"] = seg.order
         entry.update(_store_trajectory(seg.trajectory, f"s{k}_", arrays))
         if seg.plan is not None:
-            entry["plan"] = {"success": seg.plan.success, "reason": seg.plan.report.reason}
+            entry["plan"] = _plan_entry(seg.plan)
             arrays[f"s{k}_assignment"] = seg.plan.assignment
         if seg.command is not None:  # sync primitives: the command over this segment
             entry["command"] = _store_trajectory(seg.command, f"s{k}_command_", arrays)
         if seg.command_plan is not None:
-            entry["command_plan"] = {"success": seg.command_plan.success, "reason": seg.command_plan.report.reason}
+            entry["command_plan"] = _plan_entry(seg.command_plan)
         meta["segments"].append(entry)
     arrays["meta"] = np.frombuffer(dumps(meta, indent=None, sort_keys=True).encode(), dtype=np.uint8)
     buf = io.BytesIO()
     np.savez(buf, **arrays)  # type: ignore[arg-type]
     return buf.getvalue()
+
+
+def _plan_entry(plan: TransitionPlan) -> dict[str, Any]:
+    """A plan's outcome as stored: success, the typed failure (its enum value) and its words."""
+    failure = plan.report.failure
+    return {
+        "success": plan.success,
+        "failure": None if failure is None else failure.value,
+        "reason": plan.report.reason,
+    }
 
 
 def _store_trajectory(traj: Any, prefix: str, arrays: dict[str, np.ndarray]) -> dict[str, Any]:
@@ -262,7 +273,11 @@ def _plan(data: _PlanData, entry: dict[str, Any], key: str, traj: Any, assignmen
     info = data.field(entry, key, dict, where)
     ok = bool(data.field(info, "success", bool, f"{where}.{key}"))
     reason = data.field(info, "reason", (str, type(None)), f"{where}.{key}")
-    return TransitionPlan(traj, assignment=assignment, success=ok, report=TransitionReport(success=ok, reason=reason))
+    failure = data.field(info, "failure", (str, type(None)), f"{where}.{key}")
+    if failure is not None and failure not in {f.value for f in FailureReason}:
+        raise data.error(f"{where}.{key}.failure: unknown failure {failure!r}")
+    report = TransitionReport(success=ok, failure=None if failure is None else FailureReason(failure), reason=reason)
+    return TransitionPlan(traj, assignment=assignment, success=ok, report=report)
 
 
 def _segments(data: _PlanData) -> list[PlannedSegment]:

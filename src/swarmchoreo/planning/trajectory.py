@@ -20,9 +20,11 @@ class BernsteinTrajectory:
     derivative (N, P+1-k, 3), in m/s^k (the curve lies in their convex hull).
     """
 
-    __slots__ = ("_cp", "_dcp", "end", "start")
+    __slots__ = ("_bounds", "_cp", "_dcp", "_samples", "end", "start")
 
-    def __init__(self, control_points: ArrayLike, *, start: float, end: float) -> None:
+    def __init__(
+        self, control_points: ArrayLike, *, start: float, end: float, samples: int | None = None
+    ) -> None:
         cp = np.array(control_points, dtype=float)
         if cp.ndim != 3 or cp.shape[2] != 3 or cp.shape[1] < 1:
             raise PlanningError(f"control_points must have shape (N, P+1, 3), got {cp.shape}")
@@ -33,6 +35,8 @@ class BernsteinTrajectory:
         cp.setflags(write=False)
         self._cp = cp
         self._dcp: dict[int, FloatArray] = {}
+        self._bounds: dict[tuple[str, int], FloatArray] = {}
+        self._samples = None if samples is None else max(2, int(samples))
         self.start = float(start)
         self.end = float(end)
 
@@ -72,11 +76,20 @@ class BernsteinTrajectory:
         return self._dcp[k]
 
     def _basis(self, t: FloatArray, k: int) -> FloatArray:
+        """Bernstein basis of degree P-k at times t, (T, P+1-k); each distinct time computed once."""
+        if t.size > 64:
+            u, inverse = np.unique(t, return_inverse=True)
+            if u.size < t.size // 2:
+                return self._basis(u, k)[inverse.ravel()]
         tau = (t - self.start) / self.duration
         m = self.degree - k
-        i = np.arange(m + 1)
-        binom = np.array([comb(m, j) for j in i], dtype=float)
-        return np.asarray(binom * np.power.outer(tau, i) * np.power.outer(1.0 - tau, m - i))
+        binom = np.array([comb(m, j) for j in range(m + 1)], dtype=float)
+        up = np.ones((tau.size, m + 1))
+        down = np.ones((tau.size, m + 1))
+        if m:
+            up[:, 1:] = np.cumprod(np.broadcast_to(tau[:, None], (tau.size, m)), axis=1)
+            down[:, 1:] = np.cumprod(np.broadcast_to((1.0 - tau)[:, None], (tau.size, m)), axis=1)
+        return np.asarray(binom * up * down[:, ::-1])
 
     def evaluate(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
         """k-th time derivative at times t: (T,) -> (T, N, 3), scalar -> (N, 3). Meant for t in [start, end]."""
@@ -98,7 +111,17 @@ class BernsteinTrajectory:
         if k > self.degree:
             return np.zeros((tt.shape[0], 3))
         cp = self.derivative_control_points(k)[idx]
-        return np.asarray(np.einsum("kp,kpd->kd", self._basis(tt, k), cp))
+        return np.asarray(np.matmul(self._basis(tt, k)[:, None, :], cp)[:, 0, :])
+
+    def sample_difference(self, t: ArrayLike, i: ArrayLike, j: ArrayLike, derivative: int = 0) -> FloatArray:
+        """``x_i - x_j`` (k-th derivative) for paired (K,) arrays of times and drone indices -> (K, 3)."""
+        k = _check_k(derivative)
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        if k > self.degree:
+            return np.zeros((tt.shape[0], 3))
+        cp = self.derivative_control_points(k)
+        diff = cp[np.asarray(i, dtype=np.intp)] - cp[np.asarray(j, dtype=np.intp)]
+        return np.asarray(np.matmul(self._basis(tt, k)[:, None, :], diff)[:, 0, :])
 
     # -- bounds over [start, end] (the protocol of swarmchoreo.core.proof.BoundedTrajectory) -------------
     # Each derivative's curve lies in the convex hull of its control points.
@@ -108,12 +131,24 @@ class BernsteinTrajectory:
 
     def axis_bounds(self, derivative: int) -> FloatArray:
         """Per drone and axis a bound (N, 3) on ``|x^(k)_axis(t)|`` over the window."""
-        return np.asarray(np.abs(self.derivative_control_points(derivative)).max(axis=1))
+        key = ("axis", int(derivative))
+        if key not in self._bounds:  # cached: every figure of a proof asks for the same bounds
+            out = np.asarray(np.abs(self.derivative_control_points(derivative)).max(axis=1))
+            out.setflags(write=False)
+            self._bounds[key] = out
+        return self._bounds[key]
 
     def norm_bound(
         self, derivative: int, drones: ArrayLike | None = None, scale: ArrayLike | None = None
     ) -> FloatArray:
         """Per drone a bound on ``||S x^(k)(t)||`` over the window (``S = diag(scale)``)."""
+        if drones is None and scale is None:
+            key = ("norm", int(derivative))
+            if key not in self._bounds:
+                out = self.norm_bound(derivative, np.arange(self.n_drones), None)
+                out.setflags(write=False)
+                self._bounds[key] = out
+            return self._bounds[key]
         cp = self.derivative_control_points(derivative)
         if drones is not None:
             cp = cp[np.asarray(drones, dtype=np.intp)]
@@ -130,18 +165,45 @@ class BernsteinTrajectory:
         return np.asarray(np.linalg.norm(d, axis=2).max(axis=1))
 
     def suggested_samples(self) -> int:
-        """Initial uniform samples for certified extrema: 8 per coefficient, at least 64."""
-        return max(64, 8 * (self.degree + 1))
+        """Initial uniform samples for certified extrema: 8 per coefficient, at least 64 (a piece of
+        :meth:`pieces` takes its share of its parent's)."""
+        return self._samples if self._samples is not None else max(64, 8 * (self.degree + 1))
 
-    def pieces(self, count: int) -> list[BernsteinTrajectory]:
-        """The same motion as ``count`` sub-trajectories on equal sub-windows (de Casteljau): their
+    def pieces(self, count: int | tuple[float, ...]) -> list[BernsteinTrajectory]:
+        """The same motion as ``count`` sub-trajectories on equal sub-windows, or on the sub-windows
+        between increasing breakpoints ``(0, ..., 1)`` of normalized time (de Casteljau): their
         control points hug the curve much more tightly, which sharpens every hull bound."""
         split = subdivision_matrices(self.degree, count)
-        edges = np.linspace(self.start, self.end, count + 1)
+        breaks = np.linspace(0.0, 1.0, count + 1) if isinstance(count, int) else np.asarray(count, dtype=float)
+        edges = self.start + breaks * self.duration
+        edges[-1] = self.end
+        share = max(8, -(-self.suggested_samples() // (2 * (breaks.size - 1))))
         return [
-            BernsteinTrajectory(np.einsum("pq,nqd->npd", split[k], self._cp), start=edges[k], end=edges[k + 1])
-            for k in range(count)
+            BernsteinTrajectory(
+                np.matmul(split[k], self._cp), start=edges[k], end=edges[k + 1], samples=share
+            )
+            for k in range(breaks.size - 1)
         ]
+
+    def over(self, start: float, end: float) -> BernsteinTrajectory:
+        """The same polynomial on the sub-window ``[start, end]`` of its window (de Casteljau).
+
+        The polynomial is only defined on its window: a span reaching outside it (by more than
+        ``1e-9`` of the duration, a rounding allowance) raises :class:`PlanningError`."""
+        a, b = float(start), float(end)
+        slack = 1e-9 * self.duration
+        if not (b > a and a >= self.start - slack and b <= self.end + slack):
+            raise PlanningError(
+                f"span [{a:g}, {b:g}] s is not within the trajectory's window [{self.start:g}, {self.end:g}] s"
+            )
+        u0 = min(max((a - self.start) / self.duration, 0.0), 1.0)
+        u1 = min(max((b - self.start) / self.duration, 0.0), 1.0)
+        if u0 <= 1e-12 and u1 >= 1.0 - 1e-12:
+            return self if (a, b) == (self.start, self.end) else BernsteinTrajectory(self._cp, start=a, end=b)
+        breaks = tuple(x for x in (0.0, u0, u1, 1.0) if 0.0 < x < 1.0)
+        split = subdivision_matrices(self.degree, (0.0, *breaks, 1.0))
+        piece = 0 if u0 <= 1e-12 else 1
+        return BernsteinTrajectory(np.einsum("pq,nqd->npd", split[piece], self._cp), start=a, end=b)
 
     def reordered(self, order: ArrayLike) -> BernsteinTrajectory:
         """The same trajectory with drone ``n`` being this one's drone ``order[n]``."""
