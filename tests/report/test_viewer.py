@@ -21,18 +21,13 @@ import pytest
 from swarmchoreo.core.errors import ExportError, OutputExistsError
 from swarmchoreo.report.viewer import VIEWER_DIV_ID, viewer_figure, viewer_timeline, write_viewer
 
-try:
-    from _fakes_viz import FakeChoreography, make_choreo
-except ImportError:  # tests/ imported as a package
-    from tests._fakes_viz import FakeChoreography, make_choreo
-
 SEGMENT_0_RGB = (0x1F, 0x77, 0xB4)  # SEGMENT_COLORS[0]
 SEGMENT_1_RGB = (0xFF, 0x7F, 0x0E)  # SEGMENT_COLORS[1]
 
 
 @pytest.fixture(scope="module")
-def choreo() -> FakeChoreography:
-    return make_choreo()
+def choreo(fakes):
+    return fakes.make_choreo()
 
 
 def decode(spec: dict) -> np.ndarray:
@@ -55,7 +50,7 @@ def _external_resources(html: str) -> list[str]:
 
 
 # -- frame plan --------------------------------------------------------------------------------------------
-def test_timeline_is_real_time_at_fps(choreo):
+def test_timeline_is_real_time_at_fps(fakes, choreo):
     tl = viewer_timeline(choreo, fps=25)
     assert tl.n_frames == 12 * 25 + 1
     np.testing.assert_allclose(np.diff(tl.times), 1 / 25, rtol=1e-9)
@@ -64,7 +59,7 @@ def test_timeline_is_real_time_at_fps(choreo):
     assert tl.trail_vertices >= 2
 
 
-def test_timeline_labels_name_time_and_segment(choreo):
+def test_timeline_labels_name_time_and_segment(fakes, choreo):
     tl = viewer_timeline(choreo, fps=5)
     k = int(np.argmin(np.abs(tl.times - 7.4)))
     assert tl.labels[k] == "7.4 s · spin-2"
@@ -72,7 +67,7 @@ def test_timeline_labels_name_time_and_segment(choreo):
     assert list(tl.segment_index[:3]) == [0, 0, 0] and tl.segment_index[-1] == 1
 
 
-def test_timeline_caps_frames_and_stays_real_time(choreo):
+def test_timeline_caps_frames_and_stays_real_time(fakes, choreo):
     tl = viewer_timeline(choreo, fps=25, max_frames=50)
     assert tl.n_frames == 50
     # the whole show still lasts as long as it does in show time
@@ -80,8 +75,8 @@ def test_timeline_caps_frames_and_stays_real_time(choreo):
     np.testing.assert_allclose(np.diff(tl.times), 12.0 / 49, rtol=1e-9)
 
 
-def test_timeline_budget_drops_trails_then_frames_for_big_swarms():
-    big = make_choreo(32, 32, size=9.0, radii=(0.1, 0.1, 0.3), seg_seconds=60.0)  # 1024 drones, 120 s
+def test_timeline_budget_drops_trails_then_frames_for_big_swarms(fakes):
+    big = fakes.make_choreo(32, 32, size=9.0, radii=(0.1, 0.1, 0.3), seg_seconds=60.0)  # 1024 drones, 120 s
     tl = viewer_timeline(big, fps=25)
     assert tl.trail_vertices == 0
     assert tl.n_frames * big.n_drones <= 1_000_000
@@ -90,7 +85,7 @@ def test_timeline_budget_drops_trails_then_frames_for_big_swarms():
     assert small.n_frames == 100
 
 
-def test_timeline_rejects_bad_arguments(choreo):
+def test_timeline_rejects_bad_arguments(fakes, choreo):
     with pytest.raises(ExportError, match="fps"):
         viewer_timeline(choreo, fps=0)
     with pytest.raises(ExportError, match="max_frames"):
@@ -98,7 +93,7 @@ def test_timeline_rejects_bad_arguments(choreo):
 
 
 # -- figure content ----------------------------------------------------------------------------------------
-def test_figure_frames_hold_the_positions_in_mm(choreo):
+def test_figure_frames_hold_the_positions_in_mm(fakes, choreo):
     fig = viewer_figure(choreo, fps=5)
     times = np.array(fig["layout"]["meta"]["times"])
     assert len(fig["frames"]) == times.size == 61
@@ -118,7 +113,7 @@ def test_figure_frames_hold_the_positions_in_mm(choreo):
     np.testing.assert_allclose(xs[v - 1], choreo.evaluate(np.array([times[33]]))[0, 0, 0], atol=6e-4)
 
 
-def test_figure_colours_by_segment_and_speed(choreo):
+def test_figure_colours_by_segment_and_speed(fakes, choreo):
     fig = viewer_figure(choreo, fps=5)
     colours = [frame["data"][1]["marker"]["color"] for frame in fig["frames"]]
     seg = fig["layout"]["meta"]["segment_index"]
@@ -136,7 +131,7 @@ def test_figure_colours_by_segment_and_speed(choreo):
     assert fig["frames"][0]["data"][0]["x"] == []  # no trails
 
 
-def test_figure_axes_are_the_box_at_equal_aspect(choreo):
+def test_figure_axes_are_the_box_at_equal_aspect(fakes, choreo):
     scene = viewer_figure(choreo, fps=2)["layout"]["scene"]
     lo = np.array([scene[a]["range"][0] for a in ("xaxis", "yaxis", "zaxis")])
     hi = np.array([scene[a]["range"][1] for a in ("xaxis", "yaxis", "zaxis")])
@@ -147,7 +142,7 @@ def test_figure_axes_are_the_box_at_equal_aspect(choreo):
     np.testing.assert_allclose(ratio / ratio.max(), (hi - lo) / (hi - lo).max(), rtol=1e-9)
 
 
-def test_write_viewer_is_self_contained(choreo, tmp_path):
+def test_write_viewer_is_self_contained(fakes, choreo, tmp_path):
     out = write_viewer(choreo, tmp_path / "v" / "viewer.html", fps=5)
     html = out.read_text(encoding="utf-8")
     assert html.startswith("<html>") or html.lstrip().lower().startswith(("<!doctype", "<html"))
@@ -163,8 +158,8 @@ def test_write_viewer_is_self_contained(choreo, tmp_path):
         write_viewer(choreo, tmp_path / "x.html", color_by="altitude")  # type: ignore[arg-type]
 
 
-def test_write_viewer_escapes_names(choreo, tmp_path):
-    hostile = FakeChoreography([p.replace(name="x</script><b>") for p in choreo.primitives], limits=choreo.limits,
+def test_write_viewer_escapes_names(fakes, choreo, tmp_path):
+    hostile = fakes.FakeChoreography([p.replace(name="x</script><b>") for p in choreo.primitives], limits=choreo.limits,
                                collision=choreo.collision, name="<i>show</i>")
     html = write_viewer(hostile, tmp_path / "v.html", fps=2).read_text(encoding="utf-8")
     assert "</script><b>" not in html and "<i>show" not in html
@@ -237,7 +232,7 @@ def _screenshot(page, path: Path) -> np.ndarray:
 
 
 @pytest.mark.browser
-def test_viewer_plays_in_a_headless_browser(browser_context, choreo, tmp_path):
+def test_viewer_plays_in_a_headless_browser(fakes, browser_context, choreo, tmp_path):
     out = write_viewer(choreo, tmp_path / "viewer.html", fps=10)
     page, problems = _open(browser_context, out)
     state = page.evaluate("window.swarmchoreoViewer")
@@ -279,7 +274,7 @@ def test_viewer_plays_in_a_headless_browser(browser_context, choreo, tmp_path):
 
 
 @pytest.mark.browser
-def test_viewer_coloured_by_speed_loads_cleanly(browser_context, choreo, tmp_path):
+def test_viewer_coloured_by_speed_loads_cleanly(fakes, browser_context, choreo, tmp_path):
     out = write_viewer(choreo, tmp_path / "speed.html", fps=4, color_by="speed", trails=False)
     page, problems = _open(browser_context, out)
     page.wait_for_selector(".colorbar", timeout=30_000)

@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 
 from swarmchoreo.cli import app
 
-EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 SHOW = """\
 version: 1

@@ -9,11 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from _fakes_export import PolyChoreo, Segment, wave_show
 from swarmchoreo.core.errors import ExportError, OutputExistsError
 from swarmchoreo.export import write_setpoints
 
-GOLDEN = Path(__file__).parent / "data" / "golden" / "setpoints_line"
+GOLDEN = Path(__file__).parents[1] / "data" / "golden" / "setpoints_line"
 HEADER = ["t", "drone", "x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az"]
 
 
@@ -31,17 +30,17 @@ def read_csv(path: Path) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return t, drones, rows[:, 2:].reshape(len(t), n, 9)
 
 
-def line_choreo() -> PolyChoreo:
+def line_choreo(fakes):
     coeffs = np.zeros((2, 2, 3))
     coeffs[0, 0] = (0.0, 0.0, 1.0)
     coeffs[0, 1] = (0.5, 0.0, 0.0)
     coeffs[1, 0] = (1.0, 0.0, 1.0)
     coeffs[1, 1] = (0.0, -0.25, 0.1)
-    return PolyChoreo(coeffs, (Segment("a", "primitive", 0.0, 2.0),), name="line")
+    return fakes.PolyChoreo(coeffs, (fakes.Segment("a", "primitive", 0.0, 2.0),), name="line")
 
 
-def test_roundtrip_csv_and_npz(tmp_path):
-    choreo = wave_show(3, 12.0)
+def test_roundtrip_csv_and_npz(fakes, tmp_path):
+    choreo = fakes.wave_show(3, 12.0)
     result = write_setpoints(choreo, tmp_path / "sp", rate_hz=50.0)
     assert result.n_samples == 601 and result.n_drones == 9
     t, _, vals = read_csv(tmp_path / "sp" / "setpoints.csv")
@@ -64,22 +63,22 @@ def test_roundtrip_csv_and_npz(tmp_path):
     assert manifest["rate_hz"] == 50.0 and manifest["unverified"] is False
 
 
-def test_golden_line_case(tmp_path):
-    write_setpoints(line_choreo(), tmp_path / "sp", rate_hz=2.0, formats=["csv"])
+def test_golden_line_case(fakes, tmp_path):
+    write_setpoints(line_choreo(fakes), tmp_path / "sp", rate_hz=2.0, formats=["csv"])
     assert (tmp_path / "sp" / "setpoints.csv").read_text() == (GOLDEN / "setpoints.csv").read_text()
     assert not (tmp_path / "sp" / "setpoints.npz").exists()
 
 
-def test_grid_stops_at_last_tick_before_end(tmp_path):
-    choreo = PolyChoreo(np.zeros((1, 1, 3)), (Segment("a", "primitive", 0.0, 1.05),))
+def test_grid_stops_at_last_tick_before_end(fakes, tmp_path):
+    choreo = fakes.PolyChoreo(np.zeros((1, 1, 3)), (fakes.Segment("a", "primitive", 0.0, 1.05),))
     result = write_setpoints(choreo, tmp_path / "sp", rate_hz=10.0, formats=["npz"])
     with np.load(tmp_path / "sp" / "setpoints.npz") as npz:
         np.testing.assert_allclose(npz["t"], np.arange(11) / 10.0)
     assert result.n_samples == 11
 
 
-def test_unverified_marked(tmp_path):
-    result = write_setpoints(line_choreo(), tmp_path / "sp", rate_hz=10.0, unverified=True)
+def test_unverified_marked(fakes, tmp_path):
+    result = write_setpoints(line_choreo(fakes), tmp_path / "sp", rate_hz=10.0, unverified=True)
     assert result.unverified
     assert (tmp_path / "sp" / "UNVERIFIED").exists()
     assert json.loads((tmp_path / "sp" / "manifest.json").read_text())["unverified"] is True
@@ -87,15 +86,15 @@ def test_unverified_marked(tmp_path):
         assert bool(npz["unverified"]) is True
 
 
-def test_bad_arguments_and_overwrite(tmp_path):
+def test_bad_arguments_and_overwrite(fakes, tmp_path):
     with pytest.raises(ExportError, match="rate_hz"):
-        write_setpoints(line_choreo(), tmp_path / "a", rate_hz=0.0)
+        write_setpoints(line_choreo(fakes), tmp_path / "a", rate_hz=0.0)
     with pytest.raises(ExportError, match="formats"):
-        write_setpoints(line_choreo(), tmp_path / "b", formats=["json"])
-    write_setpoints(line_choreo(), tmp_path / "c", rate_hz=4.0)
+        write_setpoints(line_choreo(fakes), tmp_path / "b", formats=["json"])
+    write_setpoints(line_choreo(fakes), tmp_path / "c", rate_hz=4.0)
     with pytest.raises(OutputExistsError):
-        write_setpoints(line_choreo(), tmp_path / "c", rate_hz=4.0)
-    write_setpoints(line_choreo(), tmp_path / "c", rate_hz=2.0, overwrite=True)
+        write_setpoints(line_choreo(fakes), tmp_path / "c", rate_hz=4.0)
+    write_setpoints(line_choreo(fakes), tmp_path / "c", rate_hz=2.0, overwrite=True)
     t, _, _ = read_csv(tmp_path / "c" / "setpoints.csv")
     assert len(t) == 5
     assert sorted(p.name for p in tmp_path.iterdir()) == ["c"]

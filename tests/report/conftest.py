@@ -8,9 +8,11 @@ rest grid at the switch.
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 from typing import NamedTuple
 
 import numpy as np
+import pytest
 from numpy.typing import ArrayLike, NDArray
 
 import swarmchoreo as sc
@@ -95,3 +97,9 @@ def make_choreo(rows: int = 4, cols: int = 4, *, size: float = 3.0, radii: tuple
     limits = sc.Limits(box_min=(-half, -half, 0.0), box_max=(half, half, 2.5), max_velocity=3.0,
                        max_acceleration=8.0, max_tilt_deg=35.0)
     return FakeChoreography([wave, rotation], limits=limits, collision=sc.Ellipsoid(radii))
+
+
+@pytest.fixture(scope="session")
+def fakes() -> SimpleNamespace:
+    """The stand-in choreography above, for the figure and viewer tests (``fakes.make_choreo(...)``)."""
+    return SimpleNamespace(Segment=Segment, FakeChoreography=FakeChoreography, make_choreo=make_choreo)

@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 from swarmchoreo import cli
 from swarmchoreo.cli import ExitCode, app
 
-ROOT = Path(__file__).parent.parent
+ROOT = Path(__file__).parents[2]
 EXAMPLES = sorted((ROOT / "examples").glob("*.yaml"))
 EXE = Path(sys.executable).parent / "swarmchoreo"
 

@@ -11,7 +11,7 @@ from typer.testing import CliRunner
 import swarmchoreo as sc
 from swarmchoreo.cli import app
 
-BAD = Path(__file__).parent / "data" / "bad_shows"
+BAD = Path(__file__).parents[1] / "data" / "bad_shows"
 
 # file -> (substring naming the field or, for whole-file problems, the problem; line number)
 EXPECTED: dict[str, tuple[str, int]] = {

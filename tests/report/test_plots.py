@@ -20,20 +20,15 @@ from swarmchoreo.report.plots import (
     separation_series,
 )
 
-try:
-    from _fakes_viz import FakeChoreography, make_choreo
-except ImportError:  # tests/ imported as a package
-    from tests._fakes_viz import FakeChoreography, make_choreo
-
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 
 
 @pytest.fixture(scope="module")
-def choreo() -> FakeChoreography:
-    return make_choreo()
+def choreo(fakes):
+    return fakes.make_choreo()
 
 
-def brute_force_separation(choreo: FakeChoreography, times: np.ndarray, radii: tuple[float, float, float]):
+def brute_force_separation(fakes, choreo, times: np.ndarray, radii: tuple[float, float, float]):
     """min over i < j of ||E^-1 (p_i - p_j)|| with explicit loops."""
     out = []
     for t in times:
@@ -64,10 +59,10 @@ def assert_not_blank(img: np.ndarray, *, min_fraction: float = 0.01) -> None:
 
 # -- separation_series ------------------------------------------------------------------------------------
 @pytest.mark.parametrize("method", ["auto", "pairs", "tree"])
-def test_separation_series_matches_brute_force(choreo, method):
+def test_separation_series_matches_brute_force(fakes, choreo, method):
     times = np.linspace(0.0, 12.0, 23)
     series = separation_series(choreo, times, method=method)
-    expected = brute_force_separation(choreo, times, choreo.collision.radii)
+    expected = brute_force_separation(fakes, choreo, times, choreo.collision.radii)
     np.testing.assert_allclose(series.separation, [d for d, _ in expected], rtol=1e-12)
     # the reported pair is a closest pair at that time
     for k, t in enumerate(times):
@@ -79,33 +74,33 @@ def test_separation_series_matches_brute_force(choreo, method):
     assert series.times is not None and series.times.shape == times.shape
 
 
-def test_separation_series_tree_agrees_with_pairs_for_a_big_swarm():
-    big = make_choreo(15, 15, size=6.0, radii=(0.15, 0.15, 0.4))  # 225 drones: auto uses the tree
+def test_separation_series_tree_agrees_with_pairs_for_a_big_swarm(fakes):
+    big = fakes.make_choreo(15, 15, size=6.0, radii=(0.15, 0.15, 0.4))  # 225 drones: auto uses the tree
     times = np.array([0.0, 0.7, 2.9, 6.5, 11.0])
     tree = separation_series(big, times)
     pairs = separation_series(big, times, method="pairs")
     np.testing.assert_allclose(tree.separation, pairs.separation, rtol=1e-12)
 
 
-def test_separation_series_uses_the_given_ellipsoid(choreo):
+def test_separation_series_uses_the_given_ellipsoid(fakes, choreo):
     times = np.array([1.0, 7.0])
     wide = separation_series(choreo, times, collision=sc.Ellipsoid((0.6, 0.6, 1.2)))
-    expected = brute_force_separation(choreo, times, (0.6, 0.6, 1.2))
+    expected = brute_force_separation(fakes, choreo, times, (0.6, 0.6, 1.2))
     np.testing.assert_allclose(wide.separation, [d for d, _ in expected], rtol=1e-12)
     assert wide.radii == (0.6, 0.6, 1.2)
 
 
-def test_separation_series_coincident_drones_and_single_drone():
+def test_separation_series_coincident_drones_and_single_drone(fakes):
     mp = sc.surface_wave(np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0], [1.0, 1.0, 1.0]]), size=(2, 2),
                          origin=(-1, -1), modes=[sc.WaveMode((1, 1), sin_amplitude=(0, 0, 0.1))],
                          frequencies=[1.0], start=0, end=1)
     lim = sc.Limits((-2, -2, 0), (2, 2, 2), 3.0, 10.0)
-    twins = FakeChoreography([mp], limits=lim, collision=sc.Ellipsoid((0.2, 0.2, 0.5)))
+    twins = fakes.FakeChoreography([mp], limits=lim, collision=sc.Ellipsoid((0.2, 0.2, 0.5)))
     for method in ("pairs", "tree"):
         s = separation_series(twins, np.array([0.0, 0.5]), method=method)
         np.testing.assert_array_equal(s.separation, [0.0, 0.0])
         assert [tuple(p) for p in s.pairs] == [(0, 1), (0, 1)]
-    single = FakeChoreography([mp.replace(points=mp.points[:1], center=mp.center[:1],
+    single = fakes.FakeChoreography([mp.replace(points=mp.points[:1], center=mp.center[:1],
                                           sin_amplitudes=mp.sin_amplitudes[:, :1],
                                           cos_amplitudes=mp.cos_amplitudes[:, :1])],
                               limits=lim, collision=sc.Ellipsoid((0.2, 0.2, 0.5)))
@@ -113,7 +108,7 @@ def test_separation_series_coincident_drones_and_single_drone():
     assert np.all(np.isinf(s.separation))
 
 
-def test_separation_series_rejects_bad_input(choreo):
+def test_separation_series_rejects_bad_input(fakes, choreo):
     with pytest.raises(ExportError, match="method"):
         separation_series(choreo, np.array([0.0]), method="fast")  # type: ignore[arg-type]
     with pytest.raises(ExportError, match="Choreography"):
@@ -124,7 +119,7 @@ def test_separation_series_rejects_bad_input(choreo):
 
 
 # -- dynamics_series ---------------------------------------------------------------------------------------
-def test_dynamics_series_matches_brute_force_and_rotation_physics(choreo):
+def test_dynamics_series_matches_brute_force_and_rotation_physics(fakes, choreo):
     times = np.linspace(0.0, 12.0, 41)
     series = dynamics_series(choreo, times, percentiles=(50.0, 90.0))
     v = choreo.evaluate(times, derivative=1)
@@ -146,13 +141,13 @@ def test_dynamics_series_matches_brute_force_and_rotation_physics(choreo):
     np.testing.assert_allclose(series.tilt_deg[times < 6.0], 0.0, atol=1e-9)
 
 
-def test_dynamics_series_rejects_bad_percentiles(choreo):
+def test_dynamics_series_rejects_bad_percentiles(fakes, choreo):
     with pytest.raises(ExportError, match="percentiles"):
         dynamics_series(choreo, np.array([0.0]), percentiles=(120.0,))
 
 
 # -- PNG files ---------------------------------------------------------------------------------------------
-def test_plot_separation_writes_a_png(choreo, tmp_path):
+def test_plot_separation_writes_a_png(fakes, choreo, tmp_path):
     report = SimpleNamespace(min_separation=3.0, closest=(0, 1, 8.0))
     out = plot_separation(choreo, tmp_path / "sub" / "separation.png", report=report, dpi=80)
     assert out == tmp_path / "sub" / "separation.png"
@@ -162,22 +157,22 @@ def test_plot_separation_writes_a_png(choreo, tmp_path):
     assert sorted(p.name for p in out.parent.iterdir()) == ["separation.png"]  # no temporary file left
 
 
-def test_plot_separation_shows_the_threshold_line(tmp_path):
+def test_plot_separation_shows_the_threshold_line(fakes, tmp_path):
     # drones 0.2 m apart with 0.3 m radii: the curve is below 1 and the unsafe band is drawn
-    tight = make_choreo(3, 3, size=0.4, radii=(0.3, 0.3, 0.6), z_amplitude=0.05)
+    tight = fakes.make_choreo(3, 3, size=0.4, radii=(0.3, 0.3, 0.6), z_amplitude=0.05)
     out = plot_separation(tight, tmp_path / "tight.png", samples=50)
     assert_not_blank(read_png(out))
     assert separation_series(tight, np.array([0.0])).separation[0] == pytest.approx(0.2 / 0.3)
 
 
-def test_plot_dynamics_writes_a_png(choreo, tmp_path):
+def test_plot_dynamics_writes_a_png(fakes, choreo, tmp_path):
     out = plot_dynamics(choreo, tmp_path / "dynamics.png", percentiles=(50, 95), dpi=60)
     img = read_png(out)
     assert img.shape[:2] == (round(8.0 * 60), round(11.0 * 60))
     assert_not_blank(img)
 
 
-def test_plot_overview_one_png_per_segment(choreo, tmp_path):
+def test_plot_overview_one_png_per_segment(fakes, choreo, tmp_path):
     paths = plot_overview(choreo, tmp_path / "overview", dpi=60)
     assert [p.name for p in paths] == ["01-wave-1.png", "02-spin-2.png"]
     images = [read_png(p) for p in paths]
@@ -187,7 +182,7 @@ def test_plot_overview_one_png_per_segment(choreo, tmp_path):
     assert not np.array_equal(images[0], images[1])  # each segment draws its own trajectories
 
 
-def test_plot_assignments_writes_a_png(choreo, tmp_path):
+def test_plot_assignments_writes_a_png(fakes, choreo, tmp_path):
     start = choreo.evaluate(np.array([0.0]))[0]
     end = start[::-1] + np.array([0.0, 0.0, 0.4])
     out = plot_assignments([("wave to spin", start, end), ("back", end, start), ("hold", start, start)],
@@ -207,7 +202,7 @@ def test_plot_assignments_rejects_bad_transitions(tmp_path):
     assert not (tmp_path / "a.png").exists()
 
 
-def test_outputs_respect_overwrite_and_refuse_directories(choreo, tmp_path):
+def test_outputs_respect_overwrite_and_refuse_directories(fakes, choreo, tmp_path):
     target = tmp_path / "dyn.png"
     target.write_bytes(b"old")
     with pytest.raises(OutputExistsError):

@@ -13,7 +13,7 @@ import pytest
 import swarmchoreo as sc
 from swarmchoreo.show import loads_show
 
-EXAMPLES = Path(__file__).parent.parent / "examples"
+EXAMPLES = Path(__file__).parents[2] / "examples"
 
 HEAD = """version: 1
 drones: 4
@@ -345,7 +345,7 @@ def test_documented_examples_load_and_are_safe() -> None:
 
     import swarmchoreo.show
 
-    doc = (Path(__file__).parent.parent / "docs" / "show-format.md").read_text()
+    doc = (Path(__file__).parents[2] / "docs" / "show-format.md").read_text()
     match = re.search(r"```yaml\n(.*?)```", doc, re.S)
     assert match is not None
     module_doc = swarmchoreo.show.__doc__ or ""

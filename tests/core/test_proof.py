@@ -18,7 +18,7 @@ from swarmchoreo.planning import BernsteinTrajectory
 from swarmchoreo.primitives.motion import common_period
 from swarmchoreo.show import loads_show
 
-EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "paper-fig2-wave.yaml"
+EXAMPLE = Path(__file__).resolve().parents[2] / "examples" / "paper-fig2-wave.yaml"
 
 
 def _fig2(duration: float) -> sc.Show:

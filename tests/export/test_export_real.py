@@ -6,11 +6,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_export_crazyswarm import evaluate_export, load_export
+from test_export_skyc import BezierTrajectory, read_show
 
 import swarmchoreo as sc
 from swarmchoreo.export import write_crazyswarm, write_setpoints, write_skyc
-from test_export_crazyswarm import evaluate_export, load_export
-from test_export_skyc import BezierTrajectory, read_show
 
 SHOW = Path(sc.__file__).parent / "data" / "paper_performance.yaml"
 

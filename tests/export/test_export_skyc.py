@@ -14,11 +14,10 @@ import numpy as np
 import pytest
 
 import swarmchoreo as sc
-from _fakes_export import PolyChoreo, PrimitiveChoreo, Segment, wave_show
 from swarmchoreo.core.errors import ExportError, OutputExistsError
 from swarmchoreo.export import write_skyc
 
-GOLDEN = Path(__file__).parent / "data" / "golden" / "skyc_line"
+GOLDEN = Path(__file__).parents[1] / "data" / "golden" / "skyc_line"
 
 
 def read_show(path: Path) -> dict:
@@ -101,8 +100,8 @@ def check_roundtrip(choreo, path: Path, degree: int) -> dict:
     return show
 
 
-def test_roundtrip_degree7(tmp_path):
-    choreo = wave_show(4, 40.0)
+def test_roundtrip_degree7(fakes, tmp_path):
+    choreo = fakes.wave_show(4, 40.0)
     result = write_skyc(choreo, tmp_path / "show.skyc")
     show = check_roundtrip(choreo, tmp_path / "show.skyc", 7)
     assert result.bezier_degree == 7
@@ -119,19 +118,19 @@ def test_roundtrip_degree7(tmp_path):
     assert names == [f"cf{i:02d}" for i in range(1, 17)]
 
 
-def test_roundtrip_cubic(tmp_path):
-    choreo = wave_show(3, 20.0)
+def test_roundtrip_cubic(fakes, tmp_path):
+    choreo = fakes.wave_show(3, 20.0)
     result7 = write_skyc(choreo, tmp_path / "a.skyc")
     result3 = write_skyc(choreo, tmp_path / "b.skyc", bezier_degree=3)
     check_roundtrip(choreo, tmp_path / "b.skyc", 3)
     assert result3.n_segments > result7.n_segments  # cubic needs more segments for the same bound
 
 
-def test_keyframes_on_millisecond_grid_with_off_grid_segments(tmp_path):
-    base = wave_show(2, 10.0)
-    segs = (Segment("takeoff", "takeoff", 0.0, 1.2345), Segment("w", "primitive", 1.2345, 8.76543),
-            Segment("landing", "landing", 8.76543, 10.0004))
-    choreo = PrimitiveChoreo(base.mp, segs)
+def test_keyframes_on_millisecond_grid_with_off_grid_segments(fakes, tmp_path):
+    base = fakes.wave_show(2, 10.0)
+    segs = (fakes.Segment("takeoff", "takeoff", 0.0, 1.2345), fakes.Segment("w", "primitive", 1.2345, 8.76543),
+            fakes.Segment("landing", "landing", 8.76543, 10.0004))
+    choreo = fakes.PrimitiveChoreo(base.mp, segs)
     write_skyc(choreo, tmp_path / "s.skyc", max_error=2e-4)
     show = read_show(tmp_path / "s.skyc")
     for drone in show["swarm"]["drones"]:
@@ -144,8 +143,8 @@ def test_keyframes_on_millisecond_grid_with_off_grid_segments(tmp_path):
         assert np.linalg.norm(got - choreo.evaluate(t)[:, d], axis=1).max() <= 2e-4
 
 
-def test_lights_constant_color_program(tmp_path):
-    choreo = wave_show(2, 10.0)
+def test_lights_constant_color_program(fakes, tmp_path):
+    choreo = fakes.wave_show(2, 10.0)
     write_skyc(choreo, tmp_path / "a.skyc", color=(255, 0, 128))
     write_skyc(choreo, tmp_path / "b.skyc", color=None)
     lights = read_show(tmp_path / "a.skyc")["swarm"]["drones"][0]["settings"]["lights"]
@@ -162,13 +161,14 @@ def test_lights_constant_color_program(tmp_path):
     assert empty == {"version": 1, "data": ""}
 
 
-def test_golden_line_case(tmp_path):
+def test_golden_line_case(fakes, tmp_path):
     coeffs = np.zeros((2, 2, 3))
     coeffs[0, 0] = (0.0, 0.0, 1.0)
     coeffs[0, 1] = (0.5, 0.0, 0.0)
     coeffs[1, 0] = (1.0, 0.0, 1.0)
     coeffs[1, 1] = (0.0, -0.25, 0.1)
-    choreo = PolyChoreo(coeffs, (Segment("a", "primitive", 0.0, 1.0), Segment("b", "primitive", 1.0, 2.0)))
+    segs = (fakes.Segment("a", "primitive", 0.0, 1.0), fakes.Segment("b", "primitive", 1.0, 2.0))
+    choreo = fakes.PolyChoreo(coeffs, segs)
     write_skyc(choreo, tmp_path / "line.skyc")
     show = read_show(tmp_path / "line.skyc")
     golden = json.loads((GOLDEN / "points.json").read_text())
@@ -185,8 +185,8 @@ def test_golden_line_case(tmp_path):
                 np.testing.assert_allclose(g[2], w[2], atol=1e-12)
 
 
-def test_unverified_overwrite_and_determinism(tmp_path):
-    choreo = wave_show(2, 6.0)
+def test_unverified_overwrite_and_determinism(fakes, tmp_path):
+    choreo = fakes.wave_show(2, 6.0)
     path = tmp_path / "s.skyc"
     write_skyc(choreo, path, unverified=True)
     show = read_show(path)
@@ -201,8 +201,8 @@ def test_unverified_overwrite_and_determinism(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s.skyc"]
 
 
-def test_bad_arguments(tmp_path):
-    choreo = wave_show(2, 6.0)
+def test_bad_arguments(fakes, tmp_path):
+    choreo = fakes.wave_show(2, 6.0)
     with pytest.raises(ExportError, match="bezier_degree"):
         write_skyc(choreo, tmp_path / "a.skyc", bezier_degree=5)
     with pytest.raises(ExportError, match="color"):
@@ -212,7 +212,7 @@ def test_bad_arguments(tmp_path):
     # motion far too fast for 1 ms keyframes: refused with the drone and the time window named
     mp = sc.MotionPrimitive(np.zeros((1, 3)), center=np.zeros((1, 3)), sin_amplitudes=np.ones((1, 1, 3)),
                             cos_amplitudes=np.zeros((1, 1, 3)), frequencies=[3000.0], start=0.0, end=0.5)
-    fast = PrimitiveChoreo(mp, (Segment("buzz", "primitive", 0.0, 0.5),))
+    fast = fakes.PrimitiveChoreo(mp, (fakes.Segment("buzz", "primitive", 0.0, 0.5),))
     with pytest.raises(ExportError, match=r"cf01: cannot fit the motion on \[0\.000, 0\.500\] s"):
         write_skyc(fast, tmp_path / "d.skyc")
     assert list(tmp_path.iterdir()) == []

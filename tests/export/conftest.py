@@ -7,9 +7,11 @@ Each fake has ``n_drones``, ``start``, ``end``, ``segments``, ``name``, ``evalua
 from __future__ import annotations
 
 import math
+from types import SimpleNamespace
 from typing import NamedTuple
 
 import numpy as np
+import pytest
 
 import swarmchoreo as sc
 
@@ -100,3 +102,12 @@ def rotation_show(n: int = 4, duration: float = 180.0, *, rate: float = 3.0) -> 
         Segment("landing", "landing", duration - 2.5, duration),
     )
     return PrimitiveChoreo(mp, segs, name="spin show")
+
+
+@pytest.fixture(scope="session")
+def fakes() -> SimpleNamespace:
+    """The stand-in choreographies above, for the exporter tests (``fakes.wave_show(...)``)."""
+    return SimpleNamespace(
+        Segment=Segment, PrimitiveChoreo=PrimitiveChoreo, PolyChoreo=PolyChoreo, wave_show=wave_show,
+        rotation_show=rotation_show,
+    )

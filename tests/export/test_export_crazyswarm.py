@@ -15,11 +15,10 @@ import numpy as np
 import pytest
 import yaml
 
-from _fakes_export import PolyChoreo, Segment, rotation_show, wave_show
 from swarmchoreo.core.errors import ExportError, OutputExistsError
 from swarmchoreo.export import write_crazyswarm
 
-GOLDEN = Path(__file__).parent / "data" / "golden" / "crazyswarm_line"
+GOLDEN = Path(__file__).parents[1] / "data" / "golden" / "crazyswarm_line"
 HEADER = ["duration"] + [f"{axis}^{j}" for axis in ("x", "y", "z", "yaw") for j in range(8)]
 
 
@@ -87,8 +86,8 @@ def evaluate_export(manifest, trajs, t: np.ndarray, derivative: int = 0) -> np.n
 
 
 @pytest.fixture(scope="module")
-def wave_export(tmp_path_factory):
-    choreo = wave_show(5, 60.0)
+def wave_export(fakes, tmp_path_factory):
+    choreo = fakes.wave_show(5, 60.0)
     out = tmp_path_factory.mktemp("cs") / "wave"
     result = write_crazyswarm(choreo, out)
     return choreo, out, result
@@ -97,7 +96,7 @@ def wave_export(tmp_path_factory):
 # -- round trip ----------------------------------------------------------------------------------------
 
 
-def test_roundtrip_wave_within_1mm_and_continuous(wave_export):
+def test_roundtrip_wave_within_1mm_and_continuous(fakes, wave_export):
     choreo, out, result = wave_export
     manifest, trajs = load_export(out)
     assert list(trajs) == [f"cf{i:02d}" for i in range(1, 26)]
@@ -119,7 +118,7 @@ def test_roundtrip_wave_within_1mm_and_continuous(wave_export):
     assert total == pytest.approx(choreo.end - choreo.start, abs=1e-9)
 
 
-def test_single_precision_evaluation_stays_within_1mm(wave_export):
+def test_single_precision_evaluation_stays_within_1mm(fakes, wave_export):
     """The Crazyflie firmware stores and evaluates the polynomials in float32 (Horner's rule)."""
     choreo, out, _ = wave_export
     _, trajs = load_export(out)
@@ -140,7 +139,7 @@ def test_single_precision_evaluation_stays_within_1mm(wave_export):
         assert np.linalg.norm(acc.astype(float) - ref[:, d], axis=1).max() <= 1e-3, name
 
 
-def test_manifest_reports_pieces_and_errors(wave_export):
+def test_manifest_reports_pieces_and_errors(fakes, wave_export):
     _choreo, out, result = wave_export
     manifest, trajs = load_export(out)
     assert manifest["unverified"] is False
@@ -153,7 +152,7 @@ def test_manifest_reports_pieces_and_errors(wave_export):
     assert counts["cf07"] > counts["cf01"]
 
 
-def test_crazyflies_yaml_layout(wave_export):
+def test_crazyflies_yaml_layout(fakes, wave_export):
     choreo, out, _ = wave_export
     cfg = yaml.safe_load((out / "crazyflies.yaml").read_text())
     robots = cfg["robots"]
@@ -167,7 +166,7 @@ def test_crazyflies_yaml_layout(wave_export):
     assert len({r["uri"] for r in robots.values()}) == 25
 
 
-def test_segment_boundaries_are_piece_breaks(wave_export):
+def test_segment_boundaries_are_piece_breaks(fakes, wave_export):
     choreo, out, _ = wave_export
     _manifest, trajs = load_export(out)
     breaks = np.concatenate([[0.0], np.cumsum(trajs["cf07"][0].durations)])
@@ -179,13 +178,13 @@ def test_segment_boundaries_are_piece_breaks(wave_export):
 
 
 @pytest.fixture(scope="module")
-def long_export(tmp_path_factory):
-    choreo = rotation_show(4, 180.0, rate=3.0)  # 3 minutes of fast spinning
+def long_export(fakes, tmp_path_factory):
+    choreo = fakes.rotation_show(4, 180.0, rate=3.0)  # 3 minutes of fast spinning
     out = tmp_path_factory.mktemp("cs") / "long"
     return choreo, out, write_crazyswarm(choreo, out)
 
 
-def test_long_show_is_split_into_uploads_that_fit(long_export):
+def test_long_show_is_split_into_uploads_that_fit(fakes, long_export):
     choreo, out, _result = long_export
     manifest, trajs = load_export(out)
     parts = manifest["parts"]
@@ -218,8 +217,8 @@ def test_long_show_is_split_into_uploads_that_fit(long_export):
                 assert np.abs(left - right).max() <= 1e-7 * 10**der, (name, k, der)
 
 
-def test_long_show_refused_when_splitting_disabled(tmp_path):
-    choreo = rotation_show(4, 180.0, rate=3.0)
+def test_long_show_refused_when_splitting_disabled(fakes, tmp_path):
+    choreo = fakes.rotation_show(4, 180.0, rate=3.0)
     with pytest.raises(ExportError, match=r"holds 31 per upload") as info:
         write_crazyswarm(choreo, tmp_path / "out", split=False)
     assert "cf0" in str(info.value) and "split" in str(info.value)
@@ -326,7 +325,7 @@ def _check_flight(manifest, events):
     assert events[-1][0] == "land"
 
 
-def test_fly_script_single_upload(wave_export, monkeypatch):
+def test_fly_script_single_upload(fakes, wave_export, monkeypatch):
     _, out, _ = wave_export
     manifest = json.loads((out / "manifest.json").read_text())
     rc, events = _run_fly(out, monkeypatch)
@@ -335,7 +334,7 @@ def test_fly_script_single_upload(wave_export, monkeypatch):
     _check_flight(manifest, events)
 
 
-def test_fly_script_alternates_memory_regions_on_long_show(long_export, monkeypatch):
+def test_fly_script_alternates_memory_regions_on_long_show(fakes, long_export, monkeypatch):
     _, out, _ = long_export
     manifest = json.loads((out / "manifest.json").read_text())
     rc, events = _run_fly(out, monkeypatch)
@@ -343,14 +342,14 @@ def test_fly_script_alternates_memory_regions_on_long_show(long_export, monkeypa
     _check_flight(manifest, events)
 
 
-def test_fly_script_lands_when_uploads_are_too_slow(long_export, monkeypatch):
+def test_fly_script_lands_when_uploads_are_too_slow(fakes, long_export, monkeypatch):
     _, out, _ = long_export
     rc, events = _run_fly(out, monkeypatch, upload_seconds=5.0)
     assert rc == 1
     assert events[-1][0] == "land"
 
 
-def test_fly_script_refuses_when_a_drone_is_misplaced(wave_export, monkeypatch):
+def test_fly_script_refuses_when_a_drone_is_misplaced(fakes, wave_export, monkeypatch):
     _, out, _ = wave_export
     cfg = yaml.safe_load((out / "crazyflies.yaml").read_text())
     positions = {n: r["initial_position"] for n, r in cfg["robots"].items()}
@@ -363,20 +362,20 @@ def test_fly_script_refuses_when_a_drone_is_misplaced(wave_export, monkeypatch):
 # -- unverified exports, golden files, overwrite and atomicity -----------------------------------------
 
 
-def line_choreo() -> PolyChoreo:
+def line_choreo(fakes):
     """Two drones on straight lines at constant velocity, two segments of 1 s."""
     coeffs = np.zeros((2, 2, 3))
     coeffs[0, 0] = (0.0, 0.0, 1.0)
     coeffs[0, 1] = (0.5, 0.0, 0.0)
     coeffs[1, 0] = (1.0, 0.0, 1.0)
     coeffs[1, 1] = (0.0, -0.25, 0.1)
-    segs = (Segment("a", "primitive", 0.0, 1.0), Segment("b", "primitive", 1.0, 2.0))
-    return PolyChoreo(coeffs, segs, name="line")
+    segs = (fakes.Segment("a", "primitive", 0.0, 1.0), fakes.Segment("b", "primitive", 1.0, 2.0))
+    return fakes.PolyChoreo(coeffs, segs, name="line")
 
 
-def test_golden_line_case(tmp_path):
+def test_golden_line_case(fakes, tmp_path):
     out = tmp_path / "line"
-    result = write_crazyswarm(line_choreo(), out)
+    result = write_crazyswarm(line_choreo(fakes), out)
     assert [d.pieces for d in result.drones] == [2, 2]
     for name in ("cf01", "cf02"):
         got_lines = (out / f"{name}.csv").read_text().splitlines()
@@ -392,9 +391,9 @@ def test_golden_line_case(tmp_path):
     assert result.max_error < 1e-12
 
 
-def test_unverified_export_is_marked_and_script_refuses(tmp_path, monkeypatch):
+def test_unverified_export_is_marked_and_script_refuses(fakes, tmp_path, monkeypatch):
     out = tmp_path / "unv"
-    result = write_crazyswarm(line_choreo(), out, unverified=True)
+    result = write_crazyswarm(line_choreo(fakes), out, unverified=True)
     assert result.unverified
     assert json.loads((out / "manifest.json").read_text())["unverified"] is True
     assert "UNVERIFIED" in (out / "UNVERIFIED").read_text()
@@ -408,19 +407,19 @@ def test_unverified_export_is_marked_and_script_refuses(tmp_path, monkeypatch):
     assert (out / "cf01.csv").read_text().splitlines()[0].split(",") == HEADER
 
 
-def test_refuses_to_overwrite_unless_asked(tmp_path):
+def test_refuses_to_overwrite_unless_asked(fakes, tmp_path):
     out = tmp_path / "out"
-    write_crazyswarm(line_choreo(), out)
+    write_crazyswarm(line_choreo(fakes), out)
     (out / "stray.txt").write_text("old")
     with pytest.raises(OutputExistsError):
-        write_crazyswarm(line_choreo(), out)
+        write_crazyswarm(line_choreo(fakes), out)
     assert (out / "stray.txt").exists()
-    write_crazyswarm(line_choreo(), out, overwrite=True)
+    write_crazyswarm(line_choreo(fakes), out, overwrite=True)
     assert not (out / "stray.txt").exists()
     assert (out / "cf01.csv").exists()
 
 
-def test_interrupted_export_leaves_nothing_behind(tmp_path, monkeypatch):
+def test_interrupted_export_leaves_nothing_behind(fakes, tmp_path, monkeypatch):
     import swarmchoreo.export.crazyswarm as mod
 
     def boom(*args, **kwargs):
@@ -429,41 +428,41 @@ def test_interrupted_export_leaves_nothing_behind(tmp_path, monkeypatch):
     out = tmp_path / "out"
     monkeypatch.setattr(mod, "_script_text", boom)
     with pytest.raises(KeyboardInterrupt):
-        write_crazyswarm(line_choreo(), out)
+        write_crazyswarm(line_choreo(fakes), out)
     assert list(tmp_path.iterdir()) == []
     # an existing export survives an interrupted overwrite untouched
     monkeypatch.undo()
-    write_crazyswarm(line_choreo(), out)
+    write_crazyswarm(line_choreo(fakes), out)
     before = {p.name: p.read_bytes() for p in out.iterdir()}
     monkeypatch.setattr(mod, "_script_text", boom)
     with pytest.raises(KeyboardInterrupt):
-        write_crazyswarm(wave_show(2, 10.0), out, overwrite=True)
+        write_crazyswarm(fakes.wave_show(2, 10.0), out, overwrite=True)
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before
     assert [p.name for p in tmp_path.iterdir()] == ["out"]
 
 
-def test_bad_arguments(tmp_path):
+def test_bad_arguments(fakes, tmp_path):
     with pytest.raises(ExportError, match="max_error"):
-        write_crazyswarm(line_choreo(), tmp_path / "a", max_error=0.0)
+        write_crazyswarm(line_choreo(fakes), tmp_path / "a", max_error=0.0)
     with pytest.raises(ExportError, match="names"):
-        write_crazyswarm(line_choreo(), tmp_path / "b", names=["cf1"])
+        write_crazyswarm(line_choreo(fakes), tmp_path / "b", names=["cf1"])
     with pytest.raises(ExportError, match="uris"):
-        write_crazyswarm(line_choreo(), tmp_path / "c", uris=["radio://0/80/2M/E7E7E7E701"])
+        write_crazyswarm(line_choreo(fakes), tmp_path / "c", uris=["radio://0/80/2M/E7E7E7E701"])
     (tmp_path / "file").write_text("x")
     with pytest.raises(ExportError, match="file"):
-        write_crazyswarm(line_choreo(), tmp_path / "file", overwrite=True)
+        write_crazyswarm(line_choreo(fakes), tmp_path / "file", overwrite=True)
     (tmp_path / "notes").mkdir()
     (tmp_path / "notes" / "keep.txt").write_text("mine")
     with pytest.raises(ExportError, match="earlier export"):
-        write_crazyswarm(line_choreo(), tmp_path / "notes", overwrite=True)
+        write_crazyswarm(line_choreo(fakes), tmp_path / "notes", overwrite=True)
     assert (tmp_path / "notes" / "keep.txt").read_text() == "mine"
 
 
-def test_a_show_shorter_than_one_piece_is_refused_with_its_duration(tmp_path):
+def test_a_show_shorter_than_one_piece_is_refused_with_its_duration(fakes, tmp_path):
     """A valid 1e-9 s show used to crash the piece fit (exit 1); it is an input the format cannot hold."""
     coeffs = np.zeros((1, 1, 3))
     coeffs[0, 0] = (0.0, 0.0, 1.0)
-    choreo = PolyChoreo(coeffs, (Segment("a", "primitive", 0.0, 1e-9),), name="blink")
+    choreo = fakes.PolyChoreo(coeffs, (fakes.Segment("a", "primitive", 0.0, 1e-9),), name="blink")
     with pytest.raises(ExportError, match=r"lasts 1e-09 s, shorter than one trajectory piece"):
         write_crazyswarm(choreo, tmp_path / "out")
     assert not (tmp_path / "out").exists()

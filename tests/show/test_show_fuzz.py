@@ -13,7 +13,7 @@ import swarmchoreo as sc
 from swarmchoreo.show import loads_show
 from swarmchoreo.show.loader import _decode
 
-EXAMPLES = sorted((Path(__file__).parent.parent / "examples").glob("*.yaml"))
+EXAMPLES = sorted((Path(__file__).parents[2] / "examples").glob("*.yaml"))
 
 
 def _mutate(text: str, rng: random.Random) -> str:
