@@ -66,12 +66,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 from scipy.spatial.distance import pdist
 
 from swarmchoreo.core.errors import ChoreoError, PlanningError, PrimitiveError
 from swarmchoreo.core.limits import GRAVITY, Ellipsoid, Limits
 from swarmchoreo.core.proof import Violation, ViolationKind
+from swarmchoreo.core.types import FloatArray
 from swarmchoreo.planning import plan_transition
 from swarmchoreo.planning.basis import evaluation_matrix, snap_hessian
 from swarmchoreo.planning.cost import min_snap_cost_matrix
@@ -80,8 +81,6 @@ from swarmchoreo.primitives.checks import check_primitive
 from swarmchoreo.primitives.motion import MotionPrimitive
 from swarmchoreo.primitives.rotation import rigid_rotation, rotation_matrix
 from swarmchoreo.primitives.waves import WaveMode, surface_wave
-
-FloatArray = NDArray[np.float64]
 
 RADII: dict[str, tuple[float, float, float]] = {
     "sim": (0.14, 0.14, 0.35),

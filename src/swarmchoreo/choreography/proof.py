@@ -36,6 +36,7 @@ from swarmchoreo.core.proof import (
     check_trajectory,
     continuity_check,
 )
+from swarmchoreo.core.types import FloatArray
 from swarmchoreo.planning.trajectory import BernsteinTrajectory
 from swarmchoreo.planning.verify import check_polynomial
 from swarmchoreo.primitives.motion import MotionPrimitive
@@ -43,7 +44,6 @@ from swarmchoreo.primitives.motion import MotionPrimitive
 if TYPE_CHECKING:
     from swarmchoreo.choreography import Choreography
 
-FloatArray = NDArray[np.float64]
 
 def check_segment(trajectory: Any, *, limits: Limits, collision: Ellipsoid) -> TrajectoryCheck:
     """The certified check of one segment's trajectory over its window: a motion primitive as it is

@@ -19,12 +19,10 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from swarmchoreo.core.errors import ExportError
-
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
+from swarmchoreo.core.types import FloatArray, IntArray
 
 DEGREE = 7
 N_COEFFS = DEGREE + 1

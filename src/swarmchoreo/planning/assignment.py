@@ -5,14 +5,11 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy.optimize import linear_sum_assignment
 
 from swarmchoreo.core.errors import PlanningError
-from swarmchoreo.planning.basis import FloatArray
+from swarmchoreo.core.types import FloatArray, IntArray
 from swarmchoreo.planning.cost import min_snap_cost_matrix
-
-IntArray = NDArray[np.intp]
 
 
 def cost_matrix(

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-FloatArray = NDArray[np.float64]
+from swarmchoreo.core.types import FloatArray
 
 N_BOUNDARY = 5
 """Derivatives 0..4 are matched at each end of a transition."""

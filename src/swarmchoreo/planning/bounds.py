@@ -32,7 +32,8 @@ import numpy as np
 from scipy.spatial import ConvexHull
 
 from swarmchoreo.core.limits import GRAVITY, Limits
-from swarmchoreo.planning.basis import FloatArray, _frozen, basis_data, derivative_matrix, subdivision_matrices
+from swarmchoreo.core.types import FloatArray
+from swarmchoreo.planning.basis import _frozen, basis_data, derivative_matrix, subdivision_matrices
 
 Pieces = int | tuple[float, ...]
 

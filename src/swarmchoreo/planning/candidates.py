@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from swarmchoreo.core.limits import Limits
-from swarmchoreo.planning.basis import FloatArray, basis_data, control_points_from
+from swarmchoreo.core.types import FloatArray
+from swarmchoreo.planning.basis import basis_data, control_points_from
 from swarmchoreo.planning.bounds import LinearBounds, violations
 from swarmchoreo.planning.outcome import FailureReason
 from swarmchoreo.planning.qp import solve_with_bounds

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from swarmchoreo.planning.basis import N_BOUNDARY, FloatArray, basis_data
+from swarmchoreo.core.types import FloatArray
+from swarmchoreo.planning.basis import N_BOUNDARY, basis_data
 
 
 def _tau_derivs(derivs: FloatArray, duration: float) -> FloatArray:

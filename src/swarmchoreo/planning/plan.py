@@ -12,8 +12,9 @@ from numpy.typing import ArrayLike
 from swarmchoreo.core.errors import PlanningError
 from swarmchoreo.core.limits import Ellipsoid, Limits
 from swarmchoreo.core.proof import TrajectoryCheck, ViolationKind
-from swarmchoreo.planning.assignment import IntArray, check_assignment, cost_matrix, solve_assignment
-from swarmchoreo.planning.basis import FloatArray, basis_data, boundary_vector, control_points_from
+from swarmchoreo.core.types import FloatArray, IntArray
+from swarmchoreo.planning.assignment import check_assignment, cost_matrix, solve_assignment
+from swarmchoreo.planning.basis import basis_data, boundary_vector, control_points_from
 from swarmchoreo.planning.candidates import candidates, unconstrained_free
 from swarmchoreo.planning.outcome import FailureReason
 from swarmchoreo.planning.resolve import SAMPLE_MARGIN, ResolveProblem, resolve, sample_collisions

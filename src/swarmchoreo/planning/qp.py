@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 import piqp
 
-from swarmchoreo.planning.basis import FloatArray
+from swarmchoreo.core.types import FloatArray
 from swarmchoreo.planning.bounds import LinearBounds
 
 

@@ -49,7 +49,8 @@ from numpy.typing import NDArray
 
 from swarmchoreo.core.certify import overlapping_pairs
 from swarmchoreo.core.limits import Limits
-from swarmchoreo.planning.basis import FloatArray, basis_data, evaluation_matrix
+from swarmchoreo.core.types import FloatArray
+from swarmchoreo.planning.basis import basis_data, evaluation_matrix
 from swarmchoreo.planning.bounds import LinearBounds
 from swarmchoreo.planning.qp import solve_with_bounds
 

@@ -8,7 +8,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from swarmchoreo.core.errors import PlanningError
-from swarmchoreo.planning.basis import FloatArray, derivative_control_points, subdivision_matrices
+from swarmchoreo.core.types import FloatArray
+from swarmchoreo.planning.basis import derivative_control_points, subdivision_matrices
 
 
 class BernsteinTrajectory:

@@ -21,13 +21,12 @@ import math
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from swarmchoreo.core.errors import PrimitiveError
+from swarmchoreo.core.types import FloatArray
 
 __all__ = ["disc", "grid", "helix_on_cone", "helix_on_cylinder", "radial", "ring", "sphere"]
 
-FloatArray = NDArray[np.float64]
 
 GOLDEN_ANGLE = math.pi * (3.0 - math.sqrt(5.0))
 """Angle between successive points of the Vogel spiral and the Fibonacci lattice, rad (~137.5 deg)."""

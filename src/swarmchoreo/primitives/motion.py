@@ -18,11 +18,10 @@ from functools import reduce
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from swarmchoreo.core.errors import PrimitiveError
-
-FloatArray = NDArray[np.float64]
+from swarmchoreo.core.types import FloatArray
 
 # d^k/dt^k of (sin, cos)(w t) is w^k times (sign_s * trig_s, sign_c * trig_c) with this 4-cycle.
 PERIOD_MAX_DENOMINATOR = 1000

@@ -17,7 +17,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from swarmchoreo.core.errors import PrimitiveError
-from swarmchoreo.primitives.motion import FloatArray, MotionPrimitive
+from swarmchoreo.core.types import FloatArray
+from swarmchoreo.primitives.motion import MotionPrimitive
 
 
 @dataclass(frozen=True)

@@ -33,11 +33,12 @@ from pathlib import Path
 from typing import IO, TYPE_CHECKING, Any, Literal
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from swarmchoreo.core.errors import ExportError, OutputExistsError
 from swarmchoreo.core.files import write_stream_atomic
 from swarmchoreo.core.limits import GRAVITY, Ellipsoid, Limits
+from swarmchoreo.core.types import FloatArray, IntArray
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -54,8 +55,6 @@ __all__ = [
     "separation_series",
 ]
 
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
 
 TIME_COLORMAP = "viridis_r"
 """Show-time colouring of trajectories: yellow at the beginning of a segment, blue at its end."""

@@ -25,11 +25,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from swarmchoreo.core.errors import ExportError, LimitsError, OutputExistsError, PrimitiveError
 from swarmchoreo.core.files import write_stream_atomic
 from swarmchoreo.core.limits import Limits
+from swarmchoreo.core.types import FloatArray
 from swarmchoreo.primitives.motion import MotionPrimitive
 
 if TYPE_CHECKING:
@@ -37,7 +37,6 @@ if TYPE_CHECKING:
 
 __all__ = ["has_rest_positions", "preview_paths", "preview_primitive", "preview_show", "trajectory_window"]
 
-FloatArray = NDArray[np.float64]
 
 COLORMAP = "cividis_r"
 """Time colouring of trajectories: yellow at the beginning of the drawn interval, blue at the end."""

@@ -29,11 +29,11 @@ from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
-from numpy.typing import NDArray
 
 from swarmchoreo.core.errors import ExportError
 from swarmchoreo.core.jsonio import dumps
 from swarmchoreo.core.limits import Limits
+from swarmchoreo.core.types import FloatArray, IntArray
 from swarmchoreo.report.plots import _box_edges, _check_choreo, _limits, _target, write_file
 
 __all__ = ["VIEWER_DIV_ID", "ViewerTimeline", "viewer_figure", "viewer_timeline", "write_viewer"]
@@ -41,8 +41,6 @@ __all__ = ["VIEWER_DIV_ID", "ViewerTimeline", "viewer_figure", "viewer_timeline"
 VIEWER_DIV_ID = "swarmchoreo-viewer"
 """``id`` of the plot's ``<div>`` in the HTML file."""
 
-FloatArray = NDArray[np.float64]
-IntArray = NDArray[np.intp]
 
 POINT_BUDGET = 1_000_000
 """Plotted points (drone markers + trail vertices + line breaks) over all frames of one viewer."""

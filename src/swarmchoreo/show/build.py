@@ -22,7 +22,8 @@ import numpy as np
 
 from swarmchoreo.core.errors import LimitsError, PrimitiveError, ShowFileError
 from swarmchoreo.core.limits import Ellipsoid, Limits
-from swarmchoreo.primitives.motion import FloatArray, MotionPrimitive
+from swarmchoreo.core.types import FloatArray
+from swarmchoreo.primitives.motion import MotionPrimitive
 from swarmchoreo.primitives.rotation import rigid_rotation, rotation_matrix
 from swarmchoreo.primitives.waves import WaveMode, surface_wave
 from swarmchoreo.show.loader import LineMap, PathKey, format_path

@@ -31,8 +31,8 @@ from __future__ import annotations
 import functools
 
 import numpy as np
-from numpy.typing import NDArray
 
+from swarmchoreo.core.types import FloatArray
 from swarmchoreo.sim import _deps
 
 try:  # the ufunc behind np.clip, without its Python wrapper (several times faster on small arrays)
@@ -40,7 +40,6 @@ try:  # the ufunc behind np.clip, without its Python wrapper (several times fast
 except ImportError:  # pragma: no cover - other NumPy layouts
     _clip = np.clip
 
-FloatArray = NDArray[np.float64]
 
 _ONES3 = np.ones(3)
 _vee = np.zeros((3, 3, 3))  # (row, column, component): vee(D - D^T) = D.reshape(9) @ _VEE

@@ -26,11 +26,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
+from swarmchoreo.core.types import FloatArray
 from swarmchoreo.sim import _deps
-
-FloatArray = NDArray[np.float64]
 
 RPM_TO_RAD_S = 2.0 * np.pi / 60.0
 """Conversion factor from RPM to rad/s (the package's constant)."""

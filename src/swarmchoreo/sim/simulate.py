@@ -33,9 +33,9 @@ from dataclasses import dataclass, field
 from typing import Any, Literal, Protocol
 
 import numpy as np
-from numpy.typing import NDArray
 
 from swarmchoreo.core.errors import ChoreoError, SimulationError
+from swarmchoreo.core.types import FloatArray
 from swarmchoreo.sim import _deps
 from swarmchoreo.sim.controller import ATTITUDE_RATE_HZ, POSITION_RATE_HZ, FastMellinger, PackageMellinger, _clip
 from swarmchoreo.sim.plant import (
@@ -46,8 +46,6 @@ from swarmchoreo.sim.plant import (
     quat_exp_step,
     quat_to_matrix,
 )
-
-FloatArray = NDArray[np.float64]
 
 COMMAND_PERIOD = 1.0 / POSITION_RATE_HZ
 """Period of the setpoint stream and of the position loop, s (10 ms)."""

@@ -32,10 +32,9 @@ from scipy.interpolate import BSpline, make_interp_spline
 from swarmchoreo.core.errors import ChoreoError, CompensationError
 from swarmchoreo.core.limits import GRAVITY, Limits
 from swarmchoreo.core.proof import ViolationKind, check_trajectory
+from swarmchoreo.core.types import FloatArray
 from swarmchoreo.primitives import MotionPrimitive
 from swarmchoreo.sync.response import AXES, FrequencyResponse, ResponseModel, parse_axes
-
-FloatArray = NDArray[np.float64]
 
 _TOL = 1e-9
 COMMAND_BOX_TOLERANCE = 1e-3

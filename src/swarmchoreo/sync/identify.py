@@ -36,10 +36,9 @@ from scipy.fft import next_fast_len, rfft, rfftfreq
 from scipy.optimize import minimize_scalar
 
 from swarmchoreo.core.errors import CompensationError, LogFormatError, SimulationError
+from swarmchoreo.core.types import FloatArray
 from swarmchoreo.sync._table import read_table
 from swarmchoreo.sync.response import AXES, FrequencyResponse, parse_axes, unwrap_phase
-
-FloatArray = NDArray[np.float64]
 
 DEFAULT_FREQUENCIES_HZ: tuple[float, ...] = (0.2, 0.3, 0.4, 0.5, 0.6, 0.75, 0.9, 1.0, 1.25, 1.5, 1.75, 2.0)
 """Default identification grid (Hz): dense enough that the phase changes by well under 180 degrees

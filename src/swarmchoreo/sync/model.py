@@ -23,8 +23,8 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import least_squares
 
 from swarmchoreo.core.errors import CompensationError
+from swarmchoreo.core.types import FloatArray
 
-FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
 
 AXES: tuple[str, str, str] = ("x", "y", "z")

@@ -30,10 +30,10 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from swarmchoreo.core.errors import CompensationError, LogFormatError
+from swarmchoreo.core.types import FloatArray
 from swarmchoreo.sync._table import read_table
 from swarmchoreo.sync.model import AXES, MODEL_KINDS, ResponseModel, axis_index, fit_axis
 
-FloatArray = NDArray[np.float64]
 ComplexArray = NDArray[np.complex128]
 
 CSV_COLUMNS: tuple[str, str, str, str] = ("axis", "frequency_hz", "gain", "phase_rad")
