@@ -27,6 +27,7 @@ from numpy.typing import NDArray
 
 from swarmchoreo.core.jsonio import jsonable as _jsonable
 from swarmchoreo.core.limits import GRAVITY, Ellipsoid, Limits
+from swarmchoreo.core.neighbours import nearest_neighbours
 from swarmchoreo.core.proof import (
     CONTINUITY_TOLERANCE,
     SEPARATION_REPORT_CAP,
@@ -250,12 +251,11 @@ def _sample_times(choreo: Choreography, rate_hz: float) -> FloatArray:
 
 
 def per_drone_figures(choreo: Choreography, rate_hz: float = PER_DRONE_RATE_HZ) -> tuple[DroneSafety, ...]:
-    """The sampled per-drone table of :class:`DroneSafety` (nearest neighbour per sample time by a
-    KD-tree on ``E^-1``-scaled positions, so it scales to thousands of drones). A periodic primitive
+    """The sampled per-drone table of :class:`DroneSafety` (nearest neighbour per sample time on
+    ``E^-1``-scaled positions by :func:`~swarmchoreo.core.neighbours.nearest_neighbours`, a KD-tree
+    beyond a few dozen drones, so it scales to thousands of drones). A periodic primitive
     is sampled over its first period only (every later period repeats it), so a long show of
     periodic motions costs about as much as its distinct motions."""
-    from scipy.spatial import cKDTree
-
     n = choreo.n_drones
     t = _sample_times(choreo, rate_hz)
     inv = choreo.collision.inverse
@@ -278,10 +278,10 @@ def per_drone_figures(choreo: Choreography, rate_hz: float = PER_DRONE_RATE_HZ) 
         margin = np.minimum(margin, np.minimum(p - lo, hi - p).min(axis=(0, 2)))
         if n < 2:
             continue
+        dist, idx = nearest_neighbours(p * inv)
         for k, tv in enumerate(tt):
-            dist, idx = cKDTree(p[k] * inv).query(p[k] * inv, k=2)
-            closer = dist[:, 1] < sep
-            sep[closer], other[closer], when[closer] = dist[closer, 1], idx[closer, 1], tv
+            closer = dist[k] < sep
+            sep[closer], other[closer], when[closer] = dist[k, closer], idx[k, closer], tv
     return tuple(
         DroneSafety(
             i,

@@ -26,7 +26,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import cKDTree
+
+from swarmchoreo.core.neighbours import BRUTE_FORCE_MAX_DRONES, pairs_within
 
 Signal = Callable[[NDArray[np.intp], NDArray[np.float64]], NDArray[np.float64]]
 
@@ -177,10 +178,10 @@ def overlapping_pairs(lo: ArrayLike, hi: ArrayLike, margin: ArrayLike) -> tuple[
     centre = 0.5 * (lo_s + hi_s)
     half = 0.5 * (hi_s - lo_s)
     reach = 1.0 + 2.0 * float(np.max(half))
-    if reach * 4 > float(np.max(np.ptp(centre, axis=0))) or n <= 64:
+    if reach * 4 > float(np.max(np.ptp(centre, axis=0))) or n <= BRUTE_FORCE_MAX_DRONES:
         i, j = np.triu_indices(n, k=1)
     else:
-        pairs = cKDTree(centre).query_pairs(r=reach * np.sqrt(3.0), p=2.0, output_type="ndarray")
+        pairs = pairs_within(centre, reach * np.sqrt(3.0), method="tree")
         i, j = pairs[:, 0], pairs[:, 1]
     gap = np.abs(centre[i] - centre[j]) - half[i] - half[j]
     keep = np.all(gap < 1.0, axis=1)

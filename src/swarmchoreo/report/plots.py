@@ -38,6 +38,7 @@ from numpy.typing import ArrayLike
 from swarmchoreo.core.errors import ExportError, OutputExistsError
 from swarmchoreo.core.files import write_stream_atomic
 from swarmchoreo.core.limits import GRAVITY, Ellipsoid, Limits
+from swarmchoreo.core.neighbours import closest_pairs
 from swarmchoreo.core.types import FloatArray, IntArray
 
 if TYPE_CHECKING:
@@ -167,39 +168,6 @@ def _limits(choreo: Any, limits: Limits | None = None) -> Limits | None:
 
 
 # -- numerics (no I/O) -----------------------------------------------------------------------------------
-def _closest_pairs_all(q: FloatArray) -> tuple[FloatArray, IntArray]:
-    """All-pairs minimum over (Tc, N, 3) scaled positions; returns (Tc,) distances and (Tc, 2) pairs."""
-    n = q.shape[1]
-    ii, jj = np.triu_indices(n, 1)
-    out_d = np.empty(q.shape[0])
-    out_p = np.empty((q.shape[0], 2), dtype=np.intp)
-    for sl in _chunks(q.shape[0], ii.size * 3):
-        d = np.linalg.norm(q[sl][:, ii] - q[sl][:, jj], axis=-1)  # (Tc, P)
-        k = np.argmin(d, axis=1)
-        out_d[sl] = d[np.arange(d.shape[0]), k]
-        out_p[sl, 0] = ii[k]
-        out_p[sl, 1] = jj[k]
-    return out_d, out_p
-
-
-def _closest_pairs_tree(q: FloatArray) -> tuple[FloatArray, IntArray]:
-    """KD-tree nearest neighbours per time over (Tc, N, 3) scaled positions (exact, O(N log N) each)."""
-    from scipy.spatial import cKDTree
-
-    out_d = np.empty(q.shape[0])
-    out_p = np.empty((q.shape[0], 2), dtype=np.intp)
-    for k in range(q.shape[0]):
-        pts = q[k]
-        dist, idx = cKDTree(pts).query(pts, k=2)
-        i = int(np.argmin(dist[:, 1]))
-        j = int(idx[i, 1])
-        if j == i:  # coincident points: the query may list the twin first
-            j = int(idx[i, 0])
-        out_d[k] = dist[i, 1]
-        out_p[k] = (min(i, j), max(i, j))
-    return out_d, out_p
-
-
 def separation_series(
     choreo: Any,
     times: ArrayLike,
@@ -230,7 +198,7 @@ def separation_series(
     inv = ell.inverse
     for sl in _chunks(tt.size, n * 3 * (1 if use_tree else 8)):
         q = np.asarray(choreo.evaluate(tt[sl]), dtype=float) * inv  # (Tc, N, 3) scaled
-        d, p = _closest_pairs_tree(q) if use_tree else _closest_pairs_all(q)
+        d, p = closest_pairs(q, method="tree" if use_tree else "pairs")
         sep[sl] = d
         pairs[sl] = p
     return SeparationSeries(tt, sep, pairs, ell.radii)

@@ -22,6 +22,7 @@ import numpy as np
 
 from swarmchoreo.core.errors import LimitsError, PrimitiveError, ShowFileError
 from swarmchoreo.core.limits import Ellipsoid, Limits
+from swarmchoreo.core.neighbours import pairs_within
 from swarmchoreo.core.types import FloatArray
 from swarmchoreo.primitives.motion import MotionPrimitive
 from swarmchoreo.primitives.rotation import rigid_rotation, rotation_matrix
@@ -529,10 +530,8 @@ def _t3(v: Any) -> tuple[float, float, float]:
 
 def _closest_pair(pts: FloatArray, collision: Ellipsoid) -> tuple[int, int, float] | None:
     """A pair of points closer than the ellipsoid (separation < 1), or ``None``."""
-    from scipy.spatial import cKDTree
-
     scaled = pts * collision.inverse
-    pairs = cKDTree(scaled).query_pairs(1.0 - 1e-9, output_type="ndarray")
+    pairs = pairs_within(scaled, 1.0 - 1e-9)
     if len(pairs) == 0:
         return None
     seps = np.linalg.norm(scaled[pairs[:, 0]] - scaled[pairs[:, 1]], axis=1)

@@ -27,12 +27,12 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.spatial import cKDTree
 
 from swarmchoreo.choreography import Choreography
 from swarmchoreo.core.errors import SimulationError
 from swarmchoreo.core.jsonio import jsonable as _jsonable
 from swarmchoreo.core.limits import Ellipsoid
+from swarmchoreo.core.neighbours import closest_pairs
 from swarmchoreo.core.types import FloatArray, IntArray, SyncMode
 from swarmchoreo.primitives.motion import MotionPrimitive
 from swarmchoreo.sim.simulate import SimResult, simulate
@@ -193,8 +193,8 @@ def min_separation(
     """Minimum over samples and pairs of ``||E^-1 (p_i - p_j)||`` for ``positions`` (T, N, 3) m and
     ellipsoid ``radii`` (3,) m; ``t`` (T,) s (default sample index) and ``drones`` (N,) ids to report.
 
-    Exact over the samples: a brute-force pairwise minimum per block of samples for up to 64 drones,
-    a k-d tree nearest-neighbour query per sample beyond. Needs N >= 2 (else :class:`SimulationError`).
+    Exact over the samples (:func:`swarmchoreo.core.neighbours.closest_pairs`).
+    Needs N >= 2 (else :class:`SimulationError`).
     """
     pos = np.asarray(positions, dtype=float)
     if pos.ndim != 3 or pos.shape[2] != 3:
@@ -205,22 +205,9 @@ def min_separation(
     r = Ellipsoid(radii)
     times = np.arange(n_t, dtype=float) if t is None else np.asarray(t, dtype=float)
     ids = np.arange(n) if drones is None else np.asarray(drones, dtype=np.intp)
-    q = pos / np.asarray(r.radii)
-    best, bk, bi, bj = math.inf, 0, 0, 1
-    if n <= 64:
-        iu, ju = np.triu_indices(n, 1)
-        block = max(1, 200_000 // iu.size)
-        for k0 in range(0, n_t, block):
-            d = np.linalg.norm(q[k0:k0 + block, iu] - q[k0:k0 + block, ju], axis=-1)  # (B, P)
-            kb, pb = (int(v) for v in np.unravel_index(int(np.argmin(d)), d.shape))
-            if d[kb, pb] < best:
-                best, bk, bi, bj = float(d[kb, pb]), k0 + kb, int(iu[pb]), int(ju[pb])
-    else:
-        for ks in range(n_t):
-            dist, nn = cKDTree(q[ks]).query(q[ks], k=2)
-            i = int(np.argmin(dist[:, 1]))
-            if dist[i, 1] < best:
-                best, bk, bi, bj = float(dist[i, 1]), ks, min(i, int(nn[i, 1])), max(i, int(nn[i, 1]))
+    dist, pairs = closest_pairs(pos / np.asarray(r.radii))
+    bk = int(np.argmin(dist))
+    best, bi, bj = float(dist[bk]), int(pairs[bk, 0]), int(pairs[bk, 1])
     return Separation(value=best, drones=(int(ids[bi]), int(ids[bj])), time=float(times[bk]), radii=r.radii,
                       rate_hz=_rate(times) if t is not None else float("nan"))
 
