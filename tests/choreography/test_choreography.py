@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import pickle
 from concurrent.futures import ThreadPoolExecutor
 
@@ -280,3 +281,42 @@ def test_a_choreography_holds_commands_only_for_its_sync_mode(choreo: Choreograp
         Choreography(choreo.segments, limits=choreo.limits, collision=choreo.collision, sync="sideways")
     # without sync the command is the desired motion itself
     assert choreo.command() is choreo and choreo.desired_only() is choreo
+
+
+def _crossing_pair() -> Choreography:
+    """Two drones 1 m apart in x that pass within 0.1 m: x0 = 0.45 sin(pi t / 2), x1 = 1 - 0.45 sin(pi t / 2)
+    (closest at t = 1 s)."""
+    pts = np.array([[0.0, 0.0, 1.2], [1.0, 0.0, 1.2]])
+    sin_a = np.zeros((1, 2, 3))
+    sin_a[0, 0, 0], sin_a[0, 1, 0] = 0.45, -0.45
+    mp = sc.MotionPrimitive(pts, center=pts, sin_amplitudes=sin_a, cos_amplitudes=np.zeros((1, 2, 3)),
+                            frequencies=[np.pi / 2], start=0.0, end=4.0)
+    limits = sc.Limits((-2.5, -2.5, 0.0), (2.5, 2.5, 2.5), 3.0, 12.0)
+    return Choreography([PlannedSegment("cross", "primitive", 0.0, 4.0, mp, np.arange(2))], limits=limits,
+                        collision=sc.Ellipsoid((0.28, 0.28, 0.85)), name="cross")
+
+
+def test_safety_report_names_the_drones_as_the_exports_do() -> None:
+    report = _crossing_pair().verify()
+    assert not report.safe
+    sep = next(v for v in report.violations if v.kind == "separation")
+    assert sep.drones == (0, 1) and sep.message.startswith("cross: cf01 and cf02: separation")
+    md = report.to_markdown()
+    assert "Closest approach: cf01 and cf02 at t = " in md
+    assert "- **separation**: cross: cf01 and cf02: separation" in md
+    rows = [line for line in md.splitlines() if line.startswith("| cf0")]
+    assert [row.split(" | ")[0] for row in rows] == ["| cf01", "| cf02"]  # per-drone table, 'drone' column
+    assert [row.split(" | ")[2] for row in rows] == ["cf02", "cf01"]  # 'with drone' column
+    assert "drones 0 and 1" not in md and "drone 0" not in md
+
+    doc = json.loads(report.to_json())
+    (v,) = [v for v in doc["violations"] if v["kind"] == "separation"]
+    assert v["drones"] == ["cf01", "cf02"] and v["drone_indices"] == [0, 1]
+    assert v["measured"] is True and v["axis"] is None and v["limit"] == 1.0
+    assert v["time"] == pytest.approx(1.0, abs=0.05) and v["value"] == pytest.approx(0.1 / 0.28, abs=1e-3) and v["message"] == sep.message
+    assert doc["closest"]["drones"] == ["cf01", "cf02"] and doc["closest"]["drone_indices"] == [0, 1]
+    assert doc["per_segment"][0]["closest"]["drones"] == ["cf01", "cf02"]
+    first, second = doc["per_drone"]
+    assert (first["drone"], first["drone_index"], first["closest_drone"], first["closest_drone_index"]) == (
+        "cf01", 0, "cf02", 1)
+    assert (second["drone"], second["closest_drone"]) == ("cf02", "cf01")

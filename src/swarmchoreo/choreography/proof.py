@@ -36,6 +36,7 @@ from swarmchoreo.core.proof import (
     check_trajectory,
     continuity_check,
 )
+from swarmchoreo.core.types import drone_name
 from swarmchoreo.planning.trajectory import BernsteinTrajectory
 from swarmchoreo.planning.verify import check_polynomial
 from swarmchoreo.primitives.motion import MotionPrimitive
@@ -141,8 +142,20 @@ class SafetyReport:
     per_drone: tuple[DroneSafety, ...] = ()
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-ready dictionary (non-finite values as ``None``: :mod:`swarmchoreo.core.jsonio`)."""
-        return _jsonable(asdict(self))
+        """JSON-ready dictionary (non-finite values as ``None``: :mod:`swarmchoreo.core.jsonio`).
+
+        Drones are named as the exports name them (``cf01``..); the 0-based array indices appear
+        only in fields named ``*_index``/``*_indices``."""
+        n = self.n_drones
+        doc = asdict(self)
+        doc["closest"] = _closest_dict(self.closest, n)
+        doc["violations"] = [v.to_dict() for v in self.violations]
+        for seg, row in zip(self.per_segment, doc["per_segment"], strict=True):
+            row["closest"] = _closest_dict(seg.closest, n)
+        for d, row in zip(self.per_drone, doc["per_drone"], strict=True):
+            row.update(drone=drone_name(d.drone, n), drone_index=d.drone,
+                       closest_drone=drone_name(d.closest_drone, n), closest_drone_index=d.closest_drone)
+        return _jsonable(doc)
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2, sort_keys=True)
@@ -176,7 +189,8 @@ class SafetyReport:
         ]
         if self.closest is not None:
             i, j, t = self.closest
-            lines += [f"Closest approach: drones {i} and {j} at t = {t:.3f} s.", ""]
+            lines += [f"Closest approach: {drone_name(i, self.n_drones)} and {drone_name(j, self.n_drones)} "
+                      f"at t = {t:.3f} s.", ""]
         if self.violations:
             lines += ["## Violations", ""]
             lines += [f"- **{v.kind}**: {v.message}" for v in self.violations]
@@ -205,7 +219,8 @@ class SafetyReport:
                 "| --- | --- | --- | --- | --- | --- | --- | --- |",
             ]
             lines += [
-                f"| {d.drone} | {d.min_separation:.3f} | {d.closest_drone} | {d.closest_time:.2f} | {d.peak_speed:.2f} "
+                f"| {drone_name(d.drone, self.n_drones)} | {d.min_separation:.3f} | "
+                f"{drone_name(d.closest_drone, self.n_drones)} | {d.closest_time:.2f} | {d.peak_speed:.2f} "
                 f"| {d.peak_acceleration:.2f} | {d.peak_tilt_deg:.1f} | {d.box_margin:.3f} |"
                 for d in worst
             ]
@@ -213,6 +228,13 @@ class SafetyReport:
             lines += ["", "## Figures", ""]
             lines += [f"![{caption}]({path})" for caption, path in figures.items()]
         return "\n".join(lines) + "\n"
+
+
+def _closest_dict(closest: tuple[int, int, float] | None, n_drones: int) -> dict[str, Any] | None:
+    if closest is None:
+        return None
+    i, j, t = closest
+    return {"drones": [drone_name(i, n_drones), drone_name(j, n_drones)], "drone_indices": [i, j], "time": t}
 
 
 def _fmt_sep(value: float) -> str:

@@ -36,7 +36,7 @@ import math
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from enum import StrEnum
-from typing import Protocol, runtime_checkable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -141,6 +141,22 @@ class Violation:
         if self.note:
             text += f" ({self.note})"
         return f"{self.context}: {text}" if self.context else text
+
+    def to_dict(self) -> dict[str, Any]:
+        """The typed fields as JSON data: ``drones`` as names (``cf01``..), ``drone_indices`` the
+        0-based array indices, ``axis`` as ``"x"``/``"y"``/``"z"`` or ``None``."""
+        return {
+            "kind": self.kind.value,
+            "axis": None if self.axis is None else AXES[self.axis],
+            "drones": [drone_name(d, self.n_drones) for d in self.drones],
+            "drone_indices": [int(d) for d in self.drones],
+            "time": self.time,
+            "value": self.value,
+            "limit": self.limit,
+            "measured": self.measured,
+            "context": self.context,
+            "message": self.message,
+        }
 
     @property
     def lower_is_worse(self) -> bool:
