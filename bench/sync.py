@@ -49,7 +49,7 @@ import yaml  # noqa: E402
 
 import swarmchoreo as sc  # noqa: E402
 from swarmchoreo.core.errors import ChoreoError  # noqa: E402
-from swarmchoreo.core.types import SyncMode  # noqa: E402
+from swarmchoreo.core.types import SyncMode, drone_name  # noqa: E402
 from swarmchoreo.report.tracking import write_tracking_report  # noqa: E402
 from swarmchoreo.show import loads_show  # noqa: E402
 from swarmchoreo.sim import simulate  # noqa: E402
@@ -263,9 +263,11 @@ def print_show(runs: dict[str, ShowSimulation | str]) -> dict[str, Any]:
             red = base.rms[g] / s.rms[g] if base is not None and s.rms[g] > 0 else float("nan")
             cells.append(f"{s.rms[g]:11.4f} [{red:6.2f}x]" if m != "none" else f"{s.rms[g]:11.4f}          ")
         sep = s.min_separation
+        n_drones = s.desired_choreography.n_drones
+        pair = "-".join(drone_name(d, n_drones) for d in sep.drones)
         print(f"{m:>11} " + " ".join(f"{c:>22}" for c in cells) + f" {s.max['show']:11.3f} "
-              f"{sep.value:7.3f} ({sep.drones[0]:>2}-{sep.drones[1]:<2} {sep.time:6.2f} s)")
-        summary[m] = {"rms": s.rms, "max": s.max, "min_separation": s.min_separation.to_dict(),
+              f"{sep.value:7.3f} ({pair} {sep.time:6.2f} s)")
+        summary[m] = {"rms": s.rms, "max": s.max, "min_separation": s.min_separation.to_dict(n_drones),
                       "reduction": {g: (base.rms[g] / s.rms[g]) if base is not None else None for g in groups}}
     print("\nRMS per segment (m):")
     names = [seg for seg in next(iter(sims.values())).segments] if sims else []

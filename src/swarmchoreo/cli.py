@@ -31,6 +31,8 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 from typer.exceptions import TyperException
 
+from swarmchoreo.core.types import drone_name
+
 if TYPE_CHECKING:
     from swarmchoreo.core.errors import ChoreoError
     from swarmchoreo.core.types import SyncMode
@@ -261,13 +263,14 @@ def _check_json(path: Path, show: Show, checks: Sequence[PrimitiveCheck]) -> str
                 "end": c.end,
                 "min_separation": c.min_separation,
                 "min_separation_sampled": c.min_separation_sampled,
-                "closest_pair": None if c.closest_pair is None else list(c.closest_pair),
+                "closest_pair": None if c.closest_pair is None else [drone_name(d, c.n_drones) for d in c.closest_pair],
+                "closest_pair_indices": None if c.closest_pair is None else list(c.closest_pair),
                 "closest_time": c.closest_time,
                 "peak_speed": c.peak_speed,
                 "peak_acceleration": c.peak_acceleration,
                 "peak_tilt_deg": c.peak_tilt_deg,
                 "box_margin": c.box_margin,
-                "violations": [v.message for v in c.violations],
+                "violations": [v.to_dict() for v in c.violations],
                 "safe": c.safe,
             }
         )
@@ -446,6 +449,9 @@ def _sync_option(sync: str | None) -> SyncMode | None:
 def _summary(report: Any) -> str:
     sep = report.to_dict()["min_separation"]
     sep_text = f"{sep:.3f}" if isinstance(sep, float) else str(sep)
+    if report.closest is not None:
+        i, j, t = report.closest
+        sep_text += f" ({drone_name(i, report.n_drones)} and {drone_name(j, report.n_drones)} at t = {t:.2f} s)"
     return (
         f"min separation {sep_text}, peak speed {report.peak_speed:.2f} m/s, peak acceleration "
         f"{report.peak_acceleration:.2f} m/s^2, peak tilt {report.peak_tilt_deg:.1f} deg"
@@ -674,7 +680,8 @@ def _tracking_lines(runs: Sequence[Any]) -> list[str]:
         lines.append(
             f"sync {r.sync:10s}: RMS tracking error {100 * r.rms['primitives']:.1f} cm on primitives, "
             f"{100 * r.rms['show']:.1f} cm whole show; simulated min separation "
-            f"{r.min_separation.value:.2f}{gain}"
+            f"{r.min_separation.value:.2f} "
+            f"({' and '.join(drone_name(d, r.desired_choreography.n_drones) for d in r.min_separation.drones)}){gain}"
         )
     return lines
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -68,7 +69,8 @@ def test_check_colliding_wave_exits_3(tmp_path: Path) -> None:
     result = CliRunner().invoke(app, ["check", str(write_show(tmp_path, 0.5, 0.0))])
     assert result.exit_code == ExitCode.UNSAFE == 3, result.output
     assert "UNSAFE" in result.stdout
-    assert "drones" in result.stdout  # the violation names the pair
+    assert re.search(r"crossing: cf0[1-4] and cf0[1-4]: separation", result.stdout)  # named as exported
+    assert not re.search(r"drones? \d", result.stdout)
     assert "UNSAFE" in result.stderr and "crossing" in result.stderr
     assert "Traceback" not in result.output
 
@@ -88,6 +90,25 @@ def test_check_json(tmp_path: Path) -> None:
     assert row["name"] == "crossing" and row["safe"] is False and row["min_separation"] < 1
     assert row["frequencies_hz"] == pytest.approx([0.25])
     assert [s["kind"] for s in doc["timeline"]] == ["primitive"]
+    names = [f"cf0{k}" for k in range(1, 5)]
+    assert set(row["closest_pair"]) <= set(names)
+    assert row["closest_pair"] == [names[i] for i in row["closest_pair_indices"]]
+    sep = next(v for v in row["violations"] if v["kind"] == "separation")
+    assert set(sep) >= {"kind", "axis", "drones", "drone_indices", "time", "value", "limit", "measured", "message"}
+    assert len(sep["drones"]) == 2 and set(sep["drones"]) <= set(names)
+    assert sep["drones"] == [names[i] for i in sep["drone_indices"]]
+    assert sep["axis"] is None and sep["limit"] == 1.0 and sep["value"] < 1.0 and 0.0 <= sep["time"] <= 10.0
+    assert isinstance(sep["measured"], bool)
+    assert sep["message"].startswith(f"{sep['drones'][0]} and {sep['drones'][1]}: separation")
+
+
+def test_check_json_box_violation_has_an_axis(tmp_path: Path) -> None:
+    result = CliRunner().invoke(app, ["check", "--json", str(write_show(tmp_path, 0.0, 2.0))])
+    assert result.exit_code == 3
+    (row,) = json.loads(result.stdout)["primitives"]
+    box = next(v for v in row["violations"] if v["kind"] == "box")
+    assert box["axis"] == "z" and len(box["drones"]) == 1 and box["drones"][0].startswith("cf0")
+    assert box["limit"] == 0.0 and box["value"] < 0.0
 
 
 def test_missing_file_exits_2(tmp_path: Path) -> None:

@@ -29,7 +29,26 @@ def planned(tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("plan") / "mixed"
     code, text = invoke("plan", str(EXAMPLES / "mixed-show.yaml"), "-o", str(out), "--workers", "2")
     assert code == 0, text
+    PLAN_OUTPUT[out] = text
     return out
+
+
+PLAN_OUTPUT: dict[Path, str] = {}
+"""What `plan` printed for the fixture's plan directory."""
+
+
+def test_plan_reports_name_drones_as_the_exports_do(planned: Path) -> None:
+    # the summary line, safety.md and safety.json name drones cf01..cf25, never by 0-based number
+    name = r"cf(0[1-9]|1\d|2[0-5])"
+    assert re.search(rf"min separation [\d.]+ \({name} and {name} at t = [\d.]+ s\)", PLAN_OUTPUT[planned])
+    md = (planned / "safety.md").read_text()
+    assert re.search(rf"Closest approach: {name} and {name} at t = ", md), md
+    assert not re.search(r"drones? \d", md)
+    safety = json.loads((planned / "safety.json").read_text())
+    i, j = safety["closest"]["drone_indices"]
+    assert safety["closest"]["drones"] == [f"cf{i + 1:02d}", f"cf{j + 1:02d}"]
+    assert [d["drone"] for d in safety["per_drone"]] == [f"cf{k:02d}" for k in range(1, 26)]
+    assert [d["drone_index"] for d in safety["per_drone"]] == list(range(25))
 
 
 def test_plan_writes_a_complete_plan_directory(planned: Path) -> None:
@@ -206,6 +225,7 @@ def test_simulate_flies_the_plan_and_reports_tracking(planned: Path) -> None:
     # piped: one line per stage, then a line per sync mode (the plan's mode compared with none)
     assert "simulating (sync none) ..." in text and "simulating (sync primitives) ..." in text
     assert re.search(r"sync primitives\s*: RMS tracking error [\d.]+ cm on primitives", text), text
+    assert re.search(r"simulated min separation [\d.]+ \(cf\d\d and cf\d\d\)", text), text
     doc = json.loads((planned / "simulation" / "tracking.json").read_text())
     assert [r["sync"] for r in doc["runs"]] == ["none", "primitives"]
     none, prim = (r["rms"]["primitives"] for r in doc["runs"])

@@ -11,7 +11,7 @@ import pytest
 
 import swarmchoreo as sc
 from swarmchoreo.core.errors import SimulationError
-from swarmchoreo.core.types import SyncMode
+from swarmchoreo.core.types import SyncMode, drone_name
 from swarmchoreo.report.tracking import write_tracking_report
 from swarmchoreo.show import loads_show
 from swarmchoreo.sim.tracking import ShowSimulation, min_separation, simulate_show
@@ -219,7 +219,11 @@ def test_report_files(runs: dict[str, ShowSimulation], tmp_path) -> None:  # typ
     doc = json.loads((out / "tracking.json").read_text())
     assert [r["sync"] for r in doc["runs"]] == ["none", "primitives", "full"]
     assert doc["runs"][1]["rms"]["primitives"] == pytest.approx(runs["primitives"].rms["primitives"])
-    assert doc["runs"][0]["min_separation"]["drones"] == list(runs["none"].min_separation.drones)
+    sep = runs["none"].min_separation
+    n = runs["none"].desired_choreography.n_drones
+    assert doc["runs"][0]["min_separation"]["drone_indices"] == list(sep.drones)
+    assert doc["runs"][0]["min_separation"]["drones"] == [drone_name(d, n) for d in sep.drones]
+    assert doc["runs"][0]["drones"] == [drone_name(int(d), n) for d in runs["none"].drones]
     md = (out / "tracking.md").read_text()
     assert "| primitives |" in md and "bob" in md
     for name in ("tracking_error.png", "tracking_primitive.png"):

@@ -33,7 +33,7 @@ from swarmchoreo.choreography import Choreography
 from swarmchoreo.core.errors import SimulationError
 from swarmchoreo.core.jsonio import jsonable as _jsonable
 from swarmchoreo.core.limits import Ellipsoid
-from swarmchoreo.core.types import FloatArray, IntArray, SyncMode
+from swarmchoreo.core.types import FloatArray, IntArray, SyncMode, drone_name
 from swarmchoreo.primitives.motion import MotionPrimitive
 from swarmchoreo.sim.simulate import SimResult, simulate
 from swarmchoreo.sync import fit_phasors
@@ -74,8 +74,11 @@ class Separation:
     radii: tuple[float, float, float]
     rate_hz: float
 
-    def to_dict(self) -> dict[str, Any]:
-        return {"value": self.value, "drones": list(self.drones), "time": self.time, "radii": list(self.radii),
+    def to_dict(self, n_drones: int) -> dict[str, Any]:
+        """JSON data; ``drones`` named as the exports name them in a fleet of ``n_drones``,
+        ``drone_indices`` the 0-based ids."""
+        return {"value": self.value, "drones": [drone_name(d, n_drones) for d in self.drones],
+                "drone_indices": list(self.drones), "time": self.time, "radii": list(self.radii),
                 "rate_hz": self.rate_hz, "units": "ellipsoid units (>= 1 separated), sampled"}
 
 
@@ -144,7 +147,8 @@ class ShowSimulation:
         out: dict[str, Any] = {
             "name": self.name,
             "sync": self.sync.value,
-            "drones": [int(d) for d in self.drones],
+            "drones": [drone_name(d, self.desired_choreography.n_drones) for d in self.drones],
+            "drone_indices": [int(d) for d in self.drones],
             "t_start": float(self.t[0]),
             "t_end": float(self.t[-1]),
             "samples": int(self.t.size),
@@ -152,7 +156,7 @@ class ShowSimulation:
             "rms": dict(self.rms),
             "max": dict(self.max),
             "segments": [vars(s) | {"rms_axes": list(s.rms_axes)} for s in self.segments],
-            "min_separation": self.min_separation.to_dict(),
+            "min_separation": self.min_separation.to_dict(self.desired_choreography.n_drones),
             "phasors": [vars(p) for p in self.phasors],
             "metadata": self.metadata,
         }
@@ -324,7 +328,8 @@ def _measure(des: Choreography, idx: IntArray, sync: SyncMode, t: FloatArray, de
                          radii=des.collision.radii, rate_hz=_rate(t))
     if idx.size >= 2:
         # the same sampled figure for the desired motion itself, for comparison
-        metadata["desired_min_separation"] = min_separation(desired, des.collision.radii, t=t, drones=idx).to_dict()
+        metadata["desired_min_separation"] = min_separation(desired, des.collision.radii, t=t, drones=idx).to_dict(
+            des.n_drones)
     phasors = _phasor_errors(des, idx, t, desired, actual, settle, min_amplitude)
     return ShowSimulation(
         name=des.name, sync=sync, drones=idx, t=t, desired=desired, commanded=commanded, actual=actual,
