@@ -313,7 +313,8 @@ def test_safety_report_names_the_drones_as_the_exports_do() -> None:
     (v,) = [v for v in doc["violations"] if v["kind"] == "separation"]
     assert v["drones"] == ["cf01", "cf02"] and v["drone_indices"] == [0, 1]
     assert v["measured"] is True and v["axis"] is None and v["limit"] == 1.0
-    assert v["time"] == pytest.approx(1.0, abs=0.05) and v["value"] == pytest.approx(0.1 / 0.28, abs=1e-3) and v["message"] == sep.message
+    assert v["time"] == pytest.approx(1.0, abs=0.05) and v["value"] == pytest.approx(0.1 / 0.28, abs=1e-3)
+    assert v["message"] == sep.message
     assert doc["closest"]["drones"] == ["cf01", "cf02"] and doc["closest"]["drone_indices"] == [0, 1]
     assert doc["per_segment"][0]["closest"]["drones"] == ["cf01", "cf02"]
     first, second = doc["per_drone"]
