@@ -224,3 +224,17 @@ def test_importing_the_plot_modules_does_not_load_matplotlib_or_plotly():
             "print(sorted(m for m in ('matplotlib', 'plotly') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"
+
+
+def test_plot_separation_legend_names_the_drones(fakes, choreo):
+    from swarmchoreo.report.plots import _draw_separation
+
+    series = separation_series(choreo, np.linspace(0.0, 12.0, 121))
+    i, j = (int(v) for v in series.pairs[series.argmin])
+    report = SimpleNamespace(min_separation=0.9, closest=(2, 13, 8.0))
+    fig = _draw_separation(choreo, series, report, 60)
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    sampled = next(label for label in labels if label.startswith("sampled min "))
+    assert f"(cf{i + 1:02d} and cf{j + 1:02d} at t = " in sampled
+    assert "report closest: cf03 and cf14 at t = 8.00 s" in labels
+    assert not any("drones" in label for label in labels)

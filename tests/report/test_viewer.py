@@ -286,3 +286,11 @@ def test_viewer_coloured_by_speed_loads_cleanly(fakes, browser_context, choreo, 
     assert problems == []
     assert math.isclose(page.evaluate("window.swarmchoreoViewer.frameDuration"), 250.0)
     page.close()
+
+
+def test_hover_names_the_drones_as_the_exports_do(fakes, choreo):
+    fig = viewer_figure(choreo, fps=5)
+    drones = fig["data"][2]
+    assert drones["name"] == "drones"
+    assert drones["customdata"] == [f"cf{k:02d}" for k in range(1, choreo.n_drones + 1)]
+    assert drones["hovertemplate"].startswith("%{customdata}<br>x ")

@@ -38,6 +38,7 @@ from numpy.typing import ArrayLike, NDArray
 from swarmchoreo.core.errors import ExportError, OutputExistsError
 from swarmchoreo.core.files import write_stream_atomic
 from swarmchoreo.core.limits import GRAVITY, Ellipsoid, Limits
+from swarmchoreo.core.types import drone_name
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
@@ -554,6 +555,7 @@ def _draw_separation(choreo: Any, series: SeparationSeries, report: Any, dpi: fl
         notes.append(f"min {float(s[inside].min()):.2f}" if inside.any() else "")
     _segment_bands(ax, segments, labels=True, notes=notes)
     name = getattr(choreo, "name", "")
+    n = int(choreo.n_drones)
     rx, ry, rz = series.radii
     title = (
         f"{name + ': ' if name else ''}minimum pairwise separation, {int(choreo.n_drones)} drones, "
@@ -580,7 +582,7 @@ def _draw_separation(choreo: Any, series: SeparationSeries, report: Any, dpi: fl
         color="#1f4e9a",
         ms=6,
         zorder=5,
-        label=f"sampled min {s[k]:.3f} (drones {i}, {j} at t = {t[k]:.2f} s)",
+        label=f"sampled min {s[k]:.3f} ({drone_name(i, n)} and {drone_name(j, n)} at t = {t[k]:.2f} s)",
     )
     if report is not None:
         certified = getattr(report, "min_separation", None)
@@ -602,7 +604,7 @@ def _draw_separation(choreo: Any, series: SeparationSeries, report: Any, dpi: fl
                 lw=0.9,
                 ls="-.",
                 zorder=3,
-                label=f"report closest: drones {int(ci)}, {int(cj)} at t = {float(ct):.2f} s",
+                label=f"report closest: {drone_name(int(ci), n)} and {drone_name(int(cj), n)} at t = {float(ct):.2f} s",
             )
     ax.set_ylim(0.0, top)
     ax.grid(True, axis="y", color="0.85", lw=0.6)

@@ -34,6 +34,7 @@ from numpy.typing import NDArray
 from swarmchoreo.core.errors import ExportError
 from swarmchoreo.core.jsonio import dumps
 from swarmchoreo.core.limits import Limits
+from swarmchoreo.core.types import drone_names
 from swarmchoreo.report.plots import _box_edges, _check_choreo, _limits, _target, write_file
 
 __all__ = ["VIEWER_DIV_ID", "ViewerTimeline", "viewer_figure", "viewer_timeline", "write_viewer"]
@@ -251,7 +252,7 @@ def viewer_figure(
     """The plotly figure of :func:`write_viewer` as a dict (``data``, ``layout``, ``frames``).
 
     Traces: 0 the flight box, 1 the trails (polylines with NaN breaks), 2 the drones (``customdata`` =
-    drone index), then (``color_by="segment"``) one legend entry per segment. Frame ``f`` is named
+    drone names, ``cf01``..), then (``color_by="segment"``) one legend entry per segment. Frame ``f`` is named
     ``str(f)`` and updates traces 1 and 2; coordinates are float32 typed-array specs
     (``{"dtype": "f4", "bdata": <base64>}``) rounded to mm. ``layout.meta`` holds the frame plan:
     ``times`` (s), ``labels``, ``frame_duration_ms``, ``segment_index``.
@@ -336,7 +337,7 @@ def _figure(choreo: Any, timeline: ViewerTimeline, limits: Limits | None, color_
         cmax = float(limits.max_velocity) if limits is not None else max(float(speeds.max()), 1e-3)
 
     size = float(np.clip(9.0 - 1.6 * math.log10(max(n, 1)), 3.0, 8.0))
-    drone_ids = list(range(n))
+    names = drone_names(n)
 
     def seg_color(k: int) -> str:
         return SEGMENT_COLORS[k % len(SEGMENT_COLORS)]
@@ -372,8 +373,8 @@ def _figure(choreo: Any, timeline: ViewerTimeline, limits: Limits | None, color_
         _box_trace(limits),
         {"type": "scatter3d", "mode": "lines", "name": "trails", "showlegend": False, "hoverinfo": "skip",
          "opacity": 0.45, "connectgaps": False, "line": trail_line, **trail0},
-        {"type": "scatter3d", "mode": "markers", "name": "drones", "showlegend": False, "customdata": drone_ids,
-         "hovertemplate": "drone %{customdata}<br>x %{x:.2f} m<br>y %{y:.2f} m<br>z %{z:.2f} m<extra></extra>",
+        {"type": "scatter3d", "mode": "markers", "name": "drones", "showlegend": False, "customdata": names,
+         "hovertemplate": "%{customdata}<br>x %{x:.2f} m<br>y %{y:.2f} m<br>z %{z:.2f} m<extra></extra>",
          **drones0},
     ]
     if speeds is None:  # legend: one entry per segment colour
