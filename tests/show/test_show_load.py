@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -292,8 +293,13 @@ def test_frequency_needs_exactly_one_unit() -> None:
 def test_home_collisions_and_bounds() -> None:
     err = show_error(HEAD + "home: {type: ring, radius: 0.05, center: [0, 0, 0]}\nsequence:\n" + WAVE)
     assert err.field == "home" and "closer than the collision ellipsoid" in err.message
+    # the index is of the home layout (not yet a drone: takeoff assigns drones to slots), counted from 1
+    slots = re.search(r"home slots (\d+) and (\d+) \(1-based\)", err.message)
+    assert slots is not None, err.message
+    assert 1 <= int(slots[1]) < int(slots[2]) and "drones" not in err.message
     err = show_error(HEAD + "home: {type: ring, radius: 4, center: [0, 0, 0]}\nsequence:\n" + WAVE)
     assert err.field == "home" and "outside the flight space" in err.message
+    assert "e.g. home slot 1 (1-based) at [" in err.message, err.message
 
 
 def test_multiple_problems_are_counted() -> None:

@@ -22,6 +22,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from swarmchoreo.core.errors import ExportError
+from swarmchoreo.core.types import drone_name
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -293,7 +294,7 @@ def fit_pieces(
             else:
                 lo[k] = mk
                 if mk >= max_m[k]:
-                    who = drone_names[drones[k]] if drone_names is not None else f"drone {drones[k]}"
+                    who = drone_names[drones[k]] if drone_names is not None else drone_name(int(drones[k]), n)
                     raise ExportError(
                         f"{who}: cannot fit the motion on [{a[k]:.3f}, {b[k]:.3f}] s within "
                         f"{max_error * 1e3:.3g} mm (error {e * 1e3:.3g} mm with {mk} pieces) at the time "

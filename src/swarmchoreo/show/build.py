@@ -425,13 +425,14 @@ class _Builder:
         out = np.flatnonzero(np.any((pts < limits.lower - 1e-9) | (pts > limits.upper + 1e-9), axis=1))
         if out.size:
             k = int(out[0])
-            raise self.fail(("home",), f"{out.size} home position(s) lie outside the flight space, e.g. drone {k} at "
-                            f"{np.round(pts[k], 3).tolist()}", hint="move the home layout inside `space`")
+            raise self.fail(("home",), f"{out.size} home position(s) lie outside the flight space, e.g. home slot "
+                            f"{k + 1} (1-based) at {np.round(pts[k], 3).tolist()}",
+                            hint="move the home layout inside `space`")
         pair = _closest_pair(pts, collision)
         if pair is not None:
             i, j, sep = pair
-            raise self.fail(("home",), f"home positions of drones {i} and {j} are closer than the collision ellipsoid "
-                            f"({sep:.2f} < 1)", hint="spread the home layout out")
+            raise self.fail(("home",), f"home slots {i + 1} and {j + 1} (1-based) are closer than the collision "
+                            f"ellipsoid ({sep:.2f} < 1)", hint="spread the home layout out")
         return pts
 
     def auto_home(self, limits: Limits, collision: Ellipsoid) -> FloatArray:

@@ -32,6 +32,7 @@ from scipy.interpolate import BSpline, make_interp_spline
 from swarmchoreo.core.errors import ChoreoError, CompensationError
 from swarmchoreo.core.limits import GRAVITY, Limits
 from swarmchoreo.core.proof import ViolationKind, check_trajectory
+from swarmchoreo.core.types import drone_name
 from swarmchoreo.primitives import MotionPrimitive
 from swarmchoreo.sync.response import AXES, FrequencyResponse, ResponseModel, parse_axes
 
@@ -164,7 +165,8 @@ def _check_primitive(original: MotionPrimitive, comp: MotionPrimitive, kappa: Fl
         m, i = _blame(original, kappa, drone, order, axes)
         f_hz = abs(float(original.frequencies[m])) / (2 * math.pi)
         return _error(
-            f"compensated primitive {name!r} is infeasible: {limit}: drone {drone} {detail}; the largest "
+            f"compensated primitive {name!r} is infeasible: {limit}: {drone_name(drone, original.n_drones)} {detail}; "
+            f"the largest "
             f"amplification is mode {m} at {f_hz:.4g} Hz on axis {AXES[i]} (kappa {kappa[m, i]:.3g})",
             primitive=name, frequency_hz=f_hz, axis=AXES[i], drone=drone, limit=limit,
         )
@@ -488,6 +490,6 @@ def _check_samples(
     else:
         detail = f"acceleration {accel[k, n]:.4g} m/s^2 > {limits.max_acceleration:g} m/s^2"
     raise _error(
-        f"compensated reference is infeasible at t={t[k]:.3f} s for drone {n}: {name}: {detail}",
+        f"compensated reference is infeasible at t={t[k]:.3f} s for {drone_name(n, pos.shape[1])}: {name}: {detail}",
         time=float(t[k]), drone=n, limit=name,
     )
