@@ -75,7 +75,8 @@ def flown(trajectory: Any, start: float, end: float) -> tuple[Any, Violation | N
 
 @dataclass(frozen=True)
 class SegmentSafety:
-    """Certified figures of one segment (drone ids in show order)."""
+    """Certified figures of one segment (``closest``: 0-based drone indices in show order and the time;
+    named ``cf01``.. in reports and JSON)."""
 
     name: str
     kind: str
@@ -99,7 +100,8 @@ PER_DRONE_RATE_HZ = 50.0
 class DroneSafety:
     """One drone over the whole show, *sampled* at ``PER_DRONE_RATE_HZ``: its smallest separation
     from any other drone (ellipsoid units) with that drone and time, its peak speed, acceleration and
-    tilt, and its smallest distance to the flight box walls (m)."""
+    tilt, and its smallest distance to the flight box walls (m). ``drone`` and ``closest_drone`` are
+    0-based indices in show order; reports and JSON name them ``cf01``.. (:func:`~swarmchoreo.core.types.drone_name`)."""
 
     drone: int
     min_separation: float
