@@ -449,7 +449,7 @@ def test_full_compensation_checks_feasibility():
         compensate_reference(ref, slow_loop, t_start=0.0, t_end=25.0, limits=limits)
     err = exc.value
     assert err.limit == "box" and err.drone in (0, 1) and 0.0 <= err.time <= 25.0
-    assert f"t={err.time:.3f} s for drone {err.drone}" in str(err)
+    assert f"t={err.time:.3f} s for {drone_name(err.drone, x.shape[1])}: box" in str(err)
     comp = compensate_reference(ref, slow_loop, t_start=0.0, t_end=25.0)
     v_lim = 0.5 * (np.linalg.norm(ref.evaluate(t, 1), axis=-1).max() + comp.peak_speed.max())
     fast = sc.Limits(box_min=(-3, -3, 0), box_max=(3, 3, 3), max_velocity=v_lim, max_acceleration=100.0)

@@ -101,7 +101,8 @@ class DroneSafety:
     """One drone over the whole show, *sampled* at ``PER_DRONE_RATE_HZ``: its smallest separation
     from any other drone (ellipsoid units) with that drone and time, its peak speed, acceleration and
     tilt, and its smallest distance to the flight box walls (m). ``drone`` and ``closest_drone`` are
-    0-based indices in show order; reports and JSON name them ``cf01``.. (:func:`~swarmchoreo.core.types.drone_name`)."""
+    0-based indices in show order; reports and JSON name them ``cf01``..
+    (:func:`~swarmchoreo.core.types.drone_name`)."""
 
     drone: int
     min_separation: float
