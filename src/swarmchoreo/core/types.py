@@ -8,12 +8,15 @@ the names the exports give the drones, and the only names a person reads.
 from __future__ import annotations
 
 from enum import StrEnum
+from typing import TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
+
+E = TypeVar("E", bound=StrEnum)
 
 
 class SyncMode(StrEnum):
@@ -30,10 +33,16 @@ class SyncMode(StrEnum):
     @classmethod
     def parse(cls, value: str | SyncMode) -> SyncMode:
         """The mode named ``value``; :class:`ValueError` naming the valid ones otherwise."""
-        try:
-            return cls(value)
-        except ValueError:
-            raise ValueError(f"unknown sync mode {value!r}: use {', '.join(m.value for m in cls)}") from None
+        return parse_enum(cls, value, "sync mode")
+
+
+def parse_enum(cls: type[E], value: str | E, what: str) -> E:
+    """The member of the string enum ``cls`` whose value is ``value``; otherwise a
+    :class:`ValueError` that says ``unknown <what> '<value>'`` and lists the valid values."""
+    try:
+        return cls(value)
+    except ValueError:
+        raise ValueError(f"unknown {what} {value!r}: use one of {', '.join(str(m.value) for m in cls)}") from None
 
 
 def _width(n_drones: int) -> int:

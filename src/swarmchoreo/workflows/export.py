@@ -9,6 +9,7 @@ from typing import Any
 
 from swarmchoreo.choreography import Choreography
 from swarmchoreo.core.files import MANIFEST
+from swarmchoreo.core.types import parse_enum
 from swarmchoreo.export import write_crazyswarm, write_setpoints, write_skyc
 from swarmchoreo.io.planfile import read_manifest, read_plan
 from swarmchoreo.workflows.progress import Progress, Stage, claim_output, emit
@@ -24,10 +25,7 @@ class ExportFormat(StrEnum):
     @classmethod
     def parse(cls, value: str | ExportFormat) -> ExportFormat:
         """The format named ``value``; :class:`ValueError` naming the valid ones otherwise."""
-        try:
-            return cls(value)
-        except ValueError:
-            raise ValueError(f"unknown format {value!r}: use one of {', '.join(f.value for f in cls)}") from None
+        return parse_enum(cls, value, "format")
 
     def default_name(self, show_name: str) -> str:
         """The file or directory name of this export inside ``exports/``."""
