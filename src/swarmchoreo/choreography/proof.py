@@ -19,7 +19,6 @@ from __future__ import annotations
 import dataclasses
 import json
 from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -387,23 +386,10 @@ def verify_choreography(choreo: Choreography) -> SafetyReport:
     )
 
 
-def write_report(report: SafetyReport, out_dir: str | Path, *, figures: dict[str, str] | None = None) -> list[Path]:
-    """Write ``safety.json`` and ``safety.md`` into ``out_dir`` atomically; returns the paths."""
-    from swarmchoreo.core.files import write_text_atomic
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    paths = [out / "safety.json", out / "safety.md"]
-    write_text_atomic(paths[0], report.to_json() + "\n", overwrite=True)
-    write_text_atomic(paths[1], report.to_markdown(figures), overwrite=True)
-    return paths
-
-
 __all__ = [
     "CONTINUITY_TOLERANCE",
     "DroneSafety",
     "SafetyReport",
     "SegmentSafety",
     "verify_choreography",
-    "write_report",
 ]
