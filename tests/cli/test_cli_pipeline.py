@@ -9,25 +9,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
-
-from swarmchoreo.cli import app
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
-runner = CliRunner()
-
-
-def invoke(*args: str) -> tuple[int, str]:
-    result = runner.invoke(app, list(args))
-    text = result.stdout + (result.stderr or "")
-    assert "Traceback" not in text
-    return result.exit_code, text
-
-
 @pytest.fixture(scope="module")
-def planned(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def planned(cli, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("plan") / "mixed"
-    code, text = invoke("plan", str(EXAMPLES / "mixed-show.yaml"), "-o", str(out), "--workers", "2")
+    code, text = cli("plan", str(EXAMPLES / "mixed-show.yaml"), "-o", str(out), "--workers", "2")
     assert code == 0, text
     PLAN_OUTPUT[out] = text
     return out
@@ -37,7 +24,7 @@ PLAN_OUTPUT: dict[Path, str] = {}
 """What `plan` printed for the fixture's plan directory."""
 
 
-def test_plan_reports_name_drones_as_the_exports_do(planned: Path) -> None:
+def test_plan_reports_name_drones_as_the_exports_do(cli, planned: Path) -> None:
     # the summary line, safety.md and safety.json name drones cf01..cf25, never by 0-based number
     name = r"cf(0[1-9]|1\d|2[0-5])"
     assert re.search(rf"min separation [\d.]+ \({name} and {name} at t = [\d.]+ s\)", PLAN_OUTPUT[planned])
@@ -51,7 +38,7 @@ def test_plan_reports_name_drones_as_the_exports_do(planned: Path) -> None:
     assert [d["drone_index"] for d in safety["per_drone"]] == list(range(25))
 
 
-def test_plan_writes_a_complete_plan_directory(planned: Path) -> None:
+def test_plan_writes_a_complete_plan_directory(cli, planned: Path) -> None:
     manifest = json.loads((planned / "manifest.json").read_text())
     assert manifest["safe"] is True and manifest["drones"] == 25
     for name in (
@@ -69,31 +56,31 @@ def test_plan_writes_a_complete_plan_directory(planned: Path) -> None:
     assert not list(planned.parent.glob(".*tmp*")), "no temporary directory is left behind"
 
 
-def test_existing_output_is_not_clobbered(planned: Path) -> None:
+def test_existing_output_is_not_clobbered(cli, planned: Path) -> None:
     before = (planned / "plan.npz").read_bytes()
-    code, text = invoke("plan", str(EXAMPLES / "mixed-show.yaml"), "-o", str(planned))
+    code, text = cli("plan", str(EXAMPLES / "mixed-show.yaml"), "-o", str(planned))
     assert code == 2 and "--overwrite" in text
     assert (planned / "plan.npz").read_bytes() == before
     # A directory that is not an earlier plan is never replaced, even with --overwrite.
     foreign = planned.parent / "notes"
     foreign.mkdir()
     (foreign / "mine.txt").write_text("keep me")
-    code, text = invoke("plan", str(EXAMPLES / "mixed-show.yaml"), "-o", str(foreign), "--overwrite")
+    code, text = cli("plan", str(EXAMPLES / "mixed-show.yaml"), "-o", str(foreign), "--overwrite")
     assert code == 2 and (foreign / "mine.txt").read_text() == "keep me"
 
 
-def test_plans_are_byte_identical(planned: Path, tmp_path: Path) -> None:
+def test_plans_are_byte_identical(cli, planned: Path, tmp_path: Path) -> None:
     again = tmp_path / "again"
-    code, _ = invoke("plan", str(EXAMPLES / "mixed-show.yaml"), "-o", str(again), "--workers", "1")
+    code, _ = cli("plan", str(EXAMPLES / "mixed-show.yaml"), "-o", str(again), "--workers", "1")
     assert code == 0
     for name in ("plan.npz", "safety.json", "manifest.json"):
         assert (again / name).read_bytes() == (planned / name).read_bytes(), name
 
 
 @pytest.mark.parametrize("fmt", ["crazyswarm", "setpoints", "skyc"])
-def test_export_each_format(planned: Path, fmt: str, tmp_path: Path) -> None:
+def test_export_each_format(cli, planned: Path, fmt: str, tmp_path: Path) -> None:
     dest = tmp_path / (f"show.{fmt}" if fmt == "skyc" else fmt)
-    code, text = invoke("export", str(planned), "--format", fmt, "-o", str(dest))
+    code, text = cli("export", str(planned), "--format", fmt, "-o", str(dest))
     assert code == 0, text
     if fmt == "crazyswarm":
         csvs = sorted(dest.glob("*.csv"))
@@ -107,13 +94,13 @@ def test_export_each_format(planned: Path, fmt: str, tmp_path: Path) -> None:
         with zipfile.ZipFile(dest) as z:
             show = json.loads(z.read("show.json"))
         assert len(show["swarm"]["drones"]) == 25
-    code, text = invoke("export", str(planned), "--format", fmt, "-o", str(dest))
+    code, text = cli("export", str(planned), "--format", fmt, "-o", str(dest))
     assert code == 2 and "--overwrite" in text
 
 
-def test_unknown_format_and_missing_plan(tmp_path: Path, planned: Path) -> None:
-    assert invoke("export", str(planned), "--format", "kml")[0] == 2
-    code, text = invoke("export", str(tmp_path / "nothing"), "--format", "skyc")
+def test_unknown_format_and_missing_plan(cli, tmp_path: Path, planned: Path) -> None:
+    assert cli("export", str(planned), "--format", "kml")[0] == 2
+    code, text = cli("export", str(tmp_path / "nothing"), "--format", "skyc")
     assert code == 2 and "plan" in text
 
 
@@ -136,32 +123,32 @@ sequence:
 """
 
 
-def test_unsafe_show_exits_3_names_the_problem_and_writes_no_flight_files(tmp_path: Path) -> None:
+def test_unsafe_show_exits_3_names_the_problem_and_writes_no_flight_files(cli, tmp_path: Path) -> None:
     show = tmp_path / "short.yaml"
     show.write_text(UNSAFE)
     out = tmp_path / "plan"
-    code, text = invoke("plan", str(show), "-o", str(out))
+    code, text = cli("plan", str(show), "-o", str(out))
     assert code == 3, text
     assert "UNSAFE" in text and "transition-1" in text
     report = json.loads((out / "safety.json").read_text())
     assert report["safe"] is False and report["violations"]
     assert not (out / "exports").exists()
-    code, text = invoke("export", str(out), "--format", "crazyswarm")
+    code, text = cli("export", str(out), "--format", "crazyswarm")
     assert code == 3 and "--force" in text and not (out / "exports").exists()
-    code, text = invoke("export", str(out), "--format", "crazyswarm", "--force")
+    code, text = cli("export", str(out), "--format", "crazyswarm", "--force")
     assert code == 0 and "UNVERIFIED" in text
     assert (out / "exports" / "crazyswarm" / "UNVERIFIED").exists()
 
 
-def test_view_writes_a_self_contained_viewer(planned: Path) -> None:
-    code, text = invoke("view", str(planned))
+def test_view_writes_a_self_contained_viewer(cli, planned: Path) -> None:
+    code, text = cli("view", str(planned))
     assert code == 0, text
     html = (planned / "viewer.html").read_text()
     assert "swarmchoreoViewer" in html and "<script" in html
     assert not re.search(r"<script[^>]*\bsrc=", html), "plotly.js must be inlined (works offline)"
 
 
-def test_identify_from_a_flight_log(tmp_path: Path) -> None:
+def test_identify_from_a_flight_log(cli, tmp_path: Path) -> None:
     t = np.arange(0, 20, 0.01)
     rows = ["t,drone,x_d,y_d,z_d,x,y,z"]
     for tv in t:
@@ -171,7 +158,7 @@ def test_identify_from_a_flight_log(tmp_path: Path) -> None:
     log = tmp_path / "flight.csv"
     log.write_text("\n".join(rows) + "\n")
     out = tmp_path / "response.csv"
-    code, text = invoke("identify", "--log", str(log), "-o", str(out))
+    code, text = cli("identify", "--log", str(log), "-o", str(out))
     assert code == 0, text
     assert out.is_file() and out.with_suffix(".png").is_file()
     from swarmchoreo.sync import FrequencyResponse
@@ -186,14 +173,14 @@ def test_identify_from_a_flight_log(tmp_path: Path) -> None:
     lines = log.read_text().splitlines()
     del lines[500:700]
     log.write_text("\n".join(lines) + "\n")
-    code, text = invoke("identify", "--log", str(log), "-o", str(tmp_path / "r2.csv"))
+    code, text = cli("identify", "--log", str(log), "-o", str(tmp_path / "r2.csv"))
     assert code == 2 and "flight.csv" in text and not (tmp_path / "r2.csv").exists()
 
 
 @pytest.mark.slow
-def test_demo_runs_end_to_end(tmp_path: Path) -> None:
+def test_demo_runs_end_to_end(cli, tmp_path: Path) -> None:
     out = tmp_path / "demo"
-    code, text = invoke("demo", "-o", str(out))
+    code, text = cli("demo", "-o", str(out))
     assert code == 0, text
     for name in ("exports/crazyswarm/fly.py", "exports/setpoints/setpoints.npz", "viewer.html", "safety.md"):
         assert (out / name).exists(), name
@@ -207,11 +194,11 @@ COLLIDING = UNSAFE.replace("transition: {duration: 0.3}", "transition: {duration
 )
 
 
-def test_primitive_putting_drones_together_exits_3_and_names_them(tmp_path: Path) -> None:
+def test_primitive_putting_drones_together_exits_3_and_names_them(cli, tmp_path: Path) -> None:
     show = tmp_path / "crowded.yaml"
     show.write_text(COLLIDING)
     out = tmp_path / "plan"
-    code, text = invoke("plan", str(show), "-o", str(out))
+    code, text = cli("plan", str(show), "-o", str(out))
     assert code == 3, text
     report = json.loads((out / "safety.json").read_text())
     seps = [v for v in report["violations"] if v["kind"] == "separation"]
@@ -219,8 +206,8 @@ def test_primitive_putting_drones_together_exits_3_and_names_them(tmp_path: Path
     assert not (out / "exports").exists()
 
 
-def test_simulate_flies_the_plan_and_reports_tracking(planned: Path) -> None:
-    code, text = invoke("simulate", str(planned))
+def test_simulate_flies_the_plan_and_reports_tracking(cli, planned: Path) -> None:
+    code, text = cli("simulate", str(planned))
     assert code == 0, text
     # piped: one line per stage, then a line per sync mode (the plan's mode compared with none)
     assert "simulating (sync none) ..." in text and "simulating (sync primitives) ..." in text
@@ -230,7 +217,7 @@ def test_simulate_flies_the_plan_and_reports_tracking(planned: Path) -> None:
     assert [r["sync"] for r in doc["runs"]] == ["none", "primitives"]
     none, prim = (r["rms"]["primitives"] for r in doc["runs"])
     assert prim < 0.5 * none  # the compensated command tracks the desired motion better
-    code, text = invoke("simulate", str(planned))
+    code, text = cli("simulate", str(planned))
     assert code == 2 and "--overwrite" in text
-    code, text = invoke("simulate", str(planned), "--sync", "sideways")
+    code, text = cli("simulate", str(planned), "--sync", "sideways")
     assert code == 2 and "unknown sync mode" in text

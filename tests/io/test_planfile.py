@@ -14,9 +14,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
 
-from swarmchoreo.cli import app
 from swarmchoreo.core.errors import PlanFileError, PlanMismatchError, UnsafeError
 from swarmchoreo.io.planfile import read_plan
 
@@ -44,33 +42,23 @@ UNSAFE = SMALL.replace("transition: {duration: 2}", "transition: {duration: 0.3}
     "center: [0.5, 0, 1.2]", "center: [2, 0, 1.2]"
 )
 
-runner = CliRunner()
-
-
-def invoke(*args: str) -> tuple[int, str]:
-    result = runner.invoke(app, list(args))
-    text = result.stdout + (result.stderr or "")
-    assert "Traceback" not in text
-    return result.exit_code, text
-
-
-def _plan(root: Path, text: str, name: str) -> Path:
+def _plan(cli, root: Path, text: str, name: str) -> Path:
     show = root / f"{name}.yaml"
     show.write_text(text)
     out = root / name
-    code, output = invoke("plan", str(show), "-o", str(out), "--workers", "1")
+    code, output = cli("plan", str(show), "-o", str(out), "--workers", "1")
     assert code in (0, 3), output
     return out
 
 
 @pytest.fixture(scope="module")
-def planned(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return _plan(tmp_path_factory.mktemp("plans"), SMALL, "small")
+def planned(cli, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _plan(cli, tmp_path_factory.mktemp("plans"), SMALL, "small")
 
 
 @pytest.fixture(scope="module")
-def unsafe_plan(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = _plan(tmp_path_factory.mktemp("plans"), UNSAFE, "unsafe")
+def unsafe_plan(cli, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = _plan(cli, tmp_path_factory.mktemp("plans"), UNSAFE, "unsafe")
     assert json.loads((out / "manifest.json").read_text())["safe"] is False
     return out
 
@@ -111,13 +99,13 @@ def widen_box(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
     meta["limits"]["box_max"] = [50.0, 50.0, 50.0]
 
 
-def test_an_untouched_plan_exports_as_verified(planned: Path, tmp_path: Path) -> None:
-    code, text = invoke("export", str(planned), "--format", "setpoints", "-o", str(tmp_path / "sp"))
+def test_an_untouched_plan_exports_as_verified(cli, planned: Path, tmp_path: Path) -> None:
+    code, text = cli("export", str(planned), "--format", "setpoints", "-o", str(tmp_path / "sp"))
     assert code == 0, text
     assert json.loads((tmp_path / "sp" / "manifest.json").read_text())["unverified"] is False
 
 
-def test_the_manifest_records_the_marker_and_the_hashes(planned: Path) -> None:
+def test_the_manifest_records_the_marker_and_the_hashes(cli, planned: Path) -> None:
     manifest = json.loads((planned / "manifest.json").read_text())
     assert manifest["format"] == "swarmchoreo-plan" and manifest["producer"] == "swarmchoreo"
     assert manifest["version"] == 2
@@ -126,15 +114,17 @@ def test_the_manifest_records_the_marker_and_the_hashes(planned: Path) -> None:
 
 
 @pytest.mark.parametrize("rehash", [False, True], ids=["stale-hash", "forged-hash"])
-def test_a_shortened_window_is_refused_and_nothing_is_exported(planned: Path, tmp_path: Path, rehash: bool) -> None:
+def test_a_shortened_window_is_refused_and_nothing_is_exported(
+    cli, planned: Path, tmp_path: Path, rehash: bool
+) -> None:
     d = copy_plan(planned, tmp_path / "plan")
     edit_plan(d, set_window, rehash=rehash)
-    code, text = invoke("export", str(d), "--format", "crazyswarm")
+    code, text = cli("export", str(d), "--format", "crazyswarm")
     assert code == 3, text
     assert "its trajectory window [6, 7] does not cover the span [6, 14]" in text and "'wave-2'" in text
     assert ("plan.npz differs" in text) is not rehash
     assert not (d / "exports").exists()
-    code, text = invoke("export", str(d), "--format", "crazyswarm", "--force")
+    code, text = cli("export", str(d), "--format", "crazyswarm", "--force")
     assert code == 3 and not (d / "exports").exists(), "--force never exports a plan whose files disagree"
 
 
@@ -146,10 +136,12 @@ def test_a_shortened_window_is_refused_and_nothing_is_exported(planned: Path, tm
     ],
     ids=["radii", "box"],
 )
-def test_limits_stored_in_the_plan_must_be_the_shows(planned: Path, tmp_path: Path, edit: Any, expected: str) -> None:
+def test_limits_stored_in_the_plan_must_be_the_shows(
+    cli, planned: Path, tmp_path: Path, edit: Any, expected: str
+) -> None:
     d = copy_plan(planned, tmp_path / "plan")
     edit_plan(d, edit, rehash=True)
-    code, text = invoke("export", str(d), "--format", "skyc")
+    code, text = cli("export", str(d), "--format", "skyc")
     assert code == 3, text
     assert expected in text
     assert not (d / "exports").exists()
@@ -158,28 +150,28 @@ def test_limits_stored_in_the_plan_must_be_the_shows(planned: Path, tmp_path: Pa
     assert isinstance(info.value, UnsafeError) and info.value.differences == (expected,)
 
 
-def test_an_edited_show_file_is_refused(planned: Path, tmp_path: Path) -> None:
+def test_an_edited_show_file_is_refused(cli, planned: Path, tmp_path: Path) -> None:
     d = copy_plan(planned, tmp_path / "plan")
     show = d / "show.yaml"
     show.write_text(show.read_text().replace("radii: [0.14, 0.14, 0.35]", "radii: [0.1, 0.1, 0.35]"))
-    code, text = invoke("view", str(d))
+    code, text = cli("view", str(d))
     assert code == 3, text
     assert "show.yaml differs from the file the plan was written with (sha256 mismatch)" in text
     assert "collision radii: plan.npz has [0.14, 0.14, 0.35], show.yaml has [0.1, 0.1, 0.35]" in text
     assert not (d / "viewer.html").exists()
 
 
-def test_the_verdict_is_the_proof_not_the_manifest_flag(unsafe_plan: Path, tmp_path: Path) -> None:
+def test_the_verdict_is_the_proof_not_the_manifest_flag(cli, unsafe_plan: Path, tmp_path: Path) -> None:
     d = copy_plan(unsafe_plan, tmp_path / "plan")
     manifest = json.loads((d / "manifest.json").read_text())
     manifest["safe"] = True  # the flag is not covered by any hash: it must simply not matter
     (d / "manifest.json").write_text(json.dumps(manifest))
-    code, text = invoke("export", str(d), "--format", "crazyswarm")
+    code, text = cli("export", str(d), "--format", "crazyswarm")
     assert code == 3, text
     assert "not proven safe" in text and not (d / "exports").exists()
 
 
-def test_loaded_plans_carry_the_show_files_limits(planned: Path) -> None:
+def test_loaded_plans_carry_the_show_files_limits(cli, planned: Path) -> None:
     from swarmchoreo.show import load_show
 
     choreo = read_plan(planned)
@@ -236,11 +228,13 @@ MALFORMED: dict[str, tuple[Callable[[Path], None], str]] = {
 
 
 @pytest.mark.parametrize("case", sorted(MALFORMED))
-def test_malformed_plan_files_exit_2_naming_the_file_and_the_problem(planned: Path, tmp_path: Path, case: str) -> None:
+def test_malformed_plan_files_exit_2_naming_the_file_and_the_problem(
+    cli, planned: Path, tmp_path: Path, case: str
+) -> None:
     d = copy_plan(planned, tmp_path / "plan")
     damage, problem = MALFORMED[case]
     damage(d)
-    code, text = invoke("export", str(d), "--format", "setpoints")
+    code, text = cli("export", str(d), "--format", "setpoints")
     assert code == 2, text
     assert f"{d / 'plan.npz'}: " in text and problem in " ".join(text.split())
     assert not (d / "exports").exists()
@@ -248,18 +242,18 @@ def test_malformed_plan_files_exit_2_naming_the_file_and_the_problem(planned: Pa
         read_plan(d)
 
 
-def test_a_version_1_plan_is_refused_with_a_way_out(planned: Path, tmp_path: Path) -> None:
+def test_a_version_1_plan_is_refused_with_a_way_out(cli, planned: Path, tmp_path: Path) -> None:
     d = copy_plan(planned, tmp_path / "plan")
     manifest = json.loads((d / "manifest.json").read_text())
     manifest["version"] = 1
     (d / "manifest.json").write_text(json.dumps(manifest))
-    code, text = invoke("export", str(d), "--format", "setpoints")
+    code, text = cli("export", str(d), "--format", "setpoints")
     assert code == 2 and "plan format version 1" in text and "swarmchoreo plan" in text
 
 
-def test_a_temporary_directory_is_never_a_plan(planned: Path, tmp_path: Path) -> None:
+def test_a_temporary_directory_is_never_a_plan(cli, planned: Path, tmp_path: Path) -> None:
     d = copy_plan(planned, tmp_path / ".demo-out.tmp-xyz")
-    code, text = invoke("view", str(d))
+    code, text = cli("view", str(d))
     assert code == 2, text
     assert "temporary directory" in text and not (d / "viewer.html").exists()
 
@@ -280,8 +274,8 @@ sequence:
 """
 
 
-def test_home_positions_must_be_the_show_files(tmp_path: Path) -> None:
-    planned = _plan(tmp_path, HOMED, "homed")
+def test_home_positions_must_be_the_show_files(cli, tmp_path: Path) -> None:
+    planned = _plan(cli, tmp_path, HOMED, "homed")
     assert read_plan(planned).home is not None  # an untouched plan with takeoff and landing loads
 
     def move_home(meta: dict[str, Any], arrays: dict[str, np.ndarray]) -> None:
@@ -289,7 +283,7 @@ def test_home_positions_must_be_the_show_files(tmp_path: Path) -> None:
 
     d = copy_plan(planned, tmp_path / "moved")
     edit_plan(d, move_home, rehash=True)
-    code, text = invoke("export", str(d), "--format", "setpoints")
+    code, text = cli("export", str(d), "--format", "setpoints")
     assert code == 3, text
     assert "home: the home positions in plan.npz are not the home slots of show.yaml" in text
 
@@ -325,16 +319,16 @@ sequence:
 """
 
 
-def test_the_reported_forgery_is_refused(tmp_path: Path) -> None:
+def test_the_reported_forgery_is_refused(cli, tmp_path: Path) -> None:
     """The report: the last window cut from [6, 14] to [6, 7] and `safe: true` exported a show whose
     drones come 0.10 m apart at t = 12 s as verified."""
-    planned = _plan(tmp_path, CLOSE_AT_12, "close")
+    planned = _plan(cli, tmp_path, CLOSE_AT_12, "close")
     # x = -+0.6 -+ 0.55 cos(2 pi t / 24): at t = 12 the drones are 0.10 m apart, at t = 6 1.2 m.
     gap = read_plan(planned).evaluate(np.array([6.0, 12.0]))
     assert np.linalg.norm(gap[:, 0] - gap[:, 1], axis=1) == pytest.approx([1.2, 0.1])
     d = copy_plan(planned, tmp_path / "forged")
     edit_plan(d, set_window, rehash=True)
-    code, text = invoke("export", str(d), "--format", "crazyswarm")
+    code, text = cli("export", str(d), "--format", "crazyswarm")
     assert code == 3, text
     assert "segment 'fourier-2': its trajectory window [6, 7] does not cover the span [6, 14]" in text
     assert not (d / "exports").exists()

@@ -10,9 +10,6 @@ import sys
 from pathlib import Path
 
 import pytest
-from typer.testing import CliRunner
-
-from swarmchoreo.cli import app
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
@@ -35,16 +32,6 @@ sequence:
       modes: [{mu: [1, 1], sin: [0, 0, 0.1], frequency: {hz: 0.5}}]
 """
 
-runner = CliRunner()
-
-
-def invoke(*args: str) -> tuple[int, str]:
-    result = runner.invoke(app, list(args))
-    text = result.stdout + (result.stderr or "")
-    assert "Traceback" not in text
-    return result.exit_code, text
-
-
 def dead_pid() -> int:
     proc = subprocess.Popen([sys.executable, "-c", "pass"])
     proc.wait()
@@ -59,91 +46,91 @@ def show(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def planned(show: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
+def planned(cli, show: Path, tmp_path_factory: pytest.TempPathFactory) -> Path:
     out = tmp_path_factory.mktemp("plans") / "small"
-    code, text = invoke("plan", str(show), "-o", str(out), "--workers", "1")
+    code, text = cli("plan", str(show), "-o", str(out), "--workers", "1")
     assert code == 0, text
     return out
 
 
-def test_overwrite_of_a_web_app_with_a_manifest_json_is_refused(show: Path, tmp_path: Path) -> None:
+def test_overwrite_of_a_web_app_with_a_manifest_json_is_refused(cli, show: Path, tmp_path: Path) -> None:
     app_dir = tmp_path / "webapp"
     (app_dir / "src").mkdir(parents=True)
     (app_dir / "index.html").write_text("<html>")
     (app_dir / "src" / "app.js").write_text("code")
     (app_dir / "manifest.json").write_text('{"name": "My App", "start_url": "/index.html"}')
-    code, text = invoke("plan", str(show), "-o", str(app_dir), "--overwrite")
+    code, text = cli("plan", str(show), "-o", str(app_dir), "--overwrite")
     assert code == 2, text
     assert "does not look like an earlier export" in text
     assert (app_dir / "index.html").read_text() == "<html>" and (app_dir / "src" / "app.js").read_text() == "code"
 
 
-def test_overwrite_says_what_it_replaces(planned: Path, show: Path, tmp_path: Path) -> None:
+def test_overwrite_says_what_it_replaces(cli, planned: Path, show: Path, tmp_path: Path) -> None:
     import shutil
 
     again = tmp_path / "again"
     shutil.copytree(planned, again)
-    code, text = invoke("plan", str(show), "-o", str(again), "--overwrite", "--workers", "1")
+    code, text = cli("plan", str(show), "-o", str(again), "--overwrite", "--workers", "1")
     assert code == 0, text
     assert f"replacing {again} (an earlier swarmchoreo-plan)" in text
 
 
-def test_preview_refuses_existing_figures(show: Path, tmp_path: Path) -> None:
+def test_preview_refuses_existing_figures(cli, show: Path, tmp_path: Path) -> None:
     out = tmp_path / "figs"
-    code, text = invoke("preview", str(show), "-o", str(out))
+    code, text = cli("preview", str(show), "-o", str(out))
     assert code == 0, text
     first = out / "01-wave-1.png"
     before = first.read_bytes()
     first.write_bytes(b"mine")
-    code, text = invoke("preview", str(show), "-o", str(out))
+    code, text = cli("preview", str(show), "-o", str(out))
     assert code == 2 and "already exist" in text and "--overwrite" in text
     assert first.read_bytes() == b"mine"
-    code, text = invoke("preview", str(show), "-o", str(out), "--overwrite")
+    code, text = cli("preview", str(show), "-o", str(out), "--overwrite")
     assert code == 0 and first.read_bytes() == before
 
 
-def test_identify_refuses_an_existing_bode_plot_before_identifying(tmp_path: Path) -> None:
+def test_identify_refuses_an_existing_bode_plot_before_identifying(cli, tmp_path: Path) -> None:
     out = tmp_path / "resp.csv"
     bode = tmp_path / "resp.png"
     bode.write_bytes(b"someone's figure")
     # The log does not exist: had the identification run first, the error would name it.
-    code, text = invoke("identify", "--log", str(tmp_path / "no-such-log.csv"), "-o", str(out))
+    code, text = cli("identify", "--log", str(tmp_path / "no-such-log.csv"), "-o", str(out))
     assert code == 2, text
     assert f"{bode} already exists" in text and "--overwrite" in text and "no-such-log" not in text
     assert bode.read_bytes() == b"someone's figure" and not out.exists()
 
 
-def test_view_refuses_an_existing_viewer_and_cleans_killed_runs(planned: Path) -> None:
+def test_view_refuses_an_existing_viewer_and_cleans_killed_runs(cli, planned: Path) -> None:
     stale = planned / f".viewer.html.tmp-{dead_pid()}-0badc0de"
     stale.write_text("half a viewer")
-    code, text = invoke("view", str(planned))
+    code, text = cli("view", str(planned))
     assert code == 0, text
     assert not stale.exists(), "the temporary of a killed run is cleaned by the next write"
     viewer = planned / "viewer.html"
     before = viewer.read_bytes()
-    code, text = invoke("view", str(planned))
+    code, text = cli("view", str(planned))
     assert code == 2 and "viewer.html already exists" in text and "--overwrite" in text
     assert viewer.read_bytes() == before
-    code, text = invoke("view", str(planned), "--overwrite")
+    code, text = cli("view", str(planned), "--overwrite")
     assert code == 0 and f"replacing {viewer.resolve()}" in text
 
 
-def test_simulate_refuses_an_existing_report_before_flying(planned: Path) -> None:
+def test_simulate_refuses_an_existing_report_before_flying(cli, planned: Path) -> None:
     sim = planned / "simulation"
     sim.mkdir(exist_ok=True)
     (sim / "tracking.md").write_text("an earlier report")
-    code, text = invoke("simulate", str(planned))
+    code, text = cli("simulate", str(planned))
     assert code == 2, text
     assert "simulation already exists" in text and "--overwrite" in text
     assert (sim / "tracking.md").read_text() == "an earlier report"
 
 
-def test_export_refuses_an_existing_export_before_proving(planned: Path, tmp_path: Path) -> None:
+def test_export_refuses_an_existing_export_before_proving(cli, planned: Path, tmp_path: Path) -> None:
     dest = tmp_path / "show.skyc"
     dest.write_bytes(b"an earlier show")
-    code, text = invoke("export", str(planned), "--format", "skyc", "-o", str(dest))
+    code, text = cli("export", str(planned), "--format", "skyc", "-o", str(dest))
     assert code == 2 and "already exists" in text and "--overwrite" in text
     assert dest.read_bytes() == b"an earlier show"
-    code, text = invoke("export", str(planned), "--format", "skyc", "-o", str(dest), "--overwrite")
+    code, text = cli("export", str(planned), "--format", "skyc", "-o", str(dest), "--overwrite")
     assert code == 0 and f"replacing {dest}" in text
     assert json.loads(__import__("zipfile").ZipFile(dest).read("show.json"))["version"] == 1
