@@ -11,7 +11,6 @@ limits: {max_velocity: 3.0, max_acceleration: 12.0, max_tilt_deg: 35}
 home: {type: grid, rows: 5, cols: 5, size: [4, 4], center: [0, 0, 0]}
 takeoff: {duration: 4}
 landing: {duration: 4}
-sync: {mode: primitives}
 sequence:
   - wave:
       name: rolling-wave

@@ -32,6 +32,7 @@ A :class:`Choreography` is immutable once made: attributes cannot be set, and th
 from __future__ import annotations
 
 import itertools
+import math
 import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
@@ -44,11 +45,18 @@ from numpy.typing import ArrayLike
 from swarmchoreo.choreography.proof import SafetyReport, verify_choreography
 from swarmchoreo.core.errors import CompensationError, PlanningError
 from swarmchoreo.core.limits import Ellipsoid, Limits
-from swarmchoreo.core.types import FloatArray, IntArray, SyncMode
+from swarmchoreo.core.types import FloatArray, IntArray, SetpointPath, SyncMode
 from swarmchoreo.planning import TransitionPlan, plan_transition
 from swarmchoreo.primitives.motion import MotionPrimitive
 from swarmchoreo.show import Show
 from swarmchoreo.sync import FrequencyResponse, compensate, compensate_reference, default_response
+
+TRACKING_MARGIN = 0.3
+"""Transitions, takeoff and landing are planned with the collision ellipsoid grown by this fraction
+(then by half of it, then not at all, whichever the planner first solves): the flown drones track
+their command within a few centimetres, not exactly, and the room keeps their flown separation at 1.
+Measured on the built-in show, worst of 8 runs of +-10 % drones with 10-40 ms delays: 0.86 without a
+margin, 0.98 with 0.15, 1.09 with 0.3. The proof still holds the plan to the show's own ellipsoid."""
 
 FULL_SYNC_MAX_AMPLIFICATION = 3.0
 """With ``sync: full`` the inversion stops where the drones' gain falls below 1/3: higher bands of
@@ -62,7 +70,9 @@ class PlannedSegment:
     ``kind`` is ``"takeoff"``, ``"primitive"``, ``"transition"`` or ``"landing"``. The DESIRED motion:
     ``trajectory`` (a :class:`MotionPrimitive` or a transition's
     :class:`~swarmchoreo.planning.BernsteinTrajectory`) in its own drone order, ``order[n]`` the index
-    of drone ``n`` in it, and ``plan`` the :class:`TransitionPlan` of planned segments. The COMMAND of
+    of drone ``n`` in it, ``plan`` the :class:`TransitionPlan` of planned segments and ``margin`` the
+    tracking margin it was planned with (the fraction its collision radii were grown by,
+    :data:`TRACKING_MARGIN`). The COMMAND of
     sync ``primitives``: ``command`` (the compensated primitive, or the transition planned between
     compensated primitives with the same assignment; same ``order``) and ``command_plan``; ``None``
     when the command over this segment is the desired motion (or, with sync ``full``, a whole-show
@@ -78,6 +88,7 @@ class PlannedSegment:
     plan: TransitionPlan | None = None
     command: Any = None
     command_plan: TransitionPlan | None = None
+    margin: float = 0.0
 
     @property
     def duration(self) -> float:
@@ -136,7 +147,7 @@ class Choreography:
     """
 
     __slots__ = ("_cache", "_starts", "collision", "command_limits", "home", "limits", "name", "reference",
-                 "segments", "sync")
+                 "segments", "setpoints", "sync")
 
     segments: tuple[PlannedSegment, ...]
     limits: Limits
@@ -144,6 +155,7 @@ class Choreography:
     collision: Ellipsoid
     name: str
     sync: SyncMode
+    setpoints: SetpointPath
     reference: Any
     home: FloatArray | None
     _starts: FloatArray
@@ -160,6 +172,7 @@ class Choreography:
         sync: SyncMode | str = SyncMode.NONE,
         reference: Any = None,
         command_limits: Limits | None = None,
+        setpoints: SetpointPath | str = SetpointPath.FULL,
     ) -> None:
         if not segments:
             raise PlanningError("a choreography needs at least one segment")
@@ -184,6 +197,7 @@ class Choreography:
         init(self, "collision", collision)
         init(self, "name", name)
         init(self, "sync", mode)
+        init(self, "setpoints", SetpointPath.parse(setpoints))
         init(self, "reference", reference)
         init(self, "home", hm)
         init(self, "_starts", starts)
@@ -198,12 +212,12 @@ class Choreography:
     def __repr__(self) -> str:
         return (
             f"Choreography(name={self.name!r}, drones={self.n_drones}, segments={len(self.segments)}, "
-            f"start={self.start:g}, end={self.end:g}, sync={self.sync.value!r})"
+            f"start={self.start:g}, end={self.end:g}, sync={self.sync.value!r}, setpoints={self.setpoints.value!r})"
         )
 
     def __reduce__(self) -> Any:
         return (_rebuild, (self.segments, self.limits, self.collision, self.name, self.home, self.sync,
-                           self.reference, self.command_limits))
+                           self.reference, self.command_limits, self.setpoints))
 
     @property
     def n_drones(self) -> int:
@@ -291,7 +305,7 @@ class Choreography:
             return self
         segs = [replace(s, command=None, command_plan=None) for s in self.segments]
         return Choreography(segs, limits=self.limits, collision=self.collision, name=self.name, home=self.home,
-                            command_limits=self.command_limits)
+                            command_limits=self.command_limits, setpoints=self.setpoints)
 
     def verify(self) -> SafetyReport:
         """Prove the whole show safe (or say where it is not); see :mod:`swarmchoreo.choreography.proof`.
@@ -303,9 +317,10 @@ class Choreography:
 
 
 def _rebuild(segments: tuple[PlannedSegment, ...], limits: Limits, collision: Ellipsoid, name: str,
-             home: FloatArray | None, sync: SyncMode, reference: Any, command_limits: Limits) -> Choreography:
+             home: FloatArray | None, sync: SyncMode, reference: Any, command_limits: Limits,
+             setpoints: SetpointPath) -> Choreography:
     return Choreography(segments, limits=limits, collision=collision, name=name, home=home, sync=sync,
-                        reference=reference, command_limits=command_limits)
+                        reference=reference, command_limits=command_limits, setpoints=setpoints)
 
 
 class CommandedShow:
@@ -317,6 +332,7 @@ class CommandedShow:
     def __init__(self, choreo: Choreography) -> None:
         self.choreography = choreo
         self.sync = choreo.sync
+        self.setpoints = choreo.setpoints
         self.reference = choreo.reference
         self.segments = choreo.segments
         self.n_drones = choreo.n_drones
@@ -367,22 +383,30 @@ class _Job:
     seed: int
     options: tuple[tuple[str, Any], ...]
     assignment: IntArray | None = None
+    margins: tuple[float, ...] = (0.0,)
 
 
-def _run_job(job: _Job) -> TransitionPlan:
+def _run_job(job: _Job) -> tuple[TransitionPlan, float]:
+    """The plan of the first margin (collision radii grown by it) that succeeds, and that margin; the
+    last margin's plan when none does."""
     options = dict(job.options)
     if job.assignment is not None:
         options["assignment"] = job.assignment
-    return plan_transition(
-        job.mp1,
-        job.mp2,
-        start=job.start,
-        end=job.end,
-        limits=job.limits,
-        collision=job.collision,
-        seed=job.seed,
-        **options,
-    )
+    radii = np.asarray(job.collision.radii)
+    for margin in job.margins:
+        plan = plan_transition(
+            job.mp1,
+            job.mp2,
+            start=job.start,
+            end=job.end,
+            limits=job.limits,
+            collision=Ellipsoid(radii * (1.0 + margin)),
+            seed=job.seed,
+            **options,
+        )
+        if plan.success:
+            break
+    return plan, margin
 
 
 def _invert(perm: IntArray) -> IntArray:
@@ -399,6 +423,8 @@ def plan_show(
     seed: int = 0,
     sync_response: FrequencyResponse | None = None,
     command_limits: Limits | None = None,
+    setpoints: SetpointPath | str = SetpointPath.FULL,
+    tracking_margin: float = TRACKING_MARGIN,
     **planner_options: Any,
 ) -> Choreography:
     """Plan every transition (and takeoff/landing) of ``show`` and assemble the :class:`Choreography`:
@@ -408,12 +434,15 @@ def plan_show(
     default a local process pool sized to the cores (in-process when there is a single job).
     ``progress(done, total)`` is called as plans finish (desired and command plans together).
     ``planner_options`` go to :func:`~swarmchoreo.planning.plan_transition` (e.g. ``backend``,
-    ``degree``). The result is deterministic: the same show and options give the same plans, whatever
+    ``degree``). Every planned segment is planned with the collision radii grown by
+    ``tracking_margin`` (or half of it, or none; :data:`TRACKING_MARGIN`). The result is deterministic: the same show and options give the same plans, whatever
     the executor.
 
-    The show's ``sync`` mode (:class:`~swarmchoreo.core.types.SyncMode`) uses ``sync_response`` (a
+    The show's ``sync`` mode (:class:`~swarmchoreo.core.types.SyncMode`) compensates for the closed
+    loop of the setpoint path ``setpoints`` (:class:`~swarmchoreo.core.types.SetpointPath`; default
+    ``full``, what uploaded trajectories and full-state streams fly) with ``sync_response`` (a
     :class:`~swarmchoreo.sync.FrequencyResponse`; default the built-in response of the simulated
-    Crazyflie) and holds the command to ``command_limits`` (default
+    Crazyflie for that path) and holds the command to ``command_limits`` (default
     ``show.limits.command_envelope()``). The desired motion is the same whatever the mode.
     Compensation that takes a command outside the envelope raises
     :class:`~swarmchoreo.CompensationError` naming the primitive (or time), frequency and axis, as
@@ -421,10 +450,15 @@ def plan_show(
     its desired transition can (when the desired one fails too, the show is unsafe anyway).
     """
     mode = SyncMode.parse(show.sync_mode)
+    path = SetpointPath.parse(setpoints)
+    margin = float(tracking_margin)
+    if not (math.isfinite(margin) and margin >= 0):
+        raise PlanningError(f"tracking_margin must be >= 0, got {tracking_margin!r}")
+    margins = (margin, margin / 2, 0.0) if margin > 0 else (0.0,)
     envelope = show.limits.command_envelope() if command_limits is None else command_limits
     response = None
     if mode is not SyncMode.NONE:
-        response = sync_response if sync_response is not None else default_response()
+        response = sync_response if sync_response is not None else default_response(setpoints=path)
     designed = show.primitives()
     timeline = show.timeline()
     home = show.home_points()
@@ -459,7 +493,8 @@ def plan_show(
                     raise PlanningError("a transition must follow a primitive or takeoff")
                 gap = timeline[pending]
                 (d1, c1), (d2, c2) = ends(current, static), ends(i, None)
-                jobs.append(_Job(d1, d2, gap.start, gap.end, show.limits, show.collision, seed + pending, options))
+                jobs.append(_Job(d1, d2, gap.start, gap.end, show.limits, show.collision, seed + pending, options,
+                                 margins=margins))
                 command_ends.append((c1, c2))
                 plan_slots.append(pending)
                 pending = None
@@ -477,7 +512,8 @@ def plan_show(
                 raise PlanningError("landing needs home positions and a primitive before it")
             ground = static_primitive(home, start=seg.end, end=seg.end + 1.0, name="home")
             d1, c1 = ends(current, static)
-            jobs.append(_Job(d1, ground, seg.start, seg.end, show.limits, show.collision, seed + k, options))
+            jobs.append(_Job(d1, ground, seg.start, seg.end, show.limits, show.collision, seed + k, options,
+                             margins=margins))
             command_ends.append((c1, ground))
             plan_slots.append(k)
             current, static = -1, ground
@@ -489,19 +525,21 @@ def plan_show(
         own = ProcessPoolExecutor(max_workers=min(len(jobs), os.cpu_count() or 1))
         executor = own
     try:
-        plans = _run_all(jobs, executor, progress, offset=0, total=total)
+        planned = _run_all(jobs, executor, progress, offset=0, total=total)
+        plans = [p for p, _ in planned]
         command_plans: list[TransitionPlan] = []
         if n_command:
             # The command between compensated primitives keeps the desired motion's assignments.
             cjobs = [
-                replace(job, mp1=c1, mp2=c2, limits=envelope, assignment=plan.assignment)
-                for job, (c1, c2), plan in zip(jobs, command_ends, plans, strict=True)
+                replace(job, mp1=c1, mp2=c2, limits=envelope, assignment=plan.assignment, margins=(used,))
+                for job, (c1, c2), (plan, used) in zip(jobs, command_ends, planned, strict=True)
             ]
-            command_plans = _run_all(cjobs, executor, progress, offset=len(jobs), total=total)
+            command_plans = [p for p, _ in _run_all(cjobs, executor, progress, offset=len(jobs), total=total)]
     finally:
         if own is not None:
             own.shutdown(cancel_futures=True)
     by_slot = dict(zip(plan_slots, plans, strict=True))
+    margin_by_slot = {slot: used for slot, (_, used) in zip(plan_slots, planned, strict=True)}
     command_by_slot = dict(zip(plan_slots, command_plans, strict=False))
     for slot, cp in command_by_slot.items():
         if not cp.success and by_slot[slot].success:
@@ -530,7 +568,7 @@ def plan_show(
         tk = timeline[0]
         segments.append(
             PlannedSegment(tk.name, "takeoff", tk.start, tk.end, takeoff_plan.trajectory, inv, takeoff_plan,
-                           **command_of(0))
+                           margin=margin_by_slot[0], **command_of(0))
         )
     elif home is not None:
         home_order = home
@@ -546,12 +584,13 @@ def plan_show(
             continue
         plan = by_slot[k]
         segments.append(
-            PlannedSegment(seg.name, seg.kind, seg.start, seg.end, plan.trajectory, sigma.copy(), plan, **command_of(k))
+            PlannedSegment(seg.name, seg.kind, seg.start, seg.end, plan.trajectory, sigma.copy(), plan,
+                           margin=margin_by_slot[k], **command_of(k))
         )
         sigma = plan.assignment[sigma]
     desired = Choreography(
         segments, limits=show.limits, collision=show.collision, name=show.name, home=home_order,
-        sync=mode if mode is not SyncMode.FULL else SyncMode.NONE, command_limits=envelope,
+        sync=mode if mode is not SyncMode.FULL else SyncMode.NONE, command_limits=envelope, setpoints=path,
     )
     if mode is SyncMode.FULL:
         assert response is not None
@@ -562,20 +601,23 @@ def plan_show(
 def with_full_sync(choreo: Choreography, response: FrequencyResponse) -> Choreography:
     """``choreo``'s desired motion with sync ``full``: the command is the band-limited inversion of
     the whole desired show through ``response`` (:data:`FULL_SYNC_MAX_AMPLIFICATION`, hold padding),
-    checked against ``choreo.command_limits``; deterministic. Plans nothing; returns a new choreography."""
+    faded out near the floor (:data:`~swarmchoreo.sync.compensate.FLOOR_FADE`), for the closed loop of
+    ``choreo.setpoints``; deterministic. Plans nothing; returns a new choreography. The command is
+    proven within ``choreo.command_limits`` by :meth:`Choreography.verify` (the certified engine on the
+    reference's B-spline), not here."""
     desired = choreo.desired_only()
     reference = compensate_reference(
         desired,
         response,
         t_start=desired.start,
         t_end=desired.end,
-        limits=desired.command_limits,
         pad_mode="hold",
         max_amplification=FULL_SYNC_MAX_AMPLIFICATION,
+        floor=desired.limits.box_min[2],
     )
     return Choreography(desired.segments, limits=desired.limits, collision=desired.collision, name=desired.name,
                         home=desired.home, sync=SyncMode.FULL, reference=reference,
-                        command_limits=desired.command_limits)
+                        command_limits=desired.command_limits, setpoints=desired.setpoints)
 
 
 def _run_all(
@@ -585,8 +627,8 @@ def _run_all(
     *,
     offset: int,
     total: int,
-) -> list[TransitionPlan]:
-    results: list[TransitionPlan | None] = [None] * len(jobs)
+) -> list[tuple[TransitionPlan, float]]:
+    results: list[tuple[TransitionPlan, float] | None] = [None] * len(jobs)
     if executor is None:
         for i, job in enumerate(jobs):
             results[i] = _run_job(job)

@@ -114,6 +114,88 @@ class DroneSafety:
 
 
 @dataclass(frozen=True)
+class CommandSafety:
+    """Certified figures of the COMMAND (what the drones are given) against the command envelope
+    ``limits`` (:meth:`~swarmchoreo.Limits.command_envelope`), segment by segment over the whole show:
+    proven upper bounds of speed, acceleration, tilt and thrust and a proven lower bound of the
+    margin to the envelope's box (m). ``sync`` and ``setpoints`` say how the command was made and for
+    which closed loop; ``violations`` name the segment in their context."""
+
+    sync: str
+    setpoints: str
+    peak_speed: float
+    peak_acceleration: float
+    peak_tilt_deg: float
+    peak_thrust: float
+    box_margin: float
+    limits: dict[str, Any]
+    violations: tuple[Violation, ...]
+
+    @property
+    def safe(self) -> bool:
+        return not self.violations
+
+    def markdown(self) -> list[str]:
+        """The report's section on the command."""
+        lim = self.limits
+        lines = [
+            f"## Command (sync {self.sync}, compensated for {self.setpoints} setpoints)",
+            "",
+            "What the drones are given, proven within the command envelope (the box grown on the sides and "
+            "the top, never below the floor; the vehicle's speed, acceleration, tilt and thrust): proven bounds, "
+            f"**{'within the envelope' if self.safe else 'OUTSIDE the envelope'}**.",
+            "",
+            "| figure | proven bound | envelope |",
+            "| --- | --- | --- |",
+            f"| peak speed (m/s) | {self.peak_speed:.3f} | {lim['max_velocity']:g} |",
+            f"| peak acceleration (m/s²) | {self.peak_acceleration:.3f} | {lim['max_acceleration']:g} |",
+            f"| peak tilt (deg) | {self.peak_tilt_deg:.1f} | {_fmt_opt(lim.get('max_tilt_deg'))} |",
+            f"| peak thrust (N) | {self.peak_thrust:.3f} | {_fmt_opt(lim.get('max_thrust'))} |",
+            f"| envelope box margin (m) | {self.box_margin:.4f} | >= 0 |",
+            "",
+        ]
+        if self.violations:
+            lines += [f"- **{v.kind}** ({v.context}): {v.message}" for v in self.violations]
+            lines.append("")
+        return lines
+
+
+def command_segments(choreo: Choreography) -> list[tuple[Any, Any]]:
+    """``(segment, command trajectory in show drone order over the segment's span)`` per segment."""
+    out = []
+    for seg in choreo.segments:
+        if choreo.reference is not None:
+            out.append((seg, choreo.reference.over(seg.start, seg.end)))
+        else:
+            traj, _ = flown(in_show_order(seg.command_trajectory, seg.order), seg.start, seg.end)
+            out.append((seg, traj))
+    return out
+
+
+def verify_command(choreo: Choreography) -> CommandSafety:
+    """Prove the command of ``choreo`` within its command envelope, segment by segment, with the one
+    certified engine (a whole-show compensated reference through its B-spline hull bounds)."""
+    lim = choreo.command_limits
+    violations: list[Violation] = []
+    checks = []
+    for seg, traj in command_segments(choreo):
+        res = check_segment(traj, limits=lim, collision=None)
+        checks.append(res)
+        violations += [dataclasses.replace(v, context=f"command, {seg.name}") for v in res.violations]
+    return CommandSafety(
+        sync=choreo.sync.value,
+        setpoints=choreo.setpoints.value,
+        peak_speed=max(c.peak_speed for c in checks),
+        peak_acceleration=max(c.peak_acceleration for c in checks),
+        peak_tilt_deg=max(c.peak_tilt_deg for c in checks),
+        peak_thrust=max(c.peak_thrust for c in checks),
+        box_margin=min(c.box_margin for c in checks),
+        limits=lim.to_dict(),
+        violations=tuple(violations),
+    )
+
+
+@dataclass(frozen=True)
 class SafetyReport:
     """Whole-show safety figures (see the module docstring for what is certified).
 
@@ -121,7 +203,9 @@ class SafetyReport:
     ``SEPARATION_REPORT_CAP``), ``closest`` the drones and time of the smallest sampled separation;
     peaks are proven upper bounds; ``box_margin`` (m) a proven lower bound of the distance to the
     flight box walls; ``continuity_error`` the largest relative jump of derivatives 0..4 at a
-    segment boundary; ``violations`` every failed requirement with drone ids and times.
+    segment boundary; ``violations`` every failed requirement of the desired motion with drone ids and
+    times; ``command`` the proof of the command against the command envelope (:class:`CommandSafety`).
+    ``safe`` holds when both are proven.
     """
 
     name: str
@@ -142,6 +226,7 @@ class SafetyReport:
     violations: tuple[Violation, ...]
     per_segment: tuple[SegmentSafety, ...]
     per_drone: tuple[DroneSafety, ...] = ()
+    command: CommandSafety | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary (non-finite values as ``None``: :mod:`swarmchoreo.core.jsonio`).
@@ -152,6 +237,9 @@ class SafetyReport:
         doc = asdict(self)
         doc["closest"] = _closest_dict(self.closest, n)
         doc["violations"] = [v.to_dict() for v in self.violations]
+        if self.command is not None:
+            doc["command"]["violations"] = [v.to_dict() for v in self.command.violations]
+            doc["command"]["safe"] = self.command.safe
         for seg, row in zip(self.per_segment, doc["per_segment"], strict=True):
             row["closest"] = _closest_dict(seg.closest, n)
         for d, row in zip(self.per_drone, doc["per_drone"], strict=True):
@@ -197,6 +285,8 @@ class SafetyReport:
             lines += ["## Violations", ""]
             lines += [f"- **{v.kind}**: {v.message}" for v in self.violations]
             lines.append("")
+        if self.command is not None:
+            lines += self.command.markdown()
         lines += [
             "## Per segment",
             "",
@@ -361,6 +451,7 @@ def verify_choreography(choreo: Choreography) -> SafetyReport:
         if v is not None:
             violations.append(v)
 
+    command = verify_command(choreo)
     best = min(per, key=lambda s: s.min_separation)
     sampled = min(c.min_separation_sampled for c in checks)
     lim = choreo.limits
@@ -368,7 +459,7 @@ def verify_choreography(choreo: Choreography) -> SafetyReport:
         name=choreo.name,
         n_drones=choreo.n_drones,
         duration=choreo.duration,
-        safe=not violations,
+        safe=not violations and command.safe,
         min_separation=best.min_separation,
         min_separation_sampled=sampled,
         closest=best.closest,
@@ -383,13 +474,16 @@ def verify_choreography(choreo: Choreography) -> SafetyReport:
         violations=tuple(violations),
         per_segment=tuple(per),
         per_drone=per_drone_figures(choreo),
+        command=command,
     )
 
 
 __all__ = [
     "CONTINUITY_TOLERANCE",
+    "CommandSafety",
     "DroneSafety",
     "SafetyReport",
     "SegmentSafety",
     "verify_choreography",
+    "verify_command",
 ]

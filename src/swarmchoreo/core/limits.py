@@ -20,6 +20,12 @@ from swarmchoreo.core.errors import LimitsError
 GRAVITY = 9.81
 """Standard gravity used for tilt and thrust figures, m/s^2."""
 
+THRUST_TO_WEIGHT = 1.25
+"""Collective thrust over weight of the command envelope: the weakest drone of a fleet whose mass and
+thrust vary by up to 10 % (the flown verification's fleet). The simulated Crazyflie 2.x
+(``cf2x_L250``: four rotors of at most 0.12 N lifting 31.9 g) has 1.53; with 10 % less thrust and 10 %
+more mass, 1.53 * 0.9 / 1.1 = 1.25. A command that asks for more makes that drone sink behind it."""
+
 
 def _vec3(value: ArrayLike, name: str, *, positive: bool = False) -> tuple[float, float, float]:
     arr = np.asarray(value, dtype=float)
@@ -126,28 +132,50 @@ class Limits:
         }
 
     def command_envelope(
-        self, *, max_velocity: float = 4.0, max_acceleration: float = 15.0, margin: float = 0.1
+        self,
+        *,
+        max_velocity: float = 4.0,
+        max_acceleration: float = 15.0,
+        max_tilt_deg: float = 60.0,
+        thrust_to_weight: float = THRUST_TO_WEIGHT,
+        margin: float = 0.1,
     ) -> Limits:
-        """The envelope a *command* must stay in (a compensated reference, not a motion the drones fly).
+        """The envelope a *command* must stay in (a compensated reference, not the motion the audience sees).
 
-        A lag-compensated reference leads and overshoots the desired motion, so it is held to the
-        vehicle's physical limits rather than the show's: speed up to ``max_velocity`` m/s and
-        acceleration up to ``max_acceleration`` m/s^2 (never below the show's own limits), no tilt or
-        thrust limit (with position setpoints the drone never flies the command itself), and the box
-        grown by ``margin`` m on every side (room for the phase lead of an inverted landing near the
-        floor). Defaults: a Crazyflie 2.x class vehicle. The desired motion is still proven against
-        the show's limits (``self``)."""
+        A lag-compensated command leads and overshoots the desired motion, so it is held to the
+        vehicle's limits rather than the show's, and both are proven (the desired motion against
+        ``self``):
+
+        * the box grown by ``margin`` m on the sides and the top, but never below the floor
+          (``box_min`` z): near the floor the correction fades out, so the controller never has to
+          reach below it;
+        * speed up to ``max_velocity`` m/s and acceleration up to ``max_acceleration`` m/s^2 (never
+          below the show's own limits): what a Crazyflie 2.x class vehicle tracks;
+        * tilt up to ``max_tilt_deg`` (never below the show's) and collective thrust up to
+          ``thrust_to_weight`` times the weight ``mass * g`` (never below the show's ``max_thrust``;
+          default :data:`THRUST_TO_WEIGHT`, all rotors at full speed). With full feed-forward the
+          firmware turns the commanded acceleration into attitude and thrust, so those are the
+          actuator limits the command must respect (60 degrees: far beyond where a Crazyflie's
+          attitude loop is tuned, well below where a thrust-limited vehicle cannot turn back).
+        """
         pad = float(margin)
         if not math.isfinite(pad) or pad < 0:
             raise LimitsError(f"margin must be >= 0 m, got {margin!r}")
+        lo = np.asarray(self.box_min) - pad
+        lo[2] = self.box_min[2]
+        tilt = max(float(max_tilt_deg), self.max_tilt_deg or 0.0)
+        ratio = float(thrust_to_weight)
+        if not math.isfinite(ratio) or ratio <= 1:
+            raise LimitsError(f"thrust_to_weight must be above 1 (the vehicle must hover), got {thrust_to_weight!r}")
+        thrust = max(ratio * self.mass * GRAVITY, self.max_thrust or 0.0)
         return Limits(
-            np.asarray(self.box_min) - pad,
+            lo,
             np.asarray(self.box_max) + pad,
             max(float(max_velocity), self.max_velocity),
             max(float(max_acceleration), self.max_acceleration),
-            None,
+            min(tilt, 89.0),
             self.mass,
-            None,
+            thrust,
         )
 
     @property

@@ -36,6 +36,24 @@ class SyncMode(StrEnum):
         return parse_enum(cls, value, "sync mode")
 
 
+class SetpointPath(StrEnum):
+    """What the flight controller is given, which decides the closed loop a command is compensated for.
+
+    ``POSITION``: position setpoints only (velocity and acceleration feed-forward zero), as in the
+    paper's experiments (a ``cmdPosition`` stream). ``FULL``: position, velocity and acceleration
+    (and the yaw and body rates they imply) fed forward: what the Crazyflie firmware's high-level
+    commander does with an uploaded trajectory (Crazyswarm2, Skybrush) and what a ``cmdFullState``
+    stream sends."""
+
+    POSITION = "position"
+    FULL = "full"
+
+    @classmethod
+    def parse(cls, value: str | SetpointPath) -> SetpointPath:
+        """The path named ``value``; :class:`ValueError` naming the valid ones otherwise."""
+        return parse_enum(cls, value, "setpoint path")
+
+
 def parse_enum(cls: type[E], value: str | E, what: str) -> E:
     """The member of the string enum ``cls`` whose value is ``value``; otherwise a
     :class:`ValueError` that says ``unknown <what> '<value>'`` and lists the valid values."""

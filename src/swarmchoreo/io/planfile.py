@@ -59,7 +59,7 @@ from swarmchoreo.core.errors import ChoreoError, PlanFileError, PlanMismatchErro
 from swarmchoreo.core.files import MANIFEST, PRODUCER, atomic_directory, is_temporary
 from swarmchoreo.core.jsonio import dumps
 from swarmchoreo.core.limits import Ellipsoid, Limits
-from swarmchoreo.core.types import SyncMode
+from swarmchoreo.core.types import SetpointPath, SyncMode
 from swarmchoreo.planning.outcome import FailureReason
 from swarmchoreo.planning.plan import TransitionPlan, TransitionReport
 from swarmchoreo.planning.trajectory import BernsteinTrajectory
@@ -100,6 +100,7 @@ def plan_arrays(choreo: Choreography) -> bytes:
         "version": VERSION,
         "name": choreo.name,
         "sync": choreo.sync,
+        "setpoints": choreo.setpoints,
         "limits": lim.to_dict(),
         "collision": list(choreo.collision.radii),
         "segments": [],
@@ -382,6 +383,10 @@ def read_plan(directory: str | Path, *, response: Any = None) -> Choreography:
     sync = data.field(meta, "sync", str)
     if sync not in {m.value for m in SyncMode}:
         raise data.error(f"meta.sync: unknown sync mode {sync!r}")
+    # plans written before the setpoint path was recorded were compensated for position setpoints
+    setpoints = meta.get("setpoints", SetpointPath.POSITION.value)
+    if setpoints not in {m.value for m in SetpointPath}:
+        raise data.error(f"meta.setpoints: unknown setpoint path {setpoints!r}")
     segments = _segments(data)
     n = int(segments[0].order.shape[0])
     home = None
@@ -431,6 +436,7 @@ def read_plan(directory: str | Path, *, response: Any = None) -> Choreography:
             name=name,
             home=home,
             sync=SyncMode.NONE if full else SyncMode(sync),
+            setpoints=setpoints,
         )
     except ChoreoError as exc:
         raise data.error(str(exc)) from None
@@ -544,6 +550,7 @@ def write_plan(
             "drones": choreo.n_drones,
             "duration": choreo.duration,
             "sync": choreo.sync,
+            "setpoints": choreo.setpoints,
             "safe": bool(report.safe),
             "min_separation": report.to_dict()["min_separation"],
             "segments": [{"name": s.name, "kind": s.kind, "start": s.start, "end": s.end} for s in choreo.segments],

@@ -17,7 +17,7 @@ Format, version 1 (full reference: ``docs/show-format.md``)::
     home: {type: grid, rows: 5, cols: 5, size: [4, 4], center: [0, 0, 0]}  # optional ground layout
     takeoff: {duration: 4}          # optional, needs home (default 4 s with home)
     landing: {duration: 4}          # optional, needs home (default 4 s with home)
-    sync: {mode: none}              # none | primitives | full (for the synchronization stage)
+    sync: {mode: full}              # full (default) | primitives | none: what is compensated for lag
     sequence:                       # primitive, transition, primitive, ..., primitive
       - wave:
           name: rolling             # optional, unique (default wave-1, ...)

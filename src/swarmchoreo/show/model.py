@@ -351,9 +351,12 @@ class PhaseSpec(_Spec):
 
 
 class SyncSpec(_Spec):
-    """Which references a later stage compensates for the drones' frequency response."""
+    """Which part of the command is compensated for the drones' closed-loop lag (default ``full``):
+    ``none`` commands the desired motion as it is; ``primitives`` (the paper) compensates each motion
+    primitive's modes, the transitions between them are planned but uncompensated; ``full``
+    compensates the whole show, transitions, takeoff and landing included."""
 
-    mode: Literal["none", "primitives", "full"] = "none"
+    mode: Literal["none", "primitives", "full"] = "full"
 
 
 class ShowSpec(_Spec):

@@ -13,8 +13,12 @@ Conventions as in :mod:`swarmchoreo.sim.plant`: SI units, rotor speeds in RPM, x
 body -> world, body rates in rad/s, arrays (N, ...) with the drone index first.
 
 :class:`PackageMellinger` calls the package functions (source of truth). :class:`FastMellinger`
-performs the same arithmetic with plain NumPy and per-drone reductions; it differs from the package
-only in three places, all equal up to rounding (checked to 1e-12 by the tests):
+performs the same arithmetic with plain NumPy and per-drone reductions, plus the firmware's thrust
+capping (``powerDistributionCap`` in ``power_distribution_quadrotor.c``: a saturating motor lowers
+every motor by its excess, so attitude control survives saturation; the package clips each motor on
+its own, and a drone asked for more thrust than it has then loses attitude and flips). Without
+saturation it differs from the package only in three places, all equal up to rounding (checked to
+1e-12 by the tests):
 
 * the desired attitude is passed to the attitude loop as a rotation matrix instead of the package's
   round trip matrix -> roll/pitch/yaw -> matrix;
@@ -166,6 +170,10 @@ class FastMellinger:
         # The package zeroes all motors when every PWM is exactly 0; for this mixing matrix (rows
         # summing to 0, full rank) that happens exactly when the thrust command is 0.
         running = (thrust != 0) if self.rows_sum_to_zero else ~np.all(pwms == 0, axis=-1)
+        # The firmware's thrust capping (power_distribution_quadrotor.c, powerDistributionCap): when a
+        # motor would exceed its maximum, every motor gives up that excess, so the torques (attitude
+        # control) are kept and only the collective thrust is cut. Without saturation this is a no-op.
+        pwms = pwms - np.maximum(pwms.max(axis=-1, keepdims=True) - self.pwm_max, 0.0)
         pwms = _clip(pwms, self.pwm_min, self.pwm_max)
         forces = _clip(pwms * self.pwm_to_force, self.thrust_min, self.thrust_max)
         forces = forces * running[:, None]

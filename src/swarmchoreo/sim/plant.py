@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from swarmchoreo.core.errors import SimulationError
 from swarmchoreo.core.types import FloatArray
 from swarmchoreo.sim import _deps
 
@@ -186,7 +187,17 @@ def _rotor_speed_at(force: float, curve: FloatArray) -> float:
     return (-b + float(np.sqrt(b * b - 4.0 * c * (a - force)))) / (2.0 * c)
 
 
-def plant_params(drone: str, *, n_drones: int, variation: float, rng: np.random.Generator) -> PlantParams:
+def parameter_scales(n_drones: int, variation: float, rng: np.random.Generator) -> FloatArray:
+    """Per-drone factors (N, 3) on mass, thrust curve and drag: ``1 + U(-variation, variation)`` drawn
+    from ``rng`` (row n belongs to drone n), or all 1 (nothing drawn) for ``variation == 0``."""
+    if variation > 0:
+        return np.asarray(1.0 + rng.uniform(-variation, variation, size=(n_drones, 3)))
+    return np.ones((n_drones, 3))
+
+
+def plant_params(
+    drone: str, *, n_drones: int, variation: float, rng: np.random.Generator, scale: FloatArray | None = None
+) -> PlantParams:
     """Load ``drone``'s first-principles parameters for ``n_drones`` drones.
 
     With ``variation > 0`` each drone gets one draw of three factors ``1 + u``, ``u ~ U(-variation,
@@ -194,13 +205,17 @@ def plant_params(drone: str, *, n_drones: int, variation: float, rng: np.random.
     do not depend on the swarm size): column 0 scales the mass, column 1 the whole thrust curve
     ``rpm2thrust``, column 2 the linear drag matrix. Inertia, arm length, yaw-torque curve and rotor
     time constants stay nominal. With ``variation == 0`` nothing is drawn and all factors are 1.
+    ``scale`` (N, 3) gives the factors instead of drawing them.
     """
     raw = _deps.load_params("first_principles", drone)
     p = {k: np.asarray(v, dtype=float) for k, v in raw.items()}
-    if variation > 0:
-        scale = 1.0 + rng.uniform(-variation, variation, size=(n_drones, 3))
+    if scale is None:
+        scale = parameter_scales(n_drones, variation, rng)
     else:
-        scale = np.ones((n_drones, 3))
+        scale = np.asarray(scale, dtype=float)
+        if scale.shape != (n_drones, 3) or not np.all(np.isfinite(scale)) or np.any(scale <= 0):
+            raise SimulationError(f"parameter scales must be positive, one row (mass, thrust, drag) per drone: "
+                                  f"(N, 3) = ({n_drones}, 3), got {scale.shape}")
     thrust_min, thrust_max = float(p["thrust_min"]), float(p["thrust_max"])
     return PlantParams(
         drone=drone,

@@ -35,7 +35,7 @@ from typing import Any, Literal, Protocol
 import numpy as np
 
 from swarmchoreo.core.errors import ChoreoError, SimulationError
-from swarmchoreo.core.types import FloatArray
+from swarmchoreo.core.types import FloatArray, IntArray
 from swarmchoreo.sim import _deps
 from swarmchoreo.sim.controller import ATTITUDE_RATE_HZ, POSITION_RATE_HZ, FastMellinger, PackageMellinger, _clip
 from swarmchoreo.sim.plant import (
@@ -106,20 +106,28 @@ class SimResult:
 class SetpointDelay:
     """Transport delay of the setpoint stream: a ring buffer of ``steps`` command periods.
 
-    ``push(sp)`` stores the setpoint streamed now and returns the one streamed ``steps`` pushes ago
-    (the ``initial`` setpoint until that many have been pushed). ``steps = 0`` is no delay.
+    ``push(sp)`` stores the setpoints (N, ...) streamed now and returns, per drone, the one streamed
+    ``steps`` pushes ago (the ``initial`` setpoint until that many have been pushed). ``steps`` is one
+    count for every drone or (N,) counts, one per drone; 0 is no delay.
     """
 
-    def __init__(self, initial: FloatArray, steps: int) -> None:
-        self._buf = np.repeat(np.asarray(initial, dtype=float)[None], steps + 1, axis=0)
-        self._steps = steps
+    def __init__(self, initial: FloatArray, steps: int | IntArray) -> None:
+        init = np.asarray(initial, dtype=float)
+        per = np.broadcast_to(np.asarray(steps, dtype=np.intp), init.shape[:1]).copy()
+        self._size = int(per.max(initial=0)) + 1
+        self._buf = np.repeat(init[None], self._size, axis=0)
+        self._steps = per
+        self._rows = np.arange(init.shape[0])
+        self._uniform = bool(np.all(per == per[0])) if per.size else True
         self._head = 0
 
     def push(self, setpoint: FloatArray) -> FloatArray:
-        size = self._steps + 1
         self._buf[self._head] = setpoint
-        out = self._buf[(self._head - self._steps) % size].copy()
-        self._head = (self._head + 1) % size
+        if self._uniform:
+            out = self._buf[(self._head - int(self._steps[0] if self._steps.size else 0)) % self._size].copy()
+        else:
+            out = self._buf[(self._head - self._steps) % self._size, self._rows]
+        self._head = (self._head + 1) % self._size
         return out
 
 
@@ -233,7 +241,7 @@ def simulate(
     t_end: float,
     drone: str = "cf2x_L250",
     setpoints: Literal["position", "full"] = "position",
-    delay: float = 0.02,
+    delay: float | FloatArray = 0.02,
     variation: float = 0.0,
     seed: int | np.random.Generator = 0,
 ) -> SimResult:
@@ -245,7 +253,8 @@ def simulate(
     ``<= t_end``. ``drone`` names a model with fitted parameters (``cf2x_L250``, ...). ``setpoints``:
     ``"position"`` streams positions only (velocity and acceleration feed-forward zero, as in the
     paper's experiments); ``"full"`` adds ``evaluate(t, 1)`` and ``evaluate(t, 2)`` as feed-forward.
-    ``delay`` >= 0 s is the transport delay of the setpoint stream, rounded to the 10 ms command
+    ``delay`` >= 0 s (one for all drones, or (N,), one per drone) is the transport delay of the
+    setpoint stream, rounded to the 10 ms command
     period. ``variation`` in [0, 0.5) draws per-drone factors ``1 + U(-variation, variation)`` on mass,
     thrust curve and drag (one draw per drone from ``seed``, an int or a ``numpy.random.Generator``);
     the controller keeps nominal values (configured with the drone's nominal mass). Yaw is held at 0.
@@ -272,19 +281,22 @@ def run_simulation(
     t_end: float,
     drone: str = "cf2x_L250",
     setpoints: str = "position",
-    delay: float = 0.02,
+    delay: float | FloatArray = 0.02,
     variation: float = 0.0,
     seed: int | np.random.Generator = 0,
     integrator: Literal["euler", "rk4"] = "euler",
     substeps: int = 1,
     backend: Literal["fast", "package"] = "fast",
+    parameter_scale: FloatArray | None = None,
 ) -> SimResult:
     """:func:`simulate` with the numerical choices exposed (for convergence checks and tests).
 
     ``integrator``: ``"euler"`` (semi-implicit Euler, default) or ``"rk4"`` (Lie-group RK4);
     ``substeps``: physics steps per 2 ms attitude step (physics rate ``500 * substeps`` Hz);
     ``backend``: ``"fast"`` (NumPy re-implementation) or ``"package"`` (calls ``drone_models`` and
-    ``drone_controllers`` every step; slow, the reference the fast path is tested against).
+    ``drone_controllers`` every step; slow, the reference the fast path is tested against);
+    ``parameter_scale`` (N, 3): the drones' factors on mass, thrust curve and drag, given instead of
+    drawn (then ``variation`` is not used).
     """
     name = _drone_name(drone)
     t0 = _finite(t_start, "t_start")
@@ -296,9 +308,12 @@ def run_simulation(
         raise SimulationError(
             f"the flight [{t0:g}, {t1:g}] s is shorter than one command period ({COMMAND_PERIOD * 1e3:g} ms)"
         )
-    lag = _finite(delay, "delay")
-    if lag < 0:
-        raise SimulationError(f"delay must be >= 0 s, got {lag:g}")
+    try:
+        lags = np.asarray(delay, dtype=float)
+    except (TypeError, ValueError):
+        raise SimulationError(f"delay must be a number of seconds or one per drone, got {delay!r}") from None
+    if lags.ndim > 1 or not np.all(np.isfinite(lags)) or np.any(lags < 0):
+        raise SimulationError(f"delay must be >= 0 s (one, or one per drone), got {np.atleast_1d(lags).tolist()[:5]}")
     var = _finite(variation, "variation")
     if not 0.0 <= var < 0.5:
         raise SimulationError(f"variation must be in [0, 0.5), got {var:g}")
@@ -326,8 +341,10 @@ def run_simulation(
         setpoint[:, :, 6:9] = _evaluate(reference, t, 2, n)
 
     rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(int(seed))
-    params = plant_params(name, n_drones=n, variation=var, rng=rng)
-    delay_steps = round(lag / COMMAND_PERIOD)
+    params = plant_params(name, n_drones=n, variation=var, rng=rng, scale=parameter_scale)
+    if lags.ndim == 1 and lags.shape != (n,):
+        raise SimulationError(f"delay has {lags.size} values but the reference has {n} drones")
+    delay_steps = np.rint(lags / COMMAND_PERIOD).astype(np.intp)
     out = _loop(
         _FastBackend(params) if backend == "fast" else _PackageBackend(params),
         params, setpoint, delay_steps, integrator, substeps,
@@ -340,9 +357,9 @@ def run_simulation(
     metadata: dict[str, Any] = {
         "drone": name,
         "setpoints": setpoints,
-        "delay": lag,
-        "delay_steps": delay_steps,
-        "delay_effective": delay_steps * COMMAND_PERIOD,
+        "delay": lags.tolist(),
+        "delay_steps": delay_steps.tolist(),
+        "delay_effective": (delay_steps * COMMAND_PERIOD).tolist(),
         "variation": var,
         "seed": seed if isinstance(seed, np.random.Generator) else int(seed),
         "integrator": f"{integ} at {ATTITUDE_RATE_HZ * substeps} Hz",
@@ -356,7 +373,7 @@ def run_simulation(
 
 
 def _loop(
-    be: _Backend, params: PlantParams, setpoint: FloatArray, delay_steps: int, integrator: str, substeps: int
+    be: _Backend, params: PlantParams, setpoint: FloatArray, delay_steps: IntArray, integrator: str, substeps: int
 ) -> dict[str, FloatArray]:
     n_samples, n = setpoint.shape[0], setpoint.shape[1]
     pos = setpoint[0, :, 0:3].copy()

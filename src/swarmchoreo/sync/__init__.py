@@ -13,6 +13,7 @@
 from importlib import resources
 
 from swarmchoreo.core.errors import CompensationError
+from swarmchoreo.core.types import SetpointPath
 from swarmchoreo.sync.compensate import (
     CompensatedReference,
     compensate,
@@ -34,21 +35,25 @@ from swarmchoreo.sync.identify import (
     read_flight_log,
 )
 from swarmchoreo.sync.model import MODEL_KINDS, AxisModel, ResponseModel
-from swarmchoreo.sync.response import AXES, CSV_COLUMNS, FrequencyResponse, unwrap_phase
+from swarmchoreo.sync.response import AXES, CSV_COLUMNS, FrequencyResponse, TableModel, unwrap_phase
 
 
-def default_response(drone: str = "cf2x_L250") -> FrequencyResponse:
-    """The built-in response of ``drone`` (position-only setpoints, 20 ms delay), identified on the
-    simulator with ``identify(drone=drone, frequencies_hz=0.1, 0.2, ..., 2.0)`` and shipped with the
-    package (``swarmchoreo/data/<drone>_position.csv``)."""
-    ref = resources.files("swarmchoreo") / "data" / f"{drone}_position.csv"
+def default_response(drone: str = "cf2x_L250", setpoints: SetpointPath | str = SetpointPath.FULL) -> FrequencyResponse:
+    """The built-in closed-loop response of ``drone`` for the setpoint path ``setpoints``
+    (:class:`~swarmchoreo.core.types.SetpointPath`: ``"full"``, the default, is what the firmware's
+    high-level commander flies from an uploaded trajectory and a full-state stream sends;
+    ``"position"`` position-only setpoints), identified on the simulator with a 20 ms delay by
+    ``identify(drone=drone, setpoints=setpoints, frequencies_hz=0.1, 0.2, ..., 2.0)`` and shipped
+    with the package (``swarmchoreo/data/<drone>_<setpoints>.csv``)."""
+    path = SetpointPath.parse(setpoints)
+    ref = resources.files("swarmchoreo") / "data" / f"{drone}_{path.value}.csv"
     if not ref.is_file():
         raise CompensationError(
-            f"no built-in frequency response for drone {drone!r}; identify one with "
+            f"no built-in frequency response for drone {drone!r} with {path.value} setpoints; identify one with "
             f"`swarmchoreo identify --drone {drone} -o response.csv`"
         )
-    with resources.as_file(ref) as path:
-        return FrequencyResponse.from_csv(path)
+    with resources.as_file(ref) as csv_path:
+        return FrequencyResponse.from_csv(csv_path)
 
 
 __all__ = [
@@ -64,6 +69,7 @@ __all__ = [
     "FrequencyResponse",
     "ResponseModel",
     "SineTestReference",
+    "TableModel",
     "compensate",
     "compensate_reference",
     "compensation_factors",

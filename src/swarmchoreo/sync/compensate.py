@@ -9,11 +9,11 @@ amplitudes, ``kappa (A sin(w t + phi) + B cos(w t + phi)) = A'' sin(w t) + B'' c
 so the result is again a :class:`~swarmchoreo.primitives.MotionPrimitive` (same centres).
 
 :func:`compensate_reference` goes beyond the paper and compensates a whole reference, transitions
-included, by band-limited inversion of the fitted model over the known future reference: the show is
+included, by band-limited inversion of the measured response over the known future reference: the show is
 known in advance, so the inversion may be non-causal. The reference is sampled on a uniform grid
 over ``[t_start - pad, t_end + pad]`` (outside ``[t_start, t_end]`` it is evaluated itself, or held at
 its end values), closed into a smooth periodic signal by a blend segment, transformed by FFT, divided
-by the model response ``H(j w)`` up to ``bandwidth_hz`` with a raised-cosine roll-off to zero over
+by the response ``H(j w)`` (by default the measured table, interpolated) up to ``bandwidth_hz`` with a raised-cosine roll-off to zero over
 ``rolloff_hz`` above it, and transformed back. The result is represented by a degree-7 interpolating
 B-spline (``scipy.interpolate.make_interp_spline``, C^6) through the compensated samples, so
 derivatives 0..6 are continuous (0..4 are what the simulators and exporters use).
@@ -34,13 +34,18 @@ from swarmchoreo.core.limits import GRAVITY, Limits
 from swarmchoreo.core.proof import ViolationKind, check_trajectory
 from swarmchoreo.core.types import FloatArray, drone_name
 from swarmchoreo.primitives import MotionPrimitive
-from swarmchoreo.sync.response import AXES, FrequencyResponse, ResponseModel, parse_axes
+from swarmchoreo.sync.response import AXES, FrequencyResponse, ResponseModel, TableModel, parse_axes
 
 _TOL = 1e-9
 COMMAND_BOX_TOLERANCE = 1e-3
 """Metres a fully compensated reference may pass a box wall: the band-limited inversion rings by
 micrometres around drones at rest on the floor, which is not a flight outside the space."""
 SPLINE_DEGREE = 7
+FLOOR_FADE = (0.02, 0.30)
+"""Heights (m) above the floor between which a whole-reference correction fades in: none below the
+first (a drone on its pad or just lifting off is commanded its desired motion, so the command never
+reaches below the floor), all of it above the second, a C-infinity blend of the desired height in
+between (the faded command stays as smooth as the reference)."""
 
 
 class Reference(Protocol):
@@ -200,7 +205,7 @@ def _smooth_step(u: FloatArray) -> FloatArray:
 
 
 def inverse_filter(
-    model: ResponseModel, f_hz: FloatArray, *, axis: int, bandwidth_hz: float, rolloff_hz: float
+    model: ResponseModel | TableModel, f_hz: FloatArray, *, axis: int, bandwidth_hz: float, rolloff_hz: float
 ) -> NDArray[np.complex128]:
     """Band-limited inverse ``taper(f) / H(j 2 pi f)`` of one axis at ``f_hz`` >= 0 (K,): ``taper`` is 1
     up to ``bandwidth_hz``, a raised cosine down to 0 over ``rolloff_hz`` above it, 0 beyond."""
@@ -224,7 +229,7 @@ class CompensatedReference:
     on the padded span ``[span[0], span[1]]`` (``[t_start - pad, t_end + pad]``) in absolute show
     time; outside it raises :class:`CompensationError`. Attributes: ``t_start``, ``t_end`` (s), ``span``,
     ``rate_hz`` (sample rate of the spline knots), ``bandwidth_hz``, ``rolloff_hz``, ``model`` (the
-    :class:`ResponseModel` inverted), ``axes`` (compensated axis indices), ``n_drones``, and over the
+    :class:`ResponseModel` or :class:`TableModel` inverted), ``axes`` (compensated axis indices), ``n_drones``, and over the
     samples in ``[t_start, t_end]``: ``peak_speed`` and ``peak_acceleration`` (N,) (m/s, m/s^2) and
     ``max_correction`` (N,), the largest distance between compensated and original position (m).
     """
@@ -241,7 +246,7 @@ class CompensatedReference:
         rate_hz: float,
         bandwidth_hz: float,
         rolloff_hz: float,
-        model: ResponseModel,
+        model: ResponseModel | TableModel,
         axes: tuple[int, ...],
         n_drones: int,
         peak_speed: FloatArray,
@@ -268,6 +273,10 @@ class CompensatedReference:
         return (f"CompensatedReference(drones={self.n_drones}, t={self.t_start:g}-{self.t_end:g} s, "
                 f"bandwidth={self.bandwidth_hz:g} Hz, axes={''.join(AXES[i] for i in self.axes)})")
 
+    def over(self, start: float, end: float) -> ReferenceWindow:
+        """This reference on ``[start, end]`` as a bounded trajectory for the certified engine."""
+        return ReferenceWindow(self, start, end)
+
     def evaluate(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
         """Compensated positions or their ``derivative``-th time derivative (from the spline
         coefficients): (T, N, 3) for ``t`` (T,), (N, 3) for a scalar."""
@@ -284,6 +293,84 @@ class CompensatedReference:
         return np.asarray(self._spline(np.clip(tt, lo, hi), nu=int(derivative)))
 
 
+class ReferenceWindow:
+    """A :class:`CompensatedReference` on ``[start, end]`` as a
+    :class:`~swarmchoreo.core.proof.BoundedTrajectory`, so the one certified engine proves the
+    command's envelope (box, speed, acceleration, tilt, thrust) in continuous time.
+
+    Bounds come from the convex-hull property of B-splines: on every knot interval a degree-k spline
+    (and each derivative, itself a spline) lies in the convex hull of the k + 1 coefficients active
+    there, so the coefficients active anywhere in the window bound the curve over the whole window."""
+
+    def __init__(self, reference: CompensatedReference, start: float, end: float) -> None:
+        lo, hi = reference.span
+        if not (lo - 1e-9 <= start < end <= hi + 1e-9):
+            raise CompensationError(f"window {start:g}-{end:g} s is outside the compensated span {lo:g}-{hi:g} s")
+        self.reference = reference
+        self.start = float(start)
+        self.end = float(end)
+        self.n_drones = reference.n_drones
+        self._coef: dict[int, FloatArray] = {}
+        self._knots = 0
+
+    def __repr__(self) -> str:
+        return f"ReferenceWindow({self.reference!r}, {self.start:g}-{self.end:g} s)"
+
+    def coefficients(self, derivative: int) -> FloatArray:
+        """The B-spline coefficients of the ``derivative``-th derivative active in the window, (M, N, 3)."""
+        if derivative not in self._coef:
+            spline = self.reference._spline if derivative == 0 else self.reference._spline.derivative(derivative)
+            t, k = spline.t, spline.k
+            n_coef = spline.c.shape[0]
+            first = int(np.clip(np.searchsorted(t, self.start, side="right") - 1, k, n_coef - 1))
+            last = int(np.clip(np.searchsorted(t, self.end, side="left") - 1, k, n_coef - 1))
+            self._coef[derivative] = np.asarray(spline.c[first - k : last + 1])
+            self._knots = max(self._knots, last - first + 1)
+        return self._coef[derivative]
+
+    def over(self, start: float, end: float) -> ReferenceWindow:
+        return ReferenceWindow(self.reference, start, end)
+
+    def sample(self, t: ArrayLike, drones: ArrayLike, derivative: int = 0) -> FloatArray:
+        """Drone ``drones[k]`` at ``t[k]`` for paired (K,) arrays -> (K, 3)."""
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        dd = np.asarray(drones, dtype=np.intp)
+        return np.asarray(self.reference.evaluate(tt, derivative)[np.arange(tt.size), dd])
+
+    def sample_difference(self, t: ArrayLike, i: ArrayLike, j: ArrayLike, derivative: int = 0) -> FloatArray:
+        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        x = self.reference.evaluate(tt, derivative)
+        rows = np.arange(tt.size)
+        return np.asarray(x[rows, np.asarray(i, dtype=np.intp)] - x[rows, np.asarray(j, dtype=np.intp)])
+
+    def position_bounds(self) -> tuple[FloatArray, FloatArray]:
+        c = self.coefficients(0)
+        return np.asarray(c.min(axis=0)), np.asarray(c.max(axis=0))
+
+    def axis_bounds(self, derivative: int) -> FloatArray:
+        if derivative >= SPLINE_DEGREE:
+            return np.zeros((self.n_drones, 3))
+        return np.asarray(np.abs(self.coefficients(derivative)).max(axis=0))
+
+    def norm_bound(self, derivative: int, drones: ArrayLike | None = None, scale: ArrayLike | None = None) -> FloatArray:
+        c = self.coefficients(derivative) if derivative < SPLINE_DEGREE else np.zeros((1, self.n_drones, 3))
+        if drones is not None:
+            c = c[:, np.asarray(drones, dtype=np.intp)]
+        s = np.ones(3) if scale is None else np.asarray(scale, dtype=float)
+        return np.asarray(np.linalg.norm(c * s, axis=-1).max(axis=0))
+
+    def relative_norm_bound(self, derivative: int, i: ArrayLike, j: ArrayLike, scale: ArrayLike | None = None) -> FloatArray:
+        c = self.coefficients(derivative) if derivative < SPLINE_DEGREE else np.zeros((1, self.n_drones, 3))
+        s = np.ones(3) if scale is None else np.asarray(scale, dtype=float)
+        d = (c[:, np.asarray(i, dtype=np.intp)] - c[:, np.asarray(j, dtype=np.intp)]) * s
+        return np.asarray(np.linalg.norm(d, axis=-1).max(axis=0))
+
+    def suggested_samples(self) -> int:
+        """Two samples per knot interval in the window, at least 64."""
+        self.coefficients(0)
+        return max(64, 2 * self._knots)
+
+
 def compensate_reference(
     reference: Reference,
     response: FrequencyResponse,
@@ -298,16 +385,20 @@ def compensate_reference(
     pad: float = 5.0,
     blend: float = 2.0,
     pad_mode: str = "reference",
-    model: ResponseModel | None = None,
+    model: ResponseModel | TableModel | None = None,
     max_amplification: float = 10.0,
     chunk: int = 64,
+    floor: float | None = None,
 ) -> CompensatedReference:
     """Compensate a whole reference (primitives and transitions) by band-limited model inversion.
 
     ``reference.evaluate(t (T,), derivative=0)`` must give (T, N, 3) positions (m) at absolute show
-    times (s). The inverted model is ``model``, else ``response.model``, else ``response.fit_model()``.
+    times (s). The inverted model is ``model`` (e.g. ``response.resolved_model()``, a fitted
+    :class:`ResponseModel`), by default the measured table itself (:class:`TableModel`: linear
+    interpolation, as the paper compensates, anchored at ``H(0) = 1``).
     ``bandwidth_hz`` is where the raised-cosine roll-off of width ``rolloff_hz`` starts; by default the
-    lowest of the highest measured frequencies of the compensated axes, lowered to below the first
+    lowest of the highest measured frequencies of the compensated axes (minus ``rolloff_hz`` for the
+    table, so the roll-off ends where the measurements do), lowered to below the first
     frequency where the model gain drops under ``1 / max_amplification`` (so the in-band amplification
     stays under ``max_amplification``; ignored when ``bandwidth_hz`` is given); ``axes`` (e.g. ``"xz"``) are
     compensated, the others pass through unchanged. ``pad`` s on each side of ``[t_start, t_end]``
@@ -319,7 +410,9 @@ def compensate_reference(
     in the box and within ``max_velocity`` / ``max_acceleration`` (and ``max_tilt_deg`` /
     ``max_thrust`` when set, from ``a + g e_z``); otherwise
     :class:`CompensationError` names the earliest offending time, the drone and the limit
-    (attributes ``time``, ``drone``, ``limit``).
+    (attributes ``time``, ``drone``, ``limit``). With ``floor`` (m, the height of the floor) the
+    correction fades out near it (:data:`FLOOR_FADE`): takeoff, landing and drones resting on the
+    floor are commanded their desired motion there.
     """
     t_start, t_end = float(t_start), float(t_end)
     if not (math.isfinite(t_start) and math.isfinite(t_end)) or t_end <= t_start:
@@ -341,7 +434,7 @@ def compensate_reference(
     if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
         raise CompensationError(f"chunk must be a positive integer, got {chunk!r}")
     ax = parse_axes(axes)
-    mdl = model if model is not None else response.resolved_model()
+    mdl = model if model is not None else TableModel(response)
     for i in ax:
         if not np.isfinite(mdl.gain[i]):
             raise CompensationError(f"the response model has no parameters for axis {AXES[i]}; "
@@ -356,6 +449,8 @@ def compensate_reference(
             else:
                 raise CompensationError(f"axis {AXES[i]} has no measured range: pass bandwidth_hz")
         bw = float(min(highs))
+        if isinstance(mdl, TableModel):
+            bw -= rolloff_hz  # the roll-off ends at the table's top: nothing is extrapolated
         # keep the amplification 1 / |H| below max_amplification inside the band
         for i in ax:
             fgrid = np.linspace(0.0, bw, max(2, math.ceil(bw / 1e-3) + 1))
@@ -369,6 +464,13 @@ def compensate_reference(
         bw = float(bandwidth_hz)
     if not math.isfinite(bw) or bw <= 0:
         raise CompensationError(f"bandwidth_hz must be > 0, got {bandwidth_hz}")
+    if isinstance(mdl, TableModel):
+        top = float(np.min(mdl.fitted_range_hz[list(ax), 1]))
+        if bw + rolloff_hz > top * (1 + 1e-9):
+            raise CompensationError(
+                f"bandwidth_hz + rolloff_hz = {bw + rolloff_hz:g} Hz reaches above the highest measured frequency "
+                f"{top:g} Hz; lower them or pass a fitted model (model=response.resolved_model())"
+            )
     if 2.0 * (bw + rolloff_hz) >= rate_hz:
         raise CompensationError(
             f"rate_hz {rate_hz:g} must exceed twice bandwidth_hz + rolloff_hz = {2 * (bw + rolloff_hz):g} Hz"
@@ -405,6 +507,10 @@ def compensate_reference(
             y[:, sl, i] = irfft(rfft(x[:, sl, i], axis=0) * filt, n_total, axis=0)
     if not np.all(np.isfinite(y)):
         raise CompensationError("the compensated reference is not finite (model response too small in band?)")
+    if floor is not None:
+        low, high = FLOOR_FADE
+        weight = _smooth_step((x[..., 2] - float(floor) - low) / (high - low))[..., None]
+        y = x + weight * (y - x)
 
     grid = ts[:n_keep]
     spline = make_interp_spline(grid, y[:n_keep], k=SPLINE_DEGREE, axis=0)

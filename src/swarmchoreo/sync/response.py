@@ -139,6 +139,9 @@ class FrequencyResponse:
     def __setattr__(self, key: str, value: Any) -> None:
         raise AttributeError("FrequencyResponse is immutable")
 
+    def __reduce__(self) -> Any:  # immutable slots: rebuilt through the constructor (process pools)
+        return (_rebuild_response, (self.frequencies_hz, self.gain, self.phase, self.model, self.source))
+
     def __repr__(self) -> str:
         parts = []
         for i in self.measured_axes:
@@ -335,6 +338,57 @@ class FrequencyResponse:
                 gain[i, k] = g
                 phase[i, k] = ph
         return cls(grid, gain, phase, source=source or str(p))
+
+
+def _rebuild_response(f: FloatArray, gain: FloatArray, phase: FloatArray, model: ResponseModel | None,
+                      source: str) -> FrequencyResponse:
+    return FrequencyResponse(f, gain, phase, model=model, source=source)
+
+
+class TableModel:
+    """The measured table of a :class:`FrequencyResponse` as the model that
+    :func:`~swarmchoreo.sync.compensate_reference` inverts (its default): ``H`` is interpolated
+    linearly in gain and in unwrapped phase between measured points, as :meth:`FrequencyResponse.at`
+    does and as the paper compensates, and between 0 Hz and the lowest measured frequency towards
+    ``H(0) = 1`` (a position-controlled drone reaches a constant setpoint). It is defined from 0 Hz up
+    to the highest measured frequency of each axis (``fitted_range_hz``), so the inversion never uses
+    a model's extrapolation or its fitting error: on the closed loop with full feed-forward, whose
+    gain peaks near 1.8 at 0.7 Hz, the default fitted model is up to 30 % off the table.
+    ``gain`` (3,) is the DC gain (1, NaN for an axis without measurements)."""
+
+    kind = "table"
+
+    def __init__(self, response: FrequencyResponse) -> None:
+        self.source = response
+        self._axes: list[tuple[FloatArray, FloatArray, FloatArray] | None] = []
+        rng = np.full((3, 2), np.nan)
+        for i in range(3):
+            fm, gm, pm = response.measured(axis=i)
+            if fm.size == 0:
+                self._axes.append(None)
+                continue
+            self._axes.append((np.r_[0.0, fm], np.r_[1.0, gm], np.r_[0.0, pm]))
+            rng[i] = (0.0, float(fm[-1]))
+        self.fitted_range_hz = rng
+        self.gain = np.where(np.isfinite(rng[:, 1]), 1.0, np.nan)
+
+    def __repr__(self) -> str:
+        return f"TableModel({self.source!r})"
+
+    def response(self, f_hz: ArrayLike, *, axis: int | str) -> ComplexArray:
+        """Complex ``H(j 2 pi f)`` of one axis at ``f_hz`` >= 0 (K,), within the measured range."""
+        i = axis_index(axis)
+        data = self._axes[i]
+        if data is None:
+            raise CompensationError(f"the frequency response has no measurements for axis {AXES[i]}")
+        f, _ = _frequencies(f_hz)
+        fm, gm, pm = data
+        if np.any(f > fm[-1] * (1 + _RANGE_TOL)):
+            raise CompensationError(
+                f"frequency {float(f.max()):g} Hz is above the highest measured frequency {fm[-1]:g} Hz of axis "
+                f"{AXES[i]}"
+            )
+        return np.asarray(np.interp(f, fm, gm) * np.exp(1j * np.interp(f, fm, pm)))
 
 
 def unwrap_phase(phase: ArrayLike) -> FloatArray:

@@ -1,0 +1,157 @@
+"""What the swarm did when the command was flown: the records of the flown verification.
+
+The proof (:mod:`swarmchoreo.choreography.proof`) certifies the DESIRED motion and the COMMAND; the
+FLOWN motion is what closed-loop simulations of imperfect drones do with that command.
+:func:`swarmchoreo.sim.fly_verification` flies a show ``K`` times (every drone with its own mass,
+thrust and drag, every drone with its own setpoint delay) and returns a :class:`FlownCheck`; the
+safety report carries it (:meth:`~swarmchoreo.choreography.proof.SafetyReport.with_flown`), and a
+show whose flown separation falls below 1 in any run is not reported safe.
+
+Every figure here is MEASURED on samples of simulated flights (not a bound): separations in
+ellipsoid units of the show's collision radii over every pair at the simulation rate, box excursions
+and tracking errors in metres against the desired motion. Drone ids are 0-based show ids; reports
+name them ``cf01``..
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from swarmchoreo.core.jsonio import jsonable
+from swarmchoreo.core.types import drone_name
+
+
+@dataclass(frozen=True)
+class FlownSegment:
+    """Tracking error ``||flown - desired||`` (m) over one segment of one run: RMS and max."""
+
+    name: str
+    kind: str
+    rms: float
+    max: float
+
+
+@dataclass(frozen=True)
+class FlownRun:
+    """One simulated flight of the whole show.
+
+    ``run`` (0-based) is its index (run ``k`` of a check with seed ``s`` drew its drones from
+    ``SeedSequence(s, spawn_key=(k,))``); ``delay_range`` (s) the smallest and largest
+    setpoint delay of its drones; ``min_separation`` the smallest flown separation over every pair and
+    sample with its ``closest`` drones and ``time``; ``box_excursion`` (m, >= 0) the farthest any drone
+    flew outside the flight box (``box_drone`` at ``box_time``; 0 inside); ``rms``/``max`` the
+    tracking error over the whole show and ``segments`` per segment."""
+
+    run: int
+    delay_range: tuple[float, float]
+    min_separation: float
+    closest: tuple[int, int]
+    time: float
+    box_excursion: float
+    box_drone: int
+    box_time: float
+    rms: float
+    max: float
+    segments: tuple[FlownSegment, ...]
+
+    def to_dict(self, n_drones: int) -> dict[str, Any]:
+        return {
+            "run": self.run + 1, "delay_range": list(self.delay_range),
+            "min_separation": self.min_separation,
+            "closest": [drone_name(d, n_drones) for d in self.closest], "closest_indices": list(self.closest),
+            "time": self.time, "box_excursion": self.box_excursion, "box_drone": drone_name(self.box_drone, n_drones),
+            "box_time": self.box_time, "rms": self.rms, "max": self.max,
+            "segments": [vars(s) for s in self.segments],
+        }
+
+
+@dataclass(frozen=True)
+class FlownCheck:
+    """The flown verification of a show: ``runs`` (:class:`FlownRun`), flown through the setpoint
+    path ``setpoints`` with per-drone parameters scaled by up to ``variation`` (fraction) and per-drone
+    setpoint delays drawn uniformly from ``delay_range`` (s), sampled at ``rate_hz``; ``baseline`` is
+    the RMS tracking error (m) of the uncompensated desired motion flown by the drones of run 0
+    (``None`` when not flown), the figure the compensation is compared with."""
+
+    runs: tuple[FlownRun, ...]
+    setpoints: str
+    variation: float
+    delay_range: tuple[float, float]
+    rate_hz: float
+    n_drones: int
+    seed: int
+    baseline_rms: float | None = None
+
+    @property
+    def worst(self) -> FlownRun:
+        """The run with the smallest flown separation."""
+        return min(self.runs, key=lambda r: r.min_separation)
+
+    @property
+    def min_separation(self) -> float:
+        return self.worst.min_separation
+
+    @property
+    def safe(self) -> bool:
+        """Every run keeps every pair at least 1 apart."""
+        return all(r.min_separation >= 1.0 for r in self.runs)
+
+    @property
+    def rms(self) -> float:
+        """The worst run's whole-show RMS tracking error (m)."""
+        return max(r.rms for r in self.runs)
+
+    def describe_worst(self) -> str:
+        w = self.worst
+        i, j = w.closest
+        return (f"flown separation {w.min_separation:.3f} ({drone_name(i, self.n_drones)} and "
+                f"{drone_name(j, self.n_drones)} at t = {w.time:.2f} s, run {w.run + 1} of {len(self.runs)})")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dict(jsonable({
+            "runs": [r.to_dict(self.n_drones) for r in self.runs],
+            "setpoints": self.setpoints, "variation": self.variation, "delay_range": list(self.delay_range),
+            "rate_hz": self.rate_hz, "seed": self.seed, "safe": self.safe, "min_separation": self.min_separation,
+            "worst_run": self.worst.run, "rms": self.rms, "baseline_rms": self.baseline_rms,
+            "units": "measured on simulated flights: separations in ellipsoid units (>= 1 separated), "
+                     "errors and excursions in m",
+        }))
+
+    def markdown(self, accepted: bool = False) -> list[str]:
+        """The report's section on the flown runs."""
+        n = self.n_drones
+        verdict = ("every run keeps separation >= 1" if self.safe else
+                   f"**separation below 1**: {self.describe_worst()}"
+                   + (" — accepted by the user (--accept-flown)" if accepted else ""))
+        lines = [
+            f"## Flown ({len(self.runs)} simulated runs, measured)",
+            "",
+            f"The command flown in closed loop through {self.setpoints} setpoints by drones whose mass, thrust and "
+            f"drag are each scaled by up to ±{100 * self.variation:g} % and whose setpoint delays are drawn from "
+            f"{1e3 * self.delay_range[0]:g}–{1e3 * self.delay_range[1]:g} ms, sampled at {self.rate_hz:g} Hz "
+            f"(measured values, not bounds): {verdict}.",
+            "",
+        ]
+        if self.baseline_rms is not None:
+            lines += [f"Uncompensated (sync none) on the drones of run 1: RMS tracking error "
+                      f"{100 * self.baseline_rms:.1f} cm over the whole show.", ""]
+        lines += [
+            "| run | min separation | drones | at t (s) | box excursion (m) | RMS error (cm) | max error (cm) |",
+            "| --- | --- | --- | --- | --- | --- | --- |",
+        ]
+        for r in self.runs:
+            i, j = r.closest
+            lines.append(
+                f"| {r.run + 1} | {r.min_separation:.3f} | {drone_name(i, n)}, {drone_name(j, n)} | {r.time:.2f} | "
+                f"{r.box_excursion:.3f} | {100 * r.rms:.2f} | {100 * r.max:.1f} |"
+            )
+        w = self.worst
+        lines += ["", f"Tracking error per segment in run {w.run + 1} (the closest run):", "",
+                  "| segment | kind | RMS (cm) | max (cm) |", "| --- | --- | --- | --- |"]
+        lines += [f"| {s.name} | {s.kind} | {100 * s.rms:.2f} | {100 * s.max:.1f} |" for s in w.segments]
+        lines.append("")
+        return lines
+
+
+__all__ = ["FlownCheck", "FlownRun", "FlownSegment"]
