@@ -1,4 +1,4 @@
-"""Time `swarmchoreo demo` end to end (plan, proof, three exports, figures, viewer, simulation).
+"""Time `swarmchoreo demo` end to end (plan, proof, 4 flown runs, three exports, figures, viewer).
 
 Target: <= 60 s of work after installation. Prints the median of --repeat runs and the per-stage
 times of the last one. Run: `.venv/bin/python bench/demo.py --repeat 3`.

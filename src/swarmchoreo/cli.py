@@ -370,6 +370,20 @@ SyncOpt = Annotated[
     str | None,
     typer.Option("--sync", help="Override the show's sync mode: none, primitives or full.", show_default=False),
 ]
+FlownOpt = Annotated[
+    int,
+    typer.Option("--flown", metavar="K", help="Fly the proven show K times in closed-loop simulation (±10 % drones, "
+                 "10-40 ms delays) before calling it safe; 0 skips it."),
+]
+AcceptFlownOpt = Annotated[
+    bool,
+    typer.Option("--accept-flown", help="Accept a show whose flown separation falls below 1 (the report records it)."),
+]
+SetpointsOpt = Annotated[
+    str,
+    typer.Option("--setpoints", help="The setpoint path the command is compensated for and flown through: full "
+                 "(uploaded trajectories, full-state streams) or position."),
+]
 ResponseOpt = Annotated[
     Path | None,
     typer.Option(
@@ -458,11 +472,47 @@ def _summary(report: Any) -> str:
     )
 
 
+def _flown_lines(report: Any) -> list[str]:
+    """What the flown runs showed, for the console (empty when the show was not flown)."""
+    f = report.flown
+    if f is None:
+        return []
+    rms = [r.rms for r in f.runs]
+    line = (f"flown in {len(f.runs)} simulated runs (±{100 * f.variation:g} % drones, "
+            f"{1e3 * f.delay_range[0]:g}-{1e3 * f.delay_range[1]:g} ms delays, measured): min separation "
+            f"{f.min_separation:.3f}, RMS tracking error {100 * min(rms):.1f}-{100 * max(rms):.1f} cm")
+    if f.baseline_rms is not None:
+        line += f" (uncompensated: {100 * f.baseline_rms:.1f} cm)"
+    return [line]
+
+
+def _verdict(path: Path, out: Path, report: Any) -> ExitCode:
+    """Print the verdict of a planned show and return its exit code (3 unless safe)."""
+    if not report.proven:
+        message(
+            f"{path}: planned but UNSAFE ({len(report.violations) + len(report.command.violations)} violation(s)); "
+            f"report in {out / 'safety.md'}; no flight files written"
+        )
+        _print_violations(report)
+        return ExitCode.UNSAFE
+    for line in _flown_lines(report):
+        message(line)
+    if not report.safe:
+        message(f"{path}: proven, but NOT SAFE when flown: {report.flown.describe_worst()}; report in "
+                f"{out / 'safety.md'}. Fix the show, or pass --accept-flown to accept it (the report records it)")
+        return ExitCode.UNSAFE
+    if report.flown_accepted:
+        message(f"{path}: proven; the flown separation below 1 was ACCEPTED with --accept-flown (recorded in "
+                f"{out / 'safety.md'})")
+    return ExitCode.OK
+
+
 def _print_violations(report: Any, limit: int = 20) -> None:
-    for v in report.violations[:limit]:
+    found = [*report.violations, *(report.command.violations if report.command is not None else ())]
+    for v in found[:limit]:
         message(f"  {v.message}")
-    if len(report.violations) > limit:
-        message(f"  ... and {len(report.violations) - limit} more (see safety.md)")
+    if len(found) > limit:
+        message(f"  ... and {len(found) - limit} more (see safety.md)")
 
 
 def _do_plan(
@@ -473,10 +523,19 @@ def _do_plan(
     response: Path | None,
     scheduler: str | None,
     workers: int | None,
+    flown: int = 4,
+    accept_flown: bool = False,
+    setpoints: str = "full",
 ) -> ExitCode:
     from swarmchoreo.workflows import plan_and_prove
 
     mode = _sync_option(sync)
+    if setpoints not in ("full", "position"):
+        error(f"--setpoints: unknown setpoint path {setpoints!r}: use full or position")
+        return ExitCode.INVALID
+    if flown < 0:
+        error(f"--flown: the number of flown runs must be >= 0, got {flown}")
+        return ExitCode.INVALID
     with _StageProgress() as progress:
         result = plan_and_prove(
             path,
@@ -487,15 +546,14 @@ def _do_plan(
             scheduler=scheduler,
             workers=workers,
             progress=progress,
+            flown=flown,
+            accept_flown=accept_flown,
+            setpoints=setpoints,
         )
     report = result.report
-    if not report.safe:
-        message(
-            f"{path}: planned but UNSAFE ({len(report.violations)} violation(s)); report in {out / 'safety.md'}; "
-            "no flight files written"
-        )
-        _print_violations(report)
-        return ExitCode.UNSAFE
+    code = _verdict(path, out, report)
+    if code is not ExitCode.OK:
+        return code
     message(f"{path}: planned and proven safe: {_summary(report)}")
     message(f"wrote {out} (export with `swarmchoreo export {out} --format crazyswarm|setpoints|skyc`)")
     return ExitCode.OK
@@ -521,11 +579,16 @@ def plan(
         int | None,
         typer.Option("--workers", help="Local worker processes (default: one per core).", show_default=False),
     ] = None,
+    flown: FlownOpt = 4,
+    accept_flown: AcceptFlownOpt = False,
+    setpoints: SetpointsOpt = "full",
 ) -> None:
-    """Plan a whole show, prove it safe and write the plan, safety report and figures to DIR.
+    """Plan a whole show, prove it safe, fly it in simulation and write the plan, safety report and
+    figures to DIR.
 
-    Exit 0 planned and safe; 2 invalid input; 3 planned but unsafe (report written, no flight files)."""
-    run(lambda: _do_plan(show, out, overwrite, sync, response, scheduler, workers))
+    Exit 0 planned, proven and flown safe; 2 invalid input; 3 planned but unsafe, or flown closer than
+    the collision ellipsoid (report written)."""
+    run(lambda: _do_plan(show, out, overwrite, sync, response, scheduler, workers, flown, accept_flown, setpoints))
 
 
 # -- export -----------------------------------------------------------------------------------------
@@ -794,25 +857,23 @@ def bench_transitions(
 
 
 # -- demo -------------------------------------------------------------------------------------------
-def _do_demo(out: Path, overwrite: bool) -> ExitCode:
+def _do_demo(out: Path, overwrite: bool, flown: int) -> ExitCode:
     from swarmchoreo.workflows import demo
 
+    if flown < 0:
+        error(f"--flown: the number of flown runs must be >= 0, got {flown}")
+        return ExitCode.INVALID
     with _StageProgress() as progress:
-        result = demo(out, overwrite=overwrite, progress=progress)
+        result = demo(out, overwrite=overwrite, progress=progress, flown=flown)
     show = result.plan.show
     report = result.plan.report
-    message(f"built-in show {show.name!r}: {show.n_drones} drones, {show.duration:g} s")
+    message(f"built-in show {show.name!r}: {show.n_drones} drones, {show.duration:g} s, sync {show.sync_mode}")
     for exp in result.exports:
         message(_export_line(exp))
     message(f"viewer: {result.viewer}")
-    if result.simulation is not None:
-        for line in _tracking_lines(result.simulation.runs):
-            message(line)
-        message(f"simulation report: {result.simulation.out / 'tracking.md'}")
-    if not report.safe:
-        message(f"the built-in show is NOT proven safe: see {out / 'safety.md'}")
-        _print_violations(report)
-        return ExitCode.UNSAFE
+    code = _verdict(Path("the built-in show"), out, report)
+    if code is not ExitCode.OK:
+        return code
     message(f"proven safe: {_summary(report)}")
     message(f"wrote {out} in {result.elapsed:.1f} s (open {out / 'viewer.html'} in a browser)")
     return ExitCode.OK
@@ -822,10 +883,11 @@ def _do_demo(out: Path, overwrite: bool) -> ExitCode:
 def demo(
     out: Annotated[Path, typer.Option("-o", "--out", metavar="DIR", help="Output directory.")] = Path("demo-out"),
     overwrite: Overwrite = False,
+    flown: FlownOpt = 4,
 ) -> None:
     """Run the built-in show end to end: the paper's one-minute 25-drone performance, planned, proven safe,
-    exported in all three formats, with report, figures and viewer."""
-    run(lambda: _do_demo(out, overwrite))
+    flown in simulation, exported in all three formats, with report, figures and viewer."""
+    run(lambda: _do_demo(out, overwrite, flown))
 
 
 # -- entry point ------------------------------------------------------------------------------------

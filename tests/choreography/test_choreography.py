@@ -22,6 +22,7 @@ space: {min: [-2.5, -2.5, 0.0], max: [2.5, 2.5, 2.5]}
 collision: {radii: [0.28, 0.28, 0.85]}
 limits: {max_velocity: 3.0, max_acceleration: 12.0, max_tilt_deg: 40}
 home: {type: grid, rows: 3, cols: 3, size: [2, 2], center: [0, 0, 0]}
+sync: {mode: none}
 sequence:
   - wave:
       name: rolling
@@ -158,7 +159,7 @@ def test_primitives_pickle_for_process_pools(show: sc.Show) -> None:
 def test_sync_primitives_commands_compensated_references(show: sc.Show, choreo: Choreography) -> None:
     from swarmchoreo.sync import compensation_factors, default_response
 
-    synced = loads_show(SHOW.replace("sequence:", "sync: {mode: primitives}\nsequence:"), file="synced.yaml")
+    synced = loads_show(SHOW.replace("sync: {mode: none}", "sync: {mode: primitives}"), file="synced.yaml")
     comp = sc.plan_show(synced, executor=ThreadPoolExecutor(2))
     assert comp.sync is SyncMode.PRIMITIVES and comp.success
     response = default_response()
@@ -171,7 +172,7 @@ def test_sync_primitives_commands_compensated_references(show: sc.Show, choreo: 
     # The z amplitude of the wave is scaled by 1/|H(j w)| in z (paper eq. 7).
     amp = np.hypot(commanded.sin_amplitudes[0, :, 2], commanded.cos_amplitudes[0, :, 2])
     np.testing.assert_allclose(amp, kappa[0, 2] * np.abs(wave.sin_amplitudes[0, :, 2]), rtol=1e-12)
-    assert kappa[0, 2] > 1.0
+    assert abs(kappa[0, 2] - 1.0) > 0.02  # a real correction (full feed-forward overshoots at 0.5 Hz: kappa < 1)
     # Same desired plans as without sync, command plans with the same assignments.
     for a, b in zip(choreo.plans, comp.plans, strict=True):
         np.testing.assert_array_equal(a.control_points, b.control_points)
@@ -196,9 +197,8 @@ def test_a_choreography_is_immutable(choreo: Choreography) -> None:
 
 
 def test_sync_full_commands_a_feasible_compensated_reference(choreo: Choreography) -> None:
-    # Without takeoff and landing: the inverted reference leads the motion, and near the floor that
-    # lead can dip below the box (plan_show then refuses with a CompensationError naming time and drone).
-    text = SHOW.replace("sequence:", "sync: {mode: full}\nsequence:")
+    # Without takeoff and landing (the floor fade is tested with them in test_flight_safety).
+    text = SHOW.replace("sync: {mode: none}", "sync: {mode: full}")
     text = "\n".join(line for line in text.splitlines() if not line.startswith("home:"))
     synced = loads_show(text, file="synced.yaml")
     full = sc.plan_show(synced, executor=ThreadPoolExecutor(2))
@@ -209,14 +209,12 @@ def test_sync_full_commands_a_feasible_compensated_reference(choreo: Choreograph
     assert ref.evaluate(t).shape == (50, 9, 3)
     # The correction leads the motion: it differs from the desired motion where the drones move.
     assert np.max(np.abs(ref.evaluate(t) - full.evaluate(t))) > 0.01
-    # One amplification constant: the band ends where the model gain falls to 1/FULL_SYNC_MAX_AMPLIFICATION.
+    # The measured table is inverted; its roll-off ends at the highest measured frequency (2 Hz), and the
+    # full feed-forward loop never falls to 1/FULL_SYNC_MAX_AMPLIFICATION below it.
     model, bw = full.reference.model, full.reference.bandwidth_hz
-
-    def gain(f: float, axis: int) -> float:
-        return abs(complex(model.response(np.array([f]), axis=axis)[0]))
-
-    assert all(gain(bw, i) >= 1.0 / FULL_SYNC_MAX_AMPLIFICATION for i in full.reference.axes)
-    assert any(gain(bw + 0.002, i) < 1.0 / FULL_SYNC_MAX_AMPLIFICATION for i in full.reference.axes)
+    assert model.kind == "table" and bw + full.reference.rolloff_hz == pytest.approx(2.0)
+    gains = [abs(model.response(np.linspace(0, 2.0, 201), axis=i)) for i in full.reference.axes]
+    assert min(float(g.min()) for g in gains) >= 1.0 / FULL_SYNC_MAX_AMPLIFICATION
     # The command stays inside the command envelope (the show's box grown by 0.1 m).
     lo = np.asarray(full.command_limits.box_min) - 1e-6
     assert np.all(ref.evaluate(np.linspace(full.start, full.end, 400)) >= lo)
@@ -224,13 +222,14 @@ def test_sync_full_commands_a_feasible_compensated_reference(choreo: Choreograph
 
 
 def test_builtin_response_matches_a_fresh_identification() -> None:
+    from swarmchoreo.sim import simulate
     from swarmchoreo.sync import default_response
 
-    shipped = default_response()
-    from swarmchoreo.sim import simulate
-
-    fresh = sc.identify(frequencies_hz=[0.5, 1.0], simulator=simulate)
-    np.testing.assert_allclose(np.abs(fresh.at([0.5, 1.0])), np.abs(shipped.at([0.5, 1.0])), rtol=0.01)
+    for path in ("position", "full"):
+        shipped = default_response(setpoints=path)
+        fresh = sc.identify(frequencies_hz=[0.5, 1.0], simulator=simulate, setpoints=path)
+        np.testing.assert_allclose(np.abs(fresh.at([0.5, 1.0])), np.abs(shipped.at([0.5, 1.0])), rtol=0.01)
+        assert f"setpoints={path!r}" in shipped.source
 
 
 def test_a_dask_cluster_plans_the_same_show_byte_for_byte(show: sc.Show, choreo: Choreography) -> None:

@@ -72,7 +72,7 @@ def test_example_mixed_show_timeline() -> None:
     show = sc.load_show(EXAMPLES / "mixed-show.yaml")
     assert show.n_drones == 25
     assert show.tempo == 120
-    assert show.sync_mode == "primitives"
+    assert show.sync_mode == "full"  # the default: the example names no sync mode
     expected = [
         ("takeoff", "takeoff", 0, 4), ("rolling-wave", "primitive", 4, 12), ("to-disc", "transition", 12, 16),
         ("spinning-disc", "primitive", 16, 24), ("to-ripple", "transition", 24, 28), ("ripple", "primitive", 28, 36),
@@ -90,8 +90,7 @@ def test_example_mixed_show_timeline() -> None:
         ("to-disc", "rolling-wave", "spinning-disc"), ("to-ripple", "spinning-disc", "ripple"),
         ("to-ring", "ripple", "ring-bob"),
     ]
-    # beats: one cycle per 4 beats at 120 bpm is 0.5 Hz
-    np.testing.assert_allclose(show.primitives()[0].frequencies, [math.pi])
+    np.testing.assert_allclose(show.primitives()[0].frequencies, [math.pi / 2])  # 8 beats at 120 bpm: 0.25 Hz
 
 
 def test_show_is_frozen() -> None:

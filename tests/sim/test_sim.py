@@ -231,6 +231,33 @@ def test_setpoint_ring_buffer() -> None:
     assert [float(none.push(np.array([float(k)]))[0]) for k in range(3)] == [0.0, 1.0, 2.0]
 
 
+def test_per_drone_delays_shift_each_drone_by_its_own_delay() -> None:
+    buf = SetpointDelay(np.array([[-1.0], [-2.0]]), steps=np.array([1, 3]))
+    out = [buf.push(np.array([[float(k)], [10.0 + k]]))[:, 0].tolist() for k in range(5)]
+    assert out == [[-1.0, -2.0], [0.0, -2.0], [1.0, -2.0], [2.0, 10.0], [3.0, 11.0]]
+    ref = Sines(np.tile([0.0, 0.0, 1.0], (2, 1)), [0.6, 0.6], [0.2, 0.2])
+    r = simulate(ref, t_start=0.0, t_end=3.0, delay=np.array([0.01, 0.04]))
+    assert r.metadata["delay_steps"] == [1, 4]
+    alone = simulate(Column(ref, 1), t_start=0.0, t_end=3.0, delay=0.04)
+    np.testing.assert_allclose(r.positions[:, 1], alone.positions[:, 0], atol=1e-9)
+    with pytest.raises(SimulationError, match="3 values but the reference has 2 drones"):
+        simulate(ref, t_start=0.0, t_end=1.0, delay=np.array([0.01, 0.02, 0.03]))
+    with pytest.raises(SimulationError, match="delay must be >= 0"):
+        simulate(ref, t_start=0.0, t_end=1.0, delay=np.array([0.01, -0.02]))
+
+
+def test_a_drone_short_of_thrust_keeps_its_attitude_and_falls_behind_instead_of_flipping() -> None:
+    # 0.8 m at 0.6 Hz sideways needs about 1.5 g; this drone has 20 % less thrust and 10 % more mass
+    # (1.1 g). The firmware's thrust capping keeps attitude control while the motors saturate: it falls
+    # behind, it does not tumble (with per-motor clipping alone it flipped over and fell 100 m).
+    ref = Sines(np.array([[0.0, 0.0, 1.0]]), [0.6], [0.8], axis=0)
+    weak = run_simulation(ref, t_start=0.0, t_end=8.0, setpoints="full", parameter_scale=np.array([[1.1, 0.8, 1.0]]))
+    tilt = np.degrees(2 * np.arccos(np.clip(np.abs(weak.attitudes[:, 0, 3]), 0.0, 1.0)))
+    assert tilt.max() < 80.0
+    err = np.linalg.norm(weak.positions[:, 0] - weak.reference[:, 0], axis=-1).max()
+    assert 0.1 < err < 5.0  # it cannot follow, but it stays near
+
+
 def test_variation_draws_reproducible_distinct_drones() -> None:
     ref = Sines(np.tile([0.0, 0.0, 1.0], (4, 1)), [0.7] * 4, [0.2] * 4)
     same = simulate(ref, t_start=0.0, t_end=3.0, variation=0.0)
@@ -317,7 +344,7 @@ def test_fast_controller_equals_package(drone: str) -> None:
     n = 30
     s = random_state(rng, n, 0.0, 1.0)
     rot = quat_to_matrix(s["quat"])
-    fast, pkg = FastMellinger(drone), PackageMellinger(drone)
+    fast, pkg = FastMellinger(drone, thrust_capping=False), PackageMellinger(drone)
     sp = s["pos"] + 0.3 * rng.normal(size=(n, 3))
     sp_vel, sp_acc = rng.normal(size=(n, 3)), 3 * rng.normal(size=(n, 3))
     int_pos = 0.2 * rng.normal(size=(n, 3))
@@ -365,7 +392,8 @@ def test_quaternion_exponential_map() -> None:
 def test_fast_simulation_equals_package_simulation() -> None:
     ref = Sines(CENTERS3[:2], [0.8, 1.2], [0.2, 0.1])
     kw = dict(t_start=0.0, t_end=1.0, setpoints="full", variation=0.2, seed=3)
-    fast = run_simulation(ref, **kw)  # type: ignore[arg-type]
+    # the package clips each motor alone: compare the arithmetic without the firmware's thrust capping
+    fast = run_simulation(ref, thrust_capping=False, **kw)  # type: ignore[arg-type]
     pkg = run_simulation(ref, backend="package", **kw)  # type: ignore[arg-type]
     for name in ("positions", "velocities", "attitudes", "body_rates"):
         np.testing.assert_allclose(getattr(fast, name), getattr(pkg, name), rtol=0, atol=1e-10, err_msg=name)

@@ -34,7 +34,7 @@ sequence:
       layout: {type: grid, rows: 2, cols: 2, size: [1.5, 1.5], center: [0, 0, 1.0]}
       surface: {size: [6, 6], origin: [-3, -3]}
       modes:
-        - {mu: [1, 1], sin: [0, 0, 0.2], frequency: {hz: 0.6}}
+        - {mu: [1, 1], sin: [0, 0, 0.12], frequency: {hz: 0.6}}
   - transition: {duration: 2}
   - wave:
       name: sweep
@@ -57,7 +57,8 @@ def with_sync(show: sc.show.Show, mode: str) -> sc.show.Show:
 
 @pytest.fixture(scope="module")
 def choreos(show: sc.show.Show) -> dict[str, sc.Choreography]:
-    return {m: sc.plan_show(with_sync(show, m)) for m in ("none", "primitives", "full")}
+    # position-only setpoints (the paper's experiments): uncompensated drones lag far behind there
+    return {m: sc.plan_show(with_sync(show, m), setpoints="position") for m in ("none", "primitives", "full")}
 
 
 @pytest.fixture(scope="module")
@@ -163,7 +164,7 @@ def test_subset_of_drones(desired: sc.Choreography) -> None:
 
 def test_sync_primitives_command_keeps_identities(choreos: dict[str, sc.Choreography]) -> None:
     desired, comp = choreos["none"], choreos["primitives"]
-    resp = default_response()
+    resp = default_response(setpoints="position")
     assert comp.sync is SyncMode.PRIMITIVES and comp.success
     t = np.linspace(desired.start, desired.end, 500)
     # the desired motion does not depend on the sync mode

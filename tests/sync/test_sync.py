@@ -17,6 +17,7 @@ from swarmchoreo.sync import (
     FrequencyResponse,
     ResponseModel,
     SineTestReference,
+    TableModel,
     compensate,
     compensate_reference,
     identify,
@@ -414,8 +415,8 @@ def test_full_compensation_reduces_whole_show_error():
 def test_full_compensation_edges_match_a_longer_window():
     ref = SineTransitionSine()
     resp = exact_response().with_model()
-    short = compensate_reference(ref, resp, t_start=0.0, t_end=25.0)
-    long = compensate_reference(ref, resp, t_start=-10.0, t_end=35.0)
+    short = compensate_reference(ref, resp, t_start=0.0, t_end=25.0, model=resp.model)
+    long = compensate_reference(ref, resp, t_start=-10.0, t_end=35.0, model=resp.model)
     t = np.linspace(0.0, 25.0, 1001)
     np.testing.assert_allclose(short.evaluate(t), long.evaluate(t), atol=1e-4)
     np.testing.assert_allclose(short.evaluate(t, 1), long.evaluate(t, 1), atol=1e-3)
@@ -482,7 +483,7 @@ def test_full_compensation_of_a_primitive_equals_the_closed_form():
     # a sinusoid inside the band: the FFT inversion must give the paper's closed form with the same model
     mp = two_mode_primitive()
     resp = exact_response().with_model()
-    full = compensate_reference(mp, resp, t_start=0.0, t_end=20.0)
+    full = compensate_reference(mp, resp, t_start=0.0, t_end=20.0, model=resp.model)
     closed = compensate(mp, resp, model=True)
     t = np.linspace(0.0, 20.0, 801)
     # edge effects of the 5 s default pad stay below some 10 micrometres
@@ -522,8 +523,27 @@ def test_default_bandwidth_limits_the_amplification():
     model = ResponseModel.from_parameters(natural_frequency=2 * math.pi * 0.5, damping=1.0)
     resp = FrequencyResponse.from_model(model, [0.2, 0.5, 1.0, 2.0])
     mp = two_mode_primitive()
-    comp = compensate_reference(mp, resp, t_start=0.0, t_end=10.0, max_amplification=4.0)
+    comp = compensate_reference(mp, resp, t_start=0.0, t_end=10.0, max_amplification=4.0, model=model)
     g = abs(model.response(comp.bandwidth_hz, axis="x"))
     assert 1 / 4.0 <= g < 1 / 4.0 + 0.01
-    explicit = compensate_reference(mp, resp, t_start=0.0, t_end=10.0, bandwidth_hz=1.5)
+    explicit = compensate_reference(mp, resp, t_start=0.0, t_end=10.0, bandwidth_hz=1.5, model=model)
     assert explicit.bandwidth_hz == 1.5
+    # the measured table (the default) is inverted only where it was measured: its roll-off ends at 2 Hz
+    table = compensate_reference(mp, resp, t_start=0.0, t_end=10.0, max_amplification=4.0)
+    assert table.model.kind == "table" and table.bandwidth_hz <= 2.0 - table.rolloff_hz + 1e-12
+    assert abs(table.model.response(np.array([table.bandwidth_hz]), axis="x")[0]) >= 1 / 4.0
+    with pytest.raises(CompensationError, match="above the highest measured frequency"):
+        compensate_reference(mp, resp, t_start=0.0, t_end=10.0, bandwidth_hz=1.8)
+
+
+def test_the_table_model_interpolates_the_measurements_from_a_unit_dc_gain():
+    resp = exact_response()
+    table = TableModel(resp)
+    f, g, p = resp.measured(axis="x")
+    np.testing.assert_allclose(table.response(f, axis="x"), g * np.exp(1j * p), rtol=1e-12)
+    assert table.response(np.array([0.0]), axis="z")[0] == 1.0
+    mid = 0.5 * (f[0] + f[1])
+    want = 0.5 * (g[0] + g[1]) * np.exp(1j * 0.5 * (p[0] + p[1]))
+    np.testing.assert_allclose(table.response(np.array([mid]), axis="x")[0], want, rtol=1e-12)
+    with pytest.raises(CompensationError, match="above the highest measured frequency"):
+        table.response(np.array([f[-1] * 1.01]), axis="x")

@@ -39,7 +39,8 @@ class FlownRun:
     ``run`` (0-based) is its index (run ``k`` of a check with seed ``s`` drew its drones from
     ``SeedSequence(s, spawn_key=(k,))``); ``delay_range`` (s) the smallest and largest
     setpoint delay of its drones; ``min_separation`` the smallest flown separation over every pair and
-    sample with its ``closest`` drones and ``time``; ``box_excursion`` (m, >= 0) the farthest any drone
+    sample with its ``closest`` drones, ``time`` and the ``segment`` (name) and ``segment_kind`` it falls
+    in; ``box_excursion`` (m, >= 0) the farthest any drone
     flew outside the flight box (``box_drone`` at ``box_time``; 0 inside); ``rms``/``max`` the
     tracking error over the whole show and ``segments`` per segment."""
 
@@ -48,6 +49,8 @@ class FlownRun:
     min_separation: float
     closest: tuple[int, int]
     time: float
+    segment: str
+    segment_kind: str
     box_excursion: float
     box_drone: int
     box_time: float
@@ -60,7 +63,8 @@ class FlownRun:
             "run": self.run + 1, "delay_range": list(self.delay_range),
             "min_separation": self.min_separation,
             "closest": [drone_name(d, n_drones) for d in self.closest], "closest_indices": list(self.closest),
-            "time": self.time, "box_excursion": self.box_excursion, "box_drone": drone_name(self.box_drone, n_drones),
+            "time": self.time, "segment": self.segment, "segment_kind": self.segment_kind,
+            "box_excursion": self.box_excursion, "box_drone": drone_name(self.box_drone, n_drones),
             "box_time": self.box_time, "rms": self.rms, "max": self.max,
             "segments": [vars(s) for s in self.segments],
         }
@@ -147,6 +151,11 @@ class FlownCheck:
                 f"{r.box_excursion:.3f} | {100 * r.rms:.2f} | {100 * r.max:.1f} |"
             )
         w = self.worst
+        if not self.safe and w.segment_kind == "primitive":
+            need = 1.0 / max(w.min_separation, 1e-9) - 1.0
+            lines += ["", f"The closest flown approach is in the primitive **{w.segment}**, whose spacing is the "
+                          f"design's (transitions are planned with a tracking margin, primitives are flown as "
+                          f"designed): space its drones about {100 * need:.0f} % farther apart, or slow it down."]
         lines += ["", f"Tracking error per segment in run {w.run + 1} (the closest run):", "",
                   "| segment | kind | RMS (cm) | max (cm) |", "| --- | --- | --- | --- |"]
         lines += [f"| {s.name} | {s.kind} | {100 * s.rms:.2f} | {100 * s.max:.1f} |" for s in w.segments]

@@ -435,7 +435,8 @@ def plan_show(
     ``progress(done, total)`` is called as plans finish (desired and command plans together).
     ``planner_options`` go to :func:`~swarmchoreo.planning.plan_transition` (e.g. ``backend``,
     ``degree``). Every planned segment is planned with the collision radii grown by
-    ``tracking_margin`` (or half of it, or none; :data:`TRACKING_MARGIN`). The result is deterministic: the same show and options give the same plans, whatever
+    ``tracking_margin`` (or half of it, or none; :data:`TRACKING_MARGIN`). The result is deterministic:
+    the same show and options give the same plans, whatever
     the executor.
 
     The show's ``sync`` mode (:class:`~swarmchoreo.core.types.SyncMode`) compensates for the closed

@@ -24,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
+from swarmchoreo.choreography.flown import FlownCheck
 from swarmchoreo.core.jsonio import jsonable as _jsonable
 from swarmchoreo.core.limits import GRAVITY, Ellipsoid, Limits
 from swarmchoreo.core.neighbours import nearest_neighbours
@@ -45,7 +46,7 @@ if TYPE_CHECKING:
     from swarmchoreo.choreography import Choreography
 
 
-def check_segment(trajectory: Any, *, limits: Limits, collision: Ellipsoid) -> TrajectoryCheck:
+def check_segment(trajectory: Any, *, limits: Limits, collision: Ellipsoid | None) -> TrajectoryCheck:
     """The certified check of one segment's trajectory over its window: a motion primitive as it is
     (one period of it when periodic), a Bernstein trajectory as sub-curves
     (:func:`~swarmchoreo.planning.verify.check_polynomial`)."""
@@ -227,6 +228,32 @@ class SafetyReport:
     per_segment: tuple[SegmentSafety, ...]
     per_drone: tuple[DroneSafety, ...] = ()
     command: CommandSafety | None = None
+    flown: FlownCheck | None = None
+    flown_accepted: bool = False
+
+    @property
+    def proven(self) -> bool:
+        """The desired motion and the command are proven (the flown runs aside)."""
+        return not self.violations and (self.command is None or self.command.safe)
+
+    def with_flown(self, flown: FlownCheck, *, accepted: bool = False) -> SafetyReport:
+        """This report with the flown verification ``flown``: safe only when proven and every run keeps
+        separation (or, with ``accepted``, when the user explicitly accepts a flown shortfall, which
+        the report records)."""
+        return dataclasses.replace(self, flown=flown, flown_accepted=bool(accepted) and not flown.safe,
+                                   safe=self.proven and (flown.safe or bool(accepted)))
+
+    def verdict(self) -> str:
+        """One line: SAFE or NOT SAFE and on what grounds."""
+        if not self.proven:
+            return "NOT SAFE"
+        if self.flown is None:
+            return "SAFE (proven; not flown)"
+        if self.flown.safe:
+            return f"SAFE (proven, and flown in {len(self.flown.runs)} runs)"
+        if self.flown_accepted:
+            return f"ACCEPTED BY THE USER (proven, but {self.flown.describe_worst()})"
+        return f"NOT SAFE (proven, but {self.flown.describe_worst()})"
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dictionary (non-finite values as ``None``: :mod:`swarmchoreo.core.jsonio`).
@@ -240,6 +267,9 @@ class SafetyReport:
         if self.command is not None:
             doc["command"]["violations"] = [v.to_dict() for v in self.command.violations]
             doc["command"]["safe"] = self.command.safe
+        doc["flown"] = None if self.flown is None else self.flown.to_dict()
+        doc["proven"] = self.proven
+        doc["verdict"] = self.verdict()
         for seg, row in zip(self.per_segment, doc["per_segment"], strict=True):
             row["closest"] = _closest_dict(seg.closest, n)
         for d, row in zip(self.per_drone, doc["per_drone"], strict=True):
@@ -252,7 +282,7 @@ class SafetyReport:
 
     def to_markdown(self, figures: dict[str, str] | None = None) -> str:
         """A human report; ``figures`` maps captions to image paths relative to the report."""
-        verdict = "SAFE (proven)" if self.safe else "NOT SAFE"
+        verdict = self.verdict()
         lim = self.limits
         lines = [
             f"# Safety report: {self.name}",
@@ -287,6 +317,8 @@ class SafetyReport:
             lines.append("")
         if self.command is not None:
             lines += self.command.markdown()
+        if self.flown is not None:
+            lines += self.flown.markdown(self.flown_accepted)
         lines += [
             "## Per segment",
             "",

@@ -59,13 +59,15 @@ ATTITUDE_RATE_HZ = 500
 
 
 class FastMellinger:
-    """NumPy re-implementation of ``drone_controllers``' Mellinger position and attitude loops."""
+    """NumPy re-implementation of ``drone_controllers``' Mellinger position and attitude loops, with the
+    firmware's thrust capping (``thrust_capping=False``: the package's per-motor clipping alone)."""
 
-    def __init__(self, drone: str, mass: float | None = None) -> None:
+    def __init__(self, drone: str, mass: float | None = None, *, thrust_capping: bool = True) -> None:
         sp = _deps.mellinger_params.StateParams.load(drone)
         ap = _deps.mellinger_params.AttitudeParams.load(drone)
         fp = _deps.mellinger_params.ForceTorqueParams.load(drone)
         self.drone = drone
+        self.thrust_capping = bool(thrust_capping)
         # position loop
         self.mass = float(sp.mass) if mass is None else float(mass)
         self.kp = np.asarray(sp.kp, dtype=float)
@@ -173,7 +175,8 @@ class FastMellinger:
         # The firmware's thrust capping (power_distribution_quadrotor.c, powerDistributionCap): when a
         # motor would exceed its maximum, every motor gives up that excess, so the torques (attitude
         # control) are kept and only the collective thrust is cut. Without saturation this is a no-op.
-        pwms = pwms - np.maximum(pwms.max(axis=-1, keepdims=True) - self.pwm_max, 0.0)
+        if self.thrust_capping:
+            pwms = pwms - np.maximum(pwms.max(axis=-1, keepdims=True) - self.pwm_max, 0.0)
         pwms = _clip(pwms, self.pwm_min, self.pwm_max)
         forces = _clip(pwms * self.pwm_to_force, self.thrust_min, self.thrust_max)
         forces = forces * running[:, None]

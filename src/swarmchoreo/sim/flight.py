@@ -18,7 +18,7 @@ seed gives the same drones and delays, whatever else is flown beside them.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -40,7 +40,7 @@ DEFAULT_DELAY_RANGE = (0.01, 0.04)
 class _Batch:
     """Several commands side by side as one reference of their drones: evaluate -> (T, sum N, 3)."""
 
-    def __init__(self, commands: list[object]) -> None:
+    def __init__(self, commands: Sequence[object]) -> None:
         self.commands = commands
 
     def evaluate(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
@@ -124,9 +124,11 @@ def _measure(choreo: Choreography, k: int, t: FloatArray, result: SimResult, des
         if np.any(m):
             segments.append(FlownSegment(seg.name, seg.kind, float(np.sqrt(np.mean(err[m] ** 2))), float(err[m].max())))
     steps = np.rint(delays / COMMAND_PERIOD) * COMMAND_PERIOD
+    near = choreo.segment_at(when)
     return FlownRun(
         run=k, delay_range=(float(steps.min()), float(steps.max())), min_separation=sep, closest=closest,
-        time=when, box_excursion=max(0.0, float(outside[ti, di])), box_drone=int(di), box_time=float(t[ti]),
+        time=when, segment=near.name, segment_kind=near.kind, box_excursion=max(0.0, float(outside[ti, di])),
+        box_drone=int(di), box_time=float(t[ti]),
         rms=float(np.sqrt(np.mean(err**2))), max=float(err.max()), segments=tuple(segments),
     )
 

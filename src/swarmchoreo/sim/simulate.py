@@ -135,9 +135,9 @@ class SetpointDelay:
 # Backends: the packages' functions (reference) or the NumPy fast path (default)
 # --------------------------------------------------------------------------------------------------
 class _FastBackend:
-    def __init__(self, params: PlantParams) -> None:
+    def __init__(self, params: PlantParams, thrust_capping: bool = True) -> None:
         self.plant = FastPlant(params)
-        self.ctrl = FastMellinger(params.drone, mass=params.nominal_mass)
+        self.ctrl = FastMellinger(params.drone, mass=params.nominal_mass, thrust_capping=thrust_capping)
 
     @staticmethod
     def rot(quat: FloatArray) -> FloatArray | None:
@@ -288,6 +288,7 @@ def run_simulation(
     substeps: int = 1,
     backend: Literal["fast", "package"] = "fast",
     parameter_scale: FloatArray | None = None,
+    thrust_capping: bool = True,
 ) -> SimResult:
     """:func:`simulate` with the numerical choices exposed (for convergence checks and tests).
 
@@ -296,7 +297,9 @@ def run_simulation(
     ``backend``: ``"fast"`` (NumPy re-implementation) or ``"package"`` (calls ``drone_models`` and
     ``drone_controllers`` every step; slow, the reference the fast path is tested against);
     ``parameter_scale`` (N, 3): the drones' factors on mass, thrust curve and drag, given instead of
-    drawn (then ``variation`` is not used).
+    drawn (then ``variation`` is not used); ``thrust_capping`` (fast backend): the firmware's thrust
+    capping when a motor saturates (:mod:`swarmchoreo.sim.controller`); the package backend clips
+    each motor alone, as ``thrust_capping=False`` does.
     """
     name = _drone_name(drone)
     t0 = _finite(t_start, "t_start")
@@ -346,7 +349,7 @@ def run_simulation(
         raise SimulationError(f"delay has {lags.size} values but the reference has {n} drones")
     delay_steps = np.rint(lags / COMMAND_PERIOD).astype(np.intp)
     out = _loop(
-        _FastBackend(params) if backend == "fast" else _PackageBackend(params),
+        _FastBackend(params, thrust_capping) if backend == "fast" else _PackageBackend(params),
         params, setpoint, delay_steps, integrator, substeps,
     )
     integ = (

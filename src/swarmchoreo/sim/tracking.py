@@ -33,7 +33,7 @@ from swarmchoreo.core.errors import SimulationError
 from swarmchoreo.core.jsonio import jsonable as _jsonable
 from swarmchoreo.core.limits import Ellipsoid
 from swarmchoreo.core.neighbours import closest_pairs
-from swarmchoreo.core.types import FloatArray, IntArray, SyncMode, drone_name
+from swarmchoreo.core.types import FloatArray, IntArray, SetpointPath, SyncMode, drone_name
 from swarmchoreo.primitives.motion import MotionPrimitive
 from swarmchoreo.sim.simulate import SimResult, simulate
 from swarmchoreo.sync import fit_phasors
@@ -223,7 +223,7 @@ def simulate_show(
     variation: float = 0.0,
     seed: int = 0,
     delay: float = 0.02,
-    setpoints: Literal["position", "full"] = "position",
+    setpoints: Literal["position", "full"] | None = None,
     settle: float = 1.0,
     min_amplitude: float = 0.02,
     drone: str = "cf2x_L250",
@@ -235,8 +235,9 @@ def simulate_show(
     what is flown is exactly ``choreo.command()`` (what the exports write), what is measured against
     is ``choreo.evaluate`` (the desired motion). Nothing is planned or compensated here.
     ``drones``: ids of the drones to fly (default all; per-drone parameter draws follow this order,
-    see :func:`~swarmchoreo.sim.simulate`). ``variation``, ``seed``, ``delay`` (s), ``setpoints``,
-    ``drone``: passed to :func:`~swarmchoreo.sim.simulate`. ``settle`` (s): skipped at the start of
+    see :func:`~swarmchoreo.sim.simulate`). ``variation``, ``seed``, ``delay`` (s), ``setpoints``
+    (default ``choreo.setpoints``: the path the command was compensated for and its exports are flown
+    by), ``drone``: passed to :func:`~swarmchoreo.sim.simulate`. ``settle`` (s): skipped at the start of
     each primitive for the ``primitives_settled`` group and the phasor fits; ``min_amplitude`` (m):
     smallest desired mode amplitude fitted. ``response_source`` names the frequency response the
     command was compensated with (metadata only).
@@ -255,6 +256,8 @@ def simulate_show(
         idx = np.asarray(drones, dtype=np.intp).reshape(-1)
         if idx.size < 1 or np.any((idx < 0) | (idx >= n)) or np.unique(idx).size != idx.size:
             raise SimulationError(f"drones must be distinct ids in 0..{n - 1}, got {np.asarray(drones).tolist()}")
+    if setpoints is None:
+        setpoints = "full" if choreo.setpoints is SetpointPath.FULL else "position"
     command = choreo.command()
     flown = command if idx.size == n and np.array_equal(idx, np.arange(n)) else _Subset(command, idx)
     result = simulate(flown, t_start=choreo.start, t_end=choreo.end, drone=drone, setpoints=setpoints, delay=delay,

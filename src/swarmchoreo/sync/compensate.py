@@ -13,7 +13,8 @@ included, by band-limited inversion of the measured response over the known futu
 known in advance, so the inversion may be non-causal. The reference is sampled on a uniform grid
 over ``[t_start - pad, t_end + pad]`` (outside ``[t_start, t_end]`` it is evaluated itself, or held at
 its end values), closed into a smooth periodic signal by a blend segment, transformed by FFT, divided
-by the response ``H(j w)`` (by default the measured table, interpolated) up to ``bandwidth_hz`` with a raised-cosine roll-off to zero over
+by the response ``H(j w)`` (by default the measured table, interpolated) up to ``bandwidth_hz``
+with a raised-cosine roll-off to zero over
 ``rolloff_hz`` above it, and transformed back. The result is represented by a degree-7 interpolating
 B-spline (``scipy.interpolate.make_interp_spline``, C^6) through the compensated samples, so
 derivatives 0..6 are continuous (0..4 are what the simulators and exporters use).
@@ -41,6 +42,8 @@ COMMAND_BOX_TOLERANCE = 1e-3
 """Metres a fully compensated reference may pass a box wall: the band-limited inversion rings by
 micrometres around drones at rest on the floor, which is not a flight outside the space."""
 SPLINE_DEGREE = 7
+REFERENCE_MEMORY_BUDGET = 4 * 2**30
+"""Bytes a whole-reference compensation may hold (its samples and spline are (T, N, 3) arrays)."""
 FLOOR_FADE = (0.02, 0.30)
 """Heights (m) above the floor between which a whole-reference correction fades in: none below the
 first (a drone on its pad or just lifting off is commanded its desired motion, so the command never
@@ -168,7 +171,7 @@ def _check_primitive(original: MotionPrimitive, comp: MotionPrimitive, kappa: Fl
         m, i = _blame(original, kappa, drone, order, axes)
         f_hz = abs(float(original.frequencies[m])) / (2 * math.pi)
         return _error(
-            f"compensated primitive {name!r} is infeasible: {limit}: {drone_name(drone, original.n_drones)} {detail}; "
+            f"compensated primitive {name!r} is infeasible: {limit}: {detail}; "
             f"the largest "
             f"amplification is mode {m} at {f_hz:.4g} Hz on axis {AXES[i]} (kappa {kappa[m, i]:.3g})",
             primitive=name, frequency_hz=f_hz, axis=AXES[i], drone=drone, limit=limit,
@@ -229,7 +232,8 @@ class CompensatedReference:
     on the padded span ``[span[0], span[1]]`` (``[t_start - pad, t_end + pad]``) in absolute show
     time; outside it raises :class:`CompensationError`. Attributes: ``t_start``, ``t_end`` (s), ``span``,
     ``rate_hz`` (sample rate of the spline knots), ``bandwidth_hz``, ``rolloff_hz``, ``model`` (the
-    :class:`ResponseModel` or :class:`TableModel` inverted), ``axes`` (compensated axis indices), ``n_drones``, and over the
+    :class:`ResponseModel` or :class:`TableModel` inverted), ``axes`` (compensated axis indices),
+    ``n_drones``, and over the
     samples in ``[t_start, t_end]``: ``peak_speed`` and ``peak_acceleration`` (N,) (m/s, m/s^2) and
     ``max_correction`` (N,), the largest distance between compensated and original position (m).
     """
@@ -352,14 +356,18 @@ class ReferenceWindow:
             return np.zeros((self.n_drones, 3))
         return np.asarray(np.abs(self.coefficients(derivative)).max(axis=0))
 
-    def norm_bound(self, derivative: int, drones: ArrayLike | None = None, scale: ArrayLike | None = None) -> FloatArray:
+    def norm_bound(
+        self, derivative: int, drones: ArrayLike | None = None, scale: ArrayLike | None = None
+    ) -> FloatArray:
         c = self.coefficients(derivative) if derivative < SPLINE_DEGREE else np.zeros((1, self.n_drones, 3))
         if drones is not None:
             c = c[:, np.asarray(drones, dtype=np.intp)]
         s = np.ones(3) if scale is None else np.asarray(scale, dtype=float)
         return np.asarray(np.linalg.norm(c * s, axis=-1).max(axis=0))
 
-    def relative_norm_bound(self, derivative: int, i: ArrayLike, j: ArrayLike, scale: ArrayLike | None = None) -> FloatArray:
+    def relative_norm_bound(
+        self, derivative: int, i: ArrayLike, j: ArrayLike, scale: ArrayLike | None = None
+    ) -> FloatArray:
         c = self.coefficients(derivative) if derivative < SPLINE_DEGREE else np.zeros((1, self.n_drones, 3))
         s = np.ones(3) if scale is None else np.asarray(scale, dtype=float)
         d = (c[:, np.asarray(i, dtype=np.intp)] - c[:, np.asarray(j, dtype=np.intp)]) * s
@@ -480,6 +488,15 @@ def compensate_reference(
     t0 = t_start - pad
     n_keep = math.ceil((t_end + pad - t0) / dt - 1e-9) + 1
     n_total = next_fast_len(n_keep + max(2, math.ceil(blend / dt)))
+    probe = _evaluate(reference, np.array([t_start]))
+    need = 4 * n_total * probe.shape[1] * 3 * 8  # samples, inverted samples, spline coefficients, work
+    if need > REFERENCE_MEMORY_BUDGET:
+        raise CompensationError(
+            f"compensating the whole {t_end - t_start:g} s reference of {probe.shape[1]} drones at {rate_hz:g} Hz "
+            "needs "
+            f"about {need / 2**30:.1f} GiB (budget {REFERENCE_MEMORY_BUDGET / 2**30:g} GiB): shorten the show, or use "
+            "sync: primitives, which compensates each periodic primitive in closed form"
+        )
     period = n_total * dt
     ts = t0 + dt * np.arange(n_total)
     t_last = ts[n_keep - 1]

@@ -1,4 +1,4 @@
-"""The demo workflow: the built-in show end to end (plan, proof, exports, viewer, simulation)."""
+"""The demo workflow: the built-in show end to end (plan, proof, flown runs, exports, viewer)."""
 
 from __future__ import annotations
 
@@ -8,24 +8,22 @@ from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
-from swarmchoreo.core.types import SyncMode
 from swarmchoreo.report.viewer import write_viewer
+from swarmchoreo.sim.flight import DEFAULT_RUNS
 from swarmchoreo.workflows.export import ExportFormat, ExportResult, export_choreography
 from swarmchoreo.workflows.plan import PlanResult, builtin_show_path, plan_and_prove
 from swarmchoreo.workflows.progress import Progress, Stage, emit
-from swarmchoreo.workflows.simulate import SimulationResult, simulate
 
 
 @dataclass(frozen=True, eq=False)
 class DemoResult:
-    """What the demo did: the ``plan`` (with its proof), the ``exports`` written (all formats, only
-    when the show is proven safe), the ``viewer`` file, the ``simulation`` of every sync mode (only
-    when safe) and the wall-clock ``elapsed`` seconds."""
+    """What the demo did: the ``plan`` (with its proof and its flown runs, whose report compares the
+    command with the uncompensated desired motion), the ``exports`` written (all formats, only when
+    the show is safe), the ``viewer`` file and the wall-clock ``elapsed`` seconds."""
 
     plan: PlanResult
     exports: tuple[ExportResult, ...]
     viewer: Path
-    simulation: SimulationResult | None
     elapsed: float
 
     @property
@@ -38,10 +36,16 @@ class DemoResult:
         return self.plan.out
 
 
-def demo(out: str | Path = "demo-out", *, overwrite: bool = False, progress: Progress | None = None) -> DemoResult:
-    """Plan and prove the built-in show into the plan directory ``out``; when it is proven safe,
-    export it in every format (``out/exports/``) and fly every sync mode on the simulator
-    (``out/simulation/``); always write the viewer (``out/viewer.html``)."""
+def demo(
+    out: str | Path = "demo-out",
+    *,
+    overwrite: bool = False,
+    progress: Progress | None = None,
+    flown: int = DEFAULT_RUNS,
+) -> DemoResult:
+    """Plan, prove and fly (``flown`` simulated runs) the built-in show into the plan directory ``out``;
+    when it is safe, export it in every format (``out/exports/``); always write the viewer
+    (``out/viewer.html``)."""
     started = time.perf_counter()
     dest = Path(out)
     exports: list[ExportResult] = []
@@ -61,14 +65,11 @@ def demo(out: str | Path = "demo-out", *, overwrite: bool = False, progress: Pro
 
     with resources.as_file(builtin_show_path()) as show_path:
         # plan_and_prove checks (and claims) ``out`` before any work
-        planned = plan_and_prove(show_path, out=dest, overwrite=overwrite, progress=progress, extra=extras)
-    simulation = None
-    if planned.safe:
-        simulation = simulate(dest, modes=list(SyncMode), out=dest / "simulation", overwrite=True, progress=progress)
+        planned = plan_and_prove(show_path, out=dest, overwrite=overwrite, progress=progress, extra=extras,
+                                 flown=flown)
     return DemoResult(
         plan=planned,
         exports=tuple(exports),
         viewer=dest / "viewer.html",
-        simulation=simulation,
         elapsed=time.perf_counter() - started,
     )

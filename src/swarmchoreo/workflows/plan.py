@@ -15,10 +15,11 @@ from swarmchoreo.choreography import Choreography, plan_show
 from swarmchoreo.choreography.proof import SafetyReport
 from swarmchoreo.core.errors import PlanningError
 from swarmchoreo.core.files import MANIFEST
-from swarmchoreo.core.types import SyncMode
+from swarmchoreo.core.types import SetpointPath, SyncMode
 from swarmchoreo.io.planfile import write_plan
 from swarmchoreo.report.figures import write_figures
 from swarmchoreo.show import Show, load_show
+from swarmchoreo.sim.flight import DEFAULT_RUNS, fly_verification
 from swarmchoreo.sync import FrequencyResponse, default_response
 from swarmchoreo.workflows.progress import Progress, Stage, claim_output, emit
 
@@ -45,9 +46,10 @@ def builtin_show_path() -> Traversable:
     return resources.files("swarmchoreo") / "data" / "paper_performance.yaml"
 
 
-def load_response(path: str | Path | None) -> FrequencyResponse:
-    """The frequency response in the CSV ``path``, or the built-in one of the simulated Crazyflie."""
-    return FrequencyResponse.from_csv(path) if path is not None else default_response()
+def load_response(path: str | Path | None, setpoints: SetpointPath | str = SetpointPath.FULL) -> FrequencyResponse:
+    """The frequency response in the CSV ``path``, or the built-in one of the simulated Crazyflie for
+    the setpoint path ``setpoints``."""
+    return FrequencyResponse.from_csv(path) if path is not None else default_response(setpoints=setpoints)
 
 
 @contextmanager
@@ -86,6 +88,10 @@ def plan_and_prove(
     executor: Executor | None = None,
     progress: Progress | None = None,
     extra: Callable[[Path, PlanResult], None] | None = None,
+    flown: int = DEFAULT_RUNS,
+    accept_flown: bool = False,
+    setpoints: SetpointPath | str = SetpointPath.FULL,
+    seed: int = 0,
 ) -> PlanResult:
     """Plan ``show`` (a show file or a loaded :class:`~swarmchoreo.show.Show`) with
     :func:`~swarmchoreo.plan_show`, prove it (:meth:`~swarmchoreo.Choreography.verify`) and, with
@@ -100,6 +106,11 @@ def plan_and_prove(
     (replaced only with ``overwrite``). ``extra(tmp_dir, result)`` may add files to the plan
     directory before it appears. An unsafe show is still written (with its safety report): the
     result says ``safe`` False.
+
+    After the proof, a proven show is flown ``flown`` times in closed-loop simulation
+    (:func:`~swarmchoreo.sim.flight.fly_verification`: +-10 % drones, 10-40 ms delays, seeded by
+    ``seed``; 0 skips it) and is safe only when every run keeps separation, unless ``accept_flown``
+    (recorded in the report). ``setpoints`` is the setpoint path the command is compensated for.
     """
     if out is not None:
         claim_output(out, overwrite=overwrite, directory=True, marker=MANIFEST, progress=progress)
@@ -112,21 +123,26 @@ def plan_and_prove(
     if sync is not None:
         loaded = dataclasses.replace(loaded, sync_mode=SyncMode.parse(sync).value)
     mode = SyncMode.parse(loaded.sync_mode)
+    path = SetpointPath.parse(setpoints)
     resp: FrequencyResponse | None = None
     if mode is not SyncMode.NONE:
-        resp = response if isinstance(response, FrequencyResponse) else load_response(response)
+        resp = response if isinstance(response, FrequencyResponse) else load_response(response, path)
 
     def tick(done: int, total: int) -> None:
         emit(progress, Stage.PLAN, done, total)
 
     emit(progress, Stage.PLAN, 0, None)
     if executor is not None:
-        choreo = plan_show(loaded, executor=executor, progress=tick, sync_response=resp)
+        choreo = plan_show(loaded, executor=executor, progress=tick, sync_response=resp, setpoints=path)
     else:
         with planning_executor(scheduler=scheduler, workers=workers) as ex:
-            choreo = plan_show(loaded, executor=ex, progress=tick, sync_response=resp)
+            choreo = plan_show(loaded, executor=ex, progress=tick, sync_response=resp, setpoints=path)
     emit(progress, Stage.PROVE, 0, None)
     report = choreo.verify()
+    if flown and report.proven:
+        emit(progress, Stage.FLY, 0, None, f"{flown} run(s)")
+        check = fly_verification(choreo, runs=int(flown), seed=seed)
+        report = report.with_flown(check, accepted=accept_flown)
     result = PlanResult(show=loaded, choreography=choreo, report=report, response=resp, out=None)
     if out is None:
         return result

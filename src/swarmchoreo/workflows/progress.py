@@ -17,6 +17,7 @@ class Stage(StrEnum):
     REPLACE = "replacing"
     PLAN = "planning transitions"
     PROVE = "proving the show safe"
+    FLY = "flying the show in simulation"
     WRITE = "writing the plan"
     EXPORT = "exporting"
     SIMULATE = "simulating"

@@ -1,0 +1,168 @@
+"""Flight-grade safety: the command proven against its envelope, the floor fade, floor contact, the
+tracking margin and the flown verification that decides whether a show is called safe."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from concurrent.futures import ThreadPoolExecutor
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import swarmchoreo as sc
+from swarmchoreo.choreography import Choreography
+from swarmchoreo.core.limits import THRUST_TO_WEIGHT
+from swarmchoreo.core.proof import ViolationKind, check_trajectory
+from swarmchoreo.core.types import SetpointPath, SyncMode
+from swarmchoreo.planning import BernsteinTrajectory
+from swarmchoreo.show import load_show, loads_show
+from swarmchoreo.sim.flight import fly_verification
+from swarmchoreo.sync.compensate import FLOOR_FADE
+from swarmchoreo.workflows.plan import builtin_show_path
+
+# Nine drones take off from a tight home grid, wave, and land: the show every new user writes.
+SHOW = """
+version: 1
+name: lift
+drones: 9
+space: {min: [-2.0, -2.0, 0.0], max: [2.0, 2.0, 2.0]}
+collision: {radii: [0.14, 0.14, 0.35]}
+limits: {max_velocity: 2.0, max_acceleration: 6.0, max_tilt_deg: 35}
+home: auto
+takeoff: {duration: 3}
+landing: {duration: 3}
+sequence:
+  - wave:
+      name: bob
+      duration: 6
+      layout: {type: grid, rows: 3, cols: 3, size: [2, 2], center: [0, 0, 1.0]}
+      modes:
+        - {mu: [1, 1], sin: [0, 0, 0.12], frequency: {hz: 0.6}}
+"""
+
+
+@pytest.fixture(scope="module")
+def full() -> Choreography:
+    show = loads_show(SHOW, file="lift.yaml")
+    assert show.sync_mode == "full"  # the default when a show names no sync mode
+    return sc.plan_show(show, executor=ThreadPoolExecutor(2))
+
+
+def test_sync_full_plans_a_home_auto_show_and_its_command_is_proven(full: Choreography) -> None:
+    report = full.verify()
+    assert full.sync is SyncMode.FULL and full.setpoints is SetpointPath.FULL
+    assert report.proven and report.safe, [v.message for v in (*report.violations, *report.command.violations)]
+    cmd = report.command
+    assert cmd is not None and cmd.safe and cmd.sync == "full" and cmd.setpoints == "full"
+    # the proven bounds hold over a dense sampling of the command
+    t = np.linspace(full.start, full.end, 6001)
+    command = full.command()
+    assert np.linalg.norm(command.evaluate(t, 1), axis=-1).max() <= cmd.peak_speed + 1e-9
+    assert np.linalg.norm(command.evaluate(t, 2), axis=-1).max() <= cmd.peak_acceleration + 1e-9
+    thrust = full.limits.mass * np.linalg.norm(command.evaluate(t, 2) + np.array([0.0, 0.0, 9.81]), axis=-1)
+    assert thrust.max() <= cmd.peak_thrust + 1e-9
+    assert cmd.limits["max_thrust"] == pytest.approx(THRUST_TO_WEIGHT * full.limits.mass * 9.81)
+
+
+def test_sync_full_commands_never_go_below_the_floor_and_leave_the_desired_motion_alone(full: Choreography) -> None:
+    t = np.linspace(full.start, full.end, 8001)
+    desired = full.evaluate(t)
+    command = full.command().evaluate(t)
+    floor = full.limits.box_min[2]
+    assert command[..., 2].min() >= floor - 1e-6
+    # the desired motion is the one planned without sync
+    plain = full.desired_only()
+    np.testing.assert_array_equal(plain.evaluate(t), desired)
+    # within the fade's lower height of the floor the command is the desired motion itself
+    low = desired[..., 2] <= floor + FLOOR_FADE[0] - 1e-3
+    assert low.sum() > 100  # on the pads before takeoff and after landing
+    np.testing.assert_allclose(command[low], desired[low], atol=2e-4)
+    # and well above it the correction is really there
+    high = desired[..., 2] > floor + FLOOR_FADE[1] + 0.1
+    assert np.abs(command[high] - desired[high]).max() > 0.01
+
+
+def _landing(z_end: float) -> BernsteinTrajectory:
+    """Two drones descending from 1 m to ``z_end`` and resting there (zero end derivatives)."""
+    cp = np.zeros((2, 8, 3))
+    cp[1, :, 0] = 1.0
+    cp[:, :4, 2] = 1.0
+    cp[:, 4:, 2] = z_end
+    return BernsteinTrajectory(cp, start=0.0, end=4.0)
+
+
+def test_a_drone_on_the_floor_is_inside_and_a_real_dip_is_refused() -> None:
+    limits = sc.Limits((-2, -2, 0), (2, 2, 2), max_velocity=3, max_acceleration=10)
+    on_floor = check_trajectory(_landing(-1.55e-13), limits=limits, collision=None)
+    assert on_floor.safe, [v.message for v in on_floor.violations]
+    dip = check_trajectory(_landing(-1e-3), limits=limits, collision=None)
+    box = [v for v in dip.violations if v.kind is ViolationKind.BOX]
+    assert box and box[0].measured and box[0].axis == 2 and box[0].value == pytest.approx(-1e-3, abs=1e-6)
+
+
+def test_a_command_outside_the_envelope_is_not_proven_and_names_the_segment() -> None:
+    show = loads_show(SHOW, file="lift.yaml")
+    tight = show.limits.command_envelope(thrust_to_weight=1.02)  # barely more than hover
+    choreo = sc.plan_show(show, executor=ThreadPoolExecutor(2), command_limits=tight)
+    report = choreo.verify()
+    assert not report.proven and not report.safe and not report.violations  # the desired motion is fine
+    thrust = [v for v in report.command.violations if v.kind is ViolationKind.THRUST]
+    assert thrust and thrust[0].context.startswith("command, ")
+    assert "OUTSIDE the envelope" in report.to_markdown()
+    assert json.loads(report.to_json())["command"]["safe"] is False
+
+
+@pytest.mark.slow
+def test_the_flown_runs_decide_and_the_tracking_margin_keeps_the_flown_separation() -> None:
+    with resources.as_file(builtin_show_path()) as path:
+        show = load_show(path)
+    # Without a tracking margin the proof holds but two of the first drones fly closer than 1 (measured
+    # 0.86 in run 2 on this machine's simulator): not safe, naming drones, time and run.
+    bare = sc.plan_show(show, tracking_margin=0.0)
+    report = bare.verify()
+    assert report.proven and report.min_separation >= 1.0
+    flown = fly_verification(bare, runs=2, seed=0)
+    assert not flown.safe and flown.min_separation < 1.0
+    judged = report.with_flown(flown)
+    assert not judged.safe and judged.verdict().startswith("NOT SAFE (proven, but flown separation")
+    assert "run 2 of 2" in judged.verdict() and "cf" in judged.verdict()
+    accepted = report.with_flown(flown, accepted=True)
+    assert accepted.safe and accepted.flown_accepted and "accepted by the user" in accepted.to_markdown()
+    doc = json.loads(judged.to_json())
+    assert doc["flown"]["safe"] is False and doc["proven"] is True and len(doc["flown"]["runs"]) == 2
+    # With the default margin the same drones keep their separation.
+    margined = sc.plan_show(show)
+    assert all(s.margin > 0 for s in margined.segments if s.plan is not None)
+    kept = fly_verification(margined, runs=2, seed=0)
+    assert kept.safe and kept.min_separation >= 1.0
+    assert kept.rms < 0.05 and kept.baseline_rms is not None and kept.baseline_rms > kept.rms
+
+
+def test_flown_runs_are_reproducible_and_measure_each_run_on_its_own(full: Choreography) -> None:
+    a = fly_verification(full, runs=2, seed=3, baseline=False)
+    b = fly_verification(full, runs=1, seed=3, baseline=False)
+    # run 0 draws the same drones whether or not run 1 flies beside it
+    assert a.runs[0] == b.runs[0]
+    assert a.runs[0] != a.runs[1]
+    assert all(0.01 <= r.delay_range[0] <= r.delay_range[1] <= 0.04 for r in a.runs)
+    assert [s.name for s in a.runs[0].segments] == [s.name for s in full.segments]
+    with pytest.raises(sc.SimulationError, match="at least 1 run"):
+        fly_verification(full, runs=0)
+
+
+def test_the_plan_workflow_flies_the_show_and_records_it(tmp_path: Path) -> None:
+    from swarmchoreo.workflows import plan_and_prove
+
+    src = tmp_path / "lift.yaml"
+    src.write_text(SHOW)
+    result = plan_and_prove(src, out=tmp_path / "plan", flown=2)
+    assert result.safe and result.report.flown is not None and len(result.report.flown.runs) == 2
+    doc = json.loads((tmp_path / "plan" / "safety.json").read_text())
+    assert doc["flown"]["safe"] is True and doc["verdict"].startswith("SAFE (proven, and flown in 2 runs)")
+    md = (tmp_path / "plan" / "safety.md").read_text()
+    assert "## Flown (2 simulated runs, measured)" in md and "## Command (sync full" in md
+    skipped = plan_and_prove(dataclasses.replace(load_show(src)), flown=0)
+    assert skipped.report.flown is None and skipped.report.verdict() == "SAFE (proven; not flown)"
