@@ -614,7 +614,8 @@ def _do_export(plan_dir: Path, fmt: str, out: Path | None, force: bool, overwrit
         result = export(plan_dir, form, out=out, force=force, overwrite=overwrite, progress=progress)
     if result.refused:
         error(
-            f"{plan_dir}: the plan is not proven safe (see {plan_dir / 'safety.md'}); refusing to export. "
+            f"{plan_dir}: the plan is not proven safe, or its flown runs came closer than the collision ellipsoid "
+            f"(see {plan_dir / 'safety.md'}); refusing to export. "
             "Pass --force to export it anyway, stamped as UNVERIFIED."
         )
         return ExitCode.UNSAFE

@@ -116,9 +116,15 @@ def test_a_command_outside_the_envelope_is_not_proven_and_names_the_segment() ->
 
 
 @pytest.mark.slow
-def test_the_flown_runs_decide_and_the_tracking_margin_keeps_the_flown_separation() -> None:
+def test_the_flown_runs_decide_and_the_tracking_margin_keeps_the_flown_separation(tmp_path: Path) -> None:
+    from swarmchoreo.io.planfile import write_plan
+    from swarmchoreo.sync import default_response
+    from swarmchoreo.workflows import export
+
     with resources.as_file(builtin_show_path()) as path:
         show = load_show(path)
+        source = tmp_path / "show.yaml"
+        source.write_bytes(path.read_bytes())
     # Without a tracking margin the proof holds but two of the first drones fly closer than 1 (measured
     # 0.86 in run 2 on this machine's simulator): not safe, naming drones, time and run.
     bare = sc.plan_show(show, tracking_margin=0.0)
@@ -133,6 +139,12 @@ def test_the_flown_runs_decide_and_the_tracking_margin_keeps_the_flown_separatio
     assert accepted.safe and accepted.flown_accepted and "accepted by the user" in accepted.to_markdown()
     doc = json.loads(judged.to_json())
     assert doc["flown"]["safe"] is False and doc["proven"] is True and len(doc["flown"]["runs"]) == 2
+    # a plan whose recorded flown runs fell short is not exported (unless accepted when it was planned)
+    for name, rep_ in (("short", judged), ("accepted", accepted)):
+        write_plan(bare, tmp_path / name, report=rep_, show_source=source, response=default_response())
+    assert export(tmp_path / "short", "setpoints").refused
+    done = export(tmp_path / "accepted", "setpoints")
+    assert not done.refused and not done.unverified
     # With the default margin the same drones keep their separation.
     margined = sc.plan_show(show)
     assert all(s.margin > 0 for s in margined.segments if s.plan is not None)

@@ -210,8 +210,8 @@ def test_simulate_flies_the_plan_and_reports_tracking(cli, planned: Path) -> Non
     code, text = cli("simulate", str(planned))
     assert code == 0, text
     # piped: one line per stage, then a line per sync mode (the plan's mode compared with none)
-    assert "simulating (sync none) ..." in text and "simulating (sync primitives) ..." in text
-    assert re.search(r"sync primitives\s*: RMS tracking error [\d.]+ cm on primitives", text), text
+    assert "simulating (sync none) ..." in text and "simulating (sync full) ..." in text
+    assert re.search(r"sync full\s*: RMS tracking error [\d.]+ cm on primitives", text), text
     assert re.search(r"simulated min separation [\d.]+ \(cf\d\d and cf\d\d\)", text), text
     doc = json.loads((planned / "simulation" / "tracking.json").read_text())
     assert [r["sync"] for r in doc["runs"]] == ["none", "primitives"]

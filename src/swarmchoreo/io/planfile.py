@@ -78,8 +78,9 @@ __all__ = [
 
 FORMAT = "swarmchoreo-plan"
 VERSION = 2
-EVIDENCE = ("plan.npz", "show.yaml", "response.csv")
-"""The files whose sha256 the manifest records (``response.csv`` only when present)."""
+EVIDENCE = ("plan.npz", "show.yaml", "response.csv", "safety.json")
+"""The files whose sha256 the manifest records (``response.csv`` only when present; ``safety.json``
+for its record of the flown runs, which no later command can re-derive without flying again)."""
 
 SPAN_TOLERANCE = 1e-9
 """Largest gap (s) accepted between consecutive segments and between a window and its span."""
@@ -314,6 +315,23 @@ def _segments(data: _PlanData) -> list[PlannedSegment]:
     return segments
 
 
+def recorded_flown(directory: str | Path) -> dict[str, Any] | None:
+    """The flown runs recorded in a plan directory's ``safety.json`` (its ``flown`` section with the
+    report's ``flown_accepted``), or ``None`` when the show was not flown. Read it after
+    :func:`read_plan`, which checks the file against the manifest's sha256."""
+    path = Path(directory) / "safety.json"
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise PlanFileError(f"{path}: unreadable ({exc})") from None
+    flown = doc.get("flown") if isinstance(doc, dict) else None
+    if flown is None:
+        return None
+    if not isinstance(flown, dict) or not isinstance(flown.get("safe"), bool):
+        raise PlanFileError(f"{path}: field 'flown' is malformed")
+    return {**flown, "accepted": bool(doc.get("flown_accepted", False))}
+
+
 def read_manifest(directory: str | Path) -> dict[str, Any]:
     """The ``manifest.json`` of a plan directory, checked to be one this version writes
     (:class:`PlanFileError` otherwise). Its ``safe`` flag is informative only: never trust it."""
@@ -398,6 +416,8 @@ def read_plan(directory: str | Path, *, response: Any = None) -> Choreography:
     show = load_show(show_path)
     if (d / "response.csv").is_file() or "response.csv" in manifest["sha256"]:
         blobs["response.csv"] = _read_bytes(d / "response.csv", "the frequency response of the sync mode")
+    if "safety.json" in manifest["sha256"]:
+        blobs["safety.json"] = _read_bytes(d / "safety.json", "the safety report with the flown runs")
 
     differences: list[str] = []
     for fname, blob in blobs.items():

@@ -11,7 +11,7 @@ from swarmchoreo.choreography import Choreography
 from swarmchoreo.core.files import MANIFEST
 from swarmchoreo.core.types import parse_enum
 from swarmchoreo.export import write_crazyswarm, write_setpoints, write_skyc
-from swarmchoreo.io.planfile import read_manifest, read_plan
+from swarmchoreo.io.planfile import read_manifest, read_plan, recorded_flown
 from swarmchoreo.workflows.progress import Progress, Stage, claim_output, emit
 
 
@@ -93,7 +93,8 @@ def export(
     plan is loaded as evidence (:func:`~swarmchoreo.io.planfile.read_plan`: its files must belong
     together, and it carries its show file's limits) and proven again
     (:meth:`~swarmchoreo.Choreography.verify`); the manifest's ``safe`` flag is never trusted. A
-    plan that is not proven safe is refused (``refused`` True, nothing written) unless ``force``,
+    plan that is not proven safe, or whose recorded flown runs came closer than 1 (not accepted with
+    ``--accept-flown`` at planning), is refused (``refused`` True, nothing written) unless ``force``,
     which writes it stamped UNVERIFIED."""
     form = ExportFormat.parse(fmt)
     d = Path(plan_dir)
@@ -103,7 +104,8 @@ def export(
                      progress=progress)
     choreo = read_plan(d)
     emit(progress, Stage.PROVE, 0, None)
-    safe = choreo.verify().safe
+    flown = recorded_flown(d)
+    safe = choreo.verify().safe and (flown is None or flown["safe"] or flown["accepted"])
     if not safe and not force:
         return ExportResult(form, None, True, choreo.n_drones, None, refused=True)
     dest.parent.mkdir(parents=True, exist_ok=True)

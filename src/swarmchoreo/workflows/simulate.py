@@ -55,7 +55,7 @@ def choreography_for(
     if show_file is None or not show_file.is_file():
         raise FileNotFoundError(2, "the show file is needed to plan sync primitives", str(show_file))
     show = dataclasses.replace(load_show(show_file), sync_mode=mode.value)
-    return plan_show(show, sync_response=response)
+    return plan_show(show, sync_response=response, setpoints=plan.setpoints)
 
 
 def simulate(
@@ -92,7 +92,7 @@ def simulate(
     elif response is None and plan_dir is not None and (plan_dir / "response.csv").is_file():
         resp = load_response(plan_dir / "response.csv")
     else:
-        resp = load_response(response)
+        resp = load_response(response, choreo.setpoints)
     wanted = default_modes(choreo.sync) if modes is None else tuple(SyncMode.parse(m) for m in modes)
     show_file = None if plan_dir is None else plan_dir / "show.yaml"
     runs = []
