@@ -214,7 +214,7 @@ def test_simulate_flies_the_plan_and_reports_tracking(cli, planned: Path) -> Non
     assert re.search(r"sync full\s*: RMS tracking error [\d.]+ cm on primitives", text), text
     assert re.search(r"simulated min separation [\d.]+ \(cf\d\d and cf\d\d\)", text), text
     doc = json.loads((planned / "simulation" / "tracking.json").read_text())
-    assert [r["sync"] for r in doc["runs"]] == ["none", "primitives"]
+    assert [r["sync"] for r in doc["runs"]] == ["none", "full"]
     none, prim = (r["rms"]["primitives"] for r in doc["runs"])
     assert prim < 0.5 * none  # the compensated command tracks the desired motion better
     code, text = cli("simulate", str(planned))
