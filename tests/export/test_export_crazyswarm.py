@@ -7,6 +7,7 @@ import itertools
 import json
 import math
 import runpy
+import subprocess
 import sys
 import types
 from pathlib import Path
@@ -64,6 +65,7 @@ class CsvTrajectory:
 
 
 def load_export(out: Path):
+    """(manifest, {name: [CsvTrajectory per part]}); each part's file begins with its hold piece."""
     manifest = json.loads((out / "manifest.json").read_text())
     trajs = {}
     for drone in manifest["drones"]:
@@ -81,7 +83,7 @@ def evaluate_export(manifest, trajs, t: np.ndarray, derivative: int = 0) -> np.n
         for k, part in enumerate(parts):
             sel = which == k
             if sel.any():
-                out[sel, d] = trajs[name][k].eval(t[sel] - part["start"], derivative)
+                out[sel, d] = trajs[name][k].eval(t[sel] - part["start"] + part["hold_s"], derivative)
     return out
 
 
@@ -109,13 +111,18 @@ def test_roundtrip_wave_within_1mm_and_continuous(fakes, wave_export):
     assert manifest["max_error_m"] == pytest.approx(result.max_error)
     for name, parts in trajs.items():
         for traj in parts:
-            assert len(traj.durations) <= 31
+            assert len(traj.durations) <= 30  # the last piece of memory holds the start position
             assert np.all(traj.durations > 0)
+            # the leading hold is constant at the plan's first position of the part
+            assert np.all(traj.coeffs[0, :, 1:] == 0.0) and traj.durations[0] == manifest["parts"][0]["hold_s"]
+            np.testing.assert_array_equal(traj.coeffs[0, :3, 0], traj.coeffs[1, :3, 0])
             scale = [1.0, 1.0, 10.0, 100.0]
             for k in range(4):  # position, velocity, acceleration, jerk
-                assert traj.joint_jumps(k).max(initial=0.0) <= 1e-7 * scale[k], (name, k)
-    total = sum(traj.duration for traj in trajs["cf07"])
+                assert traj.joint_jumps(k)[1:].max(initial=0.0) <= 1e-7 * scale[k], (name, k)
+            assert traj.joint_jumps(0)[0].max() == 0.0  # the hold ends where the plan starts
+    total = sum(traj.duration - manifest["parts"][0]["hold_s"] for traj in trajs["cf07"])
     assert total == pytest.approx(choreo.end - choreo.start, abs=1e-9)
+    assert manifest["max_error_after_rounding_m"] <= 1e-3
 
 
 def test_single_precision_evaluation_stays_within_1mm(fakes, wave_export):
@@ -126,10 +133,11 @@ def test_single_precision_evaluation_stays_within_1mm(fakes, wave_export):
     ref = choreo.evaluate(t)
     for d, name in enumerate(trajs):
         traj = trajs[name][0]
+        local = t - choreo.start + traj.durations[0]  # file time: the leading hold comes first
         dur = traj.durations.astype(np.float32)
         ends = np.cumsum(traj.durations)
-        idx = np.minimum(np.searchsorted(ends, t, side="right"), len(ends) - 1)
-        s = (t - (ends[idx] - traj.durations[idx])).astype(np.float32)
+        idx = np.minimum(np.searchsorted(ends, local, side="right"), len(ends) - 1)
+        s = (local - (ends[idx] - traj.durations[idx])).astype(np.float32)
         s = np.minimum(s, dur[idx])
         c = traj.coeffs[idx, :3, :].astype(np.float32)
         acc = np.zeros((t.size, 3), dtype=np.float32)
@@ -145,16 +153,56 @@ def test_manifest_reports_pieces_and_errors(fakes, wave_export):
     assert manifest["unverified"] is False
     assert not (out / "UNVERIFIED").exists()
     for entry, drone in zip(manifest["drones"], result.drones, strict=True):
-        assert entry["pieces"] == sum(len(tr.durations) for tr in trajs[entry["name"]]) == drone.pieces
+        # plan pieces: every file's first piece is its hold
+        assert entry["pieces"] == sum(len(tr.durations) - 1 for tr in trajs[entry["name"]]) == drone.pieces
         assert 0.0 <= entry["max_error_m"] <= 1e-3
+        assert 0.0 <= entry["max_error_float32_m"] <= 1e-3
     # Moving drones need more pieces than the drones on the wave's fixed edge.
     counts = {d["name"]: d["pieces"] for d in manifest["drones"]}
     assert counts["cf07"] > counts["cf01"]
 
 
-def test_crazyflies_yaml_layout(fakes, wave_export):
+def launch_rigid_bodies(cfg: dict) -> dict:
+    """Crazyswarm2 ``crazyflie/launch/launch.py: parse_yaml``, the part that reads crazyflies.yaml:
+    the motion capture rigid bodies of the enabled robots (fileversion 1: ``motion_capture.enabled``;
+    fileversion >= 2: ``motion_capture.tracking == "librigidbodytracker"``). Missing keys raise
+    KeyError exactly where launch.py does."""
+    fileversion = cfg["fileversion"] if "fileversion" in cfg else 1
+    bodies = {}
+    for key, value in cfg["robots"].items():
+        rtype = cfg["robot_types"][value["type"]]
+        if value["enabled"] and (
+            (fileversion == 1 and rtype["motion_capture"]["enabled"])
+            or (fileversion >= 2 and rtype["motion_capture"]["tracking"] == "librigidbodytracker")
+        ):
+            bodies[key] = {"initial_position": value["initial_position"], "marker": rtype["motion_capture"]["marker"],
+                           "dynamics": rtype["motion_capture"]["dynamics"]}
+    return bodies
+
+
+def publishes_pose(cfg: dict, name: str, backend: str) -> bool:
+    """Whether a backend publishes /<name>/pose: the C++ server merges all.firmware_logging, then the
+    robot type's, then the robot's, requires ``enabled`` (``log_config_map["enabled"].get<bool>()``)
+    and a ``default_topics.pose`` entry with an integer ``frequency`` (crazyflie_server.cpp); the cflib
+    server publishes it with ``enabled`` and ``default_topics.pose.frequency`` (crazyflie_server.py
+    ``_init_default_logblocks``); the sim backend never does."""
+    if backend == "sim":
+        return False
+    merged: dict = {}
+    robot = cfg["robots"][name]
+    for level in (cfg["all"], cfg["robot_types"][robot["type"]], robot):
+        merged.update(level.get("firmware_logging", {}))
+    if not merged["enabled"]:
+        return False
+    freq = merged["default_topics"]["pose"]["frequency"]
+    assert isinstance(freq, int) and freq > 0
+    return True
+
+
+def test_crazyflies_yaml_is_what_the_launch_file_parses(fakes, wave_export):
     choreo, out, _ = wave_export
     cfg = yaml.safe_load((out / "crazyflies.yaml").read_text())
+    assert cfg["fileversion"] == 3
     robots = cfg["robots"]
     assert list(robots) == [f"cf{i:02d}" for i in range(1, 26)]
     home = choreo.evaluate(np.array([choreo.start]))[0]
@@ -164,12 +212,33 @@ def test_crazyflies_yaml_layout(fakes, wave_export):
         assert robot["type"] in cfg["robot_types"]
         np.testing.assert_allclose(robot["initial_position"], home[i], atol=1e-6)
     assert len({r["uri"] for r in robots.values()}) == 25
+    bodies = launch_rigid_bodies(cfg)
+    assert list(bodies) == list(robots)
+    assert bodies["cf01"]["marker"] == "default_single_marker"
+    for backend in ("cpp", "cflib"):
+        assert all(publishes_pose(cfg, name, backend) for name in robots)
+    assert not publishes_pose(cfg, "cf01", "sim")
+    assert cfg["all"]["reference_frame"] == "world"
+    assert cfg["all"]["broadcasts"] == {"num_repeats": 15, "delay_between_repeats_ms": 1}
+
+
+def test_the_launch_reader_rejects_the_old_motion_capture_key(fakes, wave_export):
+    """The issue's failure, reproduced by the reader: ``motion_capture: {enabled: true}`` with
+    fileversion 3 raises KeyError: 'tracking' in launch.py."""
+    _, out, _ = wave_export
+    cfg = yaml.safe_load((out / "crazyflies.yaml").read_text())
+    for rtype in cfg["robot_types"].values():
+        rtype["motion_capture"] = {"enabled": True, "marker": "default_single_marker", "dynamics": "default"}
+    with pytest.raises(KeyError, match="tracking"):
+        launch_rigid_bodies(cfg)
+    cfg["all"]["firmware_logging"] = {"enabled": False}
+    assert not publishes_pose(cfg, "cf01", "cpp")
 
 
 def test_segment_boundaries_are_piece_breaks(fakes, wave_export):
     choreo, out, _ = wave_export
     _manifest, trajs = load_export(out)
-    breaks = np.concatenate([[0.0], np.cumsum(trajs["cf07"][0].durations)])
+    breaks = np.concatenate([[0.0], np.cumsum(trajs["cf07"][0].durations[1:])])
     for seg in choreo.segments:
         assert np.min(np.abs(breaks - seg.start)) < 1e-9
 
@@ -198,8 +267,8 @@ def test_long_show_is_split_into_uploads_that_fit(fakes, long_export):
         assert len(files) == len(parts)
         for k, traj in enumerate(files):
             n = len(traj.durations)
-            assert parts[k]["piece_offset"] + n <= 31, (name, k)
-            assert traj.duration == pytest.approx(parts[k]["end"] - parts[k]["start"], abs=1e-9)
+            assert parts[k]["piece_offset"] + n <= 30, (name, k)  # piece 30 holds the start position
+            assert traj.duration == pytest.approx(parts[k]["end"] - parts[k]["start"] + parts[k]["hold_s"], abs=1e-9)
         for k in range(len(parts) - 1):
             lo = (parts[k]["piece_offset"], parts[k]["piece_offset"] + len(files[k].durations))
             hi = (parts[k + 1]["piece_offset"], parts[k + 1]["piece_offset"] + len(files[k + 1].durations))
@@ -208,18 +277,22 @@ def test_long_show_is_split_into_uploads_that_fit(fakes, long_export):
     t = np.linspace(choreo.start, choreo.end, 90001)
     got = evaluate_export(manifest, trajs, t)
     assert np.linalg.norm(got - choreo.evaluate(t), axis=-1).max() <= 1e-3
-    # continuity across the part boundaries (end of part k vs start of part k + 1)
+    # continuity across the part boundaries: end of part k, the hold of part k + 1, its first piece
     for k in range(len(parts) - 1):
         for name, files in trajs.items():
-            for der in range(3):
+            left = files[k].eval(np.array([files[k].duration]))
+            hold = files[k + 1].eval(np.array([0.0]))
+            np.testing.assert_array_equal(files[k + 1].coeffs[0, :3, 0], files[k + 1].coeffs[1, :3, 0])
+            assert np.abs(left - hold).max() <= 1e-7, (name, k)
+            for der in range(1, 3):
                 left = files[k].eval(np.array([files[k].duration]), der)
-                right = files[k + 1].eval(np.array([0.0]), der)
+                right = files[k + 1].eval(np.array([parts[k + 1]["hold_s"]]), der)
                 assert np.abs(left - right).max() <= 1e-7 * 10**der, (name, k, der)
 
 
 def test_long_show_refused_when_splitting_disabled(fakes, tmp_path):
     choreo = fakes.rotation_show(4, 180.0, rate=3.0)
-    with pytest.raises(ExportError, match=r"holds 31 per upload") as info:
+    with pytest.raises(ExportError, match=r"holds 29 per upload") as info:
         write_crazyswarm(choreo, tmp_path / "out", split=False)
     assert "cf0" in str(info.value) and "split" in str(info.value)
     assert not (tmp_path / "out").exists()
@@ -240,9 +313,88 @@ class _Clock:
         self.now += duration
 
 
-def _run_fly(out: Path, monkeypatch, argv=(), positions=None, upload_seconds=0.01):
-    clock = _Clock()
-    events: list[tuple] = []
+class FirmwareDrone:
+    """One Crazyflie's high-level commander as fly.py drives it, after crazyflie-firmware:
+
+    - 31 pieces of trajectory memory; an upload writes its pieces at the offset and defines the id
+      as (offset, count) (crazyflie_cpp ``Crazyflie::uploadTrajectory``); a running trajectory reads
+      the memory it points to (``trajectory.pieces = &trajectories_memory[offset]``), so an upload
+      over a flying part changes what it flies;
+    - ``start`` follows ``crtp_commander_high_level.c: start_trajectory`` and ``planner.c:
+      plan_start_trajectory``: ``t_begin`` is the arrival time and a relative start shifts the
+      trajectory by (last setpoint - trajectory start); the last setpoint is the state estimate while
+      the commander is idle (``crtpCommanderHighLevelGetSetpoint``), else the evaluated setpoint,
+      which after the end is the last piece at its duration (``pptraj.c: piecewise_eval``).
+
+    Every trajectory's commanded positions are sampled (every 5 ms) when the next command replaces
+    it, into ``flown`` as (trajectory id, t_begin, times, positions)."""
+
+    def __init__(self, name: str, estimate) -> None:
+        self.name = name
+        self.estimate = np.asarray(estimate, dtype=float)
+        self.memory: list = [None] * 31
+        self.defs: dict[int, tuple[int, int]] = {}
+        self.active: tuple[int, float, np.ndarray] | None = None  # (id, t_begin, shift)
+        self.flown: list[tuple[int, float, np.ndarray, np.ndarray]] = []
+        self.landed_at: tuple[float, float] | None = None
+
+    def upload(self, tid: int, offset: int, csv: CsvTrajectory) -> None:
+        n = len(csv.durations)
+        assert offset + n <= 31, "upload beyond the trajectory memory"
+        for j in range(n):
+            self.memory[offset + j] = (csv.durations[j], csv.coeffs[j, :3])
+        self.defs[tid] = (offset, n)
+
+    def _positions(self, tid: int, local: np.ndarray) -> np.ndarray:
+        """Positions (K, 3) of trajectory ``tid`` at local times ``local`` (K,), from the memory now."""
+        offset, n = self.defs[tid]
+        durs = np.array([self.memory[offset + j][0] for j in range(n)])
+        coeffs = np.array([self.memory[offset + j][1] for j in range(n)])  # (n, 3, 8)
+        ends = np.cumsum(durs)
+        idx = np.minimum(np.searchsorted(ends, local, side="left"), n - 1)
+        s = np.minimum(local - (ends[idx] - durs[idx]), durs[idx])  # after the end: last piece at its end
+        out = np.zeros((local.size, 3))
+        for j in range(7, -1, -1):
+            out = out * s[:, None] + coeffs[idx, :, j]
+        return out
+
+    def _position(self, tid: int, local: float) -> np.ndarray:
+        return self._positions(tid, np.array([local]))[0]
+
+    def setpoint(self, t: float) -> np.ndarray:
+        if self.active is None:
+            return self.estimate
+        tid, t_begin, shift = self.active
+        return self._position(tid, max(t - t_begin, 0.0)) + shift
+
+    def _flush(self, t: float) -> None:
+        if self.active is not None:
+            tid, t_begin, shift = self.active
+            times = np.append(np.arange(t_begin, t, 0.005), t)
+            self.flown.append((tid, t_begin, times, self._positions(tid, times - t_begin) + shift))
+
+    def start(self, tid: int, relative: bool, t: float) -> None:
+        last = self.setpoint(t)
+        self._flush(t)
+        shift = last - self._position(tid, 0.0) if relative else np.zeros(3)
+        self.active = (tid, t, shift)
+
+    def land(self, height: float, t: float) -> None:
+        self._flush(t)
+        self.active = None
+        self.landed_at = (t, height)
+
+
+def _fake_crazyswarm(clock, events, positions, *, backend="cpp", upload_seconds=0.01, num_repeats=15):
+    """crazyflie_py's Crazyswarm over the firmware model, with each backend's start semantics:
+    cpp broadcasts always start relative (crazyflie_cpp ``CrazyflieBroadcaster::startTrajectory``
+    has no relative argument) and repeat ``num_repeats`` times 1.5 ms apart (crazyflie_server.cpp
+    ``start_trajectory`` for ``all``); cflib's broadcast is one unicast per link, 2 ms apart, with
+    relative passed on (crazyflie_server_py ``_start_trajectory_callback``); sim passes relative on to
+    every drone at once; every backend's unicast service passes relative on. Poses: cpp and cflib
+    publish /cfXX/pose (firmware pose logging is on in the export's crazyflies.yaml); sim none,
+    and then ``get_position()`` is crazyflie_py's initial [0, 0, 0]."""
+    drones = {n: FirmwareDrone(n, p) for n, p in positions.items()}
 
     class Trajectory:
         def loadcsv(self, path):
@@ -251,95 +403,179 @@ def _run_fly(out: Path, monkeypatch, argv=(), positions=None, upload_seconds=0.0
             self.duration = self.csv.duration
 
     class FakeCf:
-        def __init__(self, name, pos):
-            self.name, self.pos = name, pos
+        def __init__(self, name):
+            self.name = name
 
         def uploadTrajectory(self, trajectoryId, pieceOffset, trajectory):
             clock.now += upload_seconds
+            drones[self.name].upload(trajectoryId, pieceOffset, trajectory.csv)
             events.append(("upload", clock.now, self.name, trajectoryId, pieceOffset, trajectory))
 
-        def get_position(self):
-            return list(self.pos)
+        def startTrajectory(self, trajectoryId, timescale=1.0, reverse=False, relative=True, groupMask=0):
+            assert timescale == 1.0 and reverse is False and groupMask == 0
+            drones[self.name].start(trajectoryId, relative, clock.now)
+            events.append(("unicast-start", clock.now, self.name, trajectoryId, relative))
 
-    cfg = yaml.safe_load((out / "crazyflies.yaml").read_text())
-    positions = positions or {n: r["initial_position"] for n, r in cfg["robots"].items()}
+        def land(self, targetHeight, duration, groupMask=0):
+            drones[self.name].land(targetHeight, clock.now)
+            events.append(("land", clock.now, targetHeight, duration, self.name))
+
+        def get_pose(self):
+            return {} if backend == "sim" else {"position": list(drones[self.name].estimate)}
+
+        def get_position(self):
+            return [0.0, 0.0, 0.0] if backend == "sim" else list(drones[self.name].estimate)
 
     class Server:
         def __init__(self):
-            self.crazyfliesByName = {n: FakeCf(n, p) for n, p in positions.items()}
+            self.crazyfliesByName = {n: FakeCf(n) for n in positions}
             self.crazyflies = list(self.crazyfliesByName.values())
 
         def startTrajectory(self, trajectoryId, timescale=1.0, reverse=False, relative=True, groupMask=0):
-            events.append(("start", clock.now, trajectoryId, timescale, reverse, relative, groupMask))
+            assert timescale == 1.0 and reverse is False and groupMask == 0
+            events.append(("start", clock.now, trajectoryId, relative))
+            if backend == "cpp":
+                for j in range(num_repeats):
+                    for d in drones.values():
+                        d.start(trajectoryId, True, clock.now + 0.0015 * j)
+            elif backend == "cflib":
+                for i, d in enumerate(drones.values()):
+                    d.start(trajectoryId, relative, clock.now + 0.002 * i)
+            else:
+                for d in drones.values():
+                    d.start(trajectoryId, relative, clock.now)
 
         def land(self, targetHeight, duration, groupMask=0):
-            events.append(("land", clock.now, targetHeight, duration))
+            for d in drones.values():
+                d.land(targetHeight, clock.now)
+            events.append(("land", clock.now, targetHeight, duration, "all"))
 
     class Crazyswarm:
         def __init__(self):
             self.timeHelper = clock
             self.allcfs = Server()
 
+    return Crazyswarm, Trajectory, drones
+
+
+def _run_fly(out: Path, monkeypatch, argv=(), positions=None, upload_seconds=0.01, backend="cpp"):
+    clock = _Clock()
+    events: list[tuple] = []
+    cfg = yaml.safe_load((out / "crazyflies.yaml").read_text())
+    positions = positions or {n: r["initial_position"] for n, r in cfg["robots"].items()}
+    crazyswarm, trajectory, drones = _fake_crazyswarm(clock, events, positions, backend=backend,
+                                                      upload_seconds=upload_seconds)
     pkg = types.ModuleType("crazyflie_py")
-    pkg.Crazyswarm = Crazyswarm
+    pkg.Crazyswarm = crazyswarm
     sub = types.ModuleType("crazyflie_py.uav_trajectory")
-    sub.Trajectory = Trajectory
+    sub.Trajectory = trajectory
     monkeypatch.setitem(sys.modules, "crazyflie_py", pkg)
     monkeypatch.setitem(sys.modules, "crazyflie_py.uav_trajectory", sub)
-    monkeypatch.setattr(sys, "argv", ["fly.py", *argv])
+    monkeypatch.setattr(sys, "argv", ["fly.py", "--backend", backend, *argv])
     ns = runpy.run_path(str(out / "fly.py"), run_name="fly")
-    return ns["main"](), events
+    rc = ns["main"]()
+    _run_fly.drones = drones  # type: ignore[attr-defined]
+    return rc, events
 
 
-def _check_flight(manifest, events):
-    """Simulate each drone's 31-piece trajectory memory through the recorded events."""
+def _check_flight(manifest, events, drones, choreo, tol=1e-3):
+    """The commanded positions every drone flew, through the firmware model, are the plan's at one
+    common plan time per instant (within ``tol``), whatever the backend's relative handling: the home
+    hold at the start position, each part after its hold, and the pause at every boundary."""
     parts = manifest["parts"]
     starts = [e for e in events if e[0] == "start"]
     assert [e[2] for e in starts] == [p["trajectory_id"] for p in parts]
-    assert all(e[3] == 1.0 and e[4] is False and e[5] is False and e[6] == 0 for e in starts)
-    t0 = starts[0][1]
-    for e, p in zip(starts, parts, strict=True):
-        assert e[1] == pytest.approx(t0 + p["start"] - parts[0]["start"], abs=1e-9)
-    tables: dict[str, dict[int, tuple[int, int, object]]] = {}
-    flying: tuple[int, int] | None = None
-    k_started = -1
-    for e in events:
-        if e[0] == "upload":
-            _, _, name, tid, offset, traj = e
-            n = len(traj.csv.durations)
-            assert offset + n <= 31
-            if flying is not None:
-                assert offset + n <= flying[0] or offset >= flying[1], "upload overwrote the part in flight"
-            tables.setdefault(name, {})[tid] = (offset, n, traj)
-        elif e[0] == "start":
-            k_started += 1
-            part = parts[k_started]
-            for drone in manifest["drones"]:
-                offset, n, traj = tables[drone["name"]][e[2]]
-                assert offset == part["piece_offset"]
-                assert traj.duration == pytest.approx(part["end"] - part["start"], abs=1e-9)
-            flying = (part["piece_offset"], part["piece_offset"] + max(
-                tables[d["name"]][e[2]][1] for d in manifest["drones"]))
+    assert all(e[3] is True for e in starts)  # every broadcast is relative: what the C++ backend does anyway
+    unicast = [e for e in events if e[0] == "unicast-start"]
+    assert sorted(e[2] for e in unicast) == sorted(d["name"] for d in manifest["drones"])
+    assert all(e[3] == manifest["memory"]["home_hold"]["trajectory_id"] and e[4] is False for e in unicast)
+    assert max(e[1] for e in unicast) < starts[0][1]
+    home = choreo.evaluate(np.array([choreo.start]))[0]
+    by_id = {}
+    for p in parts:
+        by_id.setdefault(p["trajectory_id"], []).append(p)
+    for d, entry in enumerate(manifest["drones"]):
+        drone = drones[entry["name"]]
+        records = drone.flown
+        assert records[0][0] == manifest["memory"]["home_hold"]["trajectory_id"]
+        np.testing.assert_allclose(records[0][3], np.broadcast_to(home[d], records[0][3].shape), rtol=0, atol=1e-12)
+        k = -1
+        prev = None
+        for tid, t_begin, times, pos in records[1:]:
+            if tid != prev:
+                k += 1
+                prev = tid
+            part = parts[k]
+            assert tid == part["trajectory_id"]
+            tau = np.clip(part["start"] + (times - t_begin - part["hold_s"]), part["start"], part["end"])
+            want = choreo.sample(tau, np.full(tau.size, d))
+            err = np.linalg.norm(pos - want, axis=1).max()
+            assert err <= tol, (entry["name"], k, err)
+        assert k == len(parts) - 1
+        assert drone.landed_at is not None
+        assert drone.landed_at[1] == pytest.approx(manifest["landing"]["heights_m"][d], abs=1e-4)
+    # every next start reaches the drones after the current part ended on them (never early)
+    for j in range(1, len(starts)):
+        last_copy = starts[j - 1][1] + (0.0015 * 14)
+        assert starts[j][1] >= last_copy + parts[j - 1]["hold_s"] + parts[j - 1]["duration"] - 1e-9
     lands = [e for e in events if e[0] == "land"]
-    assert len(lands) == 1 and lands[0][1] >= t0 + parts[-1]["end"] - parts[0]["start"] - 1e-9
+    assert len(lands) >= 1
+    expected = starts[-1][1] + parts[-1]["hold_s"] + manifest["landing"]["land_at"] - parts[-1]["start"]
+    assert lands[0][1] == pytest.approx(expected, abs=1e-6)
     assert events[-1][0] == "land"
 
 
-def test_fly_script_single_upload(fakes, wave_export, monkeypatch):
-    _, out, _ = wave_export
+@pytest.mark.parametrize("backend", ["cpp", "cflib", "sim"])
+def test_fly_script_flies_the_plan_on_every_backend(fakes, wave_export, monkeypatch, backend):
+    choreo, out, _ = wave_export
     manifest = json.loads((out / "manifest.json").read_text())
-    rc, events = _run_fly(out, monkeypatch)
+    rc, events = _run_fly(out, monkeypatch, backend=backend)
     assert rc == 0
     assert len(manifest["parts"]) == 1
-    _check_flight(manifest, events)
+    _check_flight(manifest, events, _run_fly.drones, choreo)  # type: ignore[attr-defined]
 
 
-def test_fly_script_alternates_memory_regions_on_long_show(fakes, long_export, monkeypatch):
-    _, out, _ = long_export
+def test_a_drone_standing_off_its_pad_flies_the_plan_not_an_offset_copy(fakes, wave_export, monkeypatch):
+    """Issue: a relative start flies the whole show shifted by the drone's placement error."""
+    choreo, out, _ = wave_export
+    cfg = yaml.safe_load((out / "crazyflies.yaml").read_text())
+    positions = {n: r["initial_position"] for n, r in cfg["robots"].items()}
+    positions["cf07"] = [positions["cf07"][0] + 0.05, positions["cf07"][1], positions["cf07"][2]]
     manifest = json.loads((out / "manifest.json").read_text())
-    rc, events = _run_fly(out, monkeypatch)
+    rc, events = _run_fly(out, monkeypatch, positions=positions, backend="cpp")
     assert rc == 0
-    _check_flight(manifest, events)
+    _check_flight(manifest, events, _run_fly.drones, choreo)  # type: ignore[attr-defined]
+
+
+def test_the_firmware_model_shifts_a_relative_start(fakes, wave_export):
+    """The reader itself: a relative start from an idle drone 5 cm off flies 5 cm off; a relative
+    start 10 ms before the end of a moving trajectory keeps the offset it had then."""
+    _choreo, out, _ = wave_export
+    csv = CsvTrajectory(out / "cf07.csv")
+    start = csv.coeffs[0, :3, 0]
+    drone = FirmwareDrone("cf07", start + np.array([0.05, 0.0, 0.0]))
+    drone.upload(1, 0, csv)
+    drone.start(1, True, 0.0)
+    np.testing.assert_allclose(drone.setpoint(10.0) - csv.eval(np.array([10.0]))[0], [0.05, 0.0, 0.0], atol=1e-12)
+    drone.start(1, False, 20.0)
+    np.testing.assert_allclose(drone.setpoint(30.0), csv.eval(np.array([10.0]))[0], atol=1e-12)
+    early = csv.eval(np.array([10.0 - 0.01]))[0] - csv.eval(np.array([0.0]))[0]
+    drone.start(1, True, 30.0 - 0.01)  # restart 10 ms before local t = 10 s of the running trajectory
+    np.testing.assert_allclose(drone.setpoint(35.0) - csv.eval(np.array([5.01]))[0], early, atol=1e-12)
+
+
+@pytest.mark.parametrize("backend", ["cpp", "cflib", "sim"])
+def test_fly_script_flies_a_split_show_on_every_backend(fakes, long_export, monkeypatch, backend):
+    choreo, out, _ = long_export
+    manifest = json.loads((out / "manifest.json").read_text())
+    rc, events = _run_fly(out, monkeypatch, backend=backend)
+    assert rc == 0
+    # cflib starts one drone after the other: 2 ms per drone is a time offset, bounded by speed x skew
+    skew = 0.002 * (len(manifest["drones"]) - 1) if backend == "cflib" else 0.0
+    speed = np.linalg.norm(choreo.evaluate(np.linspace(choreo.start, choreo.end, 2001), 1), axis=-1).max()
+    tol = 1e-3 if backend != "cflib" else 1e-3 + speed * skew
+    # (an upload over the part in flight would change what the firmware model flies: caught above)
+    _check_flight(manifest, events, _run_fly.drones, choreo, tol=tol)  # type: ignore[attr-defined]
 
 
 def test_fly_script_lands_when_uploads_are_too_slow(fakes, long_export, monkeypatch):
@@ -356,7 +592,71 @@ def test_fly_script_refuses_when_a_drone_is_misplaced(fakes, wave_export, monkey
     positions["cf03"] = [p + 0.5 for p in positions["cf03"]]
     rc, events = _run_fly(out, monkeypatch, positions=positions)
     assert rc == 1
-    assert not [e for e in events if e[0] in ("start", "upload")]
+    assert not [e for e in events if e[0] in ("start", "upload", "unicast-start")]
+
+
+def test_fly_script_says_what_to_enable_when_no_pose_arrives(fakes, wave_export, monkeypatch, capsys):
+    """Issue: with pose logging off, get_position() is [0, 0, 0] and the check refused every drone."""
+    _, out, _ = wave_export
+    cfg = yaml.safe_load((out / "crazyflies.yaml").read_text())
+    positions = {n: r["initial_position"] for n, r in cfg["robots"].items()}
+    clock = _Clock()
+    events: list[tuple] = []
+    crazyswarm, _trajectory, _drones = _fake_crazyswarm(clock, events, positions, backend="cpp")
+    swarm = crazyswarm()
+    for cf in swarm.allcfs.crazyflies:
+        cf.get_pose = dict  # nothing published
+    ns = runpy.run_path(str(out / "fly.py"), run_name="fly")
+    assert ns["check_positions"](swarm.allcfs, clock, "cpp") == 1
+    err = capsys.readouterr().err
+    assert "all.firmware_logging.enabled: true" in err and "default_topics.pose" in err and "cf01" in err
+    assert ns["check_positions"](swarm.allcfs, clock, "sim") == 0
+    assert "sim backend publishes no /cfXX/pose" in capsys.readouterr().err
+
+
+def test_fly_script_dry_run_prints_the_service_calls(fakes, long_export):
+    choreo, out, _ = long_export
+    manifest = json.loads((out / "manifest.json").read_text())
+    proc = subprocess.run([sys.executable, str(out / "fly.py"), "--dry-run"], capture_output=True, text=True,
+                          check=False, env={"PATH": "/usr/bin:/bin"})
+    assert proc.returncode == 0, proc.stderr
+    calls = [line.split(" s  ", 1)[1] for line in proc.stdout.splitlines()]
+    n = len(manifest["drones"])
+    names = [d["name"] for d in manifest["drones"]]
+    home = manifest["memory"]["home_hold"]
+    assert calls[:n] == [f"{nm}/upload_trajectory(trajectory_id={home['trajectory_id']}, piece_offset="
+                         f"{home['piece_offset']}, pieces=1)  # {nm}_home.csv" for nm in names]
+    unicast = [c for c in calls if "/start_trajectory" in c and not c.startswith("all/")]
+    assert unicast == [f"{nm}/start_trajectory(trajectory_id={home['trajectory_id']}, timescale=1.0, "
+                       "reversed=False, relative=False, group_mask=0)" for nm in names]
+    broadcasts = [c for c in calls if c.startswith("all/start_trajectory")]
+    assert broadcasts == [f"all/start_trajectory(trajectory_id={p['trajectory_id']}, timescale=1.0, "
+                          "reversed=False, relative=True, group_mask=0)" for p in manifest["parts"]]
+    # the drones of this show end at different heights: one land per drone, each above its final height
+    heights = manifest["landing"]["heights_m"]
+    assert calls[-n:] == [f"{nm}/land(height={round(h, 4)!r}, duration=1.0, group_mask=0)"
+                          for nm, h in zip(names, heights, strict=True)]
+    final = choreo.evaluate(np.array([choreo.end]))[0, :, 2]
+    np.testing.assert_allclose(heights, final + 0.05, atol=1e-9)
+    assert calls.index(unicast[-1]) < calls.index(broadcasts[0])
+
+
+def test_part_boundaries_fall_where_the_swarm_is_slow(fakes, long_export):
+    choreo, out, result = long_export
+    manifest = json.loads((out / "manifest.json").read_text())
+    scheme = manifest["start_scheme"]
+    t = np.linspace(choreo.start, choreo.end, 18001)
+    fastest = np.linalg.norm(choreo.evaluate(t, derivative=1), axis=-1).max(axis=1)
+    for part in manifest["parts"][1:]:
+        v = np.linalg.norm(choreo.evaluate(np.array([part["start"]]), derivative=1)[0], axis=-1).max()
+        assert part["start_speed_m_s"] == pytest.approx(v, abs=1e-9)
+        # no slower instant within 0.25 s of the boundary: it sits at a local minimum of the fastest speed
+        near = np.abs(t - part["start"]) <= 0.25
+        assert v <= fastest[near].min() + 0.03
+    assert scheme["worst_boundary_speed_m_s"] == pytest.approx(
+        max(p["start_speed_m_s"] for p in manifest["parts"][1:]))
+    assert result.worst_boundary_speed == scheme["worst_boundary_speed_m_s"]
+    assert scheme["first_start_shift_m"] == 0.0 and scheme["max_boundary_shift_m"] < 1e-5
 
 
 # -- unverified exports, golden files, overwrite and atomicity -----------------------------------------
@@ -383,7 +683,15 @@ def test_golden_line_case(fakes, tmp_path):
         assert got_lines[0] == want_lines[0]
         got = np.array([[float(v) for v in line.split(",")] for line in got_lines[1:]])
         want = np.array([[float(v) for v in line.split(",")] for line in want_lines[1:]])
-        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+        # the leading hold: 50 ms at the first piece's start, nothing else; then the golden pieces
+        hold = np.zeros(33)
+        hold[0] = 0.05
+        hold[[1, 9, 17]] = want[0, [1, 9, 17]]
+        np.testing.assert_array_equal(got[0], hold)
+        np.testing.assert_allclose(got[1:], want, rtol=0, atol=1e-12)
+        home = (out / f"{name}_home.csv").read_text().splitlines()
+        assert home[0] == want_lines[0] and len(home) == 2
+        assert [float(v) for v in home[1].split(",")][1:] == list(got[0, 1:])
     got_cfg = yaml.safe_load((out / "crazyflies.yaml").read_text())
     want_cfg = yaml.safe_load((GOLDEN / "crazyflies.yaml").read_text())
     assert got_cfg["fileversion"] == want_cfg["fileversion"]

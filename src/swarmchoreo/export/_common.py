@@ -65,3 +65,15 @@ def dumps_json(data: Any) -> str:
     """Deterministic, readable JSON through the one encoder (:mod:`swarmchoreo.core.jsonio`; sorted
     keys are not used: field order is meaningful), ending in a newline."""
     return dumps(data, indent=2) + "\n"
+
+
+def command_setpoints(command: object) -> str:
+    """The setpoint path the command was compensated for (``"position"`` or ``"full"``): the
+    command's ``setpoints`` attribute, ``"position"`` where it has none."""
+    return str(getattr(command, "setpoints", "position"))
+
+
+def desired_motion(command: object) -> object:
+    """The desired motion behind a command: ``command.choreography`` for a commanded show, the
+    command itself otherwise (sync none: the command is the desired motion)."""
+    return getattr(command, "choreography", command)

@@ -4,32 +4,60 @@ Output directory layout::
 
     cf01.csv ... cfNN.csv           one trajectory per drone (a single upload), or
     cf01_part0.csv, cf01_part1.csv  one file per drone and upload when the show is split
-    crazyflies.yaml                 Crazyswarm2 ``robots:`` configuration (uri, initial_position, type)
-    fly.py                          flight script for Crazyswarm2's Python API (crazyflie_py)
-    manifest.json                   pieces, errors, uploads; ``unverified`` flag
+    cf01_home.csv ...               one constant piece per drone: the hold at its start position
+    crazyflies.yaml                 Crazyswarm2 configuration (fileversion 3) for the cpp, cflib and sim backends
+    fly.py                          flight script for Crazyswarm2's Python API (crazyflie_py); ``--dry-run``
+    manifest.json                   pieces, errors, uploads, start scheme, boundary speeds; ``unverified`` flag
     UNVERIFIED                      only for unverified exports (with a loud banner in fly.py)
 
 CSV format (Crazyswarm2 ``crazyflie_py/uav_trajectory.py``): a header line
 ``duration,x^0,...,x^7,y^0,...,y^7,z^0,...,z^7,yaw^0,...,yaw^7``, then one row per piece: its
 duration (s) and 4 x 8 polynomial coefficients, lowest power first, in local time ``s`` in
-``[0, duration]`` seconds since the start of the piece; positions in metres, yaw 0 rad. Time in a
-file starts at 0 at the start of its upload.
+``[0, duration]`` seconds since the start of the piece; positions in metres, yaw 0 rad.
 
-Pieces are fitted by Hermite interpolation (derivatives 0..3 of the choreography at both ends),
-so consecutive pieces join with continuous position, velocity, acceleration and jerk. The
-Crazyflie stores 31 pieces (4096 bytes of trajectory memory, 132 bytes per piece). A show that
-needs more is split into uploads of at most 15 pieces that alternate between two memory regions
-(trajectory id 1 at piece offset 0, id 2 at offset 15): while one part flies, fly.py uploads the
-next into the other region, then starts it with one broadcast when the current part ends. Part
-boundaries are common to all drones and placed where the swarm moves slowest. The gap risk:
-the next start is sent by the host clock; if it arrives late the drones hold the last setpoint
-of the finished part (zero velocity) for that delay, a brief velocity step. With ``split=False``
-such a show is refused with ExportError; nothing is ever truncated.
+Pieces are fitted by Hermite interpolation (derivatives 0..3 of the command at both ends), so
+consecutive pieces join with continuous position, velocity, acceleration and jerk. The Crazyflie
+stores 31 pieces (4096 bytes of trajectory memory, 132 bytes per piece); the error reported after
+the firmware's own rounding stores and evaluates the coefficients in float32 as the firmware does.
+
+Start scheme (why): Crazyswarm2's C++ backend sends every broadcast ``start_trajectory`` as a
+relative start (crazyflie_cpp ``CrazyflieBroadcaster::startTrajectory`` has no ``relative``
+argument) and repeats it ``all.broadcasts.num_repeats`` times; the firmware
+(``planner.c: plan_start_trajectory``) shifts a relative trajectory by (last setpoint - trajectory
+start), and while the high-level commander is idle the last setpoint is the state estimate
+(``crtp_commander_high_level.c: crtpCommanderHighLevelGetSetpoint``). So fly.py
+
+1. starts a one-piece hold at each drone's exact start position by UNICAST ``start_trajectory``
+   with ``relative=False`` (honoured by every backend's unicast service): every planner's last
+   setpoint becomes exactly (in float32) the first coefficient of its part-0 trajectory;
+2. starts each part by one BROADCAST with ``relative=True`` (what the C++ backend does anyway, so
+   all backends behave alike): the shift is exactly zero at the show start, and at a part
+   boundary it is the float32 difference between the end of the finished part and the start of
+   the next (reported, sub-micrometre), because the start is sent ``START_MARGIN`` after the part
+   ends, never before: the planner then holds the finished part's final setpoint;
+3. begins every part with a constant piece of ``PART_HOLD`` s at its first position, so every
+   repeated copy of a broadcast restarts a hold and adds no shift.
+
+Every drone of a radio starts on the same broadcast packet, so the start skew between drones is
+that of the backend's broadcast (zero on one radio; the cflib backend sends one unicast per link
+instead, a few milliseconds apart). The price is a common pause of ``START_MARGIN + PART_HOLD``
+at each part boundary: the whole swarm holds the configuration of one plan instant, so the
+commanded formation is always one the plan proves, but the feed-forward velocity steps to zero
+there; part boundaries are therefore placed where the fastest drone is slowest (the manifest
+states that worst speed). A show that needs more pieces than one upload is split into uploads
+that alternate between two memory regions (trajectory ids 1 and 2 at piece offsets 0 and
+``(max_pieces - 1) // 2``; the home hold is trajectory 3 in the last piece). With
+``split=False`` such a show is refused with ExportError; nothing is ever truncated.
+
+Landing: upstream's ``land()`` advises a target a few centimetres above the floor, so fly.py hands
+over to ``land(height=final height + LAND_CLEARANCE)`` at the instant the first drone's planned
+descent reaches that height, instead of flying the trajectory down to the floor.
 """
 
 from __future__ import annotations
 
 import itertools
+import math
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -45,14 +73,16 @@ from swarmchoreo.export._common import (
     UNVERIFIED_TEXT,
     check_choreography,
     choreography_name,
+    command_setpoints,
     drone_names,
     dumps_json,
     generator,
 )
 from swarmchoreo.export._fit import ChoreographyLike, DroneFit, fit_pieces, initial_breaks, tau_to_local_time
+from swarmchoreo.export._scripts import FLY_SCRIPT
 
-__all__ = ["CSV_HEADER", "PIECE_BYTES", "TRAJECTORY_MEMORY_BYTES", "CrazyswarmDrone", "CrazyswarmExport", "UploadPart",
-           "write_crazyswarm"]
+__all__ = ["CONSUMER_SETPOINTS", "CSV_HEADER", "PIECE_BYTES", "TRAJECTORY_MEMORY_BYTES", "CrazyswarmDrone",
+           "CrazyswarmExport", "UploadPart", "write_crazyswarm"]
 
 #: Header line of a uav_trajectories CSV (33 columns).
 CSV_HEADER = ",".join(["duration"] + [f"{ax}^{j}" for ax in ("x", "y", "z", "yaw") for j in range(8)])
@@ -60,8 +90,26 @@ CSV_HEADER = ",".join(["duration"] + [f"{ax}^{j}" for ax in ("x", "y", "z", "yaw
 TRAJECTORY_MEMORY_BYTES = 4096
 PIECE_BYTES = 132
 MAX_PIECES = TRAJECTORY_MEMORY_BYTES // PIECE_BYTES  # 31
-#: Trajectory ids used for the (at most two) memory regions.
+#: Trajectory ids used for the (at most two) memory regions, and for the hold at the start position.
 TRAJECTORY_IDS = (1, 2)
+HOME_HOLD_ID = 3
+#: The setpoint path that flies this export: the firmware's high-level commander evaluates the
+#: uploaded polynomials and feeds position, velocity, acceleration and body rates forward.
+CONSUMER_SETPOINTS = "full"
+
+PART_HOLD = 0.05
+"""Constant piece at the start of every part, s: repeated broadcast copies restart a hold, not motion."""
+HOME_HOLD = 1.0
+"""Duration of the hold at the start position, s (the planner keeps holding after it ends)."""
+START_MARGIN = 0.06
+"""fly.py sends each next start this long after the part ends by its clock, s: later than the
+broadcast repeats (15 x ~1 ms) and than a start 50 ms early, so a part never starts early."""
+LAND_CLEARANCE = 0.05
+"""Land command target above each drone's final planned height, m (upstream examples: 0.03-0.06 m)."""
+POSE_FREQUENCY_HZ = 10
+"""Rate of the firmware pose log that publishes /cfXX/pose (read by fly.py's position check), Hz."""
+TIMING_ERROR = 0.05
+"""Start timing error the manifest evaluates (early or late), s."""
 
 MIN_PIECE_SECONDS = 1e-3
 """Shortest trajectory piece the fit produces (its time resolution), s: a shorter show cannot be written."""
@@ -69,13 +117,17 @@ MIN_PIECE_SECONDS = 1e-3
 
 @dataclass(frozen=True)
 class UploadPart:
-    """One trajectory upload: show times ``[start, end]`` (s), its trajectory id and piece offset."""
+    """One trajectory upload: show times ``[start, end]`` (s), its trajectory id and piece offset,
+    the leading hold (s) and the fastest drone's planned speed at ``start`` (m/s; at the show
+    start, where every drone stands, the speed there too)."""
 
     index: int
     start: float
     end: float
     trajectory_id: int
     piece_offset: int
+    hold: float = PART_HOLD
+    start_speed: float = 0.0
 
     @property
     def duration(self) -> float:
@@ -83,13 +135,15 @@ class UploadPart:
 
     def to_dict(self) -> dict[str, Any]:
         return {"index": self.index, "start": self.start, "end": self.end, "duration": self.duration,
-                "trajectory_id": self.trajectory_id, "piece_offset": self.piece_offset}
+                "trajectory_id": self.trajectory_id, "piece_offset": self.piece_offset, "hold_s": self.hold,
+                "start_speed_m_s": self.start_speed}
 
 
 @dataclass(frozen=True)
 class CrazyswarmDrone:
-    """Per drone: name, radio uri, initial position (m), total pieces, pieces per upload, maximum
-    sampled position error (m) and the CSV files (one per upload, paths inside the output dir)."""
+    """Per drone: name, radio uri, initial position (m), total plan pieces, pieces per upload (hold
+    piece included), maximum sampled position error (m; float64 and after float32 storage) and the
+    CSV files (one per upload, then the home hold; paths inside the output dir)."""
 
     name: str
     uri: str
@@ -98,18 +152,22 @@ class CrazyswarmDrone:
     pieces_per_part: tuple[int, ...]
     max_error: float
     files: tuple[Path, ...]
+    max_error_float32: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         return {"name": self.name, "uri": self.uri, "initial_position": list(self.initial_position),
                 "pieces": self.pieces, "pieces_per_part": list(self.pieces_per_part),
-                "max_error_m": self.max_error, "files": [p.name for p in self.files]}
+                "max_error_m": self.max_error, "max_error_float32_m": self.max_error_float32,
+                "files": [p.name for p in self.files[:-1]], "home_hold_file": self.files[-1].name}
 
 
 @dataclass(frozen=True)
 class CrazyswarmExport:
     """Result of :func:`write_crazyswarm`. ``max_error`` is the largest sampled position error (m)
-    over all drones and pieces (sampled every ``sample_step`` s, >= 33 samples per piece); ``tolerance`` is
-    the requested bound."""
+    over all drones and pieces (sampled every ``sample_step`` s, >= 33 samples per piece);
+    ``max_error_float32`` the same after the firmware's float32 storage and evaluation;
+    ``tolerance`` the requested bound; ``worst_boundary_speed`` the fastest drone's planned speed at
+    the worst part boundary (m/s, 0 without boundaries)."""
 
     out_dir: Path
     drones: tuple[CrazyswarmDrone, ...]
@@ -121,6 +179,8 @@ class CrazyswarmExport:
     config: Path
     script: Path
     files: tuple[Path, ...] = field(default=())
+    max_error_float32: float = 0.0
+    worst_boundary_speed: float = 0.0
 
     @property
     def n_pieces(self) -> int:
@@ -133,19 +193,25 @@ class CrazyswarmExport:
     def to_dict(self) -> dict[str, Any]:
         return {"out_dir": str(self.out_dir), "parts": [p.to_dict() for p in self.parts],
                 "drones": [d.to_dict() for d in self.drones], "max_error_m": self.max_error,
-                "tolerance_m": self.tolerance, "unverified": self.unverified}
+                "max_error_float32_m": self.max_error_float32, "tolerance_m": self.tolerance,
+                "worst_boundary_speed_m_s": self.worst_boundary_speed, "unverified": self.unverified}
 
 
 # -- part planning ---------------------------------------------------------------------------------------
 
 
+def _max_speed(choreo: ChoreographyLike, t: np.ndarray) -> np.ndarray:
+    """The fastest drone's planned speed at each time ``t`` (K,), m/s."""
+    return np.asarray(np.linalg.norm(np.asarray(choreo.evaluate(t, derivative=1)), axis=-1).max(axis=1))
+
+
 def _choose_part_bounds(choreo: ChoreographyLike, fits: Sequence[DroneFit], budget: int) -> list[float]:
     """Common upload boundaries (start, ..., end) so that no drone has more than ``budget`` pieces of
-    ``fits`` (counting a piece cut by a boundary in both parts) in any part; each boundary is the
-    time of slowest swarm motion among the candidate breaks in the last half of the feasible window."""
+    ``fits`` (counting a piece cut by a boundary in both parts) in any part. Each boundary is where
+    the fastest drone is slowest, searched on a 10 ms grid over the last three quarters of the
+    window the budget allows (the latest time within 0.02 m/s of that minimum: fewer parts)."""
     start, end = float(choreo.start), float(choreo.end)
     breaks = [f.breaks[1:-1] for f in fits]
-    all_breaks = np.unique(np.concatenate(breaks)) if breaks else np.zeros(0)
     bounds = [start]
     t_lo = start
     while True:
@@ -157,13 +223,13 @@ def _choose_part_bounds(choreo: ChoreographyLike, fits: Sequence[DroneFit], budg
         if t_max >= end:
             bounds.append(end)
             return bounds
-        window_lo = t_lo + 0.5 * (t_max - t_lo)
-        cands = all_breaks[(all_breaks > window_lo) & (all_breaks <= t_max)]
-        cands = np.unique(np.concatenate([cands, [t_max]]))
-        speed = np.linalg.norm(np.asarray(choreo.evaluate(cands, derivative=1)), axis=-1).max(axis=1)
-        best = float(speed.min())
-        # Latest candidate within a hair of the slowest: fewer parts for the same gap risk.
-        t_b = float(cands[np.flatnonzero(speed <= best + 1e-6)[-1]])
+        window_lo = t_lo + 0.25 * (t_max - t_lo)
+        cands = np.unique(np.concatenate([start + 0.01 * np.arange(math.ceil((window_lo - start) / 0.01),
+                                                                   math.floor((t_max - start) / 0.01) + 1),
+                                          [t_max]]))
+        cands = cands[(cands > t_lo + 1e-6) & (cands <= t_max)]
+        speed = _max_speed(choreo, cands)
+        t_b = round(float(cands[np.flatnonzero(speed <= float(speed.min()) + 0.02)[-1]]), 9)
         bounds.append(t_b)
         t_lo = t_b
 
@@ -177,20 +243,27 @@ def _fit_with_parts(
     choreo: ChoreographyLike, *, max_error: float, max_pieces: int, split: bool, names: Sequence[str],
     sample_step: float,
 ) -> tuple[list[DroneFit], list[float], int]:
-    """Fit all drones and plan uploads; returns (fits, part boundaries, capacity per part)."""
+    """Fit all drones and plan uploads; returns (fits, part boundaries, memory region size in pieces).
+
+    The last piece of memory holds the hold at the start position and every part begins with its
+    own hold piece, so one upload carries ``max_pieces - 2`` plan pieces and a split show's two
+    regions of ``(max_pieces - 1) // 2`` pieces carry one fewer each."""
     base = initial_breaks(choreo)
     cache: dict[Any, Any] = {}
     fits = fit_pieces(choreo, base, max_error=max_error, sample_step=sample_step, drone_names=names, cache=cache)
     worst = max(range(len(fits)), key=lambda d: fits[d].n_pieces)
-    if fits[worst].n_pieces <= max_pieces:
-        return fits, [float(choreo.start), float(choreo.end)], max_pieces
+    single = max_pieces - 2
+    if fits[worst].n_pieces <= single:
+        return fits, [float(choreo.start), float(choreo.end)], max_pieces - 1
     if not split:
         raise ExportError(
             f"{names[worst]} needs {fits[worst].n_pieces} trajectory pieces for a {max_error * 1e3:g} mm fit, but a "
-            f"Crazyflie holds {max_pieces} per upload ({TRAJECTORY_MEMORY_BYTES} bytes, {PIECE_BYTES} per piece). "
-            "Allow splitting into several uploads (split=True), loosen max_error, or stream setpoints instead."
+            f"Crazyflie holds {single} per upload ({TRAJECTORY_MEMORY_BYTES} bytes, {PIECE_BYTES} per piece, two "
+            "of them for the holds that make the starts exact). Allow splitting into several uploads (split=True), "
+            "loosen max_error, or stream setpoints instead."
         )
-    capacity = max_pieces // 2
+    region = (max_pieces - 1) // 2
+    capacity = region - 1
     if capacity < 2:
         raise ExportError(f"max_pieces={max_pieces} leaves fewer than 2 pieces per memory region; cannot split")
     for budget in range(capacity, 0, -1):
@@ -199,27 +272,87 @@ def _fit_with_parts(
         refit = fit_pieces(choreo, merged, max_error=max_error, sample_step=sample_step, drone_names=names,
                            cache=cache)
         if all(max(_pieces_per_part(f, bounds)) <= capacity for f in refit):
-            return refit, bounds, capacity
+            return refit, bounds, region
     raise ExportError(f"cannot split the show into uploads of at most {capacity} pieces per drone")
+
+
+def _float32_errors(choreo: ChoreographyLike, fit: DroneFit, drone: int, sample_step: float) -> float:
+    """Largest position error (m) of ``fit`` against the command when its local-time coefficients are
+    stored as float32 and evaluated by Horner's rule in float32, as the firmware does
+    (``pptraj.c: poly4d_eval``), on the error sampling grid (>= 33 samples per piece)."""
+    h = fit.durations
+    c = max(math.ceil(float(h.max()) / sample_step - 1e-9) + 1, 33)
+    tau = np.linspace(0.0, 1.0, c)
+    local = tau_to_local_time(fit.coeffs, h).astype(np.float32)  # (P, 3, 8)
+    s = (tau[None, :] * h[:, None]).astype(np.float32)  # (P, c)
+    acc = np.zeros((*s.shape, 3), dtype=np.float32)
+    for j in range(local.shape[-1] - 1, -1, -1):
+        acc = acc * s[..., None] + local[:, None, :, j]
+    t = np.clip(fit.breaks[:-1, None] + tau[None, :] * h[:, None], choreo.start, choreo.end)
+    ref = np.asarray(choreo.sample(t.ravel(), np.full(t.size, drone), derivative=0)).reshape(*t.shape, 3)
+    return float(np.sqrt(np.max(np.sum((acc.astype(float) - ref) ** 2, axis=-1))))
+
+
+def _boundary_shift(fit: DroneFit, hold_position: np.ndarray, part_end: float) -> float:
+    """|end of the finished part - start of the next| in the firmware's float32 (m): the shift a
+    relative start adds at a part boundary when the planner holds the finished part's end
+    (``pptraj.c: piecewise_eval`` evaluates the last piece at its duration after the end)."""
+    k = int(np.flatnonzero(fit.breaks[1:] >= part_end - 1e-9)[0])
+    h = float(fit.breaks[k + 1] - fit.breaks[k])
+    local = tau_to_local_time(fit.coeffs[k:k + 1], np.array([h])).astype(np.float32)[0]
+    s = np.float32(h)
+    acc = np.zeros(3, dtype=np.float32)
+    for j in range(local.shape[-1] - 1, -1, -1):
+        acc = acc * s + local[:, j]
+    return float(np.linalg.norm(acc.astype(float) - np.asarray(hold_position, dtype=np.float32).astype(float)))
+
+
+def _landing(choreo: ChoreographyLike, home_end: np.ndarray) -> tuple[float, np.ndarray]:
+    """(time the land command takes over, per-drone land heights): the earliest time after which
+    every drone of the final landing segment stays within ``LAND_CLEARANCE`` of its final height
+    (the show end if the show does not end with a landing); heights final + ``LAND_CLEARANCE``."""
+    end = float(choreo.end)
+    heights = home_end[:, 2] + LAND_CLEARANCE
+    segs = list(getattr(choreo, "segments", ()))
+    if not segs or getattr(segs[-1], "kind", None) != "landing":
+        return end, heights
+    lo = float(segs[-1].start)
+    t = np.linspace(lo, end, max(round((end - lo) / 1e-3) + 1, 2))
+    z = np.asarray(choreo.evaluate(t))[:, :, 2]
+    above = np.any(z > heights[None, :], axis=1)
+    idx = np.flatnonzero(above)
+    land_at = float(t[min(int(idx[-1]) + 1, t.size - 1)]) if idx.size else lo
+    return land_at, heights
 
 
 # -- file contents ---------------------------------------------------------------------------------------
 
 
-def _csv_text(fit: DroneFit, lo: float, hi: float) -> tuple[str, int]:
-    """CSV for the pieces of ``fit`` inside [lo, hi]; returns (text, piece count)."""
+def _row(duration: float, local: np.ndarray | None, constant: np.ndarray | None = None) -> str:
+    row = [repr(float(duration))]
+    for ax in range(3):
+        if local is not None:
+            row.extend(repr(float(v)) for v in local[ax])
+        else:
+            row.extend([repr(float(constant[ax])), *["0.0"] * 7])  # type: ignore[index]
+    row.extend(["0.0"] * 8)  # yaw
+    return ",".join(row)
+
+
+def _part_pieces(fit: DroneFit, lo: float, hi: float) -> np.ndarray:
     mids = 0.5 * (fit.breaks[:-1] + fit.breaks[1:])
-    sel = np.flatnonzero((mids > lo) & (mids < hi))
+    return np.asarray(np.flatnonzero((mids > lo) & (mids < hi)))
+
+
+def _csv_text(fit: DroneFit, lo: float, hi: float, hold: float) -> tuple[str, int]:
+    """CSV for one upload: a constant hold of ``hold`` s at the first position of its first piece
+    (bit for bit, so a relative start from the hold shifts by exactly zero), then the pieces of
+    ``fit`` inside [lo, hi]; returns (text, plan piece count)."""
+    sel = _part_pieces(fit, lo, hi)
     h = fit.durations[sel]
     local = tau_to_local_time(fit.coeffs[sel], h)  # (P, 3, 8)
-    lines = [CSV_HEADER]
-    zeros = ["0.0"] * 8
-    for p in range(sel.size):
-        row = [repr(float(h[p]))]
-        for ax in range(3):
-            row.extend(repr(float(v)) for v in local[p, ax])
-        row.extend(zeros)  # yaw
-        lines.append(",".join(row))
+    lines = [CSV_HEADER, _row(hold, None, local[0, :, 0])]
+    lines.extend(_row(float(h[p]), local[p]) for p in range(sel.size))
     return "\n".join(lines) + "\n", int(sel.size)
 
 
@@ -231,189 +364,92 @@ def default_uri(index: int) -> str:
     return f"radio://{index // 15}/80/2M/{address}"
 
 
-def _yaml_text(names: Sequence[str], uris: Sequence[str], home: np.ndarray, robot_type: str, title: str) -> str:
+def config_document(names: Sequence[str], uris: Sequence[str], home: np.ndarray, robot_type: str) -> dict[str, Any]:
+    """The crazyflies.yaml document (Crazyswarm2 fileversion 3, as ``crazyflie/config/crazyflies.yaml``
+    and ``crazyflie/launch/launch.py: parse_yaml`` read it): ``robots`` with uri, initial_position
+    and type; the type's ``motion_capture.tracking: librigidbodytracker`` (launch.py builds the
+    motion capture rigid bodies from it); ``all.firmware_logging`` enabled with the ``pose`` default
+    topic, so the cpp and cflib servers publish ``/cfXX/pose`` (fly.py's position check reads it;
+    the sim backend publishes none and fly.py says so)."""
     robots = {
         name: {"enabled": True, "uri": uri, "initial_position": [round(float(v), 6) for v in home[i]],
                "type": robot_type}
         for i, (name, uri) in enumerate(zip(names, uris, strict=True))
     }
-    doc = {
+    return {
         "fileversion": 3,
         "robots": robots,
         "robot_types": {
             robot_type: {
-                "motion_capture": {"enabled": True, "marker": "default_single_marker", "dynamics": "default"},
+                "motion_capture": {"tracking": "librigidbodytracker", "marker": "default_single_marker",
+                                   "dynamics": "default"},
                 "big_quad": False,
                 "battery": {"voltage_warning": 3.8, "voltage_critical": 3.7},
             }
         },
         "all": {
-            "firmware_logging": {"enabled": False},
+            "firmware_logging": {"enabled": True, "default_topics": {"pose": {"frequency": POSE_FREQUENCY_HZ}}},
             "firmware_params": {
                 "commander": {"enHighLevel": 1},
                 "stabilizer": {"estimator": 2, "controller": 2},
                 "locSrv": {"extPosStdDev": 1e-3, "extQuatStdDev": 0.05},
             },
+            "reference_frame": "world",
             "broadcasts": {"num_repeats": 15, "delay_between_repeats_ms": 1},
         },
     }
+
+
+def _yaml_text(names: Sequence[str], uris: Sequence[str], home: np.ndarray, robot_type: str, title: str) -> str:
     header = (
         f"# Crazyswarm2 configuration for '{title}' ({len(names)} drones), written by {generator()}.\n"
+        "# Launch: ros2 launch crazyflie launch.py crazyflies_yaml_file:=$PWD/crazyflies.yaml backend:=cpp\n"
+        "#         (backend:=cflib or backend:=sim work with the same file).\n"
         "# initial_position: where each drone must stand before fly.py starts (metres, world frame).\n"
         "# The uri values are placeholders: edit them to match your radios and Crazyflie addresses.\n"
+        "# firmware_logging.default_topics.pose publishes /cfXX/pose, which fly.py's position check reads.\n"
         "# Controller 2 (Mellinger) and the Kalman estimator (2) with motion capture, as in Crazyswarm2's default.\n"
     )
-    return header + yaml.safe_dump(doc, sort_keys=False, default_flow_style=None, width=120)
+    return header + yaml.safe_dump(config_document(names, uris, home, robot_type), sort_keys=False,
+                                   default_flow_style=None, width=120)
 
 
-_SCRIPT = '''#!/usr/bin/env python3
-"""Fly the choreography {title!r} ({n} drones, {duration:.3f} s) with Crazyswarm2's Python API.
-{banner}
-Written by {generator}. Files: the trajectory CSVs next to this script, crazyflies.yaml, manifest.json.
 
-1. Start the Crazyswarm2 server with the configuration next to this script:
-       ros2 launch crazyflie launch.py crazyflies_yaml_file:=$PWD/crazyflies.yaml
-2. Put every drone on the ground at its initial_position (see crazyflies.yaml).
-3. Run:  python3 fly.py{run_flag}
-
-The takeoff and the landing are part of the trajectories, so no separate takeoff is sent: all
-trajectories are uploaded, then one broadcast starts them on every drone at once (absolute
-coordinates: relative=False). {parts_doc}
-At the end a land command ends the high-level trajectory and stops the motors.
-Options: --skip-position-check (do not compare the measured start positions with the plan).
-"""
-
-import sys
-from pathlib import Path
-
-import numpy as np
-from crazyflie_py import Crazyswarm
-from crazyflie_py.uav_trajectory import Trajectory
-
-HERE = Path(__file__).resolve().parent
-UNVERIFIED = {unverified}
-# name -> planned position at the start of the show (m)
-START_POSITIONS = {{
-{start_positions}
-}}
-# One upload per part: (CSV suffix, show start time s, show end time s, trajectory id, piece offset)
-PARTS = [
-{parts}
-]
-MAX_START_OFFSET = 0.10  # m: refuse to start if a drone stands farther than this from its start
-UPLOAD_MARGIN = 0.25  # s: the next part must be uploaded at least this long before it is needed
-LAND_HEIGHT = {land_height!r}  # m: lowest final height of the choreography
-LAND_DURATION = 1.0  # s
-
-
-def load_trajectories():
-    trajectories = {{}}
-    for name in START_POSITIONS:
-        trajectories[name] = []
-        for suffix, _start, _end, _tid, _offset in PARTS:
-            traj = Trajectory()
-            traj.loadcsv(HERE / (name + suffix + ".csv"))
-            trajectories[name].append(traj)
-    return trajectories
-
-
-def upload(allcfs, trajectories, k):
-    _suffix, _start, _end, tid, offset = PARTS[k]
-    for name in START_POSITIONS:
-        allcfs.crazyfliesByName[name].uploadTrajectory(tid, offset, trajectories[name][k])
-
-
-def main():
-    if UNVERIFIED and "--unverified-ok" not in sys.argv:
-        print("REFUSING TO FLY: this export is UNVERIFIED (its safety report did not pass).", file=sys.stderr)
-        print("Pass --unverified-ok only if you accept that separation and limits are not guaranteed.",
-              file=sys.stderr)
-        return 2
-    trajectories = load_trajectories()
-    swarm = Crazyswarm()
-    time_helper = swarm.timeHelper
-    allcfs = swarm.allcfs
-
-    missing = [name for name in START_POSITIONS if name not in allcfs.crazyfliesByName]
-    if missing:
-        print("these drones are not in the running Crazyswarm2 server: " + ", ".join(missing), file=sys.stderr)
-        return 1
-    if "--skip-position-check" not in sys.argv:
-        for name, planned in START_POSITIONS.items():
-            cf = allcfs.crazyfliesByName[name]
-            measured = np.asarray(cf.get_position(), dtype=float)
-            offset = float(np.linalg.norm(measured - np.asarray(planned)))
-            if offset > MAX_START_OFFSET:
-                print(f"{{name}} stands {{offset:.2f}} m from its start position {{planned}}; not starting",
-                      file=sys.stderr)
-                return 1
-
-    # Parts 0 and 1 use different memory regions, so both fit before the start.
-    for k in range(min(2, len(PARTS))):
-        upload(allcfs, trajectories, k)
-
-    t0 = time_helper.time()
-    allcfs.startTrajectory(PARTS[0][3], timescale=1.0, reverse=False, relative=False)
-    for k in range(len(PARTS)):
-        part_end = t0 + PARTS[k][2] - PARTS[0][1]
-        if k + 1 < len(PARTS):
-            if k >= 1:
-                # Part k flies from the other region; part k + 1 replaces part k - 1.
-                upload(allcfs, trajectories, k + 1)
-            if time_helper.time() > part_end - UPLOAD_MARGIN:
-                print(f"upload of part {{k + 1}} finished too late; landing now", file=sys.stderr)
-                allcfs.land(targetHeight=LAND_HEIGHT, duration=3.0)
-                time_helper.sleep(3.5)
-                return 1
-        time_helper.sleep(max(0.0, part_end - time_helper.time()))
-        if k + 1 < len(PARTS):
-            allcfs.startTrajectory(PARTS[k + 1][3], timescale=1.0, reverse=False, relative=False)
-
-    allcfs.land(targetHeight=LAND_HEIGHT, duration=LAND_DURATION)
-    time_helper.sleep(LAND_DURATION + 0.5)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
-'''
-
-_BANNER = '''
+_BANNER = """
 ##############################################################################################
 #  UNVERIFIED EXPORT: the safety report of this choreography did not pass (or was not run).  #
 #  Separation, geofence and dynamic limits are NOT guaranteed. This script refuses to run    #
 #  unless given --unverified-ok.                                                             #
 ##############################################################################################
-'''
+"""
 
 
 def _script_text(
     *, title: str, names: Sequence[str], home: np.ndarray, parts: Sequence[UploadPart], suffixes: Sequence[str],
-    duration: float, land_height: float, unverified: bool,
+    duration: float, land_at: float, land_heights: np.ndarray, home_offset: int, unverified: bool,
 ) -> str:
     starts = "\n".join(
         f"    {name!r}: ({float(home[i, 0])!r}, {float(home[i, 1])!r}, {float(home[i, 2])!r}),"
         for i, name in enumerate(names)
     )
+    heights = "\n".join(f"    {name!r}: {round(float(land_heights[i]), 4)!r}," for i, name in enumerate(names))
     part_lines = "\n".join(
-        f"    ({suffixes[p.index]!r}, {p.start!r}, {p.end!r}, {p.trajectory_id}, {p.piece_offset}),"
+        f"    ({suffixes[p.index]!r}, {p.start!r}, {p.end!r}, {p.trajectory_id}, {p.piece_offset}, {p.hold!r}),"
         for p in parts
     )
-    if len(parts) == 1:
-        parts_doc = "The whole show fits one upload."
-    else:
-        parts_doc = (
-            f"The show is split into {len(parts)} uploads that alternate between two\n"
-            "trajectory memory regions: while one part flies, the next is uploaded into the other region and\n"
-            "started by broadcast when the current part ends. Gap risk: if that start arrives late, the drones\n"
-            "hold the final setpoint of the finished part (zero velocity) until it does. If an upload is not\n"
-            "done in time the script lands all drones instead of continuing."
-        )
-    return _SCRIPT.format(
-        title=title, n=len(names), duration=duration, banner=_BANNER if unverified else "", generator=generator(),
-        run_flag=" --unverified-ok" if unverified else "", parts_doc=parts_doc, unverified=bool(unverified),
-        start_positions=starts, parts=part_lines, land_height=round(float(land_height), 4),
-    )
+    values = {
+        "@TITLE@": repr(title), "@N@": str(len(names)), "@DURATION@": f"{duration:.3f}",
+        "@BANNER@": _BANNER if unverified else "", "@GENERATOR@": generator(),
+        "@RUN_FLAG@": " --unverified-ok" if unverified else "", "@UNVERIFIED@": repr(bool(unverified)),
+        "@START_POSITIONS@": starts, "@LAND_HEIGHTS@": heights, "@PARTS@": part_lines,
+        "@HOME_HOLD_ID@": str(HOME_HOLD_ID), "@HOME_HOLD_OFFSET@": str(home_offset),
+        "@START_MARGIN@": repr(START_MARGIN), "@LAND_AT@": repr(float(land_at)),
+        "@LAND_CLEARANCE@": repr(LAND_CLEARANCE), "@POSE_FREQUENCY@": str(POSE_FREQUENCY_HZ),
+    }
+    text = FLY_SCRIPT
+    for key, value in values.items():
+        text = text.replace(key, value)
+    return text
 
 
 # -- the writer ------------------------------------------------------------------------------------------
@@ -433,12 +469,15 @@ def write_crazyswarm(
     overwrite: bool = False,
     sample_step: float = 0.01,
 ) -> CrazyswarmExport:
-    """Write a Crazyswarm2 export of ``choreo`` into the directory ``out_dir`` (see the module doc).
+    """Write a Crazyswarm2 export of ``choreo`` (the command) into the directory ``out_dir`` (see the
+    module doc).
 
     ``max_error`` (m) bounds each drone's position error against ``choreo.evaluate``, sampled every
-    ``sample_step`` s (at least 33 samples per piece). ``max_pieces`` is the Crazyflie's piece
-    capacity per upload (31); a longer show is split into uploads of ``max_pieces // 2`` pieces when
-    ``split`` (else ExportError). ``names`` (default cf01, cf02, ...) and ``uris`` (default
+    ``sample_step`` s (at least 33 samples per piece); the manifest also states the error after
+    float32 storage. ``max_pieces`` is the Crazyflie's piece capacity (31): the last piece holds
+    the start position, every upload begins with a hold piece, and a show that needs more than
+    ``max_pieces - 2`` pieces is split into uploads of ``(max_pieces - 1) // 2 - 1`` plan pieces
+    when ``split`` (else ExportError). ``names`` (default cf01, cf02, ...) and ``uris`` (default
     :func:`default_uri`) go to crazyflies.yaml with ``robot_type``. ``unverified=True`` marks the
     export (manifest flag, UNVERIFIED file, banner and refusal to run in fly.py). The directory is
     written atomically; an existing non-empty ``out_dir`` raises OutputExistsError unless
@@ -452,27 +491,44 @@ def write_crazyswarm(
         )
     if not (np.isfinite(max_error) and max_error > 0):
         raise ExportError(f"max_error must be a positive number of metres, got {max_error!r}")
-    if max_pieces < 1:
-        raise ExportError(f"max_pieces must be >= 1, got {max_pieces}")
+    if max_pieces < 3:
+        raise ExportError(f"max_pieces must be >= 3 (two hold pieces and one of the show), got {max_pieces}")
     drone_ids = drone_names(n, names)
     radio = [default_uri(i) for i in range(n)] if uris is None else [str(u) for u in uris]
     if len(radio) != n:
         raise ExportError(f"need {n} uris, got {len(radio)}")
     dest = check_destination(out_dir, overwrite=overwrite, directory=True, marker="manifest.json")
 
-    fits, bounds, capacity = _fit_with_parts(
+    fits, bounds, region = _fit_with_parts(
         choreo, max_error=max_error, max_pieces=max_pieces, split=split, names=drone_ids, sample_step=sample_step
     )
     multi = len(bounds) > 2
+    capacity = region - 1  # plan pieces per upload, after its hold piece
+    bound_arr = np.asarray(bounds, dtype=float)
+    at_bounds = np.asarray(choreo.evaluate(bound_arr, derivative=0), dtype=float)  # (B, N, 3)
+    speeds = _max_speed(choreo, bound_arr)
     parts = tuple(
         UploadPart(index=k, start=float(a), end=float(b), trajectory_id=TRAJECTORY_IDS[k % 2] if multi else 1,
-                   piece_offset=(k % 2) * capacity if multi else 0)
+                   piece_offset=(k % 2) * region if multi else 0, hold=PART_HOLD, start_speed=float(speeds[k]))
         for k, (a, b) in enumerate(itertools.pairwise(bounds))
     )
+    home_offset = max_pieces - 1
     suffixes = [f"_part{k}" if multi else "" for k in range(len(parts))]
-    t_ends = np.array([start, end])
-    home = np.asarray(choreo.evaluate(t_ends, derivative=0), dtype=float)  # (2, N, 3)
+    home = at_bounds[0]
+    home_end = at_bounds[-1]
+    land_at, land_heights = _landing(choreo, home_end)
     title = choreography_name(choreo)
+    worst_boundary = max((p.start_speed for p in parts[1:]), default=0.0)
+    shifts = [_boundary_shift(fits[d], fits[d].coeffs[_part_pieces(fits[d], parts[k + 1].start,
+                                                                   parts[k + 1].end)[0], :, 0], parts[k].end)
+              for k in range(len(parts) - 1) for d in range(n)]
+    # What a start 50 ms early would cost at the worst boundary (fly.py's margin prevents it): the
+    # relative shift of the part's end position 50 ms before the end.
+    early = 0.0
+    for part in parts[1:]:
+        tt = np.array([part.start - TIMING_ERROR, part.start])
+        pp = np.asarray(choreo.evaluate(np.clip(tt, start, end)), dtype=float)
+        early = max(early, float(np.linalg.norm(pp[1] - pp[0], axis=-1).max()))
 
     drones: list[CrazyswarmDrone] = []
     with atomic_directory(dest, overwrite=overwrite) as tmp:
@@ -480,30 +536,39 @@ def write_crazyswarm(
             files: list[Path] = []
             counts: list[int] = []
             for part, suffix in zip(parts, suffixes, strict=True):
-                text, count = _csv_text(fit, part.start, part.end)
-                if count > (capacity if multi else max_pieces):
+                text, count = _csv_text(fit, part.start, part.end, part.hold)
+                if count > capacity:
                     raise ExportError(f"internal: {drone_ids[d]} part {part.index} has {count} pieces")
                 fname = f"{drone_ids[d]}{suffix}.csv"
                 (tmp / fname).write_text(text, encoding="utf-8")
                 files.append(dest / fname)
-                counts.append(count)
+                counts.append(count + 1)
+            hold_name = f"{drone_ids[d]}_home.csv"
+            first = fit.coeffs[0, :, 0]  # the part-0 trajectory's start, bit for bit
+            (tmp / hold_name).write_text(CSV_HEADER + "\n" + _row(HOME_HOLD, None, first) + "\n", encoding="utf-8")
+            files.append(dest / hold_name)
             drones.append(CrazyswarmDrone(
-                name=drone_ids[d], uri=radio[d], initial_position=tuple(float(v) for v in home[0, d]),  # type: ignore[arg-type]
+                name=drone_ids[d], uri=radio[d], initial_position=tuple(float(v) for v in home[d]),  # type: ignore[arg-type]
                 pieces=fit.n_pieces, pieces_per_part=tuple(counts), max_error=fit.max_error, files=tuple(files),
+                max_error_float32=_float32_errors(choreo, fit, d, sample_step),
             ))
-        (tmp / "crazyflies.yaml").write_text(_yaml_text(drone_ids, radio, home[0], robot_type, title), encoding="utf-8")
+        (tmp / "crazyflies.yaml").write_text(_yaml_text(drone_ids, radio, home, robot_type, title), encoding="utf-8")
         (tmp / "fly.py").write_text(
-            _script_text(title=title, names=drone_ids, home=home[0], parts=parts, suffixes=suffixes,
-                         duration=end - start, land_height=float(home[1, :, 2].min()), unverified=unverified),
+            _script_text(title=title, names=drone_ids, home=home, parts=parts, suffixes=suffixes,
+                         duration=end - start, land_at=land_at, land_heights=land_heights, home_offset=home_offset,
+                         unverified=unverified),
             encoding="utf-8",
         )
         measured = max(d.max_error for d in drones)
+        measured32 = max(d.max_error_float32 for d in drones)
         manifest = {
             "format": "crazyswarm2-uav-trajectories",
             "producer": PRODUCER,
             "generator": generator(),
             "choreography": title,
             "unverified": bool(unverified),
+            "compensated_for_setpoints": command_setpoints(choreo),
+            "consumer_setpoints": CONSUMER_SETPOINTS,
             "n_drones": n,
             "start": start,
             "end": end,
@@ -512,10 +577,28 @@ def write_crazyswarm(
             "polynomial": {"degree": 7, "time": "local to each piece, seconds", "continuity": "C3 (Hermite)"},
             "tolerance_m": float(max_error),
             "max_error_m": measured,
+            "max_error_after_rounding_m": measured32,
+            "rounding": "float32 coefficients evaluated in float32, as the Crazyflie firmware stores them",
             "error_sample_step_s": sample_step,
             "max_pieces_per_upload": max_pieces,
+            "memory": {"home_hold": {"trajectory_id": HOME_HOLD_ID, "piece_offset": home_offset, "pieces": 1,
+                                     "duration_s": HOME_HOLD},
+                       "region_pieces": region, "plan_pieces_per_upload": capacity},
             "split": multi,
             "parts": [p.to_dict() for p in parts],
+            "start_scheme": {
+                "home_hold": "unicast start_trajectory(home hold, relative=False) per drone",
+                "parts": "one broadcast start_trajectory(part, relative=True) per part",
+                "first_start_shift_m": 0.0,
+                "max_boundary_shift_m": max(shifts, default=0.0),
+                "start_margin_s": START_MARGIN,
+                "pause_per_boundary_s": START_MARGIN + PART_HOLD,
+                "total_pause_s": (len(parts) - 1) * (START_MARGIN + PART_HOLD),
+                "worst_boundary_speed_m_s": worst_boundary,
+                "shift_if_started_50ms_early_m": early,
+            },
+            "landing": {"land_at": land_at, "heights_m": [float(h) for h in land_heights],
+                        "clearance_m": LAND_CLEARANCE},
             "drones": [dr.to_dict() for dr in drones],
             "files": {"config": "crazyflies.yaml", "script": "fly.py"},
         }
@@ -529,5 +612,6 @@ def write_crazyswarm(
     return CrazyswarmExport(
         out_dir=dest, drones=tuple(drones), parts=parts, max_error=measured, tolerance=float(max_error),
         unverified=bool(unverified), manifest=dest / "manifest.json", config=dest / "crazyflies.yaml",
-        script=dest / "fly.py", files=tuple(all_files),
+        script=dest / "fly.py", files=tuple(all_files), max_error_float32=measured32,
+        worst_boundary_speed=worst_boundary,
     )

@@ -1,0 +1,264 @@
+"""Texts of the flight scripts the exporters write (fly.py for uploaded trajectories, stream.py for
+the full-state setpoint stream). ``@NAME@`` tokens are replaced by the writers; the scripts run with
+the Python that runs Crazyswarm2 (crazyflie_py) and need nothing else, and ``--dry-run`` runs them
+without it."""
+
+from __future__ import annotations
+
+FLY_SCRIPT = r'''#!/usr/bin/env python3
+"""Fly the choreography @TITLE@ (@N@ drones, @DURATION@ s) with Crazyswarm2's Python API.
+@BANNER@
+Written by @GENERATOR@. Files: the trajectory CSVs next to this script, crazyflies.yaml, manifest.json.
+
+Try it first in Crazyswarm2's simulator, then on the drones:
+    ros2 launch crazyflie launch.py crazyflies_yaml_file:=$PWD/crazyflies.yaml backend:=sim
+    python3 fly.py --backend sim@RUN_FLAG@
+    ros2 launch crazyflie launch.py crazyflies_yaml_file:=$PWD/crazyflies.yaml backend:=cpp
+    python3 fly.py --backend cpp@RUN_FLAG@          (or cflib; put every drone at its initial_position first)
+    python3 fly.py --dry-run                         prints the service calls below, needs no ROS
+
+The sequence of service calls (every start of every backend flies the plan in absolute coordinates):
+ 1. position check (cpp, cflib): wait until every /cfXX/pose has arrived (published by the firmware
+    pose log that crazyflies.yaml enables), refuse if a drone stands more than MAX_START_OFFSET from
+    its start. The sim backend publishes no pose; its drones start at crazyflies.yaml's positions.
+ 2. cfXX/upload_trajectory: the hold at the start position (trajectory HOME_HOLD_ID, last piece of
+    memory) and the first one or two parts, per drone.
+ 3. cfXX/start_trajectory(HOME_HOLD_ID, relative=False), per drone (unicast honours relative on all
+    backends): every planner's last setpoint becomes exactly its trajectory's start.
+ 4. all/start_trajectory(part 0, relative=True), one broadcast: the C++ backend always starts a
+    broadcast relative and repeats it; the relative shift is exactly zero (the planner holds the
+    start) and every repeat restarts the part's leading hold.
+ 5. for each next part: upload it while the current part flies (cfXX/upload_trajectory, other
+    memory region), then all/start_trajectory(next part, relative=True) START_MARGIN after the
+    current part ends: never early, so the planner holds the finished part's end, which is the next
+    part's start; every boundary adds a common pause of START_MARGIN + the part's hold.
+ 6. all/land (or cfXX/land if the heights differ) to LAND_CLEARANCE above each drone's final
+    height, when the planned descent reaches that height; the motors stop when it is done.
+If an upload is not done UPLOAD_MARGIN before it is needed, all drones land at once instead.
+Options: --backend cpp|cflib|sim (default cpp), --dry-run, --skip-position-check, --unverified-ok.
+"""
+
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+UNVERIFIED = @UNVERIFIED@
+BACKENDS = ("cpp", "cflib", "sim")
+# name -> planned position at the start of the show (m)
+START_POSITIONS = {
+@START_POSITIONS@
+}
+# name -> height of the final land command (m): final planned height + LAND_CLEARANCE
+LAND_HEIGHTS = {
+@LAND_HEIGHTS@
+}
+# One upload per part: (CSV suffix, show start s, show end s, trajectory id, piece offset, leading hold s)
+PARTS = [
+@PARTS@
+]
+HOME_HOLD_ID = @HOME_HOLD_ID@  # trajectory id of the hold at the start position
+HOME_HOLD_OFFSET = @HOME_HOLD_OFFSET@  # its piece offset (the last piece of trajectory memory)
+START_MARGIN = @START_MARGIN@  # s: each next part starts this long after the current one ends
+LAND_AT = @LAND_AT@  # show time (s) at which the land command takes over the descent
+LAND_CLEARANCE = @LAND_CLEARANCE@  # m above the final height
+LAND_DURATION = 1.0  # s
+MAX_START_OFFSET = 0.10  # m: refuse to start if a drone stands farther than this from its start
+POSE_TIMEOUT = 3.0  # s to wait for every drone's first /cfXX/pose
+UPLOAD_MARGIN = 0.25  # s: the next part must be uploaded at least this long before it is needed
+SETTLE = 0.2  # s between the unicast hold starts and the first broadcast
+
+
+class DryRun:
+    """Stands in for crazyflie_py: prints every service call with its time, flies nothing."""
+
+    class Clock:
+        def __init__(self):
+            self.now = 0.0
+
+        def time(self):
+            return self.now
+
+        def sleep(self, duration):
+            self.now += max(0.0, duration)
+
+    class Trajectory:
+        def loadcsv(self, path):
+            lines = [ln for ln in Path(path).read_text().splitlines()[1:] if ln.strip()]
+            self.polynomials = lines
+            self.file = Path(path).name
+
+    class Cf:
+        def __init__(self, name, say):
+            self.name, self.say = name, say
+
+        def uploadTrajectory(self, trajectoryId, pieceOffset, trajectory):
+            self.say(f"{self.name}/upload_trajectory(trajectory_id={trajectoryId}, piece_offset={pieceOffset}, "
+                     f"pieces={len(trajectory.polynomials)})  # {trajectory.file}")
+
+        def startTrajectory(self, trajectoryId, timescale=1.0, reverse=False, relative=True, groupMask=0):
+            self.say(f"{self.name}/start_trajectory(trajectory_id={trajectoryId}, timescale={timescale}, "
+                     f"reversed={reverse}, relative={relative}, group_mask={groupMask})")
+
+        def land(self, targetHeight, duration, groupMask=0):
+            self.say(f"{self.name}/land(height={targetHeight}, duration={duration}, group_mask={groupMask})")
+
+        def get_pose(self):
+            return {}
+
+    class Server:
+        def __init__(self, say):
+            self.say = say
+            self.crazyfliesByName = {n: DryRun.Cf(n, say) for n in START_POSITIONS}
+
+        def startTrajectory(self, trajectoryId, timescale=1.0, reverse=False, relative=True, groupMask=0):
+            self.say(f"all/start_trajectory(trajectory_id={trajectoryId}, timescale={timescale}, "
+                     f"reversed={reverse}, relative={relative}, group_mask={groupMask})")
+
+        def land(self, targetHeight, duration, groupMask=0):
+            self.say(f"all/land(height={targetHeight}, duration={duration}, group_mask={groupMask})")
+
+    def __init__(self):
+        self.timeHelper = DryRun.Clock()
+        self.allcfs = DryRun.Server(lambda text: print(f"t={self.timeHelper.now:+9.3f} s  {text}"))
+
+
+def parse_args(argv):
+    opts = {"backend": "cpp", "dry_run": False, "skip_position_check": False, "unverified_ok": False}
+    args = list(argv)
+    while args:
+        arg = args.pop(0)
+        if arg == "--backend" and args:
+            opts["backend"] = args.pop(0)
+        elif arg.startswith("--backend="):
+            opts["backend"] = arg.split("=", 1)[1]
+        elif arg in ("--dry-run", "--skip-position-check", "--unverified-ok"):
+            opts[arg[2:].replace("-", "_")] = True
+        else:
+            raise SystemExit(f"fly.py: unknown argument {arg!r} (options: --backend cpp|cflib|sim, --dry-run, "
+                             "--skip-position-check, --unverified-ok)")
+    if opts["backend"] not in BACKENDS:
+        raise SystemExit(f"fly.py: --backend must be one of {', '.join(BACKENDS)}, got {opts['backend']!r}")
+    return opts
+
+
+def load_trajectories(Trajectory):
+    trajectories = {}
+    for name in START_POSITIONS:
+        home = Trajectory()
+        home.loadcsv(HERE / (name + "_home.csv"))
+        parts = []
+        for suffix, *_rest in PARTS:
+            traj = Trajectory()
+            traj.loadcsv(HERE / (name + suffix + ".csv"))
+            parts.append(traj)
+        trajectories[name] = (home, parts)
+    return trajectories
+
+
+def upload(allcfs, trajectories, k):
+    _suffix, _start, _end, tid, offset, _hold = PARTS[k]
+    for name in START_POSITIONS:
+        allcfs.crazyfliesByName[name].uploadTrajectory(tid, offset, trajectories[name][1][k])
+
+
+def land(allcfs):
+    heights = set(LAND_HEIGHTS.values())
+    if len(heights) == 1:
+        allcfs.land(targetHeight=heights.pop(), duration=LAND_DURATION)
+    else:
+        for name, height in LAND_HEIGHTS.items():
+            allcfs.crazyfliesByName[name].land(targetHeight=height, duration=LAND_DURATION)
+
+
+def check_positions(allcfs, time_helper, backend):
+    if backend == "sim":
+        print("position check: the sim backend publishes no /cfXX/pose; its drones start at crazyflies.yaml's "
+              "initial_position, which is each drone's planned start", file=sys.stderr)
+        return 0
+    cfs = {name: allcfs.crazyfliesByName[name] for name in START_POSITIONS}
+    waited = 0.0
+    while waited < POSE_TIMEOUT and not all(cf.get_pose() for cf in cfs.values()):
+        time_helper.sleep(0.1)
+        waited += 0.1
+    silent = [name for name, cf in cfs.items() if not cf.get_pose()]
+    if silent:
+        print(f"no pose received from {', '.join(silent)} within {POSE_TIMEOUT} s on /<name>/pose: the {backend} "
+              "backend publishes it only with firmware pose logging; set all.firmware_logging.enabled: true and "
+              "all.firmware_logging.default_topics.pose.frequency: @POSE_FREQUENCY@ in crazyflies.yaml (this "
+              "export's file does) and relaunch, or pass --skip-position-check", file=sys.stderr)
+        return 1
+    for name, planned in START_POSITIONS.items():
+        measured = [float(v) for v in cfs[name].get_position()]
+        offset = sum((m - p) ** 2 for m, p in zip(measured, planned)) ** 0.5
+        if offset > MAX_START_OFFSET:
+            print(f"{name} stands {offset:.2f} m from its start position {planned}; not starting", file=sys.stderr)
+            return 1
+    return 0
+
+
+def fly(swarm, trajectories, opts):
+    time_helper = swarm.timeHelper
+    allcfs = swarm.allcfs
+    missing = [name for name in START_POSITIONS if name not in allcfs.crazyfliesByName]
+    if missing:
+        print("these drones are not in the running Crazyswarm2 server: " + ", ".join(missing), file=sys.stderr)
+        return 1
+    if not opts["skip_position_check"] and not opts["dry_run"]:
+        rc = check_positions(allcfs, time_helper, opts["backend"])
+        if rc:
+            return rc
+    for name in START_POSITIONS:
+        allcfs.crazyfliesByName[name].uploadTrajectory(HOME_HOLD_ID, HOME_HOLD_OFFSET, trajectories[name][0])
+    # Parts 0 and 1 use different memory regions, so both fit before the start.
+    for k in range(min(2, len(PARTS))):
+        upload(allcfs, trajectories, k)
+    for name in START_POSITIONS:
+        allcfs.crazyfliesByName[name].startTrajectory(HOME_HOLD_ID, timescale=1.0, reverse=False, relative=False)
+    time_helper.sleep(SETTLE)
+
+    t_k = time_helper.time()
+    allcfs.startTrajectory(PARTS[0][3], timescale=1.0, reverse=False, relative=True)
+    for k in range(len(PARTS)):
+        _suffix, start, end, _tid, _offset, hold = PARTS[k]
+        if k + 1 < len(PARTS):
+            part_end = t_k + hold + (end - start)
+            if k >= 1:
+                # Part k flies from the other region; part k + 1 replaces part k - 1.
+                upload(allcfs, trajectories, k + 1)
+            if time_helper.time() > part_end - UPLOAD_MARGIN:
+                print(f"upload of part {k + 1} finished too late; landing now", file=sys.stderr)
+                land(allcfs)
+                time_helper.sleep(LAND_DURATION + 0.5)
+                return 1
+            time_helper.sleep(max(0.0, part_end + START_MARGIN - time_helper.time()))
+            t_k = time_helper.time()
+            allcfs.startTrajectory(PARTS[k + 1][3], timescale=1.0, reverse=False, relative=True)
+        else:
+            time_helper.sleep(max(0.0, t_k + hold + (LAND_AT - start) - time_helper.time()))
+            land(allcfs)
+    time_helper.sleep(LAND_DURATION + 0.5)
+    return 0
+
+
+def main():
+    opts = parse_args(sys.argv[1:])
+    if UNVERIFIED and not opts["unverified_ok"] and not opts["dry_run"]:
+        print("REFUSING TO FLY: this export is UNVERIFIED (its safety report did not pass).", file=sys.stderr)
+        print("Pass --unverified-ok only if you accept that separation and limits are not guaranteed.",
+              file=sys.stderr)
+        return 2
+    if opts["dry_run"]:
+        swarm = DryRun()
+        trajectories = load_trajectories(DryRun.Trajectory)
+    else:
+        from crazyflie_py import Crazyswarm
+        from crazyflie_py.uav_trajectory import Trajectory
+
+        trajectories = load_trajectories(Trajectory)
+        swarm = Crazyswarm()
+    return fly(swarm, trajectories, opts)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+'''
