@@ -27,9 +27,12 @@ def read_show(path: Path) -> dict:
 
 
 class BezierTrajectory:
-    """A Skybrush trajectory: keyframes [t, point, control points]; segment = Bezier [prev, *cps, point]."""
+    """A Skybrush trajectory: keyframes [t, point, control points]; segment = Bezier [prev, *cps, point].
 
-    def __init__(self, spec: dict) -> None:
+    ``player=True`` reads it as ``@skybrush/show-format``'s ``createTrajectoryPlayer`` (Skybrush
+    Viewer and Live) does: segments with more than 2 control points throw."""
+
+    def __init__(self, spec: dict, *, player: bool = False) -> None:
         assert spec["version"] == 1
         pts = spec["points"]
         assert pts[0][2] == []
@@ -39,7 +42,9 @@ class BezierTrajectory:
         np.testing.assert_allclose(self.times * 1000, np.round(self.times * 1000), atol=1e-6)
         self.segments = []
         for prev, cur in itertools.pairwise(pts):
-            assert len(cur[2]) in (0, 2, 6)
+            assert len(cur[2]) in (0, 1, 2, 6)
+            if player and len(cur[2]) > 2:
+                raise ValueError("Only quadratic and cubic Bezier segments are supported")
             self.segments.append(np.array([prev[1], *cur[2], cur[1]], dtype=float))
 
     @staticmethod
@@ -72,6 +77,36 @@ class BezierTrajectory:
         return n * (n - 1) * (c[2] - 2 * c[1] + c[0]) / dt**2
 
 
+class SkybEncoded(BezierTrajectory):
+    """The trajectory as skybrush-server's ``.skyb`` encoder stores it (``show/formats.py``):
+    ``TrajectorySpecification.iter_segments`` takes ``dt = round(t - prev_t, 3)``;
+    ``SegmentEncoder.encode_segment`` stores ``floor(dt * 1000)`` ms and every point as
+    ``int(x * 1000)`` mm (``_scale_point``, scale 1); ``_encode_coordinate_series`` promotes a
+    quadratic to cubic, ``int(round((first + 2 b1) / 3))``, ``int(round((2 b1 + last) / 3))``. Read
+    back in metres and seconds. ``crazyflie=True`` reads the Crazyflie encoder
+    (``ext/crazyflie/trajectory.py``) instead, which rounds: ``round(x * 1000)``, ``round(dt * 1000)``."""
+
+    def __init__(self, spec: dict, *, crazyflie: bool = False) -> None:
+        super().__init__(spec)
+        pts = spec["points"]
+        ms = [0]
+        segs = []
+
+        def scale(v: float) -> int:
+            return round(v * 1000) if crazyflie else int(v * 1000)
+
+        for prev, cur in itertools.pairwise(pts):
+            dt = round(cur[0] - prev[0], 3)
+            ms.append(ms[-1] + (round(dt * 1000) if crazyflie else math.floor(dt * 1000)))
+            raw = np.array([[scale(v) for v in p] for p in [prev[1], *cur[2], cur[1]]], dtype=float)
+            if len(raw) == 3:  # quadratic -> cubic, per axis
+                raw = np.array([raw[0], np.round((raw[0] + 2 * raw[1]) / 3), np.round((2 * raw[1] + raw[2]) / 3),
+                                raw[2]])
+            segs.append(raw / 1000.0)
+        self.times = np.array(ms, dtype=float) / 1000.0
+        self.segments = segs
+
+
 def check_roundtrip(choreo, path: Path, degree: int) -> dict:
     show = read_show(path)
     assert show["version"] == 1
@@ -82,48 +117,92 @@ def check_roundtrip(choreo, path: Path, degree: int) -> dict:
     for d, drone in enumerate(drones):
         assert drone["type"] == "generic"
         s = drone["settings"]
-        traj = BezierTrajectory(s["trajectory"])
+        traj = BezierTrajectory(s["trajectory"], player=degree in (2, 3))
         assert traj.takeoff == 0.0
         assert all(len(seg) == degree + 1 for seg in traj.segments)
         assert traj.times[0] == 0.0 and traj.times[-1] == pytest.approx(choreo.end - choreo.start, abs=5e-4)
-        np.testing.assert_allclose(s["home"], ref[0, d], atol=1e-9)
-        np.testing.assert_allclose(s["trajectory"]["landingHeight"], ref[-1, d, 2], atol=1e-9)
+        assert np.diff(traj.times).max() <= 1.0 + 1e-9
+        np.testing.assert_allclose(s["home"], ref[0, d], atol=5e-4 + 1e-9)
+        np.testing.assert_allclose(s["trajectory"]["landingHeight"], ref[-1, d, 2], atol=5e-4 + 1e-9)
         got = traj.position(np.clip(t - choreo.start, 0, traj.times[-1]))
         assert np.linalg.norm(got - ref[:, d], axis=1).max() <= 1e-3, s["name"]
-        orders = (1, 2) if degree == 7 else (1,)
+        # every coordinate is a whole millimetre that both binary encoders read back unchanged
+        coords = np.concatenate([seg.ravel() for seg in traj.segments])
+        assert np.all(np.trunc(coords * 1000) == np.round(coords * 1000))
+        for crazyflie in (False, True):
+            binary = SkybEncoded(s["trajectory"], crazyflie=crazyflie)
+            np.testing.assert_array_equal(binary.times, traj.times)
+            if degree != 2:
+                for a, b in zip(binary.segments, traj.segments, strict=True):
+                    np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+            got = binary.position(np.clip(t - choreo.start, 0, binary.times[-1]))
+            assert np.linalg.norm(got - ref[:, d], axis=1).max() <= 1.5e-3, s["name"]
         for k in range(len(traj.segments) - 1):
             assert np.abs(traj.segments[k][-1] - traj.segments[k + 1][0]).max() == 0.0
-            for order in orders:
-                left = traj.end_derivative(k, True, order)
-                right = traj.end_derivative(k + 1, False, order)
-                assert np.abs(left - right).max() <= 1e-7 * 10**order, (s["name"], k, order)
+            if degree != 2:
+                # C1 before rounding; rounding moves each point by <= 0.5 mm per axis
+                dt = min(traj.times[k + 1] - traj.times[k], traj.times[k + 2] - traj.times[k + 1])
+                left = traj.end_derivative(k, True, 1)
+                right = traj.end_derivative(k + 1, False, 1)
+                assert np.abs(left - right).max() <= 2 * degree * 1e-3 / dt + 1e-9, (s["name"], k)
     return show
 
 
-def test_roundtrip_degree7(fakes, tmp_path):
+def test_default_is_cubic_and_plays_in_skybrush_players(fakes, tmp_path):
     choreo = fakes.wave_show(4, 40.0)
     result = write_skyc(choreo, tmp_path / "show.skyc")
-    show = check_roundtrip(choreo, tmp_path / "show.skyc", 7)
-    assert result.bezier_degree == 7
-    assert 0 < result.max_error <= 1e-3
+    show = check_roundtrip(choreo, tmp_path / "show.skyc", 3)
+    assert result.bezier_degree == 3 and result.warnings == ()
+    assert 0 < result.max_error <= 1e-3 and result.max_error_binary == result.max_error
     assert [d.segments for d in result.drones] == [len(d["settings"]["trajectory"]["points"]) - 1
                                                   for d in show["swarm"]["drones"]]
-    assert show["meta"]["title"] == "wave show"
-    assert show["meta"]["duration"] == 40.0
-    assert show["meta"]["segments"] == {"takeoff": [0.0, 3.0], "landing": [37.0, 40.0], "show": [3.0, 37.0]}
-    assert show["meta"]["unverified"] is False
+    meta = show["meta"]
+    assert meta["title"] == "wave show"
+    assert meta["duration"] == 40.0
+    assert meta["segments"] == {"takeoff": [0.0, 3.0], "landing": [37.0, 40.0], "show": [3.0, 37.0]}
+    assert meta["unverified"] is False
+    assert meta["bezierDegree"] == 3 and meta["maxErrorM"] == result.max_error <= 1e-3
+    assert meta["compensatedForSetpoints"] == "position" and meta["consumerSetpoints"] == "full"
     assert show["media"] == {}
     assert show["environment"]["type"] == "indoor"
     names = [d["settings"]["name"] for d in show["swarm"]["drones"]]
     assert names == [f"cf{i:02d}" for i in range(1, 17)]
 
 
-def test_roundtrip_cubic(fakes, tmp_path):
+def test_degree7_only_on_request_with_a_warning(fakes, tmp_path):
     choreo = fakes.wave_show(3, 20.0)
-    result7 = write_skyc(choreo, tmp_path / "a.skyc")
+    with pytest.warns(UserWarning, match="Only quadratic and cubic Bezier segments are supported"):
+        result7 = write_skyc(choreo, tmp_path / "a.skyc", bezier_degree=7)
+    show = check_roundtrip(choreo, tmp_path / "a.skyc", 7)
+    assert result7.warnings and show["meta"]["warnings"] == list(result7.warnings)
+    # the Skybrush players' reader refuses it, as createTrajectoryPlayer does
+    with pytest.raises(ValueError, match="Only quadratic and cubic"):
+        BezierTrajectory(show["swarm"]["drones"][0]["settings"]["trajectory"], player=True)
     result3 = write_skyc(choreo, tmp_path / "b.skyc", bezier_degree=3)
-    check_roundtrip(choreo, tmp_path / "b.skyc", 3)
     assert result3.n_segments > result7.n_segments  # cubic needs more segments for the same bound
+
+
+def test_quadratic_within_bounds_after_the_encoders_promote_and_round(fakes, tmp_path):
+    choreo = fakes.wave_show(3, 20.0)
+    result = write_skyc(choreo, tmp_path / "q.skyc", bezier_degree=2)
+    check_roundtrip(choreo, tmp_path / "q.skyc", 2)
+    assert result.max_error <= 1e-3 and result.max_error_binary <= 1.5e-3
+    # the reported binary error is what the encoder reader measures
+    show = read_show(tmp_path / "q.skyc")
+    t = np.linspace(choreo.start, choreo.end, 20001)
+    worst = max(np.linalg.norm(SkybEncoded(d["settings"]["trajectory"]).position(t) - choreo.evaluate(t)[:, i],
+                               axis=1).max() for i, d in enumerate(show["swarm"]["drones"]))
+    assert result.max_error_binary == pytest.approx(worst, rel=0.05)
+
+
+def test_unrounded_points_would_break_the_binary_bound(fakes):
+    """The encoder reader is not vacuous: a point at 0.0289 m is stored as 28 mm by .skyb (int()),
+    and a 1.001 s segment as 1000 ms."""
+    spec = {"version": 1, "points": [[0.0, [0.0, 0.0, 0.0], []], [1.001, [0.0289, 0.0, -0.0289], []]]}
+    enc = SkybEncoded(spec)
+    assert enc.times[-1] == 1.0
+    np.testing.assert_array_equal(enc.segments[0][-1], [0.028, 0.0, -0.028])
+    assert SkybEncoded(spec, crazyflie=True).segments[0][-1][0] == 0.029
 
 
 def test_keyframes_on_millisecond_grid_with_off_grid_segments(fakes, tmp_path):
@@ -131,7 +210,7 @@ def test_keyframes_on_millisecond_grid_with_off_grid_segments(fakes, tmp_path):
     segs = (fakes.Segment("takeoff", "takeoff", 0.0, 1.2345), fakes.Segment("w", "primitive", 1.2345, 8.76543),
             fakes.Segment("landing", "landing", 8.76543, 10.0004))
     choreo = fakes.PrimitiveChoreo(base.mp, segs)
-    write_skyc(choreo, tmp_path / "s.skyc", max_error=2e-4)
+    write_skyc(choreo, tmp_path / "s.skyc")
     show = read_show(tmp_path / "s.skyc")
     for drone in show["swarm"]["drones"]:
         times = np.array([p[0] for p in drone["settings"]["trajectory"]["points"]])
@@ -140,7 +219,32 @@ def test_keyframes_on_millisecond_grid_with_off_grid_segments(fakes, tmp_path):
     t = np.linspace(0.0, 10.0, 5001)
     for d, drone in enumerate(show["swarm"]["drones"]):
         got = BezierTrajectory(drone["settings"]["trajectory"]).position(t)
-        assert np.linalg.norm(got - choreo.evaluate(t)[:, d], axis=1).max() <= 2e-4
+        assert np.linalg.norm(got - choreo.evaluate(np.minimum(t, choreo.end))[:, d], axis=1).max() <= 1e-3
+
+
+def test_validation_records_the_collision_model_honestly(fakes, tmp_path):
+    choreo = fakes.wave_show(2, 6.0)
+    choreo.collision = sc.Ellipsoid(radii=(0.28, 0.28, 0.85))
+    write_skyc(choreo, tmp_path / "v.skyc")
+    show = read_show(tmp_path / "v.skyc")
+    assert show["settings"]["validation"]["minDistance"] == 0.28
+    record = show["meta"]["collision"]
+    assert record["ellipsoidRadiiM"] == [0.28, 0.28, 0.85] and record["minDistanceM"] == 0.28
+    assert "0.85" in record["implies"] and "not" in record["implies"]
+
+
+def test_music_goes_into_the_archive_and_the_media_section(fakes, tmp_path):
+    choreo = fakes.wave_show(2, 6.0)
+    song = tmp_path / "song.mp3"
+    song.write_bytes(b"ID3fake-audio")
+    write_skyc(choreo, tmp_path / "m.skyc", music=song, music_offset=1.5)
+    show = read_show(tmp_path / "m.skyc")
+    assert show["media"] == {"audio": {"url": "media/song.mp3", "mediaType": "audio/mpeg", "offset": 1.5}}
+    with zipfile.ZipFile(tmp_path / "m.skyc") as zf:
+        assert zf.read("media/song.mp3") == b"ID3fake-audio"
+    with pytest.raises(ExportError, match="music file"):
+        write_skyc(choreo, tmp_path / "n.skyc", music=tmp_path / "missing.mp3")
+    assert not (tmp_path / "n.skyc").exists()
 
 
 def test_lights_constant_color_program(fakes, tmp_path):
@@ -169,7 +273,8 @@ def test_golden_line_case(fakes, tmp_path):
     coeffs[1, 1] = (0.0, -0.25, 0.1)
     segs = (fakes.Segment("a", "primitive", 0.0, 1.0), fakes.Segment("b", "primitive", 1.0, 2.0))
     choreo = fakes.PolyChoreo(coeffs, segs)
-    write_skyc(choreo, tmp_path / "line.skyc")
+    with pytest.warns(UserWarning):
+        write_skyc(choreo, tmp_path / "line.skyc", bezier_degree=7)
     show = read_show(tmp_path / "line.skyc")
     golden = json.loads((GOLDEN / "points.json").read_text())
     for drone in show["swarm"]["drones"]:
@@ -179,10 +284,11 @@ def test_golden_line_case(fakes, tmp_path):
         assert len(got) == len(want)
         for g, w in zip(got, want, strict=True):
             assert g[0] == w[0]
-            np.testing.assert_allclose(g[1], w[1], atol=1e-12)
+            # the golden (unrounded) points, on the millimetre grid
+            np.testing.assert_allclose(g[1], np.round(np.asarray(w[1]) * 1000) / 1000, atol=1e-12)
             assert len(g[2]) == len(w[2])
             if w[2]:
-                np.testing.assert_allclose(g[2], w[2], atol=1e-12)
+                np.testing.assert_allclose(g[2], np.round(np.asarray(w[2]) * 1000) / 1000, atol=1e-12)
 
 
 def test_unverified_overwrite_and_determinism(fakes, tmp_path):
@@ -205,6 +311,8 @@ def test_bad_arguments(fakes, tmp_path):
     choreo = fakes.wave_show(2, 6.0)
     with pytest.raises(ExportError, match="bezier_degree"):
         write_skyc(choreo, tmp_path / "a.skyc", bezier_degree=5)
+    with pytest.raises(ExportError, match=r"max_error must exceed 0\.866 mm"):
+        write_skyc(choreo, tmp_path / "a.skyc", max_error=5e-4)
     with pytest.raises(ExportError, match="color"):
         write_skyc(choreo, tmp_path / "b.skyc", color=(300, 0, 0))
     with pytest.raises(ExportError, match="does not exist"):

@@ -70,6 +70,27 @@ def hermite_coefficients(d0: FloatArray, d1: FloatArray, h: FloatArray) -> Float
     return np.asarray(coeffs)
 
 
+def quadratic_coefficients(d0: FloatArray, d1: FloatArray, h: FloatArray) -> FloatArray:
+    """Tau-monomial coefficients (K, 3, 3) of quadratic pieces through the positions ``d0[:, 0]`` and
+    ``d1[:, 0]`` whose middle Bezier point is the mean of the two end tangents' points
+    ``p0 + v0 h / 2`` and ``p1 - v1 h / 2`` (``d0``, ``d1`` (K, 2, 3): position, velocity). Joins
+    are C0; the velocity mismatch at a join shrinks as ``h^2``."""
+    p0, v0 = d0[:, 0], d0[:, 1]
+    p1, v1 = d1[:, 0], d1[:, 1]
+    hh = h[:, None]
+    b1 = 0.5 * ((p0 + 0.5 * hh * v0) + (p1 - 0.5 * hh * v1))
+    coeffs = np.stack([p0, 2.0 * (b1 - p0), p0 - 2.0 * b1 + p1], axis=-1)  # (K, 3, 3)
+    return np.asarray(coeffs)
+
+
+def quantize_bezier(coeffs: FloatArray, quantum: float) -> FloatArray:
+    """Tau-monomial pieces (K, 3, n + 1) whose Bezier control points are those of ``coeffs`` rounded
+    to the nearest multiple of ``quantum`` (m): what a format that stores control points on that
+    grid flies. The end points of adjacent pieces round alike, so joins stay C0."""
+    ctrl = tau_to_bezier(coeffs)  # (K, n + 1, 3)
+    return bezier_to_tau(np.round(ctrl / quantum) * quantum)
+
+
 def eval_tau_poly(coeffs: FloatArray, tau: FloatArray, derivative: int = 0) -> FloatArray:
     """Evaluate tau-monomial pieces ``coeffs`` (K, 3, 8) at paired ``tau`` (K,); returns the
     ``derivative``-th tau-derivative, (K, 3)."""
@@ -219,6 +240,7 @@ def fit_pieces(
     drone_names: Sequence[str] | None = None,
     degree: int = DEGREE,
     cache: dict[tuple[int, float, float], tuple[FloatArray, FloatArray, FloatArray, FloatArray]] | None = None,
+    quantum: float | None = None,
 ) -> list[DroneFit]:
     """Hermite fit of every drone between the mandatory ``breaks`` (one array for all drones or one
     per drone; absolute times, including show start and end).
@@ -229,15 +251,17 @@ def fit_pieces(
     (the margin covers the error between samples). ``m`` is searched per drone and interval:
     guesses from the error's ``h^(degree + 1)`` scaling, then bisection between the largest failing
     and the smallest passing count. With ``grid`` (seconds) every cut lies on that grid counted
-    from ``choreo.start``. ``degree`` is 7 (derivatives 0..3 matched at both ends, C3 joins) or 3
-    (derivatives 0..1, C1 joins). All drones are processed together: every round evaluates all open
-    intervals of all drones in one batch of paired ``choreo.sample`` calls. ``cache`` (a dict,
-    filled on return) reuses the pieces of intervals fitted by an earlier call with the same
-    choreography and settings.
+    from ``choreo.start``. ``degree`` is 7 (derivatives 0..3 matched at both ends, C3 joins), 3
+    (derivatives 0..1, C1 joins) or 2 (:func:`quadratic_coefficients`, C0 joins). With ``quantum``
+    (m) the pieces' Bezier control points are rounded to that grid (:func:`quantize_bezier`) before
+    their errors are measured, so the bound holds for the rounded pieces. All drones are processed
+    together: every round evaluates all open intervals of all drones in one batch of paired
+    ``choreo.sample`` calls. ``cache`` (a dict, filled on return) reuses the pieces of intervals
+    fitted by an earlier call with the same choreography and settings.
     """
-    if degree not in (3, 7):
-        raise ExportError(f"piece degree must be 3 or 7, got {degree}")
-    order = (degree + 1) // 2
+    if degree not in (2, 3, 7):
+        raise ExportError(f"piece degree must be 2, 3 or 7, got {degree}")
+    order = max((degree + 1) // 2, 2)
     n = int(choreo.n_drones)
     if isinstance(breaks, np.ndarray) and breaks.ndim == 1:
         per_drone = [breaks] * n
@@ -275,7 +299,9 @@ def fit_pieces(
         dr = drones[open_][owner]
         d0 = endpoint_derivatives(choreo, t0, dr, order)
         d1 = endpoint_derivatives(choreo, t1, dr, order)
-        coeffs = hermite_coefficients(d0, d1, t1 - t0)
+        coeffs = quadratic_coefficients(d0, d1, t1 - t0) if degree == 2 else hermite_coefficients(d0, d1, t1 - t0)
+        if quantum is not None:
+            coeffs = quantize_bezier(coeffs, quantum)
         err = piece_errors(choreo, dr, t0, t1, coeffs, sample_step=sample_step)
         firsts = np.cumsum(m) - m
         task_err = np.maximum.reduceat(err, firsts)
@@ -341,3 +367,14 @@ def tau_to_bezier(coeffs: FloatArray) -> FloatArray:
         for j in range(i + 1):
             conv[i, j] = math.comb(i, j) / math.comb(deg, j)
     return np.asarray(np.einsum("ij,pdj->pid", conv, coeffs))
+
+
+def bezier_to_tau(ctrl: FloatArray) -> FloatArray:
+    """Tau-monomial coefficients (P, 3, n + 1) of Bezier pieces with control points (P, n + 1, 3):
+    ``a_j = C(n, j) sum_{i <= j} (-1)^(j - i) C(j, i) b_i`` (the inverse of :func:`tau_to_bezier`)."""
+    deg = ctrl.shape[1] - 1
+    conv = np.zeros((deg + 1, deg + 1))
+    for j in range(deg + 1):
+        for i in range(j + 1):
+            conv[j, i] = math.comb(deg, j) * math.comb(j, i) * (-1) ** (j - i)
+    return np.asarray(np.einsum("ji,pid->pdj", conv, ctrl))
