@@ -262,3 +262,160 @@ def main():
 if __name__ == "__main__":
     sys.exit(main())
 '''
+
+STREAM_SCRIPT = r'''#!/usr/bin/env python3
+"""Stream the full-state setpoints of @TITLE@ (@N@ drones, @DURATION@ s) with Crazyswarm2's cmdFullState.
+
+Written by @GENERATOR@. Files: setpoints.npz next to this script, manifest.json.
+
+Try it first in Crazyswarm2's simulator (a crazyflies.yaml with these drone names at their start
+positions: the Crazyswarm2 export writes one), then on the drones:
+    ros2 launch crazyflie launch.py crazyflies_yaml_file:=$PWD/crazyflies.yaml backend:=sim
+    python3 stream.py@RUN_FLAG@
+    python3 stream.py --dry-run          prints the calls below, needs no ROS
+
+The sequence (every drone stands at its first setpoint before the start):
+ 1. every tick, at RATE_HZ: cfXX cmd_full_state(pos, vel, acc, yaw, omega) for every drone (a topic);
+    the values are the nearest thousandth plus 0.4 thousandths away from zero, because the
+    full-state packet truncates 1000 * value to an int16 (crazyflie_cpp crtpFullStateSetpointRequest);
+ 2. at LAND_AT (the planned descent reaches LAND_CLEARANCE above the final height):
+    cfXX/notify_setpoints_stop(remain_valid_millisecs=100) for every drone, which hands control back
+    to the high-level commander;
+ 3. all/land (or cfXX/land if the heights differ) to LAND_CLEARANCE above each drone's final height.
+Options: --dry-run, --unverified-ok.
+"""
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+UNVERIFIED = @UNVERIFIED@
+RATE_HZ = @RATE@
+LAND_AT = @LAND_AT@  # show time (s) of the last setpoint streamed
+LAND_CLEARANCE = @LAND_CLEARANCE@  # m above the final height
+LAND_DURATION = 1.0  # s
+# name -> height of the final land command (m)
+LAND_HEIGHTS = {
+@LAND_HEIGHTS@
+}
+
+
+def packet_values(v):
+    """Nearest thousandth plus 0.4 thousandths away from zero: survives the packet's truncation."""
+    k = np.round(np.asarray(v, dtype=float) * 1000.0)
+    return (k + 0.4 * np.sign(k)) / 1000.0
+
+
+class DryRun:
+    """Stands in for crazyflie_py: prints the calls with their times, flies nothing."""
+
+    class Clock:
+        def __init__(self):
+            self.now = 0.0
+            self.next = None
+
+        def time(self):
+            return self.now
+
+        def sleep(self, duration):
+            self.now += max(0.0, duration)
+
+        def sleepForRate(self, rate):
+            self.now += 1.0 / rate
+
+    class Cf:
+        def __init__(self, name, say):
+            self.name, self.say = name, say
+            self.count = 0
+
+        def cmdFullState(self, pos, vel, acc, yaw, omega):
+            self.count += 1
+            if self.count == 1:
+                self.say(f"{self.name}/cmd_full_state(pos={list(pos)}, vel={list(vel)}, acc={list(acc)}, yaw={yaw}, "
+                         f"omega={list(omega)})  # first of {self.total} messages at {RATE_HZ} Hz")
+
+        def notifySetpointsStop(self, remainValidMillisecs=100, groupMask=0):
+            self.say(f"{self.name}/notify_setpoints_stop(remain_valid_millisecs={remainValidMillisecs}, "
+                     f"group_mask={groupMask})  # after {self.count} cmd_full_state messages")
+
+        def land(self, targetHeight, duration, groupMask=0):
+            self.say(f"{self.name}/land(height={targetHeight}, duration={duration}, group_mask={groupMask})")
+
+    class Server:
+        def __init__(self, names, say):
+            self.crazyfliesByName = {n: DryRun.Cf(n, say) for n in names}
+
+        def land(self, targetHeight, duration, groupMask=0):
+            print(f"t={DryRun.clock.now:+9.3f} s  all/land(height={targetHeight}, duration={duration}, "
+                  f"group_mask={groupMask})")
+
+    clock = None
+
+    def __init__(self, names, total):
+        self.timeHelper = DryRun.Clock()
+        DryRun.clock = self.timeHelper
+        self.allcfs = DryRun.Server(names, lambda text: print(f"t={self.timeHelper.now:+9.3f} s  {text}"))
+        for cf in self.allcfs.crazyfliesByName.values():
+            cf.total = total
+
+
+def land(allcfs):
+    heights = set(LAND_HEIGHTS.values())
+    if len(heights) == 1:
+        allcfs.land(targetHeight=heights.pop(), duration=LAND_DURATION)
+    else:
+        for name, height in LAND_HEIGHTS.items():
+            allcfs.crazyfliesByName[name].land(targetHeight=height, duration=LAND_DURATION)
+
+
+def stream(swarm, data):
+    time_helper, allcfs = swarm.timeHelper, swarm.allcfs
+    names = [str(n) for n in data["names"]]
+    missing = [name for name in names if name not in allcfs.crazyfliesByName]
+    if missing:
+        print("these drones are not in the running Crazyswarm2 server: " + ", ".join(missing), file=sys.stderr)
+        return 1
+    t = data["t"]
+    last = int(np.searchsorted(t, LAND_AT + 1e-9))
+    pos = packet_values(data["position"][:last])
+    vel = packet_values(data["velocity"][:last])
+    acc = packet_values(data["acceleration"][:last])
+    omega = packet_values(data["omega"][:last])
+    yaw = data["yaw"][:last]
+    cfs = [allcfs.crazyfliesByName[name] for name in names]
+    for k in range(last):
+        for d, cf in enumerate(cfs):
+            cf.cmdFullState(pos[k, d], vel[k, d], acc[k, d], float(yaw[k, d]), omega[k, d])
+        time_helper.sleepForRate(RATE_HZ)
+    for cf in cfs:
+        cf.notifySetpointsStop(remainValidMillisecs=100)
+    land(allcfs)
+    time_helper.sleep(LAND_DURATION + 0.5)
+    return 0
+
+
+def main():
+    args = sys.argv[1:]
+    unknown = [a for a in args if a not in ("--dry-run", "--unverified-ok")]
+    if unknown:
+        raise SystemExit(f"stream.py: unknown argument {unknown[0]!r} (options: --dry-run, --unverified-ok)")
+    if UNVERIFIED and "--unverified-ok" not in args and "--dry-run" not in args:
+        print("REFUSING TO FLY: this export is UNVERIFIED (its safety report did not pass).", file=sys.stderr)
+        return 2
+    with np.load(HERE / "setpoints.npz") as npz:
+        data = {key: npz[key] for key in ("t", "names", "position", "velocity", "acceleration", "yaw", "omega")}
+    if "--dry-run" in args:
+        total = int(np.searchsorted(data["t"], LAND_AT + 1e-9))
+        swarm = DryRun([str(n) for n in data["names"]], total)
+    else:
+        from crazyflie_py import Crazyswarm
+
+        swarm = Crazyswarm()
+    return stream(swarm, data)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+'''
