@@ -1,13 +1,16 @@
-"""All three exporters on the real planned built-in show, checked with the independent readers."""
+"""All three exporters on the real planned built-in show's command, checked with the independent
+readers: the launch file, the firmware's start semantics, Skybrush's players and encoders."""
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 import pytest
-from test_export_crazyswarm import evaluate_export, load_export
-from test_export_skyc import BezierTrajectory, read_show
+import yaml
+from test_export_crazyswarm import _check_flight, _run_fly, evaluate_export, launch_rigid_bodies, load_export
+from test_export_skyc import check_roundtrip
 
 import swarmchoreo as sc
 from swarmchoreo.export import write_crazyswarm, write_setpoints, write_skyc
@@ -16,27 +19,36 @@ SHOW = Path(sc.__file__).parent / "data" / "paper_performance.yaml"
 
 
 @pytest.mark.slow
-def test_exports_of_the_planned_paper_show(tmp_path):
+def test_exports_of_the_planned_paper_show(tmp_path, monkeypatch):
     choreo = sc.plan_show(sc.load_show(SHOW))
+    command = choreo.command()
     t = np.linspace(choreo.start, choreo.end, int((choreo.end - choreo.start) / 0.002) + 1)
-    ref = choreo.evaluate(t)
+    ref = command.evaluate(t)
 
-    cs = write_crazyswarm(choreo, tmp_path / "cs")
+    cs = write_crazyswarm(command, tmp_path / "cs")
     manifest, trajs = load_export(tmp_path / "cs")
     err = np.linalg.norm(evaluate_export(manifest, trajs, t) - ref, axis=-1)
-    assert err.max() <= 1e-3
-    assert cs.max_pieces_per_upload <= 31
-    assert all(len(tr.durations) + p["piece_offset"] <= 31
+    assert err.max() <= 1e-3 and manifest["max_error_after_rounding_m"] <= 1e-3
+    assert all(len(tr.durations) + p["piece_offset"] <= 30
                for files in trajs.values() for tr, p in zip(files, manifest["parts"], strict=True))
+    # the issue's boundary at 42.5 s had cf02 at 2.33 m/s; every boundary is now below 1 m/s
+    assert len(cs.parts) > 1 and cs.worst_boundary_speed < 1.0
+    cfg = yaml.safe_load((tmp_path / "cs" / "crazyflies.yaml").read_text())
+    assert len(launch_rigid_bodies(cfg)) == 25
+    for backend in ("cpp", "sim"):
+        rc, events = _run_fly(tmp_path / "cs", monkeypatch, backend=backend)
+        assert rc == 0
+        _check_flight(manifest, events, _run_fly.drones, command)  # type: ignore[attr-defined]
+    assert manifest["compensated_for_setpoints"] == str(getattr(command, "setpoints", "position"))
 
-    write_skyc(choreo, tmp_path / "show.skyc")
-    show = read_show(tmp_path / "show.skyc")
-    for d, drone in enumerate(show["swarm"]["drones"]):
-        traj = BezierTrajectory(drone["settings"]["trajectory"])
-        got = traj.position(np.clip(t - choreo.start, 0, traj.times[-1]))
-        assert np.linalg.norm(got - ref[:, d], axis=1).max() <= 1e-3
+    sk = write_skyc(command, tmp_path / "show.skyc")
+    show = check_roundtrip(command, tmp_path / "show.skyc", 3)
+    assert sk.max_error <= 1e-3 and sk.max_error_binary <= 1.5e-3
+    assert show["settings"]["validation"]["minDistance"] == min(choreo.collision.radii)
 
-    sp = write_setpoints(choreo, tmp_path / "sp", rate_hz=100.0, formats=["npz"])
+    sp = write_setpoints(command, tmp_path / "sp", rate_hz=100.0, formats=["npz"])
     with np.load(sp.npz) as npz:
-        np.testing.assert_allclose(npz["position"], choreo.evaluate(npz["t"]), atol=1e-12)
-        np.testing.assert_allclose(npz["velocity"], choreo.evaluate(npz["t"], derivative=1), atol=1e-12)
+        np.testing.assert_allclose(npz["position"], command.evaluate(npz["t"]), atol=1e-12)
+        np.testing.assert_allclose(npz["velocity"], command.evaluate(npz["t"], derivative=1), atol=1e-12)
+        np.testing.assert_allclose(npz["desired_position"], choreo.evaluate(npz["t"]), atol=1e-12)
+    assert json.loads((tmp_path / "sp" / "manifest.json").read_text())["max_error_after_rounding_m"] <= 0.87e-3
