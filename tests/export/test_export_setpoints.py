@@ -184,11 +184,9 @@ def _packet(v):
     return np.trunc(np.float32(1000.0) * np.asarray(v, dtype=np.float32)) / 1000.0
 
 
-def test_stream_script_sends_full_state_then_stops_and_lands(fakes, tmp_path, monkeypatch):
-    choreo = fakes.rotation_show(4, 6.0, rate=2.0)
-    result = write_setpoints(choreo, tmp_path / "sp", rate_hz=50.0)
-    manifest = json.loads((tmp_path / "sp" / "manifest.json").read_text())
-    calls: list[tuple] = []
+def _run_stream(script: Path, monkeypatch, standing: dict, calls: list, argv=()):
+    """Run stream.py against a fake crazyflie_py whose drones stand at ``standing`` (name -> xyz,
+    published as /cfXX/pose as on the cpp backend with pose logging), recording every call."""
 
     class Clock:
         now = 0.0
@@ -209,6 +207,12 @@ def test_stream_script_sends_full_state_then_stops_and_lands(fakes, tmp_path, mo
         def __init__(self, name):
             self.name = name
 
+        def get_pose(self):
+            return {"position": standing[self.name]}
+
+        def get_position(self):
+            return list(standing[self.name])
+
         def cmdFullState(self, pos, vel, acc, yaw, omega):
             calls.append(("full", clock.now, self.name, np.array(pos), np.array(vel), np.array(acc), yaw,
                           np.array(omega)))
@@ -221,7 +225,7 @@ def test_stream_script_sends_full_state_then_stops_and_lands(fakes, tmp_path, mo
 
     class Server:
         def __init__(self):
-            self.crazyfliesByName = {n: Cf(n) for n in ("cf01", "cf02", "cf03", "cf04")}
+            self.crazyfliesByName = {n: Cf(n) for n in standing}
 
         def land(self, targetHeight, duration, groupMask=0):
             calls.append(("land", clock.now, "all", targetHeight))
@@ -233,9 +237,20 @@ def test_stream_script_sends_full_state_then_stops_and_lands(fakes, tmp_path, mo
     pkg = types.ModuleType("crazyflie_py")
     pkg.Crazyswarm = Crazyswarm
     monkeypatch.setitem(sys.modules, "crazyflie_py", pkg)
-    monkeypatch.setattr(sys, "argv", ["stream.py"])
-    ns = runpy.run_path(str(result.script), run_name="stream")
-    assert ns["main"]() == 0
+    monkeypatch.setattr(sys, "argv", ["stream.py", *argv])
+    ns = runpy.run_path(str(script), run_name="stream")
+    return ns["main"](), ns
+
+
+def test_stream_script_sends_full_state_then_stops_and_lands(fakes, tmp_path, monkeypatch):
+    choreo = fakes.rotation_show(4, 6.0, rate=2.0)
+    result = write_setpoints(choreo, tmp_path / "sp", rate_hz=50.0)
+    manifest = json.loads((tmp_path / "sp" / "manifest.json").read_text())
+    first = choreo.evaluate(np.array([choreo.start]))[0]
+    standing = {f"cf{i + 1:02d}": list(first[i]) for i in range(4)}
+    calls: list[tuple] = []
+    rc, ns = _run_stream(result.script, monkeypatch, standing, calls)
+    assert rc == 0
     with np.load(result.npz) as npz:
         t, pos, omega = npz["t"], npz["position"], npz["omega"]
     full = [c for c in calls if c[0] == "full"]
@@ -255,6 +270,20 @@ def test_stream_script_sends_full_state_then_stops_and_lands(fakes, tmp_path, mo
     rest = calls[len(full):]
     assert [c[0] for c in rest[:4]] == ["stop"] * 4 and {c[2] for c in rest[:4]} == {"cf01", "cf02", "cf03", "cf04"}
     assert rest[4][0] == "land" and rest[4][3] == pytest.approx(pos[-1, 0, 2] + 0.05, abs=1e-4)
+
+
+def test_stream_script_refuses_a_misplaced_drone(fakes, tmp_path, monkeypatch, capsys):
+    choreo = fakes.rotation_show(4, 6.0, rate=2.0)
+    result = write_setpoints(choreo, tmp_path / "sp", rate_hz=50.0)
+    first = choreo.evaluate(np.array([choreo.start]))[0]
+    standing = {f"cf{i + 1:02d}": list(first[i]) for i in range(4)}
+    standing["cf03"] = [v + 0.3 for v in standing["cf03"]]
+    calls: list[tuple] = []
+    rc, _ = _run_stream(result.script, monkeypatch, standing, calls)
+    assert rc == 1 and calls == []
+    assert "cf03 stands 0.52 m from its start position" in capsys.readouterr().err
+    rc, _ = _run_stream(result.script, monkeypatch, standing, calls, argv=["--skip-position-check"])
+    assert rc == 0 and calls
 
 
 def test_stream_dry_run(fakes, tmp_path):

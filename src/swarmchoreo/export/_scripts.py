@@ -5,6 +5,62 @@ without it."""
 
 from __future__ import annotations
 
+POSE_FREQUENCY_HZ = 10
+"""Rate of the firmware pose log that publishes /cfXX/pose (read by the scripts' position check), Hz."""
+
+#: Argument parsing shared by fly.py and stream.py (``--backend``, ``--dry-run``, ``--skip-position-check``,
+#: ``--unverified-ok``).
+SHARED_ARGS = r'''def parse_args(argv):
+    opts = {"backend": "cpp", "dry_run": False, "skip_position_check": False, "unverified_ok": False}
+    args = list(argv)
+    while args:
+        arg = args.pop(0)
+        if arg == "--backend" and args:
+            opts["backend"] = args.pop(0)
+        elif arg.startswith("--backend="):
+            opts["backend"] = arg.split("=", 1)[1]
+        elif arg in ("--dry-run", "--skip-position-check", "--unverified-ok"):
+            opts[arg[2:].replace("-", "_")] = True
+        else:
+            raise SystemExit(f"unknown argument {arg!r} (options: --backend cpp|cflib|sim, --dry-run, "
+                             "--skip-position-check, --unverified-ok)")
+    if opts["backend"] not in BACKENDS:
+        raise SystemExit(f"--backend must be one of {', '.join(BACKENDS)}, got {opts['backend']!r}")
+    return opts
+
+
+'''
+
+#: The position check shared by fly.py and stream.py: wait for every /cfXX/pose (cpp, cflib), say
+#: exactly what to enable if none arrives, refuse a drone farther than MAX_START_OFFSET from its start.
+SHARED_CHECK = r'''def check_positions(allcfs, time_helper, backend):
+    if backend == "sim":
+        print("position check: the sim backend publishes no /cfXX/pose; its drones start at crazyflies.yaml's "
+              "initial_position, which is each drone's planned start", file=sys.stderr)
+        return 0
+    cfs = {name: allcfs.crazyfliesByName[name] for name in START_POSITIONS}
+    waited = 0.0
+    while waited < POSE_TIMEOUT and not all(cf.get_pose() for cf in cfs.values()):
+        time_helper.sleep(0.1)
+        waited += 0.1
+    silent = [name for name, cf in cfs.items() if not cf.get_pose()]
+    if silent:
+        print(f"no pose received from {', '.join(silent)} within {POSE_TIMEOUT} s on /<name>/pose: the {backend} "
+              "backend publishes it only with firmware pose logging; set all.firmware_logging.enabled: true and "
+              "all.firmware_logging.default_topics.pose.frequency: @POSE_FREQUENCY@ in crazyflies.yaml (this "
+              "export's file does) and relaunch, or pass --skip-position-check", file=sys.stderr)
+        return 1
+    for name, planned in START_POSITIONS.items():
+        measured = [float(v) for v in cfs[name].get_position()]
+        offset = sum((m - p) ** 2 for m, p in zip(measured, planned)) ** 0.5
+        if offset > MAX_START_OFFSET:
+            print(f"{name} stands {offset:.2f} m from its start position {planned}; not starting", file=sys.stderr)
+            return 1
+    return 0
+
+
+'''
+
 FLY_SCRIPT = r'''#!/usr/bin/env python3
 """Fly the choreography @TITLE@ (@N@ drones, @DURATION@ s) with Crazyswarm2's Python API.
 @BANNER@
@@ -122,26 +178,7 @@ class DryRun:
         self.allcfs = DryRun.Server(lambda text: print(f"t={self.timeHelper.now:+9.3f} s  {text}"))
 
 
-def parse_args(argv):
-    opts = {"backend": "cpp", "dry_run": False, "skip_position_check": False, "unverified_ok": False}
-    args = list(argv)
-    while args:
-        arg = args.pop(0)
-        if arg == "--backend" and args:
-            opts["backend"] = args.pop(0)
-        elif arg.startswith("--backend="):
-            opts["backend"] = arg.split("=", 1)[1]
-        elif arg in ("--dry-run", "--skip-position-check", "--unverified-ok"):
-            opts[arg[2:].replace("-", "_")] = True
-        else:
-            raise SystemExit(f"fly.py: unknown argument {arg!r} (options: --backend cpp|cflib|sim, --dry-run, "
-                             "--skip-position-check, --unverified-ok)")
-    if opts["backend"] not in BACKENDS:
-        raise SystemExit(f"fly.py: --backend must be one of {', '.join(BACKENDS)}, got {opts['backend']!r}")
-    return opts
-
-
-def load_trajectories(Trajectory):
+@SHARED_ARGS@def load_trajectories(Trajectory):
     trajectories = {}
     for name in START_POSITIONS:
         home = Trajectory()
@@ -170,40 +207,16 @@ def land(allcfs):
             allcfs.crazyfliesByName[name].land(targetHeight=height, duration=LAND_DURATION)
 
 
-def check_positions(allcfs, time_helper, backend):
-    if backend == "sim":
-        print("position check: the sim backend publishes no /cfXX/pose; its drones start at crazyflies.yaml's "
-              "initial_position, which is each drone's planned start", file=sys.stderr)
-        return 0
-    cfs = {name: allcfs.crazyfliesByName[name] for name in START_POSITIONS}
-    waited = 0.0
-    while waited < POSE_TIMEOUT and not all(cf.get_pose() for cf in cfs.values()):
-        time_helper.sleep(0.1)
-        waited += 0.1
-    silent = [name for name, cf in cfs.items() if not cf.get_pose()]
-    if silent:
-        print(f"no pose received from {', '.join(silent)} within {POSE_TIMEOUT} s on /<name>/pose: the {backend} "
-              "backend publishes it only with firmware pose logging; set all.firmware_logging.enabled: true and "
-              "all.firmware_logging.default_topics.pose.frequency: @POSE_FREQUENCY@ in crazyflies.yaml (this "
-              "export's file does) and relaunch, or pass --skip-position-check", file=sys.stderr)
-        return 1
-    for name, planned in START_POSITIONS.items():
-        measured = [float(v) for v in cfs[name].get_position()]
-        offset = sum((m - p) ** 2 for m, p in zip(measured, planned)) ** 0.5
-        if offset > MAX_START_OFFSET:
-            print(f"{name} stands {offset:.2f} m from its start position {planned}; not starting", file=sys.stderr)
-            return 1
-    return 0
-
-
-def fly(swarm, trajectories, opts):
+@SHARED_CHECK@def fly(swarm, trajectories, opts):
     time_helper = swarm.timeHelper
     allcfs = swarm.allcfs
     missing = [name for name in START_POSITIONS if name not in allcfs.crazyfliesByName]
     if missing:
         print("these drones are not in the running Crazyswarm2 server: " + ", ".join(missing), file=sys.stderr)
         return 1
-    if not opts["skip_position_check"] and not opts["dry_run"]:
+    if opts["dry_run"]:
+        print("position check: not in a dry run", file=sys.stderr)
+    elif not opts["skip_position_check"]:
         rc = check_positions(allcfs, time_helper, opts["backend"])
         if rc:
             return rc
@@ -271,10 +284,12 @@ Written by @GENERATOR@. Files: setpoints.npz next to this script, manifest.json.
 Try it first in Crazyswarm2's simulator (a crazyflies.yaml with these drone names at their start
 positions: the Crazyswarm2 export writes one), then on the drones:
     ros2 launch crazyflie launch.py crazyflies_yaml_file:=$PWD/crazyflies.yaml backend:=sim
-    python3 stream.py@RUN_FLAG@
+    python3 stream.py --backend sim@RUN_FLAG@
     python3 stream.py --dry-run          prints the calls below, needs no ROS
 
-The sequence (every drone stands at its first setpoint before the start):
+The sequence:
+ 0. position check (cpp, cflib), as fly.py's: wait for every /cfXX/pose (firmware pose logging),
+    refuse a drone farther than MAX_START_OFFSET from its first setpoint; the sim backend has none;
  1. every tick, at RATE_HZ: cfXX cmd_full_state(pos, vel, acc, yaw, omega) for every drone (a topic);
     the values are the nearest thousandth plus 0.4 thousandths away from zero, because the
     full-state packet truncates 1000 * value to an int16 (crazyflie_cpp crtpFullStateSetpointRequest);
@@ -282,7 +297,7 @@ The sequence (every drone stands at its first setpoint before the start):
     cfXX/notify_setpoints_stop(remain_valid_millisecs=100) for every drone, which hands control back
     to the high-level commander;
  3. all/land (or cfXX/land if the heights differ) to LAND_CLEARANCE above each drone's final height.
-Options: --dry-run, --unverified-ok.
+Options: --backend cpp|cflib|sim (default cpp), --dry-run, --skip-position-check, --unverified-ok.
 """
 
 import sys
@@ -300,6 +315,13 @@ LAND_DURATION = 1.0  # s
 LAND_HEIGHTS = {
 @LAND_HEIGHTS@
 }
+# name -> first setpoint (m): where each drone must stand before the stream starts
+START_POSITIONS = {
+@START_POSITIONS@
+}
+BACKENDS = ("cpp", "cflib", "sim")
+MAX_START_OFFSET = 0.10  # m: refuse to start if a drone stands farther than this from its first setpoint
+POSE_TIMEOUT = 3.0  # s to wait for every drone's first /cfXX/pose
 
 
 def packet_values(v):
@@ -370,13 +392,19 @@ def land(allcfs):
             allcfs.crazyfliesByName[name].land(targetHeight=height, duration=LAND_DURATION)
 
 
-def stream(swarm, data):
+@SHARED_ARGS@@SHARED_CHECK@def stream(swarm, data, opts):
     time_helper, allcfs = swarm.timeHelper, swarm.allcfs
     names = [str(n) for n in data["names"]]
     missing = [name for name in names if name not in allcfs.crazyfliesByName]
     if missing:
         print("these drones are not in the running Crazyswarm2 server: " + ", ".join(missing), file=sys.stderr)
         return 1
+    if opts["dry_run"]:
+        print("position check: not in a dry run", file=sys.stderr)
+    elif not opts["skip_position_check"]:
+        rc = check_positions(allcfs, time_helper, opts["backend"])
+        if rc:
+            return rc
     t = data["t"]
     last = int(np.searchsorted(t, LAND_AT + 1e-9))
     pos = packet_values(data["position"][:last])
@@ -397,25 +425,31 @@ def stream(swarm, data):
 
 
 def main():
-    args = sys.argv[1:]
-    unknown = [a for a in args if a not in ("--dry-run", "--unverified-ok")]
-    if unknown:
-        raise SystemExit(f"stream.py: unknown argument {unknown[0]!r} (options: --dry-run, --unverified-ok)")
-    if UNVERIFIED and "--unverified-ok" not in args and "--dry-run" not in args:
+    opts = parse_args(sys.argv[1:])
+    if UNVERIFIED and not opts["unverified_ok"] and not opts["dry_run"]:
         print("REFUSING TO FLY: this export is UNVERIFIED (its safety report did not pass).", file=sys.stderr)
         return 2
     with np.load(HERE / "setpoints.npz") as npz:
         data = {key: npz[key] for key in ("t", "names", "position", "velocity", "acceleration", "yaw", "omega")}
-    if "--dry-run" in args:
+    if opts["dry_run"]:
         total = int(np.searchsorted(data["t"], LAND_AT + 1e-9))
         swarm = DryRun([str(n) for n in data["names"]], total)
     else:
         from crazyflie_py import Crazyswarm
 
         swarm = Crazyswarm()
-    return stream(swarm, data)
+    return stream(swarm, data, opts)
 
 
 if __name__ == "__main__":
     sys.exit(main())
 '''
+
+
+def render(template: str, values: dict[str, str]) -> str:
+    """``template`` with the shared functions inserted and every ``@NAME@`` token of ``values`` (and
+    ``@POSE_FREQUENCY@``) replaced."""
+    text = template.replace("@SHARED_ARGS@", SHARED_ARGS).replace("@SHARED_CHECK@", SHARED_CHECK)
+    for key, value in {"@POSE_FREQUENCY@": str(POSE_FREQUENCY_HZ), **values}.items():
+        text = text.replace(key, value)
+    return text

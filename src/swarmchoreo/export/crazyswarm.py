@@ -79,7 +79,7 @@ from swarmchoreo.export._common import (
     generator,
 )
 from swarmchoreo.export._fit import ChoreographyLike, DroneFit, fit_pieces, initial_breaks, tau_to_local_time
-from swarmchoreo.export._scripts import FLY_SCRIPT
+from swarmchoreo.export._scripts import FLY_SCRIPT, POSE_FREQUENCY_HZ, render
 
 __all__ = ["CONSUMER_SETPOINTS", "CSV_HEADER", "PIECE_BYTES", "TRAJECTORY_MEMORY_BYTES", "CrazyswarmDrone",
            "CrazyswarmExport", "UploadPart", "write_crazyswarm"]
@@ -106,8 +106,6 @@ START_MARGIN = 0.06
 broadcast repeats (15 x ~1 ms) and than a start 50 ms early, so a part never starts early."""
 LAND_CLEARANCE = 0.05
 """Land command target above each drone's final planned height, m (upstream examples: 0.03-0.06 m)."""
-POSE_FREQUENCY_HZ = 10
-"""Rate of the firmware pose log that publishes /cfXX/pose (read by fly.py's position check), Hz."""
 TIMING_ERROR = 0.05
 """Start timing error the manifest evaluates (early or late), s."""
 
@@ -444,12 +442,9 @@ def _script_text(
         "@START_POSITIONS@": starts, "@LAND_HEIGHTS@": heights, "@PARTS@": part_lines,
         "@HOME_HOLD_ID@": str(HOME_HOLD_ID), "@HOME_HOLD_OFFSET@": str(home_offset),
         "@START_MARGIN@": repr(START_MARGIN), "@LAND_AT@": repr(float(land_at)),
-        "@LAND_CLEARANCE@": repr(LAND_CLEARANCE), "@POSE_FREQUENCY@": str(POSE_FREQUENCY_HZ),
+        "@LAND_CLEARANCE@": repr(LAND_CLEARANCE),
     }
-    text = FLY_SCRIPT
-    for key, value in values.items():
-        text = text.replace(key, value)
-    return text
+    return render(FLY_SCRIPT, values)
 
 
 # -- the writer ------------------------------------------------------------------------------------------

@@ -64,7 +64,7 @@ from swarmchoreo.export._common import (
     generator,
 )
 from swarmchoreo.export._fit import ChoreographyLike
-from swarmchoreo.export._scripts import STREAM_SCRIPT
+from swarmchoreo.export._scripts import STREAM_SCRIPT, render
 
 __all__ = ["CONSUMER_SETPOINTS", "GRAVITY", "SETPOINTS_HEADER", "SetpointsExport", "flatness_omega",
            "write_setpoints"]
@@ -278,7 +278,7 @@ def write_setpoints(
                 )
             script_path = dest / "stream.py"
             (tmp / "stream.py").write_text(_stream_text(choreography_name(choreo), ids, rate, start, end, land_at,
-                                                        land_heights, unverified), encoding="utf-8")
+                                                        land_heights, pos[0], unverified), encoding="utf-8")
         (tmp / "manifest.json").write_text(dumps_json(meta), encoding="utf-8")
         if unverified:
             (tmp / "UNVERIFIED").write_text(UNVERIFIED_TEXT, encoding="utf-8")
@@ -290,15 +290,14 @@ def write_setpoints(
 
 
 def _stream_text(title: str, names: Sequence[str], rate: float, start: float, end: float, land_at: float,
-                 land_heights: np.ndarray, unverified: bool) -> str:
+                 land_heights: np.ndarray, first: np.ndarray, unverified: bool) -> str:
     heights = "\n".join(f"    {name!r}: {round(float(land_heights[i]), 4)!r}," for i, name in enumerate(names))
+    starts = "\n".join(f"    {name!r}: ({float(first[i, 0])!r}, {float(first[i, 1])!r}, {float(first[i, 2])!r}),"
+                       for i, name in enumerate(names))
     values = {
         "@TITLE@": repr(title), "@N@": str(len(names)), "@DURATION@": f"{end - start:.3f}",
         "@GENERATOR@": generator(), "@RATE@": repr(rate), "@UNVERIFIED@": repr(bool(unverified)),
         "@RUN_FLAG@": " --unverified-ok" if unverified else "", "@LAND_AT@": repr(float(land_at)),
-        "@LAND_HEIGHTS@": heights, "@LAND_CLEARANCE@": repr(LAND_CLEARANCE),
+        "@LAND_HEIGHTS@": heights, "@LAND_CLEARANCE@": repr(LAND_CLEARANCE), "@START_POSITIONS@": starts,
     }
-    text = STREAM_SCRIPT
-    for key, value in values.items():
-        text = text.replace(key, value)
-    return text
+    return render(STREAM_SCRIPT, values)
