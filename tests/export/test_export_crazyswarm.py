@@ -657,6 +657,12 @@ def test_part_boundaries_fall_where_the_swarm_is_slow(fakes, long_export):
         max(p["start_speed_m_s"] for p in manifest["parts"][1:]))
     assert result.worst_boundary_speed == scheme["worst_boundary_speed_m_s"]
     assert scheme["first_start_shift_m"] == 0.0 and scheme["max_boundary_shift_m"] < 1e-5
+    # what a start skew costs: the fastest drone's speed in each part, per millisecond of skew
+    for part in manifest["parts"]:
+        tt = np.linspace(part["start"], part["end"], 2001)
+        v = np.linalg.norm(choreo.evaluate(tt, derivative=1), axis=-1).max()
+        assert part["max_speed_m_s"] == pytest.approx(v, rel=1e-3)
+        assert part["error_per_ms_of_start_skew_m"] == pytest.approx(part["max_speed_m_s"] * 1e-3)
 
 
 # -- unverified exports, golden files, overwrite and atomicity -----------------------------------------

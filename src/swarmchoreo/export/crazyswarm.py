@@ -116,8 +116,9 @@ MIN_PIECE_SECONDS = 1e-3
 @dataclass(frozen=True)
 class UploadPart:
     """One trajectory upload: show times ``[start, end]`` (s), its trajectory id and piece offset,
-    the leading hold (s) and the fastest drone's planned speed at ``start`` (m/s; at the show
-    start, where every drone stands, the speed there too)."""
+    the leading hold (s), the fastest drone's planned speed at ``start`` and over the part (m/s,
+    sampled every 10 ms): a drone whose start comes ``d`` ms after the others' flies the part up to
+    ``max_speed * d`` mm from them."""
 
     index: int
     start: float
@@ -126,6 +127,7 @@ class UploadPart:
     piece_offset: int
     hold: float = PART_HOLD
     start_speed: float = 0.0
+    max_speed: float = 0.0
 
     @property
     def duration(self) -> float:
@@ -134,7 +136,8 @@ class UploadPart:
     def to_dict(self) -> dict[str, Any]:
         return {"index": self.index, "start": self.start, "end": self.end, "duration": self.duration,
                 "trajectory_id": self.trajectory_id, "piece_offset": self.piece_offset, "hold_s": self.hold,
-                "start_speed_m_s": self.start_speed}
+                "start_speed_m_s": self.start_speed, "max_speed_m_s": self.max_speed,
+                "error_per_ms_of_start_skew_m": self.max_speed * 1e-3}
 
 
 @dataclass(frozen=True)
@@ -504,7 +507,8 @@ def write_crazyswarm(
     speeds = _max_speed(choreo, bound_arr)
     parts = tuple(
         UploadPart(index=k, start=float(a), end=float(b), trajectory_id=TRAJECTORY_IDS[k % 2] if multi else 1,
-                   piece_offset=(k % 2) * region if multi else 0, hold=PART_HOLD, start_speed=float(speeds[k]))
+                   piece_offset=(k % 2) * region if multi else 0, hold=PART_HOLD, start_speed=float(speeds[k]),
+                   max_speed=float(_max_speed(choreo, np.append(np.arange(a, b, 0.01), b)).max()))
         for k, (a, b) in enumerate(itertools.pairwise(bounds))
     )
     home_offset = max_pieces - 1
@@ -591,6 +595,15 @@ def write_crazyswarm(
                 "total_pause_s": (len(parts) - 1) * (START_MARGIN + PART_HOLD),
                 "worst_boundary_speed_m_s": worst_boundary,
                 "shift_if_started_50ms_early_m": early,
+                "start_skew": {
+                    "cpp": "one broadcast packet per radio: no skew between the drones of a radio; radios are "
+                           "sent to one after the other",
+                    "cflib": "one unicast per link in turn: a few ms between consecutive drones",
+                    "sim": "none",
+                    "error_per_ms_of_skew_m": max(p.max_speed for p in parts) * 1e-3,
+                    "first_start": "every drone holds its start position until the broadcast; the show begins "
+                                   "at rest, after the part's hold",
+                },
             },
             "landing": {"land_at": land_at, "heights_m": [float(h) for h in land_heights],
                         "clearance_m": LAND_CLEARANCE},
