@@ -305,3 +305,18 @@ def test_every_format_names_the_setpoint_path_its_consumer_flies():
     assert consumer_setpoints("skyc") == "full"
     with pytest.raises(ValueError, match="unknown export format 'csv'"):
         consumer_setpoints("csv")
+
+
+def test_stream_sends_the_sim_backend_unrounded_values(fakes, tmp_path, monkeypatch):
+    choreo = fakes.rotation_show(4, 3.0, rate=2.0)
+    result = write_setpoints(choreo, tmp_path / "sp", rate_hz=50.0)
+    first = choreo.evaluate(np.array([choreo.start]))[0]
+    calls: list[tuple] = []
+    rc, _ = _run_stream(result.script, monkeypatch, {f"cf{i + 1:02d}": list(first[i]) for i in range(4)}, calls,
+                        argv=["--backend", "sim"])
+    assert rc == 0
+    with np.load(result.npz) as npz:
+        pos = npz["position"]
+    full = [c for c in calls if c[0] == "full"]
+    got = np.array([c[3] for c in full]).reshape(-1, 4, 3)
+    np.testing.assert_array_equal(got, pos[: got.shape[0]])

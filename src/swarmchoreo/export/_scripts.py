@@ -291,8 +291,9 @@ The sequence:
  0. position check (cpp, cflib), as fly.py's: wait for every /cfXX/pose (firmware pose logging),
     refuse a drone farther than MAX_START_OFFSET from its first setpoint; the sim backend has none;
  1. every tick, at RATE_HZ: cfXX cmd_full_state(pos, vel, acc, yaw, omega) for every drone (a topic);
-    the values are the nearest thousandth plus 0.4 thousandths away from zero, because the
-    full-state packet truncates 1000 * value to an int16 (crazyflie_cpp crtpFullStateSetpointRequest);
+    on cpp and cflib the values are the nearest thousandth plus 0.4 thousandths away from zero,
+    because the full-state packet truncates 1000 * value to an int16 (crazyflie_cpp
+    crtpFullStateSetpointRequest); the sim backend gets them unrounded;
  2. at LAND_AT (the planned descent reaches LAND_CLEARANCE above the final height):
     cfXX/notify_setpoints_stop(remain_valid_millisecs=100) for every drone, which hands control back
     to the high-level commander;
@@ -355,8 +356,11 @@ class DryRun:
         def cmdFullState(self, pos, vel, acc, yaw, omega):
             self.count += 1
             if self.count == 1:
-                self.say(f"{self.name}/cmd_full_state(pos={list(pos)}, vel={list(vel)}, acc={list(acc)}, yaw={yaw}, "
-                         f"omega={list(omega)})  # first of {self.total} messages at {RATE_HZ} Hz")
+                def fmt(v):
+                    return [round(float(x), 4) for x in v]
+
+                self.say(f"{self.name}/cmd_full_state(pos={fmt(pos)}, vel={fmt(vel)}, acc={fmt(acc)}, yaw={yaw}, "
+                         f"omega={fmt(omega)})  # first of {self.total} messages at {RATE_HZ} Hz")
 
         def notifySetpointsStop(self, remainValidMillisecs=100, groupMask=0):
             self.say(f"{self.name}/notify_setpoints_stop(remain_valid_millisecs={remainValidMillisecs}, "
@@ -407,10 +411,13 @@ def land(allcfs):
             return rc
     t = data["t"]
     last = int(np.searchsorted(t, LAND_AT + 1e-9))
-    pos = packet_values(data["position"][:last])
-    vel = packet_values(data["velocity"][:last])
-    acc = packet_values(data["acceleration"][:last])
-    omega = packet_values(data["omega"][:last])
+    # cpp and cflib pack thousandths by truncation (crazyflie_cpp crtpFullStateSetpointRequest, cflib
+    # send_full_state_setpoint); the sim backend takes the values as they are
+    prepare = (lambda v: np.asarray(v, dtype=float)) if opts["backend"] == "sim" else packet_values
+    pos = prepare(data["position"][:last])
+    vel = prepare(data["velocity"][:last])
+    acc = prepare(data["acceleration"][:last])
+    omega = prepare(data["omega"][:last])
     yaw = data["yaw"][:last]
     cfs = [allcfs.crazyfliesByName[name] for name in names]
     for k in range(last):
