@@ -385,7 +385,8 @@ class FirmwareDrone:
         self.landed_at = (t, height)
 
 
-def _fake_crazyswarm(clock, events, positions, *, backend="cpp", upload_seconds=0.01, num_repeats=15):
+def _fake_crazyswarm(clock, events, positions, *, backend="cpp", upload_seconds=0.01, num_repeats=15,
+                     latencies=(0.0,)):
     """crazyflie_py's Crazyswarm over the firmware model, with each backend's start semantics:
     cpp broadcasts always start relative (crazyflie_cpp ``CrazyflieBroadcaster::startTrajectory``
     has no relative argument) and repeat ``num_repeats`` times 1.5 ms apart (crazyflie_server.cpp
@@ -393,7 +394,8 @@ def _fake_crazyswarm(clock, events, positions, *, backend="cpp", upload_seconds=
     relative passed on (crazyflie_server_py ``_start_trajectory_callback``); sim passes relative on to
     every drone at once; every backend's unicast service passes relative on. Poses: cpp and cflib
     publish /cfXX/pose (firmware pose logging is on in the export's crazyflies.yaml); sim none,
-    and then ``get_position()`` is crazyflie_py's initial [0, 0, 0]."""
+    and then ``get_position()`` is crazyflie_py's initial [0, 0, 0]. Broadcast k reaches the drones
+    ``latencies[k % len(latencies)]`` s after it is sent."""
     drones = {n: FirmwareDrone(n, p) for n, p in positions.items()}
 
     class Trajectory:
@@ -434,16 +436,17 @@ def _fake_crazyswarm(clock, events, positions, *, backend="cpp", upload_seconds=
         def startTrajectory(self, trajectoryId, timescale=1.0, reverse=False, relative=True, groupMask=0):
             assert timescale == 1.0 and reverse is False and groupMask == 0
             events.append(("start", clock.now, trajectoryId, relative))
+            arrival = clock.now + latencies[(len([e for e in events if e[0] == "start"]) - 1) % len(latencies)]
             if backend == "cpp":
                 for j in range(num_repeats):
                     for d in drones.values():
-                        d.start(trajectoryId, True, clock.now + 0.0015 * j)
+                        d.start(trajectoryId, True, arrival + 0.0015 * j)
             elif backend == "cflib":
                 for i, d in enumerate(drones.values()):
-                    d.start(trajectoryId, relative, clock.now + 0.002 * i)
+                    d.start(trajectoryId, relative, arrival + 0.002 * i)
             else:
                 for d in drones.values():
-                    d.start(trajectoryId, relative, clock.now)
+                    d.start(trajectoryId, relative, arrival)
 
         def land(self, targetHeight, duration, groupMask=0):
             for d in drones.values():
@@ -458,13 +461,13 @@ def _fake_crazyswarm(clock, events, positions, *, backend="cpp", upload_seconds=
     return Crazyswarm, Trajectory, drones
 
 
-def _run_fly(out: Path, monkeypatch, argv=(), positions=None, upload_seconds=0.01, backend="cpp"):
+def _run_fly(out: Path, monkeypatch, argv=(), positions=None, upload_seconds=0.01, backend="cpp", latencies=(0.0,)):
     clock = _Clock()
     events: list[tuple] = []
     cfg = yaml.safe_load((out / "crazyflies.yaml").read_text())
     positions = positions or {n: r["initial_position"] for n, r in cfg["robots"].items()}
     crazyswarm, trajectory, drones = _fake_crazyswarm(clock, events, positions, backend=backend,
-                                                      upload_seconds=upload_seconds)
+                                                      upload_seconds=upload_seconds, latencies=latencies)
     pkg = types.ModuleType("crazyflie_py")
     pkg.Crazyswarm = crazyswarm
     sub = types.ModuleType("crazyflie_py.uav_trajectory")
@@ -478,7 +481,7 @@ def _run_fly(out: Path, monkeypatch, argv=(), positions=None, upload_seconds=0.0
     return rc, events
 
 
-def _check_flight(manifest, events, drones, choreo, tol=1e-3):
+def _check_flight(manifest, events, drones, choreo, tol=1e-3, host_timing=True):
     """The commanded positions every drone flew, through the firmware model, are the plan's at one
     common plan time per instant (within ``tol``), whatever the backend's relative handling: the home
     hold at the start position, each part after its hold, and the pause at every boundary."""
@@ -514,6 +517,8 @@ def _check_flight(manifest, events, drones, choreo, tol=1e-3):
         assert k == len(parts) - 1
         assert drone.landed_at is not None
         assert drone.landed_at[1] == pytest.approx(manifest["landing"]["heights_m"][d], abs=1e-4)
+    if not host_timing:
+        return
     # every next start reaches the drones after the current part ended on them (never early)
     for j in range(1, len(starts)):
         last_copy = starts[j - 1][1] + (0.0015 * 14)
@@ -576,6 +581,16 @@ def test_fly_script_flies_a_split_show_on_every_backend(fakes, long_export, monk
     tol = 1e-3 if backend != "cflib" else 1e-3 + speed * skew
     # (an upload over the part in flight would change what the firmware model flies: caught above)
     _check_flight(manifest, events, _run_fly.drones, choreo, tol=tol)  # type: ignore[attr-defined]
+
+
+def test_starts_50ms_early_or_late_keep_the_plan(fakes, long_export, monkeypatch):
+    """Item 4: a broadcast that reaches the drones 50 ms late makes the next one 50 ms early
+    relative to the drones' part end; both keep every drone on the plan (a pause, no offset)."""
+    choreo, out, _ = long_export
+    manifest = json.loads((out / "manifest.json").read_text())
+    rc, events = _run_fly(out, monkeypatch, backend="cpp", latencies=(0.05, 0.0))
+    assert rc == 0
+    _check_flight(manifest, events, _run_fly.drones, choreo, host_timing=False)  # type: ignore[attr-defined]
 
 
 def test_fly_script_lands_when_uploads_are_too_slow(fakes, long_export, monkeypatch):

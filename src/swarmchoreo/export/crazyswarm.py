@@ -101,9 +101,11 @@ PART_HOLD = 0.05
 """Constant piece at the start of every part, s: repeated broadcast copies restart a hold, not motion."""
 HOME_HOLD = 1.0
 """Duration of the hold at the start position, s (the planner keeps holding after it ends)."""
-START_MARGIN = 0.06
-"""fly.py sends each next start this long after the part ends by its clock, s: later than the
-broadcast repeats (15 x ~1 ms) and than a start 50 ms early, so a part never starts early."""
+START_MARGIN = 0.1
+"""fly.py sends each next start this long after the part ends by its clock, s: 50 ms for a start
+that comes 50 ms early plus 50 ms for the C++ server's broadcast repeats (each copy restarts the
+part; 15 copies 1 ms apart plus their send times), so a part never starts before the previous
+one has ended on the drones."""
 LAND_CLEARANCE = 0.05
 """Land command target above each drone's final planned height, m (upstream examples: 0.03-0.06 m)."""
 TIMING_ERROR = 0.05
