@@ -338,16 +338,24 @@ class FirmwareDrone:
         self.flown: list[tuple[int, float, np.ndarray, np.ndarray]] = []
         self.landed_at: tuple[float, float] | None = None
 
-    def upload(self, tid: int, offset: int, csv: CsvTrajectory) -> None:
+    def upload(self, tid: int, offset: int, csv: CsvTrajectory, *, define_bytes: int | None = None) -> None:
+        """Write the pieces at piece ``offset`` and define ``tid`` there (crazyflie_cpp). With
+        ``define_bytes`` (the cflib backend) the pieces are written at the start of memory and the
+        id is defined at that BYTE offset, which is a piece only at multiples of 132."""
         n = len(csv.durations)
         assert offset + n <= 31, "upload beyond the trajectory memory"
         for j in range(n):
             self.memory[offset + j] = (csv.durations[j], csv.coeffs[j, :3])
-        self.defs[tid] = (offset, n)
+        if define_bytes is None:
+            self.defs[tid] = (offset, n)
+        else:
+            self.defs[tid] = (define_bytes // 132 if define_bytes % 132 == 0 else -1, n)
 
     def _positions(self, tid: int, local: np.ndarray) -> np.ndarray:
         """Positions (K, 3) of trajectory ``tid`` at local times ``local`` (K,), from the memory now."""
         offset, n = self.defs[tid]
+        if offset < 0:  # a definition inside a piece: the firmware reads garbage
+            return np.full((local.size, 3), np.nan)
         durs = np.array([self.memory[offset + j][0] for j in range(n)])
         coeffs = np.array([self.memory[offset + j][1] for j in range(n)])  # (n, 3, 8)
         ends = np.cumsum(durs)
@@ -392,7 +400,9 @@ def _fake_crazyswarm(clock, events, positions, *, backend="cpp", upload_seconds=
     has no relative argument) and repeat ``num_repeats`` times 1.5 ms apart (crazyflie_server.cpp
     ``start_trajectory`` for ``all``); cflib's broadcast is one unicast per link, 2 ms apart, with
     relative passed on (crazyflie_server_py ``_start_trajectory_callback``); sim passes relative on to
-    every drone at once; every backend's unicast service passes relative on. Poses: cpp and cflib
+    every drone at once; every backend's unicast service passes relative on. The cflib backend
+    writes every upload at the start of memory and defines it at ``piece_offset`` bytes
+    (crazyflie_server_py ``_upload_trajectory_callback``). Poses: cpp and cflib
     publish /cfXX/pose (firmware pose logging is on in the export's crazyflies.yaml); sim none,
     and then ``get_position()`` is crazyflie_py's initial [0, 0, 0]. Broadcast k reaches the drones
     ``latencies[k % len(latencies)]`` s after it is sent."""
@@ -410,7 +420,10 @@ def _fake_crazyswarm(clock, events, positions, *, backend="cpp", upload_seconds=
 
         def uploadTrajectory(self, trajectoryId, pieceOffset, trajectory):
             clock.now += upload_seconds
-            drones[self.name].upload(trajectoryId, pieceOffset, trajectory.csv)
+            if backend == "cflib":  # crazyflie_server_py: write_data_sync() at 0, define at pieceOffset bytes
+                drones[self.name].upload(trajectoryId, 0, trajectory.csv, define_bytes=pieceOffset)
+            else:
+                drones[self.name].upload(trajectoryId, pieceOffset, trajectory.csv)
             events.append(("upload", clock.now, self.name, trajectoryId, pieceOffset, trajectory))
 
         def startTrajectory(self, trajectoryId, timescale=1.0, reverse=False, relative=True, groupMask=0):
@@ -569,18 +582,30 @@ def test_the_firmware_model_shifts_a_relative_start(fakes, wave_export):
     np.testing.assert_allclose(drone.setpoint(35.0) - csv.eval(np.array([5.01]))[0], early, atol=1e-12)
 
 
-@pytest.mark.parametrize("backend", ["cpp", "cflib", "sim"])
-def test_fly_script_flies_a_split_show_on_every_backend(fakes, long_export, monkeypatch, backend):
+@pytest.mark.parametrize("backend", ["cpp", "sim"])
+def test_fly_script_flies_a_split_show(fakes, long_export, monkeypatch, backend):
     choreo, out, _ = long_export
     manifest = json.loads((out / "manifest.json").read_text())
     rc, events = _run_fly(out, monkeypatch, backend=backend)
     assert rc == 0
-    # cflib starts one drone after the other: 2 ms per drone is a time offset, bounded by speed x skew
-    skew = 0.002 * (len(manifest["drones"]) - 1) if backend == "cflib" else 0.0
+    # (an upload over the part in flight would change what the firmware model flies: caught here)
+    _check_flight(manifest, events, _run_fly.drones, choreo)  # type: ignore[attr-defined]
+
+
+def test_cflib_refuses_a_split_show_and_flies_one_upload_at_offset_0(fakes, long_export, wave_export,
+                                                                       monkeypatch, capsys):
+    _, out, _ = long_export
+    rc, events = _run_fly(out, monkeypatch, backend="cflib")
+    assert rc == 1 and events == []
+    assert "fly it with --backend cpp" in capsys.readouterr().err
+    choreo, out, _ = wave_export
+    manifest = json.loads((out / "manifest.json").read_text())
+    rc, events = _run_fly(out, monkeypatch, backend="cflib")
+    assert rc == 0 and all(e[4] == 0 for e in events if e[0] == "upload")
+    # cflib's broadcast starts one drone after the other, 2 ms apart: a time offset bounded by speed x skew
+    skew = 0.002 * (len(manifest["drones"]) - 1)
     speed = np.linalg.norm(choreo.evaluate(np.linspace(choreo.start, choreo.end, 2001), 1), axis=-1).max()
-    tol = 1e-3 if backend != "cflib" else 1e-3 + speed * skew
-    # (an upload over the part in flight would change what the firmware model flies: caught above)
-    _check_flight(manifest, events, _run_fly.drones, choreo, tol=tol)  # type: ignore[attr-defined]
+    _check_flight(manifest, events, _run_fly.drones, choreo, tol=1e-3 + speed * skew)  # type: ignore[attr-defined]
 
 
 def test_starts_50ms_early_or_late_keep_the_plan(fakes, long_export, monkeypatch):

@@ -80,7 +80,10 @@ The sequence of service calls (every start of every backend flies the plan in ab
  2. cfXX/upload_trajectory: the hold at the start position (trajectory HOME_HOLD_ID, last piece of
     memory) and the first one or two parts, per drone.
  3. cfXX/start_trajectory(HOME_HOLD_ID, relative=False), per drone (unicast honours relative on all
-    backends): every planner's last setpoint becomes exactly its trajectory's start.
+    backends): every planner's last setpoint becomes exactly its trajectory's start. (cflib writes
+    every upload at the start of memory, so there every piece offset is 0, the hold starts before
+    part 0 is written over it, which leaves it holding the same point, and a show of several
+    uploads is refused.)
  4. all/start_trajectory(part 0, relative=True), one broadcast: the C++ backend always starts a
     broadcast relative and repeats it; the relative shift is exactly zero (the planner holds the
     start) and every repeat restarts the part's leading hold.
@@ -192,10 +195,18 @@ class DryRun:
     return trajectories
 
 
-def upload(allcfs, trajectories, k):
+def memory_offset(offset, backend):
+    """The piece offset to request. The cflib backend writes every upload at the start of the
+    trajectory memory and defines it at ``offset`` BYTES (crazyflie_server_py
+    _upload_trajectory_callback: write_data_sync() then define_trajectory(id, offset, n)), so only
+    offset 0 is right there."""
+    return 0 if backend == "cflib" else offset
+
+
+def upload(allcfs, trajectories, k, backend):
     _suffix, _start, _end, tid, offset, _hold = PARTS[k]
     for name in START_POSITIONS:
-        allcfs.crazyfliesByName[name].uploadTrajectory(tid, offset, trajectories[name][1][k])
+        allcfs.crazyfliesByName[name].uploadTrajectory(tid, memory_offset(offset, backend), trajectories[name][1][k])
 
 
 def land(allcfs):
@@ -214,6 +225,11 @@ def land(allcfs):
     if missing:
         print("these drones are not in the running Crazyswarm2 server: " + ", ".join(missing), file=sys.stderr)
         return 1
+    if opts["backend"] == "cflib" and len(PARTS) > 1:
+        print(f"this show needs {len(PARTS)} uploads, each while the previous one flies; the cflib backend writes "
+              "every upload at the start of the trajectory memory (over the part in flight): fly it with "
+              "--backend cpp (or try it with --backend sim)", file=sys.stderr)
+        return 1
     if opts["dry_run"]:
         print("position check: not in a dry run", file=sys.stderr)
     elif not opts["skip_position_check"]:
@@ -221,12 +237,19 @@ def land(allcfs):
         if rc:
             return rc
     for name in START_POSITIONS:
-        allcfs.crazyfliesByName[name].uploadTrajectory(HOME_HOLD_ID, HOME_HOLD_OFFSET, trajectories[name][0])
+        allcfs.crazyfliesByName[name].uploadTrajectory(HOME_HOLD_ID, memory_offset(HOME_HOLD_OFFSET, opts["backend"]),
+                                                       trajectories[name][0])
+    if opts["backend"] == "cflib":
+        # Start the hold now: part 0 is then written over it, and its first piece is the same
+        # constant at the same position, so the running hold does not notice.
+        for name in START_POSITIONS:
+            allcfs.crazyfliesByName[name].startTrajectory(HOME_HOLD_ID, timescale=1.0, reverse=False, relative=False)
     # Parts 0 and 1 use different memory regions, so both fit before the start.
-    for k in range(min(2, len(PARTS))):
-        upload(allcfs, trajectories, k)
-    for name in START_POSITIONS:
-        allcfs.crazyfliesByName[name].startTrajectory(HOME_HOLD_ID, timescale=1.0, reverse=False, relative=False)
+    for k in range(1 if opts["backend"] == "cflib" else min(2, len(PARTS))):
+        upload(allcfs, trajectories, k, opts["backend"])
+    if opts["backend"] != "cflib":
+        for name in START_POSITIONS:
+            allcfs.crazyfliesByName[name].startTrajectory(HOME_HOLD_ID, timescale=1.0, reverse=False, relative=False)
     time_helper.sleep(SETTLE)
 
     t_k = time_helper.time()
@@ -237,7 +260,7 @@ def land(allcfs):
             part_end = t_k + hold + (end - start)
             if k >= 1:
                 # Part k flies from the other region; part k + 1 replaces part k - 1.
-                upload(allcfs, trajectories, k + 1)
+                upload(allcfs, trajectories, k + 1, opts["backend"])
             if time_helper.time() > part_end - UPLOAD_MARGIN:
                 print(f"upload of part {k + 1} finished too late; landing now", file=sys.stderr)
                 land(allcfs)
