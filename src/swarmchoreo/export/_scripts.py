@@ -48,7 +48,8 @@ SHARED_CHECK = r'''def check_positions(allcfs, time_helper, backend):
         print(f"no pose received from {', '.join(silent)} within {POSE_TIMEOUT} s on /<name>/pose: the {backend} "
               "backend publishes it only with firmware pose logging; set all.firmware_logging.enabled: true and "
               "all.firmware_logging.default_topics.pose.frequency: @POSE_FREQUENCY@ in crazyflies.yaml (this "
-              "export's file does) and relaunch, or pass --skip-position-check", file=sys.stderr)
+              "export's file does) and relaunch, or pass --skip-position-check (the sim backend publishes no "
+              "pose: pass --backend sim)", file=sys.stderr)
         return 1
     for name, planned in START_POSITIONS.items():
         measured = [float(v) for v in cfs[name].get_position()]
