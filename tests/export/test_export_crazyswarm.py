@@ -820,3 +820,23 @@ def test_a_show_shorter_than_one_piece_is_refused_with_its_duration(fakes, tmp_p
     with pytest.raises(ExportError, match=r"lasts 1e-09 s, shorter than one trajectory piece"):
         write_crazyswarm(choreo, tmp_path / "out")
     assert not (tmp_path / "out").exists()
+
+
+def test_the_land_command_takes_over_above_the_floor(fakes, tmp_path, monkeypatch):
+    """Item 5: the drones descend z = 1 - t^2 / 4 ... to the floor; the land command must take over
+    when the first drone is 5 cm above its final height, not at the floor."""
+    coeffs = np.zeros((2, 3, 3))
+    coeffs[0, 0] = (0.0, 0.0, 1.0)
+    coeffs[1, 0] = (1.0, 0.0, 1.2)
+    coeffs[:, 2, 2] = -0.25  # z = z0 - t^2 / 4 on [0, 2]: lands at z0 - 1
+    choreo = fakes.PolyChoreo(coeffs, (fakes.Segment("down", "landing", 0.0, 2.0),), name="descent")
+    write_crazyswarm(choreo, tmp_path / "out")
+    manifest = json.loads((tmp_path / "out" / "manifest.json").read_text())
+    landing = manifest["landing"]
+    np.testing.assert_allclose(landing["heights_m"], [0.05, 0.25], atol=1e-9)
+    # z0 - t^2 / 4 = z0 - 1 + 0.05  <=>  t = sqrt(3.8)
+    assert landing["land_at"] == pytest.approx(np.sqrt(3.8), abs=1.5e-3)
+    rc, events = _run_fly(tmp_path / "out", monkeypatch, backend="sim")
+    assert rc == 0
+    lands = [e for e in events if e[0] == "land"]
+    assert sorted((e[4], e[2]) for e in lands) == [("cf01", 0.05), ("cf02", 0.25)]
