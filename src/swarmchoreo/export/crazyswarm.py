@@ -203,9 +203,11 @@ class CrazyswarmExport:
 # -- part planning ---------------------------------------------------------------------------------------
 
 
-def _max_speed(choreo: ChoreographyLike, t: np.ndarray) -> np.ndarray:
-    """The fastest drone's planned speed at each time ``t`` (K,), m/s."""
-    return np.asarray(np.linalg.norm(np.asarray(choreo.evaluate(t, derivative=1)), axis=-1).max(axis=1))
+def _max_speed(choreo: ChoreographyLike, t: np.ndarray, chunk: int = 256) -> np.ndarray:
+    """The fastest drone's planned speed at each time ``t`` (K,), m/s (evaluated ``chunk`` times at once)."""
+    out = [np.linalg.norm(np.asarray(choreo.evaluate(t[i:i + chunk], derivative=1)), axis=-1).max(axis=1)
+           for i in range(0, t.size, chunk)]
+    return np.concatenate(out) if out else np.zeros(0)
 
 
 def _choose_part_bounds(choreo: ChoreographyLike, fits: Sequence[DroneFit], budget: int) -> list[float]:
@@ -321,8 +323,8 @@ def _landing(choreo: ChoreographyLike, home_end: np.ndarray) -> tuple[float, np.
         return end, heights
     lo = float(segs[-1].start)
     t = np.linspace(lo, end, max(round((end - lo) / 1e-3) + 1, 2))
-    z = np.asarray(choreo.evaluate(t))[:, :, 2]
-    above = np.any(z > heights[None, :], axis=1)
+    above = np.concatenate([np.any(np.asarray(choreo.evaluate(t[i:i + 256]))[:, :, 2] > heights[None, :], axis=1)
+                            for i in range(0, t.size, 256)])
     idx = np.flatnonzero(above)
     land_at = float(t[min(int(idx[-1]) + 1, t.size - 1)]) if idx.size else lo
     return land_at, heights
