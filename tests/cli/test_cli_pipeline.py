@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import json
 import re
+import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 @pytest.fixture(scope="module")
@@ -87,13 +90,24 @@ def test_export_each_format(cli, planned: Path, fmt: str, tmp_path: Path) -> Non
         assert len(csvs) >= 25 and (dest / "crazyflies.yaml").is_file() and (dest / "fly.py").is_file()
         header = csvs[0].read_text().splitlines()[0].split(",")
         assert len(header) == 33 and header[0] == "duration"
+        cfg = yaml.safe_load((dest / "crazyflies.yaml").read_text())
+        assert cfg["fileversion"] == 3
+        assert all(t["motion_capture"]["tracking"] == "librigidbodytracker" for t in cfg["robot_types"].values())
+        dry = subprocess.run([sys.executable, str(dest / "fly.py"), "--dry-run"], capture_output=True, text=True,
+                             check=False)
+        assert dry.returncode == 0 and "all/start_trajectory(" in dry.stdout and "/land(" in dry.stdout
     elif fmt == "setpoints":
         data = np.load(dest / "setpoints.npz")
         assert data["position"].shape[1:] == (25, 3)
+        assert data["omega"].shape[1:] == (25, 3) and data["desired_position"].shape[1:] == (25, 3)
+        assert (dest / "stream.py").is_file()
     else:
         with zipfile.ZipFile(dest) as z:
             show = json.loads(z.read("show.json"))
         assert len(show["swarm"]["drones"]) == 25
+        # the default plays in Skybrush Viewer / Live: at most 2 control points per segment
+        assert show["meta"]["bezierDegree"] == 3
+        assert all(len(p[2]) <= 2 for d in show["swarm"]["drones"] for p in d["settings"]["trajectory"]["points"])
     code, text = cli("export", str(planned), "--format", fmt, "-o", str(dest))
     assert code == 2 and "--overwrite" in text
 
