@@ -125,7 +125,8 @@ LAND_DURATION = 1.0  # s
 MAX_START_OFFSET = 0.10  # m: refuse to start if a drone stands farther than this from its start
 POSE_TIMEOUT = 3.0  # s to wait for every drone's first /cfXX/pose
 UPLOAD_MARGIN = 0.25  # s: the next part must be uploaded at least this long before it is needed
-SETTLE = 0.2  # s between the unicast hold starts and the first broadcast
+SETTLE = 1.0  # s between the unicast hold starts and the first broadcast: crazyflie_py sends them
+#   without waiting for the replies, and the broadcast must not overtake any of them
 
 
 class DryRun:
