@@ -1,30 +1,48 @@
-"""Interactive, self-contained HTML viewer of a planned show (plotly).
+"""Real-time, self-contained HTML viewer of a planned show (a 2D canvas with its own projection).
 
-:func:`write_viewer` writes one HTML file that works offline (plotly.js is inlined): a 3D view of the
-swarm with Play / Pause buttons, a timeline slider whose steps are labelled ``"12.4 s · wave-2"``,
-optional trails (the last ~1 s of each drone's path), drones coloured by segment or by speed, and fixed
-axes -- the flight box (widened to the data if a drone leaves it) at equal aspect, one metre as long on
-every axis. Playback is in real time: frames are ``dt`` seconds of show time apart and each lasts
-``1000 dt`` ms, with ``dt = 1 / fps`` unless the frame count had to be capped.
+:func:`write_viewer` writes one HTML file that opens from disk and needs no network: the page's
+script (``viewer.js`` beside this module, inlined) draws the swarm on a ``<canvas>`` with its own
+perspective projection and plays it against the wall clock -- or against the song's clock while
+the show's song plays, so sound and motion stay together at every speed.
 
-Size: at most ``max_frames`` frames (default 1500) and a budget of ~1 000 000 plotted points (drone
-markers plus trail vertices over all frames), so long shows and ~1000 drones stay at tens of MB at
-most; for big swarms the number of trail vertices is lowered first, then trails are dropped, then the
-frame rate is lowered. Coordinates are
-rounded to millimetres and stored as float32 typed arrays. :func:`viewer_timeline` computes the frame
-plan without writing anything.
+Why no plotting library: a frame is at most a few thousand projected points and line segments,
+which a 2D canvas draws in a few milliseconds even with software rendering; plotly.js alone is
+larger (about 4.6 MB) than the whole viewer budget, and its frame-by-frame animation re-lays the
+figure (3 s of Play once advanced 0.35 s of show time). A WebGL scene library would add ~0.7 MB and
+nothing a few thousand canvas calls do not already do here.
 
-A small script publishes the playback state on ``window.swarmchoreoViewer = {frame, playing, frames,
-time, label}`` (updated from plotly's ``plotly_animatingframe`` / ``plotly_sliderchange`` events), so
-a browser test or an embedding page can follow the playback.
+Compact representation: the desired motion is sampled every ``dt`` seconds (``dt`` = 1/10 s, or
+longer for big shows so that samples x drones stays within :data:`SAMPLE_BUDGET`), positions and
+velocities quantized to int16 (steps well below a millimetre, resp. a millimetre per second) and
+interpolated in the page by cubic Hermite polynomials, which follow the show's smooth motion to
+within :attr:`ViewerData.interpolation_error` (measured at every mid-sample on writing). The
+closest pair of each sample (scaled by the collision ellipsoid: separation < 1 means touching) is
+stored too; the page evaluates the closest pair *now* among those of the neighbouring samples.
+
+Controls: Play/Pause (also the space bar), a scrub slider, speed 0.25x-4x, jump to a segment,
+camera presets (audience, top, side; drag to orbit, wheel to zoom), drone names (``cf01``..) on
+hover or for all, trails, the flight box and the floor pads (home positions). Safety while it
+plays: the closest pair drawn as a line coloured by separation (red below 1, orange below 1.5),
+close-pair marks (:class:`CloseMark`, proven or flown, plus the proof's own minimum when below 1)
+ringed at their time and listed, and a timeline strip with the segments in distinct colours, the
+minimum separation over time and the marks.
+
+JavaScript API (for tests and automation): ``window.swarmchoreoViewer`` with ``time``,
+``duration``, ``playing``, ``speed`` (settable), ``play()``, ``pause()``, ``seek(t)``,
+``drones`` (names), ``closestPair()`` -> ``{names, separation}``, ``position(name)``, ``audio``
+(the ``<audio>`` element or ``null``), ``segments``, ``marks``, ``fps`` (frames drawn in the last
+second) and ``setCamera(name)``.
 """
 
 from __future__ import annotations
 
 import base64
+import html as html_lib
 import math
 import os
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
@@ -34,118 +52,88 @@ from swarmchoreo.core.errors import ExportError
 from swarmchoreo.core.jsonio import dumps
 from swarmchoreo.core.limits import Limits
 from swarmchoreo.core.types import FloatArray, IntArray, drone_names
-from swarmchoreo.report.plots import _box_edges, _check_choreo, _limits, _target, write_file
+from swarmchoreo.report.plots import _check_choreo, _limits, _target, separation_series, write_file
 
-__all__ = ["VIEWER_DIV_ID", "ViewerTimeline", "viewer_figure", "viewer_timeline", "write_viewer"]
+__all__ = ["SAMPLE_BUDGET", "VIEWER_DIV_ID", "CloseMark", "ViewerData", "segment_colors", "viewer_data",
+           "write_viewer"]
 
 VIEWER_DIV_ID = "swarmchoreo-viewer"
-"""``id`` of the plot's ``<div>`` in the HTML file."""
+"""``id`` of the viewer's root ``<div>`` in the HTML file."""
 
+SAMPLE_BUDGET = 1_300_000
+"""Most drone-samples (samples x drones) stored in one viewer: about 20 MB of HTML; a 1000-drone,
+5-minute show is sampled every 0.24 s."""
 
-POINT_BUDGET = 1_000_000
-"""Plotted points (drone markers + trail vertices + line breaks) over all frames of one viewer."""
+MAX_SAMPLE_RATE = 10.0
+"""Samples per second of show time for shows within the budget."""
 
-SEGMENT_COLORS = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#17becf",
-                  "#bcbd22", "#7f7f7f")
-"""Colour of the drones during segment ``k`` (cycled) when ``color_by="segment"``."""
-
-_MAX_TRAIL_VERTICES = 8
-_MIN_TRAIL_VERTICES = 2
-_MIN_FRAMES_WITH_TRAILS = 300
+MarkSource = Literal["proven", "flown"]
 
 
 @dataclass(frozen=True)
-class ViewerTimeline:
-    """The frame plan of a viewer.
+class CloseMark:
+    """A close pair to mark in the viewer: at show ``time`` (s) the drones ``drones`` (names,
+    ``("cf03", "cf07")``) are ``separation`` apart (ellipsoid units: below 1 the collision
+    ellipsoids overlap); ``source`` says which figure it is: ``"proven"`` (the proof's bound on the
+    desired motion) or ``"flown"`` (a simulated or logged flight)."""
 
-    ``times`` (F,) show times of the frames, s, uniformly ``dt`` apart (the last frame is at the show's
-    end); ``frame_duration_ms`` = ``1000 dt`` (real-time playback); ``labels`` (F,) slider step labels
-    ``"<t> s · <segment name>"``; ``segment_index`` (F,) index into ``choreo.segments``;
-    ``trail_vertices`` points per drone in a trail (0: no trails), sampled uniformly over the last
-    ``trail_seconds`` of show time.
-    """
+    time: float
+    drones: tuple[str, str]
+    separation: float
+    source: MarkSource
+
+    def __post_init__(self) -> None:
+        if self.source not in ("proven", "flown"):
+            raise ExportError(f"CloseMark.source must be 'proven' or 'flown', got {self.source!r}")
+        if len(self.drones) != 2:
+            raise ExportError(f"CloseMark.drones names two drones, got {self.drones!r}")
+        for name, value in (("time", self.time), ("separation", self.separation)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+                raise ExportError(f"CloseMark.{name} must be a finite number, got {value!r}")
+
+
+@dataclass(frozen=True, eq=False)
+class ViewerData:
+    """What a viewer stores (no I/O): ``times`` (S,) sample times, s, ``dt`` apart from the show's start
+    to its end; ``positions`` / ``velocities`` (S, N, 3) as the page decodes them (quantized);
+    ``separation`` (S,) and ``pairs`` (S, 2) the closest pair per sample; ``segment_colors`` one
+    distinct colour per segment; ``marks`` the close-pair marks shown; ``interpolation_error`` the
+    largest distance, m, between the page's Hermite interpolation and the show at the mid-samples."""
 
     times: FloatArray
     dt: float
-    frame_duration_ms: float
-    labels: tuple[str, ...]
-    segment_index: IntArray
-    trail_vertices: int
-    trail_seconds: float
+    positions: FloatArray
+    velocities: FloatArray
+    separation: FloatArray
+    pairs: IntArray
+    segment_colors: tuple[str, ...]
+    marks: tuple[CloseMark, ...]
+    interpolation_error: float
+    payload: dict[str, Any]
 
     @property
-    def n_frames(self) -> int:
+    def n_samples(self) -> int:
         return int(self.times.size)
+
+
+def segment_colors(count: int) -> tuple[str, ...]:
+    """``count`` distinct colours (``#rrggbb``), one per segment: hues evenly around the circle,
+    alternating two lightnesses so that neighbours differ even for many segments."""
+    import colorsys
+
+    out = []
+    for k in range(count):
+        hue = (k * 0.61803398875 + 0.58) % 1.0 if count > 12 else (0.58 + k / max(count, 1)) % 1.0
+        light = 0.45 if k % 2 == 0 else 0.58
+        r, g, b = colorsys.hls_to_rgb(hue, light, 0.72)
+        out.append(f"#{round(255 * r):02x}{round(255 * g):02x}{round(255 * b):02x}")
+    return tuple(out)
 
 
 def _check_positive(value: Any, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
         raise ExportError(f"{name} must be a positive number, got {value!r}")
     return float(value)
-
-
-def viewer_timeline(
-    choreo: Any,
-    *,
-    fps: float = 25,
-    trails: bool = True,
-    trail_seconds: float = 1.0,
-    max_frames: int = 1500,
-    point_budget: int = POINT_BUDGET,
-) -> ViewerTimeline:
-    """Plan the frames of a viewer of ``choreo``: ``fps`` frames per second of show time (real time).
-
-    The frame count is capped by ``max_frames`` and by ``point_budget`` / (points per frame); when
-    capped, frames are spread uniformly over the show (``dt > 1 / fps``) and still play in real time.
-    With ``trails`` each drone gets ``2..8`` trail vertices over the last ``trail_seconds`` s (fewer for
-    big swarms, to keep the frame rate); trails are dropped (``trail_vertices == 0``) when even two
-    vertices per drone would leave fewer than 300 frames (about 250+ drones at the default budget).
-    """
-    _check_choreo(choreo, "viewer_timeline")
-    rate = _check_positive(fps, "fps")
-    tail = _check_positive(trail_seconds, "trail_seconds")
-    if isinstance(max_frames, bool) or not isinstance(max_frames, (int, np.integer)) or max_frames < 2:
-        raise ExportError(f"max_frames must be an integer >= 2, got {max_frames!r}")
-    if isinstance(point_budget, bool) or not isinstance(point_budget, (int, np.integer)) or point_budget < 1:
-        raise ExportError(f"point_budget must be a positive integer, got {point_budget!r}")
-    t0, t1 = float(choreo.start), float(choreo.end)
-    duration = t1 - t0
-    n = int(choreo.n_drones)
-    natural = math.floor(duration * rate + 1e-9) + 1
-    if t0 + (natural - 1) / rate < t1 - 1e-9:
-        natural += 1  # a last, shorter step lands on the end
-    frames = min(natural, int(max_frames))
-    vertices = 0
-    if trails:
-        vertices = int(np.clip(round(tail * rate) + 1, _MIN_TRAIL_VERTICES, _MAX_TRAIL_VERTICES))
-        while vertices > _MIN_TRAIL_VERTICES and frames * n * (vertices + 2) > point_budget:
-            vertices -= 1
-        if int(point_budget) // (n * (vertices + 2)) < min(frames, _MIN_FRAMES_WITH_TRAILS):
-            vertices = 0  # a big swarm: smooth playback matters more than trails
-    per_frame = n * (1 + (vertices + 1 if vertices else 0))
-    frames = max(2, min(frames, int(point_budget) // per_frame))
-    if frames == natural:
-        dt = 1.0 / rate
-        times = np.minimum(t0 + np.arange(frames) * dt, t1)
-    else:
-        dt = duration / (frames - 1)
-        times = t0 + np.arange(frames) * dt
-    times[-1] = t1
-    segments = list(choreo.segments)
-    if not segments:
-        raise ExportError("viewer_timeline: the choreography has no segments")
-    starts = np.array([float(s.start) for s in segments])
-    seg_idx = np.clip(np.searchsorted(starts, times, side="right") - 1, 0, len(segments) - 1).astype(np.intp)
-    labels = tuple(f"{t:.1f} s · {segments[k].name}" for t, k in zip(times, seg_idx, strict=True))
-    return ViewerTimeline(times=times, dt=dt, frame_duration_ms=1000.0 * dt, labels=labels, segment_index=seg_idx,
-                          trail_vertices=vertices, trail_seconds=tail)
-
-
-# -- data encoding ---------------------------------------------------------------------------------------
-def _typed(values: FloatArray, decimals: int = 3) -> dict[str, str]:
-    """A plotly.js typed-array spec of ``values`` rounded to ``decimals`` (mm for metres), float32."""
-    arr = np.ascontiguousarray(np.round(np.asarray(values, dtype=float), decimals), dtype="<f4")
-    return {"dtype": "f4", "bdata": base64.b64encode(arr.tobytes()).decode("ascii")}
 
 
 def _evaluate(choreo: Any, times: FloatArray, derivative: int = 0) -> FloatArray:
@@ -157,272 +145,233 @@ def _evaluate(choreo: Any, times: FloatArray, derivative: int = 0) -> FloatArray
     return np.concatenate(parts, axis=0) if parts else np.empty((0, n, 3))
 
 
-def _axes(choreo: Any, limits: Limits | None, positions: FloatArray) -> tuple[FloatArray, FloatArray]:
-    lo = positions.reshape(-1, 3).min(axis=0)
-    hi = positions.reshape(-1, 3).max(axis=0)
-    if limits is not None:
-        lo = np.minimum(lo, limits.lower)
-        hi = np.maximum(hi, limits.upper)
-    span = hi - lo
-    pad = 0.02 * max(float(span.max()), 0.5)
-    half = np.maximum(span / 2 + pad, 0.25)
-    mid = (lo + hi) / 2
-    return mid - half, mid + half
+def _quantize(values: FloatArray, finest: float) -> tuple[dict[str, Any], FloatArray]:
+    """int16 codes of ``values`` (S, N, 3) per axis around the axis' midrange, step at least ``finest``;
+    returns the page's spec and the decoded values."""
+    flat = values.reshape(-1, 3)
+    lo, hi = flat.min(axis=0), flat.max(axis=0)
+    mid = np.round((lo + hi) / 2, 4)
+    step = max(finest, float(np.max(np.maximum(hi - mid, mid - lo))) / 32000.0)
+    step = float(np.float32(step))
+    codes = np.clip(np.round((values - mid) / step), -32767, 32767).astype("<i2")
+    decoded = (mid.astype(np.float32) + np.float32(step) * codes.astype(np.float32)).astype(float)
+    spec = {"data": base64.b64encode(codes.tobytes()).decode("ascii"), "step": step,
+            "mid": [float(np.float32(m)) for m in mid]}
+    return spec, decoded
 
 
-def _box_trace(limits: Limits | None) -> dict[str, Any]:
-    if limits is None:
-        return {"type": "scatter3d", "mode": "lines", "x": [], "y": [], "z": [], "name": "flight box",
-                "showlegend": False, "hoverinfo": "skip"}
-    edges = _box_edges(limits)  # (12, 2, 3)
-    pts = np.concatenate([edges, np.full((12, 1, 3), np.nan)], axis=1).reshape(-1, 3)
-    coords = [None if math.isnan(v) else round(float(v), 3) for v in pts.ravel()]
-    return {"type": "scatter3d", "mode": "lines", "x": coords[0::3], "y": coords[1::3], "z": coords[2::3],
-            "name": "flight box", "showlegend": False, "hoverinfo": "skip",
-            "line": {"color": "rgba(90,90,100,0.55)", "width": 2}}
+def _hermite_mid(p: FloatArray, v: FloatArray, dt: float) -> FloatArray:
+    """Cubic Hermite interpolation at the middle of each sample interval (as the page computes it)."""
+    return 0.5 * (p[:-1] + p[1:]) + dt / 8.0 * (v[:-1] - v[1:])
 
 
-def _trail_points(choreo: Any, timeline: ViewerTimeline) -> FloatArray:
-    """Trail polylines per frame, (F, N * (V + 1), 3): V vertices per drone, then a NaN break."""
-    v = timeline.trail_vertices
-    n = int(choreo.n_drones)
-    offsets = np.linspace(-timeline.trail_seconds, 0.0, v)  # (V,)
-    times = np.clip(timeline.times[:, None] + offsets[None, :], float(choreo.start), float(choreo.end))
-    pos = _evaluate(choreo, times.ravel()).reshape(timeline.n_frames, v, n, 3)
-    pos = pos.transpose(0, 2, 1, 3)  # (F, N, V, 3)
-    gaps = np.full((timeline.n_frames, n, 1, 3), np.nan)
-    return np.concatenate([pos, gaps], axis=2).reshape(timeline.n_frames, n * (v + 1), 3)
+def _proven_mark(report: Any, names: Sequence[str]) -> CloseMark | None:
+    if report is None or getattr(report, "closest", None) is None:
+        return None
+    sep = float(report.min_separation)
+    if not sep < 1.0:
+        return None
+    i, j, t = report.closest
+    return CloseMark(time=float(t), drones=(names[int(i)], names[int(j)]), separation=sep, source="proven")
 
 
-_HOOK = """
-(function () {
-  var gd = document.getElementById('{plot_id}');
-  var times = %(times)s;
-  var labels = %(labels)s;
-  var state = {frame: 0, playing: false, frames: times.length, time: times[0], label: labels[0],
-               frameDuration: %(duration)s};
-  window.swarmchoreoViewer = state;
-  function show(name) {
-    var k = parseInt(name, 10);
-    if (!isNaN(k) && k >= 0 && k < times.length) {
-      state.frame = k; state.time = times[k]; state.label = labels[k];
-    }
-  }
-  gd.on('plotly_animatingframe', function (ev) { show(ev.name); state.playing = true; });
-  gd.on('plotly_animated', function () { state.playing = false; });
-  gd.on('plotly_animationinterrupted', function () { state.playing = false; });
-  function ignore() {}
-  function play() {
-    var restart = state.frame >= times.length - 1;
-    Plotly.animate(gd, null, {frame: {duration: state.frameDuration, redraw: true}, fromcurrent: !restart,
-                              transition: {duration: 0}, mode: 'immediate'}).catch(ignore);
-  }
-  function pause() {
-    Plotly.animate(gd, [null], {frame: {duration: 0, redraw: false}, transition: {duration: 0},
-                                mode: 'immediate'}).catch(ignore);
-    state.playing = false;
-  }
-  state.play = play;
-  state.pause = pause;
-  gd.on('plotly_buttonclicked', function (ev) {
-    var label = ev && ev.button ? ev.button.label : '';
-    if (label === 'Play') { play(); } else if (label === 'Pause') { pause(); }
-  });
-  gd.on('plotly_sliderchange', function (ev) {
-    if (ev && ev.step && ev.step.args && ev.step.args[0]) { show(ev.step.args[0][0]); }
-  });
-})();
-"""
-
-
-def viewer_figure(
+def viewer_data(
     choreo: Any,
     *,
-    fps: float = 25,
-    trails: bool = True,
-    color_by: Literal["segment", "speed"] = "segment",
-    trail_seconds: float = 1.0,
-    max_frames: int = 1500,
+    marks: Sequence[CloseMark] | None = None,
+    report: Any = None,
+    sample_rate: float | None = None,
+    sample_budget: int = SAMPLE_BUDGET,
     limits: Limits | None = None,
-    title: str | None = None,
-) -> dict[str, Any]:
-    """The plotly figure of :func:`write_viewer` as a dict (``data``, ``layout``, ``frames``).
+    color_by: Literal["segment", "speed"] = "segment",
+    trails: bool = True,
+    trail_seconds: float = 1.0,
+    progress: Callable[[int, int], None] | None = None,
+) -> ViewerData:
+    """Sample ``choreo`` for a viewer (see the module docstring); nothing is written.
 
-    Traces: 0 the flight box, 1 the trails (polylines with NaN breaks), 2 the drones (``customdata`` =
-    drone names, ``cf01``..), then (``color_by="segment"``) one legend entry per segment. Frame ``f`` is named
-    ``str(f)`` and updates traces 1 and 2; coordinates are float32 typed-array specs
-    (``{"dtype": "f4", "bdata": <base64>}``) rounded to mm. ``layout.meta`` holds the frame plan:
-    ``times`` (s), ``labels``, ``frame_duration_ms``, ``segment_index``.
+    ``sample_rate`` samples per second (default :data:`MAX_SAMPLE_RATE`, lowered so that samples x
+    drones <= ``sample_budget``); ``report`` the proof (:class:`~swarmchoreo.choreography.proof.SafetyReport`)
+    whose minimum is marked when below 1; ``marks`` more close pairs (e.g. from flown runs).
+    ``progress(done, total)`` is called as the samples are evaluated.
     """
-    return _build(choreo, fps=fps, trails=trails, color_by=color_by, trail_seconds=trail_seconds,
-                  max_frames=max_frames, limits=limits, title=title)[1]
-
-
-def _build(choreo: Any, *, fps: float, trails: bool, color_by: str, trail_seconds: float, max_frames: int,
-           limits: Limits | None, title: str | None) -> tuple[ViewerTimeline, dict[str, Any]]:
     _check_choreo(choreo, "write_viewer")
     if color_by not in ("segment", "speed"):
         raise ExportError(f"color_by must be 'segment' or 'speed', got {color_by!r}")
+    tail = _check_positive(trail_seconds, "trail_seconds")
+    if isinstance(sample_budget, bool) or not isinstance(sample_budget, (int, np.integer)) or sample_budget < 2:
+        raise ExportError(f"sample_budget must be an integer >= 2, got {sample_budget!r}")
+    rate = MAX_SAMPLE_RATE if sample_rate is None else _check_positive(sample_rate, "sample_rate")
     lim = _limits(choreo, limits)
-    timeline = viewer_timeline(choreo, fps=fps, trails=bool(trails), trail_seconds=trail_seconds,
-                               max_frames=max_frames)
-    return timeline, _figure(choreo, timeline, lim, color_by, title)
+    n = int(choreo.n_drones)
+    t0, t1 = float(choreo.start), float(choreo.end)
+    duration = t1 - t0
+    count = max(2, min(math.ceil(duration * rate - 1e-9) + 1, int(sample_budget) // n))
+    times = np.linspace(t0, t1, count)
+    dt = duration / (count - 1)
+    segments = list(choreo.segments)
+    if not segments:
+        raise ExportError("write_viewer: the choreography has no segments")
+    total = 4
+    if progress is not None:
+        progress(0, total)
+    pos = _evaluate(choreo, times)
+    vel = _evaluate(choreo, times, derivative=1)
+    if progress is not None:
+        progress(1, total)
+    pos_spec, pos_q = _quantize(pos, 1e-5)
+    vel_spec, vel_q = _quantize(vel, 1e-4)
+    mids = times[:-1] + dt / 2
+    true_mid = _evaluate(choreo, mids)
+    err = float(np.max(np.linalg.norm(_hermite_mid(pos_q, vel_q, dt) - true_mid, axis=-1))) if mids.size else 0.0
+    if progress is not None:
+        progress(2, total)
+    series = separation_series(choreo, times, collision=getattr(choreo, "collision", None))
+    sep = np.asarray(series.separation, dtype=float)
+    pairs = np.asarray(series.pairs, dtype=np.intp)
+    if progress is not None:
+        progress(3, total)
+    names = drone_names(n)
+    given = [] if marks is None else list(marks)
+    for m in given:
+        if not isinstance(m, CloseMark):
+            raise ExportError(f"marks must be CloseMark records, got {type(m).__name__}")
+        unknown = [d for d in m.drones if d not in names]
+        if unknown:
+            raise ExportError(f"close mark at t = {m.time:g} s names {', '.join(unknown)}, not a drone of this "
+                              f"show (cf01..{names[-1]})")
+    proven = _proven_mark(report, names)
+    all_marks = tuple(sorted(([proven] if proven is not None else []) + given, key=lambda m: m.time))
+    colours = segment_colors(len(segments))
+    index = {name: k for k, name in enumerate(names)}
+    home = getattr(choreo, "home", None)
+    pads = None if home is None else np.round(np.asarray(home, dtype=float), 3).tolist()
+    bounds_lo = pos.reshape(-1, 3).min(axis=0)
+    bounds_hi = pos.reshape(-1, 3).max(axis=0)
+    if lim is not None:
+        bounds_lo, bounds_hi = np.minimum(bounds_lo, lim.lower), np.maximum(bounds_hi, lim.upper)
+    radii = getattr(getattr(choreo, "collision", None), "radii", (1.0, 1.0, 1.0))
+    vmax = float(lim.max_velocity) if lim is not None else max(float(np.linalg.norm(vel, axis=-1).max()), 1e-3)
+    payload: dict[str, Any] = {
+        "n": n, "samples": count, "t0": t0, "t1": t1, "dt": dt, "names": names,
+        "pos": pos_spec, "vel": vel_spec,
+        "sep": base64.b64encode(np.where(np.isfinite(sep), sep, np.inf).astype("<f4").tobytes()).decode("ascii"),
+        "pair": base64.b64encode(pairs.astype("<i4").tobytes()).decode("ascii"),
+        "radii": [float(r) for r in radii],
+        "segments": [{"name": str(s.name), "kind": str(s.kind), "start": float(s.start), "end": float(s.end),
+                      "color": c} for s, c in zip(segments, colours, strict=True)],
+        "marks": [{"time": m.time, "drones": list(m.drones), "indices": [index[m.drones[0]], index[m.drones[1]]],
+                   "separation": m.separation, "source": m.source} for m in all_marks],
+        "box": None if lim is None else {"min": [float(v) for v in lim.lower], "max": [float(v) for v in lim.upper]},
+        "bounds": {"min": [float(v) for v in bounds_lo], "max": [float(v) for v in bounds_hi]},
+        "pads": pads, "colorBy": color_by, "vmax": vmax, "trails": bool(trails), "trailSeconds": tail,
+        "interpolationError": err, "audio": None,
+    }
+    if progress is not None:
+        progress(total, total)
+    return ViewerData(times=times, dt=dt, positions=pos_q, velocities=vel_q, separation=sep, pairs=pairs,
+                      segment_colors=colours, marks=all_marks, interpolation_error=err, payload=payload)
+
+
+def _asset(name: str) -> str:
+    return (resources.files("swarmchoreo.report") / name).read_text(encoding="utf-8")
+
+
+def _script_json(doc: Any) -> str:
+    """JSON safe inside a ``<script>`` block (no ``</script>`` or ``<!--`` can appear)."""
+    return dumps(doc, indent=None).replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
+
+
+_PAGE = """<!DOCTYPE html>
+<html lang="en"><head><meta charset="utf-8"><title>{title}</title>
+<meta name="viewport" content="width=device-width, initial-scale=1">
+<style>{css}</style></head>
+<body><div id="{div_id}">
+<header><h1>{title}</h1><span id="info" class="seg"></span><span id="pair"></span></header>
+<div class="stage"><canvas id="view"></canvas><div id="hover"></div>
+<aside id="marks-box"><b>close pairs</b><ul id="marks"></ul></aside></div>
+<canvas id="strip" title="segments, minimum separation over time and close pairs: click to jump"></canvas>
+<nav>
+<button id="play" title="play / pause (space)">Play</button>
+<input id="scrub" type="range" aria-label="show time">
+<span id="clock"></span>
+<label>speed <select id="speed"><option value="0.25">0.25x</option><option value="0.5">0.5x</option>
+<option value="1" selected>1x</option><option value="1.5">1.5x</option><option value="2">2x</option>
+<option value="4">4x</option></select></label>
+<label>segment <select id="segment"></select></label>
+<span class="group">camera <button id="cam-audience">audience</button><button id="cam-top">top</button><button
+ id="cam-side">side</button></span>
+<label><input id="opt-names" type="checkbox">names</label>
+<label><input id="opt-trails" type="checkbox">trails</label>
+<label><input id="opt-box" type="checkbox">box</label>
+<label><input id="opt-pads" type="checkbox">pads</label>
+<label><input id="opt-pair" type="checkbox">closest pair</label>
+</nav>
+<p class="note">{note}</p>
+{audio}
+</div>
+<script type="application/json" id="swarmchoreo-data">{data}</script>
+<script>{script}</script>
+</body></html>
+"""
 
 
 def write_viewer(
     choreo: Any,
     path: str | os.PathLike[str],
     *,
-    fps: float = 25,
-    trails: bool = True,
+    marks: Sequence[CloseMark] | None = None,
+    report: Any = None,
+    music: Any = None,
     color_by: Literal["segment", "speed"] = "segment",
+    trails: bool = True,
     trail_seconds: float = 1.0,
-    max_frames: int = 1500,
+    sample_rate: float | None = None,
+    sample_budget: int = SAMPLE_BUDGET,
     limits: Limits | None = None,
     title: str | None = None,
     overwrite: bool = True,
+    progress: Callable[[int, int], None] | None = None,
 ) -> Path:
-    """Write a self-contained interactive HTML viewer of ``choreo`` to ``path``; returns the path.
+    """Write the real-time HTML viewer of ``choreo`` to ``path`` (self-contained: opens from disk,
+    no network); returns the path.
 
-    ``fps`` frames per second of show time, played in real time (frame duration ``1000 / fps`` ms; when
-    more than ``max_frames`` frames or the point budget would be needed, frames are spread further apart
-    and last correspondingly longer, see :func:`viewer_timeline`). ``trails`` draws each drone's last
-    ``trail_seconds`` s. ``color_by="segment"`` colours all drones by the current segment (legend lists
-    the segments); ``"speed"`` colours each drone by its speed ``||v||`` (m/s, colour bar from 0 to
-    ``limits.max_velocity`` or the peak speed). Axes are fixed to the flight box (``limits`` or
-    ``choreo.limits``, widened to the trajectories) with equal aspect. plotly.js is inlined, so the file
-    works offline. The file is written atomically; ``overwrite=False`` refuses an existing file
+    ``marks`` close pairs to mark (:class:`CloseMark`, e.g. from flown runs); ``report`` the proof
+    whose minimum separation is marked when below 1 (default: ``choreo.verify()`` when the
+    choreography has it); ``music`` the show's song (an object with ``path`` and ``offset``, such as
+    :attr:`swarmchoreo.show.Show.music`): it is embedded, compressed, and plays in sync (song time =
+    show time + ``offset``). ``color_by``: ``"segment"`` (one distinct colour per segment) or
+    ``"speed"``. The sampling is described in the module docstring (:func:`viewer_data`). Written
+    atomically; ``overwrite=False`` refuses an existing file
     (:class:`~swarmchoreo.core.errors.OutputExistsError`).
     """
-    import plotly.io as pio
-
     _check_choreo(choreo, "write_viewer")
     out = _target(path, overwrite, "viewer")
-    timeline, fig = _build(choreo, fps=fps, trails=trails, color_by=color_by, trail_seconds=trail_seconds,
-                           max_frames=max_frames, limits=limits, title=title)
-    hook = _HOOK % {"times": dumps([round(float(t), 3) for t in timeline.times], indent=None),
-                    "duration": dumps(round(timeline.frame_duration_ms, 3), indent=None),
-                    "labels": dumps(list(timeline.labels), indent=None).replace("<", "\\u003c")}
-    html = pio.to_html(fig, include_plotlyjs=True, full_html=True, auto_play=False, validate=False,
-                       post_script=hook, div_id=VIEWER_DIV_ID, default_width="100%", default_height="96vh",
-                       config={"responsive": True, "displaylogo": False, "scrollZoom": True})
-    html = html.replace("<head>", f"<head><title>{_escape(fig['layout']['title']['text'])}</title>", 1)
-    data = html.encode("utf-8")
-    write_file(out, lambda fh: fh.write(data))
-    return out
+    if report is None and callable(getattr(choreo, "verify", None)):
+        report = choreo.verify()
+    data = viewer_data(choreo, marks=marks, report=report, sample_rate=sample_rate, sample_budget=sample_budget,
+                       limits=limits, color_by=color_by, trails=trails, trail_seconds=trail_seconds,
+                       progress=progress)
+    payload = dict(data.payload)
+    audio = ""
+    if music is not None:
+        from swarmchoreo.music import viewer_audio
 
-
-def _escape(text: str) -> str:
-    return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
-
-
-def _figure(choreo: Any, timeline: ViewerTimeline, limits: Limits | None, color_by: str,
-            title: str | None) -> dict[str, Any]:
+        song = viewer_audio(music.path)
+        payload["audio"] = {"offset": float(music.offset), "duration": song.duration, "file": Path(music.path).name}
+        uri = f"data:{song.mime};base64," + base64.b64encode(song.data).decode("ascii")
+        audio = f'<audio id="song" preload="auto" src="{uri}"></audio>'
     n = int(choreo.n_drones)
-    segments = list(choreo.segments)
-    positions = _evaluate(choreo, timeline.times)  # (F, N, 3)
-    trails = _trail_points(choreo, timeline) if timeline.trail_vertices else None
-    lo, hi = _axes(choreo, limits, positions if trails is None else np.concatenate(
-        [positions.reshape(-1, 3), trails.reshape(-1, 3)[np.isfinite(trails.reshape(-1, 3)[:, 0])]]))
-    span = hi - lo
-    ratio = span / float(span.max())
-
-    speeds = None
-    cmax = 1.0
-    if color_by == "speed":
-        speeds = np.linalg.norm(_evaluate(choreo, timeline.times, derivative=1), axis=-1)  # (F, N)
-        cmax = float(limits.max_velocity) if limits is not None else max(float(speeds.max()), 1e-3)
-
-    size = float(np.clip(9.0 - 1.6 * math.log10(max(n, 1)), 3.0, 8.0))
-    names = drone_names(n)
-
-    def seg_color(k: int) -> str:
-        return SEGMENT_COLORS[k % len(SEGMENT_COLORS)]
-
-    def drones_at(f: int) -> dict[str, Any]:
-        p = positions[f]
-        trace: dict[str, Any] = {"x": _typed(p[:, 0]), "y": _typed(p[:, 1]), "z": _typed(p[:, 2])}
-        if speeds is not None:
-            trace["marker"] = {"color": _typed(speeds[f], 2)}
-        else:
-            trace["marker"] = {"color": seg_color(int(timeline.segment_index[f]))}
-        return trace
-
-    def trail_at(f: int) -> dict[str, Any]:
-        if trails is None:
-            return {"x": [], "y": [], "z": []}
-        p = trails[f]
-        trace: dict[str, Any] = {"x": _typed(p[:, 0]), "y": _typed(p[:, 1]), "z": _typed(p[:, 2])}
-        if speeds is None:
-            trace["line"] = {"color": seg_color(int(timeline.segment_index[f]))}
-        return trace
-
-    drone_marker: dict[str, Any] = {"size": size, "opacity": 1.0, "line": {"width": 0}}
-    if speeds is not None:
-        drone_marker.update(colorscale="Viridis", cmin=0.0, cmax=cmax, showscale=True,
-                            colorbar={"title": {"text": "speed [m/s]"}, "len": 0.6})
-    trail0 = trail_at(0)
-    drones0 = drones_at(0)
-    drones0["marker"] = {**drone_marker, **drones0["marker"]}
-    trail_line = {"width": 2, "color": "rgba(120,120,120,0.6)"}
-    trail_line.update(trail0.pop("line", {}))
-    data: list[dict[str, Any]] = [
-        _box_trace(limits),
-        {"type": "scatter3d", "mode": "lines", "name": "trails", "showlegend": False, "hoverinfo": "skip",
-         "opacity": 0.45, "connectgaps": False, "line": trail_line, **trail0},
-        {"type": "scatter3d", "mode": "markers", "name": "drones", "showlegend": False, "customdata": names,
-         "hovertemplate": "%{customdata}<br>x %{x:.2f} m<br>y %{y:.2f} m<br>z %{z:.2f} m<extra></extra>",
-         **drones0},
-    ]
-    if speeds is None:  # legend: one entry per segment colour
-        for k, seg in enumerate(segments):
-            data.append({"type": "scatter3d", "mode": "markers", "x": [None], "y": [None], "z": [None],
-                         "name": f"{seg.name} ({float(seg.start):.1f}-{float(seg.end):.1f} s)",
-                         "marker": {"color": seg_color(k), "size": 8}, "hoverinfo": "skip", "showlegend": True})
-
-    frames = [{"name": str(f), "data": [trail_at(f), drones_at(f)], "traces": [1, 2]}
-              for f in range(timeline.n_frames)]
-    steps = [{"method": "animate", "label": label,
-              "args": [[str(f)], {"mode": "immediate", "frame": {"duration": 0, "redraw": True},
-                                  "transition": {"duration": 0}}]}
-             for f, label in enumerate(timeline.labels)]
-    name = getattr(choreo, "name", "") or "show"
+    name = str(getattr(choreo, "name", "") or "show")
     heading = title if title is not None else (
-        f"{name}: {n} drones, {float(choreo.end) - float(choreo.start):.1f} s, {len(segments)} segments")
-    axis = {"showbackground": True, "backgroundcolor": "rgb(245,246,250)", "gridcolor": "rgb(220,220,228)",
-            "zerolinecolor": "rgb(200,200,210)"}
-    layout: dict[str, Any] = {
-        "meta": {"times": [round(float(t), 6) for t in timeline.times], "labels": list(timeline.labels),
-                 "frame_duration_ms": timeline.frame_duration_ms,
-                 "segment_index": [int(k) for k in timeline.segment_index]},
-        "title": {"text": heading, "x": 0.02, "xanchor": "left"},
-        "uirevision": "swarmchoreo",
-        "margin": {"l": 0, "r": 0, "t": 48, "b": 0},
-        "paper_bgcolor": "white",
-        "legend": {"x": 0.01, "y": 0.92, "bgcolor": "rgba(255,255,255,0.7)"},
-        "scene": {
-            "xaxis": {**axis, "title": {"text": "x [m]"}, "range": [float(lo[0]), float(hi[0])], "autorange": False},
-            "yaxis": {**axis, "title": {"text": "y [m]"}, "range": [float(lo[1]), float(hi[1])], "autorange": False},
-            "zaxis": {**axis, "title": {"text": "z [m]"}, "range": [float(lo[2]), float(hi[2])], "autorange": False},
-            "aspectmode": "manual",
-            "aspectratio": {"x": float(ratio[0]), "y": float(ratio[1]), "z": float(ratio[2])},
-            "camera": {"eye": {"x": 1.25, "y": -1.45, "z": 0.85}},
-        },
-        "updatemenus": [{
-            "type": "buttons", "direction": "left", "showactive": False, "x": 0.02, "y": 0.02,
-            "xanchor": "left", "yanchor": "bottom", "pad": {"r": 8, "t": 8},
-            # "skip": the page script runs Plotly.animate itself (and catches interrupted animations)
-            "buttons": [{"label": "Play", "method": "skip", "args": []},
-                        {"label": "Pause", "method": "skip", "args": []}],
-        }],
-        "sliders": [{
-            "active": 0, "steps": steps, "x": 0.16, "len": 0.82, "y": 0.02, "yanchor": "bottom",
-            "pad": {"t": 8, "b": 4},
-            "currentvalue": {"visible": True, "prefix": "t = ", "xanchor": "left",
-                             "font": {"size": 14, "color": "rgb(40,40,40)"}},
-            "font": {"color": "rgba(0,0,0,0)", "size": 1},  # 1500 step labels would overlap: shown above
-            "ticklen": 0, "minorticklen": 0, "tickcolor": "rgba(0,0,0,0)",
-            "transition": {"duration": 0},
-        }],
-    }
-    return {"data": data, "layout": layout, "frames": frames}
+        f"{name}: {n} drones, {float(choreo.end) - float(choreo.start):.1f} s, {len(data.segment_colors)} segments")
+    note = (f"Desired motion, sampled every {data.dt:.3g} s and interpolated (within "
+            f"{1000 * data.interpolation_error:.1f} mm). Separation in collision-ellipsoid units: below 1 the "
+            "drones touch. Marks: proven = the proof's bound on the desired motion; flown = a simulated or "
+            "logged flight.")
+    page = _PAGE.format(title=html_lib.escape(heading), css=_asset("viewer.css"), div_id=VIEWER_DIV_ID,
+                        note=html_lib.escape(note), audio=audio, data=_script_json(payload),
+                        script=_asset("viewer.js").replace("</", "<\\/"))
+    blob = page.encode("utf-8")
+    write_file(out, lambda fh: fh.write(blob))
+    return out
