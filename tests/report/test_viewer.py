@@ -1,28 +1,33 @@
-"""The interactive HTML viewer: frame plan, figure content, and playback in a real headless browser.
+"""The real-time HTML viewer: its compact sampling, its safety content, and playback in a real
+headless browser (timing, audio sync, controls, drawing).
 
-The browser test needs Chromium (Debian package ``chromium``) and Playwright's Python package
-(``pip install playwright``); it launches ``/usr/bin/chromium`` directly (no ``playwright install``).
-With ``CI=true`` a missing browser fails the test; elsewhere it is skipped.
+The browser tests need Chromium (Debian package ``chromium``) and Playwright's Python package
+(``pip install playwright``); they launch ``/usr/bin/chromium`` directly (no ``playwright install``).
+With ``CI=true`` a missing browser fails the tests; elsewhere they are skipped.
 """
 
 from __future__ import annotations
 
 import base64
 import json
-import math
 import os
+import re
 import shutil
 import tempfile
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from swarmchoreo.core.errors import ExportError, OutputExistsError
-from swarmchoreo.report.viewer import VIEWER_DIV_ID, viewer_figure, viewer_timeline, write_viewer
-
-SEGMENT_0_RGB = (0x1F, 0x77, 0xB4)  # SEGMENT_COLORS[0]
-SEGMENT_1_RGB = (0xFF, 0x7F, 0x0E)  # SEGMENT_COLORS[1]
+from swarmchoreo.report.viewer import (
+    VIEWER_DIV_ID,
+    CloseMark,
+    segment_colors,
+    viewer_data,
+    write_viewer,
+)
 
 
 @pytest.fixture(scope="module")
@@ -30,139 +35,171 @@ def choreo(fakes):
     return fakes.make_choreo()
 
 
-def decode(spec: dict) -> np.ndarray:
-    assert spec["dtype"] == "f4"
-    return np.frombuffer(base64.b64decode(spec["bdata"]), dtype="<f4").astype(float)
+def payload_of(html: str) -> dict:
+    match = re.search(r'<script type="application/json" id="swarmchoreo-data">(.*?)</script>', html, re.S)
+    assert match is not None
+    return json.loads(match.group(1))
+
+
+def decode_int16(spec: dict, shape: tuple[int, ...]) -> np.ndarray:
+    codes = np.frombuffer(base64.b64decode(spec["data"]), dtype="<i2").astype(float).reshape(shape)
+    return np.asarray(spec["mid"]) + spec["step"] * codes
+
+
+def hermite(p: np.ndarray, v: np.ndarray, t0: float, dt: float, t: float) -> np.ndarray:
+    """Cubic Hermite interpolation of samples p, v (S, N, 3) at time t (reference written for the test)."""
+    k = min(int((t - t0) // dt), p.shape[0] - 2)
+    u = (t - t0 - k * dt) / dt
+    h00, h10, h01, h11 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u, -2 * u**3 + 3 * u**2, u**3 - u**2
+    return h00 * p[k] + h10 * dt * v[k] + h01 * p[k + 1] + h11 * dt * v[k + 1]
+
+
+def min_separation(points: np.ndarray, radii) -> float:
+    q = points / np.asarray(radii)
+    d = np.linalg.norm(q[:, None, :] - q[None, :, :], axis=-1)
+    return float(d[np.triu_indices(len(q), 1)].min())
+
+
+def write_song(path: Path, seconds: float, bpm: float = 120.0, rate: int = 22050) -> Path:
+    import soundfile as sf
+
+    t = np.arange(int(rate * seconds)) / rate
+    y = 0.02 * np.sin(2 * np.pi * 220 * t)
+    n = int(0.03 * rate)
+    for beat in np.arange(0.0, seconds, 60.0 / bpm):
+        k = int(beat * rate)
+        seg = slice(k, min(k + n, y.size))
+        y[seg] += 0.8 * np.sin(2 * np.pi * 1000 * t[: seg.stop - k]) * np.exp(-t[: seg.stop - k] / 0.008)
+    sf.write(str(path), y.astype(np.float32), rate)
+    return path
 
 
 def _external_resources(html: str) -> list[str]:
-    """src/href attributes of the page's tags (script bodies are not parsed as markup)."""
+    """src/href attributes of the page's tags that point anywhere but into the file itself."""
     from html.parser import HTMLParser
 
     found: list[str] = []
 
     class Collect(HTMLParser):
         def handle_starttag(self, tag, attrs):
-            found.extend(f"{tag} {k}={v}" for k, v in attrs if k in ("src", "href") and v)
+            found.extend(f"{tag} {k}={v[:40]}" for k, v in attrs
+                         if k in ("src", "href") and v and not v.startswith("data:"))
 
     Collect().feed(html)
     return found
 
 
-# -- frame plan --------------------------------------------------------------------------------------------
-def test_timeline_is_real_time_at_fps(fakes, choreo):
-    tl = viewer_timeline(choreo, fps=25)
-    assert tl.n_frames == 12 * 25 + 1
-    np.testing.assert_allclose(np.diff(tl.times), 1 / 25, rtol=1e-9)
-    assert tl.times[0] == 0.0 and tl.times[-1] == 12.0
-    assert tl.frame_duration_ms == pytest.approx(40.0)
-    assert tl.trail_vertices >= 2
+# -- the compact representation ---------------------------------------------------------------------------
+def test_samples_reproduce_the_motion_within_a_millimetre(choreo, tmp_path):
+    html = write_viewer(choreo, tmp_path / "v.html").read_text(encoding="utf-8")
+    doc = payload_of(html)
+    n, s = doc["n"], doc["samples"]
+    assert n == choreo.n_drones and doc["t0"] == 0.0 and doc["t1"] == 12.0
+    assert s == 121 and doc["dt"] == pytest.approx(0.1)
+    pos = decode_int16(doc["pos"], (s, n, 3))
+    vel = decode_int16(doc["vel"], (s, n, 3))
+    rng = np.random.default_rng(1)
+    # the stand-in switches from wave to rotation with a velocity jump at 6 s: stay off that interval
+    times = np.concatenate([rng.uniform(0.0, 5.9, 40), rng.uniform(6.1, 12.0, 40)])
+    for t in times:
+        got = hermite(pos, vel, doc["t0"], doc["dt"], float(t))
+        np.testing.assert_allclose(got, choreo.evaluate(np.array([t]))[0], atol=1e-3)
+    # the stored names and segments
+    assert doc["names"][0] == "cf01" and doc["names"][-1] == "cf16"
+    assert [(g["name"], g["start"], g["end"]) for g in doc["segments"]] == [("wave-1", 0.0, 6.0), ("spin-2", 6.0, 12.0)]
 
 
-def test_timeline_labels_name_time_and_segment(fakes, choreo):
-    tl = viewer_timeline(choreo, fps=5)
-    k = int(np.argmin(np.abs(tl.times - 7.4)))
-    assert tl.labels[k] == "7.4 s · spin-2"
-    assert tl.labels[0] == "0.0 s · wave-1"
-    assert list(tl.segment_index[:3]) == [0, 0, 0] and tl.segment_index[-1] == 1
+def test_closest_pair_per_sample_is_the_true_one(fakes):
+    choreo = fakes.make_choreo(z_amplitude=0.9, radii=(0.45, 0.45, 0.9))
+    data = viewer_data(choreo)
+    for k in (0, 13, 40, 77, 119):
+        pts = choreo.evaluate(np.array([data.times[k]]))[0]
+        expected = min_separation(pts, choreo.collision.radii)
+        assert data.separation[k] == pytest.approx(expected, rel=1e-9)
+        i, j = data.pairs[k]
+        scaled = (pts[i] - pts[j]) / np.asarray(choreo.collision.radii)
+        assert np.linalg.norm(scaled) == pytest.approx(expected, rel=1e-9)
 
 
-def test_timeline_caps_frames_and_stays_real_time(fakes, choreo):
-    tl = viewer_timeline(choreo, fps=25, max_frames=50)
-    assert tl.n_frames == 50
-    # the whole show still lasts as long as it does in show time
-    assert (tl.n_frames - 1) * tl.frame_duration_ms == pytest.approx(12_000.0)
-    np.testing.assert_allclose(np.diff(tl.times), 12.0 / 49, rtol=1e-9)
-
-
-def test_timeline_budget_drops_trails_then_frames_for_big_swarms(fakes):
+def test_sampling_keeps_to_the_budget_for_big_swarms(fakes):
     big = fakes.make_choreo(32, 32, size=9.0, radii=(0.1, 0.1, 0.3), seg_seconds=60.0)  # 1024 drones, 120 s
-    tl = viewer_timeline(big, fps=25)
-    assert tl.trail_vertices == 0
-    assert tl.n_frames * big.n_drones <= 1_000_000
-    assert tl.n_frames >= 300
-    small = viewer_timeline(big, fps=25, trails=False, max_frames=100)
-    assert small.n_frames == 100
+    data = viewer_data(big, sample_budget=100_000)
+    assert data.n_samples == 100_000 // 1024
+    assert data.times[0] == 0.0 and data.times[-1] == 120.0
+    np.testing.assert_allclose(np.diff(data.times), 120.0 / (data.n_samples - 1))
+    small = viewer_data(big, sample_rate=0.5)
+    assert small.n_samples == 61
 
 
-def test_timeline_rejects_bad_arguments(fakes, choreo):
-    with pytest.raises(ExportError, match="fps"):
-        viewer_timeline(choreo, fps=0)
-    with pytest.raises(ExportError, match="max_frames"):
-        viewer_timeline(choreo, max_frames=1)
+def test_segment_colours_are_distinct_for_many_segments():
+    for count in (2, 10, 13, 40):
+        colours = segment_colors(count)
+        assert len(colours) == count and len(set(colours)) == count
+        rgb = np.array([[int(c[k:k + 2], 16) for k in (1, 3, 5)] for c in colours])
+        # neighbours on the timeline are far apart in colour
+        assert np.all(np.abs(np.diff(rgb, axis=0)).sum(axis=1) > 60)
 
 
-# -- figure content ----------------------------------------------------------------------------------------
-def test_figure_frames_hold_the_positions_in_mm(fakes, choreo):
-    fig = viewer_figure(choreo, fps=5)
-    times = np.array(fig["layout"]["meta"]["times"])
-    assert len(fig["frames"]) == times.size == 61
-    for f in (0, 17, 33, 60):
-        frame = fig["frames"][f]
-        assert frame["name"] == str(f) and frame["traces"] == [1, 2]
-        drones = frame["data"][1]
-        got = np.stack([decode(drones[axis]) for axis in "xyz"], axis=1)
-        expected = choreo.evaluate(np.array([times[f]]))[0]
-        np.testing.assert_allclose(got, expected, atol=6e-4)  # millimetres (float32)
-    # trails: V vertices then a break per drone, ending at the current position
-    trail = fig["frames"][33]["data"][0]
-    xs = decode(trail["x"])
-    v = xs.size // choreo.n_drones - 1
-    assert v >= 2 and xs.size == choreo.n_drones * (v + 1)
-    assert np.all(np.isnan(xs[v :: v + 1]))
-    np.testing.assert_allclose(xs[v - 1], choreo.evaluate(np.array([times[33]]))[0, 0, 0], atol=6e-4)
+def test_marks_the_proof_minimum_below_one_and_the_given_marks(choreo):
+    proof = SimpleNamespace(min_separation=0.82, closest=(2, 13, 8.25))
+    flown = CloseMark(time=3.5, drones=("cf05", "cf06"), separation=0.95, source="flown")
+    data = viewer_data(choreo, report=proof, marks=[flown])
+    assert data.marks == (flown, CloseMark(time=8.25, drones=("cf03", "cf14"), separation=0.82, source="proven"))
+    assert [m["indices"] for m in data.payload["marks"]] == [[4, 5], [2, 13]]
+    safe_proof = SimpleNamespace(min_separation=1.4, closest=(2, 13, 8.25))
+    assert viewer_data(choreo, report=safe_proof).marks == ()
+    with pytest.raises(ExportError, match="cf99"):
+        viewer_data(choreo, marks=[CloseMark(time=1.0, drones=("cf01", "cf99"), separation=0.5, source="flown")])
+    with pytest.raises(ExportError, match="source"):
+        CloseMark(time=1.0, drones=("cf01", "cf02"), separation=0.5, source="guessed")  # type: ignore[arg-type]
+    with pytest.raises(ExportError, match="finite"):
+        CloseMark(time=float("nan"), drones=("cf01", "cf02"), separation=0.5, source="flown")
 
 
-def test_figure_colours_by_segment_and_speed(fakes, choreo):
-    fig = viewer_figure(choreo, fps=5)
-    colours = [frame["data"][1]["marker"]["color"] for frame in fig["frames"]]
-    seg = fig["layout"]["meta"]["segment_index"]
-    assert len({c for c, s in zip(colours, seg, strict=True) if s == 0}) == 1
-    assert colours[0] != colours[-1]
-    legend = [trace["name"] for trace in fig["data"] if trace.get("showlegend")]
-    assert legend == ["wave-1 (0.0-6.0 s)", "spin-2 (6.0-12.0 s)"]
-
-    fig = viewer_figure(choreo, fps=5, color_by="speed", trails=False)
-    times = np.array(fig["layout"]["meta"]["times"])
-    speed = decode(fig["frames"][40]["data"][1]["marker"]["color"])
-    expected = np.linalg.norm(choreo.evaluate(np.array([times[40]]), derivative=1)[0], axis=-1)
-    np.testing.assert_allclose(speed, expected, atol=6e-3)
-    assert fig["data"][2]["marker"]["cmax"] == choreo.limits.max_velocity
-    assert fig["frames"][0]["data"][0]["x"] == []  # no trails
-
-
-def test_figure_axes_are_the_box_at_equal_aspect(fakes, choreo):
-    scene = viewer_figure(choreo, fps=2)["layout"]["scene"]
-    lo = np.array([scene[a]["range"][0] for a in ("xaxis", "yaxis", "zaxis")])
-    hi = np.array([scene[a]["range"][1] for a in ("xaxis", "yaxis", "zaxis")])
-    assert np.all(lo <= choreo.limits.lower) and np.all(hi >= choreo.limits.upper)
-    assert np.all(lo > choreo.limits.lower - 0.5) and np.all(hi < choreo.limits.upper + 0.5)
-    ratio = np.array([scene["aspectratio"][a] for a in "xyz"])
-    assert scene["aspectmode"] == "manual"
-    np.testing.assert_allclose(ratio / ratio.max(), (hi - lo) / (hi - lo).max(), rtol=1e-9)
-
-
-def test_write_viewer_is_self_contained(fakes, choreo, tmp_path):
-    out = write_viewer(choreo, tmp_path / "v" / "viewer.html", fps=5)
+def test_write_viewer_is_self_contained_and_small(choreo, tmp_path):
+    out = write_viewer(choreo, tmp_path / "v" / "viewer.html")
     html = out.read_text(encoding="utf-8")
-    assert html.startswith("<html>") or html.lstrip().lower().startswith(("<!doctype", "<html"))
-    assert "plotly.js v" in html  # the library is inlined
-    assert _external_resources(html) == []  # works offline
+    assert html.lstrip().lower().startswith("<!doctype html>")
+    assert _external_resources(html) == []
     assert "window.swarmchoreoViewer" in html and VIEWER_DIV_ID in html
-    assert json.dumps("7.4 s · spin-2")[1:-1] in html  # a slider step label (JSON-escaped)
-    assert out.stat().st_size < 8_000_000
+    assert "plotly" not in html.lower()
+    assert out.stat().st_size < 150_000
     assert sorted(p.name for p in out.parent.iterdir()) == ["viewer.html"]
     with pytest.raises(OutputExistsError):
         write_viewer(choreo, out, overwrite=False)
     with pytest.raises(ExportError, match="color_by"):
         write_viewer(choreo, tmp_path / "x.html", color_by="altitude")  # type: ignore[arg-type]
+    assert not (tmp_path / "x.html").exists()
 
 
 def test_write_viewer_escapes_names(fakes, choreo, tmp_path):
     hostile = fakes.FakeChoreography([p.replace(name="x</script><b>") for p in choreo.primitives], limits=choreo.limits,
-                               collision=choreo.collision, name="<i>show</i>")
-    html = write_viewer(hostile, tmp_path / "v.html", fps=2).read_text(encoding="utf-8")
+                                     collision=choreo.collision, name="<i>show</i>")
+    html = write_viewer(hostile, tmp_path / "v.html").read_text(encoding="utf-8")
     assert "</script><b>" not in html and "<i>show" not in html
+    assert payload_of(html)["segments"][0]["name"] == "x</script><b>"
+
+
+def test_the_song_is_embedded_compressed(choreo, tmp_path):
+    song = write_song(tmp_path / "song.wav", 14.0)
+    html = write_viewer(choreo, tmp_path / "v.html", music=SimpleNamespace(path=song, offset=0.5)).read_text()
+    match = re.search(r'<audio id="song"[^>]*src="data:audio/ogg;base64,([A-Za-z0-9+/=]+)"', html)
+    assert match is not None
+    ogg = base64.b64decode(match.group(1))
+    assert ogg[:4] == b"OggS" and len(ogg) < song.stat().st_size / 3
+    audio = payload_of(html)["audio"]
+    assert audio["offset"] == 0.5 and audio["file"] == "song.wav"
+    assert audio["duration"] == pytest.approx(14.0, abs=0.01)
+
+
+def test_a_bad_song_is_an_error_naming_the_file(choreo, tmp_path):
+    from swarmchoreo.music import AudioError
+
+    bad = tmp_path / "noise.wav"
+    bad.write_bytes(b"RIFF....WAVEjunk")
+    with pytest.raises(AudioError, match=r"noise\.wav"):
+        write_viewer(choreo, tmp_path / "v.html", music=SimpleNamespace(path=bad, offset=0.0))
+    assert not (tmp_path / "v.html").exists()
 
 
 # -- the real browser --------------------------------------------------------------------------------------
@@ -219,78 +256,164 @@ def _open(context, path: Path):
     return page, problems
 
 
-def _pixels_near(img: np.ndarray, rgb: tuple[int, int, int], tol: int = 40) -> int:
+def _pixels_near(img: np.ndarray, rgb: tuple[int, ...], tol: int = 40) -> int:
     diff = np.abs(img[..., :3].astype(int) - np.array(rgb)).max(axis=-1)
     return int(np.count_nonzero(diff <= tol))
 
 
-def _screenshot(page, path: Path) -> np.ndarray:
+def _screenshot(page, path: Path, selector: str = "#view") -> np.ndarray:
     from matplotlib.image import imread
 
-    page.screenshot(path=str(path))
+    page.locator(selector).screenshot(path=str(path))
     return (np.asarray(imread(path))[..., :3] * 255).round().astype(int)
 
 
+def _rgb(colour: str) -> tuple[int, int, int]:
+    return int(colour[1:3], 16), int(colour[3:5], 16), int(colour[5:7], 16)
+
+
+ADVANCE = """async (seconds) => {
+  const v = window.swarmchoreoViewer;
+  const w0 = performance.now(), s0 = v.time;
+  await new Promise(r => setTimeout(r, seconds * 1000));
+  return [(performance.now() - w0) / 1000, v.time - s0, v.fps];
+}"""
+
+
 @pytest.mark.browser
-def test_viewer_plays_in_a_headless_browser(fakes, browser_context, choreo, tmp_path):
-    out = write_viewer(choreo, tmp_path / "viewer.html", fps=10)
+def test_viewer_plays_in_real_time_at_every_speed(browser_context, choreo, tmp_path):
+    out = write_viewer(choreo, tmp_path / "viewer.html")
     page, problems = _open(browser_context, out)
-    state = page.evaluate("window.swarmchoreoViewer")
-    assert state["frame"] == 0 and state["playing"] is False and state["frames"] == 121
-    assert state["label"] == "0.0 s · wave-1"
+    api = "window.swarmchoreoViewer"
+    assert page.evaluate(f"[{api}.time, {api}.duration, {api}.playing, {api}.speed]") == [0, 12, False, 1]
+    assert page.evaluate(f"{api}.drones") == [f"cf{k:02d}" for k in range(1, 17)]
+    assert page.evaluate(f"{api}.audio") is None
 
-    page.locator("g.updatemenu-button", has_text="Play").click()
-    page.wait_for_function("window.swarmchoreoViewer.frame >= 5", timeout=60_000)
-    state = page.evaluate("window.swarmchoreoViewer")
-    assert state["playing"] is True
-    assert state["time"] == pytest.approx(state["frame"] / 10, abs=1e-6)
+    page.click("#play")
+    wall, advanced, fps = page.evaluate(ADVANCE, 3.0)
+    assert page.evaluate(f"{api}.playing") is True
+    assert advanced == pytest.approx(wall, rel=0.10), "show time must follow wall time at speed 1"
+    assert fps > 15
 
-    page.locator("g.updatemenu-button", has_text="Pause").click()
-    page.wait_for_function("window.swarmchoreoViewer.playing === false", timeout=30_000)
-    paused_at = page.evaluate("window.swarmchoreoViewer.frame")
-    page.wait_for_timeout(600)
-    assert page.evaluate("window.swarmchoreoViewer.frame") == paused_at  # stays paused
-    slider_text = page.evaluate("document.querySelector('.slider-group > text.slider-label').textContent")
-    assert slider_text == "t = " + page.evaluate("window.swarmchoreoViewer.label")
+    page.keyboard.press("Space")  # pause
+    assert page.evaluate(f"{api}.playing") is False
+    paused_at = page.evaluate(f"{api}.time")
+    page.wait_for_timeout(400)
+    assert page.evaluate(f"{api}.time") == paused_at
+    assert page.locator("#play").text_content() == "Play"
 
+    page.select_option("#speed", "2")
+    page.evaluate(f"{api}.seek(1.0)")
+    page.keyboard.press("Space")
+    wall, advanced, _ = page.evaluate(ADVANCE, 2.0)
+    assert advanced == pytest.approx(2 * wall, rel=0.10)
+    page.evaluate(f"{api}.pause()")
+    page.evaluate(f"{api}.speed = 0.25")
+    page.evaluate(f"{api}.play()")
+    wall, advanced, _ = page.evaluate(ADVANCE, 2.0)
+    assert advanced == pytest.approx(0.25 * wall, rel=0.10)
+    page.evaluate(f"{api}.pause()")
+    with pytest.raises(Exception, match="speed"):
+        page.evaluate(f"{api}.speed = 8")
+
+    # jump to a segment; the end stops playback
+    page.select_option("#segment", "1")
+    assert page.evaluate(f"{api}.time") == 6.0
+    page.evaluate(f"{api}.speed = 4; {api}.seek(11.5); {api}.play()")
+    page.wait_for_function(f"{api}.playing === false", timeout=10_000)
+    assert page.evaluate(f"{api}.time") == 12.0
+    assert problems == []
+    page.close()
+
+
+@pytest.mark.browser
+def test_the_song_plays_in_sync_at_every_speed(browser_context, choreo, tmp_path):
+    song = write_song(tmp_path / "song.wav", 20.0)
+    out = write_viewer(choreo, tmp_path / "viewer.html", music=SimpleNamespace(path=song, offset=0.5))
+    page, problems = _open(browser_context, out)
+    api = "window.swarmchoreoViewer"
+    page.wait_for_function(f"{api}.audio.readyState >= 3", timeout=30_000)
+    drift = f"Math.abs({api}.audio.currentTime - ({api}.time + {api}.offset))"
+    page.click("#play")  # a person's click: the browser lets the song play
+    page.wait_for_timeout(500)
+    for speed in (1, 2, 0.5):
+        page.evaluate(f"{api}.speed = {speed}")
+        page.wait_for_timeout(300)
+        worst = 0.0
+        for _ in range(12):
+            page.wait_for_timeout(150)
+            state = page.evaluate(f"[{drift}, {api}.audio.paused, {api}.audio.playbackRate]")
+            assert state[1] is False and state[2] == speed
+            worst = max(worst, state[0])
+        assert worst < 0.05, f"song and show drift {1000 * worst:.0f} ms apart at speed {speed}"
+    wall, advanced, _ = page.evaluate(ADVANCE, 1.5)
+    assert advanced == pytest.approx(0.5 * wall, rel=0.10)
+    page.evaluate(f"{api}.pause()")
+    assert page.evaluate(f"{api}.audio.paused") is True
+    page.evaluate(f"{api}.seek(7.25)")
+    assert page.evaluate(drift) < 0.01  # a scrub moves the song too
+    assert problems == []
+    page.close()
+
+
+@pytest.mark.browser
+def test_positions_closest_pair_and_drawing(fakes, browser_context, tmp_path):
+    choreo = fakes.make_choreo(z_amplitude=0.9, radii=(0.45, 0.45, 0.9))
+    mark = CloseMark(time=4.0, drones=("cf06", "cf07"), separation=0.9, source="flown")
+    out = write_viewer(choreo, tmp_path / "viewer.html", marks=[mark])
+    page, problems = _open(browser_context, out)
+    api = "window.swarmchoreoViewer"
+    for t in (2.37, 8.61):
+        page.evaluate(f"{api}.seek({t})")
+        expected = choreo.evaluate(np.array([t]))[0]
+        got = page.evaluate(f"{api}.position('cf06')")
+        np.testing.assert_allclose(got, expected[5], atol=2e-3)
+        pair = page.evaluate(f"{api}.closestPair()")
+        assert pair["separation"] == pytest.approx(min_separation(expected, choreo.collision.radii), abs=2e-3)
+        assert all(name in page.evaluate(f"{api}.drones") for name in pair["names"])
+    assert page.evaluate(f"{api}.marks") == [{"time": 4.0, "drones": ["cf06", "cf07"], "separation": 0.9,
+                                              "source": "flown"}]
+
+    colours = [s["color"] for s in page.evaluate(f"{api}.segments")]
+    page.evaluate(f"{api}.seek(2.0)")
+    page.wait_for_timeout(200)
     img = _screenshot(page, tmp_path / "wave.png")
-    h, w = img.shape[:2]
-    plot_area = img[int(0.1 * h): int(0.85 * h), int(0.15 * w): int(0.9 * w)]
-    background = np.all(plot_area >= 235, axis=-1)
-    assert np.count_nonzero(~background) > 5000, "the plot area is empty"
-    assert _pixels_near(plot_area, SEGMENT_0_RGB) > 16 * 20, "the drones (segment-1 colour) are not drawn"
-
-    # jump into the second segment: the drones take its colour
-    page.evaluate(f"""Plotly.animate(document.getElementById('{VIEWER_DIV_ID}'), ['90'],
-                      {{frame: {{duration: 0, redraw: true}}, transition: {{duration: 0}}, mode: 'immediate'}})""")
-    page.wait_for_function("window.swarmchoreoViewer.frame === 90", timeout=30_000)
-    page.wait_for_timeout(300)
+    assert _pixels_near(img, _rgb(colours[0]), 30) > 16 * 30, "the drones (segment 1 colour) are not drawn"
+    page.evaluate(f"{api}.seek(9.0)")
+    page.wait_for_timeout(200)
     img = _screenshot(page, tmp_path / "spin.png")
-    plot_area = img[int(0.1 * h): int(0.85 * h), int(0.15 * w): int(0.9 * w)]
-    assert _pixels_near(plot_area, SEGMENT_1_RGB) > 16 * 20, "the drones (segment-2 colour) are not drawn"
-    assert page.evaluate("window.swarmchoreoViewer.label") == "9.0 s · spin-2"
+    assert _pixels_near(img, _rgb(colours[1]), 30) > 16 * 30, "the drones (segment 2 colour) are not drawn"
+    assert page.locator("#info").text_content() == "spin-2"
+
+    # names: hover one drone, then show them all
+    x, y = page.evaluate(f"{api}.project('cf11')")
+    box = page.locator("#view").bounding_box()
+    page.mouse.move(box["x"] + x, box["y"] + y)
+    page.wait_for_function(f"{api}.hovered === 'cf11'", timeout=5_000)
+    assert page.locator("#hover").text_content().startswith("cf11")
+    page.mouse.move(box["x"] + 3, box["y"] + 3)
+    dark_before = np.count_nonzero(np.all(_screenshot(page, tmp_path / "a.png") < 110, axis=-1))
+    page.check("#opt-names")
+    page.wait_for_timeout(200)
+    dark_after = np.count_nonzero(np.all(_screenshot(page, tmp_path / "b.png") < 110, axis=-1))
+    assert dark_after > dark_before + 16 * 15, "the names are not drawn"
+
+    # camera presets show different views
+    page.evaluate(f"{api}.setCamera('top')")
+    page.wait_for_timeout(200)
+    top = _screenshot(page, tmp_path / "top.png")
+    page.click("#cam-side")
+    page.wait_for_timeout(200)
+    side = _screenshot(page, tmp_path / "side.png")
+    assert page.evaluate(f"{api}.camera") == "side"
+    assert np.abs(top - side).sum() > 1e5
+
+    # the mark: listed, and a click jumps to it
+    page.locator("#marks li").first.click()
+    assert page.evaluate(f"{api}.time") == 4.0
+    assert page.locator("#marks li").first.text_content().startswith("4.00 s  cf06-cf07  0.900 (flown)")
+    strip = _screenshot(page, tmp_path / "strip.png", "#strip")
+    for colour in colours:
+        assert _pixels_near(strip, _rgb(colour), 12) > 200, "the timeline strip shows every segment"
     assert problems == []
     page.close()
-
-
-@pytest.mark.browser
-def test_viewer_coloured_by_speed_loads_cleanly(fakes, browser_context, choreo, tmp_path):
-    out = write_viewer(choreo, tmp_path / "speed.html", fps=4, color_by="speed", trails=False)
-    page, problems = _open(browser_context, out)
-    page.wait_for_selector(".colorbar", timeout=30_000)
-    assert "speed [m/s]" in (page.locator(".colorbar").first.text_content() or "")
-    img = _screenshot(page, tmp_path / "speed.png")
-    h, w = img.shape[:2]
-    plot_area = img[int(0.1 * h): int(0.85 * h), int(0.15 * w): int(0.85 * w)]
-    assert np.count_nonzero(~np.all(plot_area >= 235, axis=-1)) > 5000
-    assert problems == []
-    assert math.isclose(page.evaluate("window.swarmchoreoViewer.frameDuration"), 250.0)
-    page.close()
-
-
-def test_hover_names_the_drones_as_the_exports_do(fakes, choreo):
-    fig = viewer_figure(choreo, fps=5)
-    drones = fig["data"][2]
-    assert drones["name"] == "drones"
-    assert drones["customdata"] == [f"cf{k:02d}" for k in range(1, choreo.n_drones + 1)]
-    assert drones["hovertemplate"].startswith("%{customdata}<br>x ")

@@ -350,8 +350,10 @@
     api.lastPair = pair;
   }
 
-  var stripImage = null, SEPMAX = 1;
-  for (var s0 = 0; s0 < S; s0++) if (isFinite(SEP[s0])) SEPMAX = Math.max(SEPMAX, SEP[s0]);
+  var stripImage = null, SEPMAX = 1, SEPMIN = Infinity;
+  for (var s0 = 0; s0 < S; s0++) {
+    if (isFinite(SEP[s0])) { SEPMAX = Math.max(SEPMAX, SEP[s0]); SEPMIN = Math.min(SEPMIN, SEP[s0]); }
+  }
   SEPMAX = Math.min(SEPMAX, 4) * 1.1;
   function drawStrip(t) {
     var dpr = window.devicePixelRatio || 1, w = strip.width / dpr, h = strip.height / dpr;
@@ -366,14 +368,15 @@
       var Y = function (v) { return h - 4 - (h - band - 8) * Math.min(v, SEPMAX) / SEPMAX; };
       sctx.strokeStyle = 'rgba(214,39,40,0.7)'; sctx.setLineDash([4, 3]); sctx.lineWidth = 1;
       sctx.beginPath(); sctx.moveTo(0, Y(1)); sctx.lineTo(w, Y(1)); sctx.stroke(); sctx.setLineDash([]);
-      sctx.strokeStyle = '#333'; sctx.lineWidth = 1.2; sctx.beginPath();
+      sctx.strokeStyle = '#333'; sctx.lineWidth = 1.6; sctx.beginPath();
       for (var q = 0; q < S; q++) {
         var x = X(T0 + q * DT), y = Y(isFinite(SEP[q]) ? SEP[q] : SEPMAX);
         if (q === 0) sctx.moveTo(x, y); else sctx.lineTo(x, y);
       }
       sctx.stroke();
-      sctx.fillStyle = '#555'; sctx.font = '10px sans-serif';
-      sctx.fillText('min separation (1 = touching)', 4, band + 11);
+      sctx.fillStyle = '#555'; sctx.font = '10px sans-serif'; sctx.textAlign = 'right';
+      sctx.fillText('min separation ' + SEPMIN.toFixed(2) + ' (dashed: 1 = touching)', w - 4, h - 4);
+      sctx.textAlign = 'left';
       marks.forEach(function (mk) {
         sctx.fillStyle = mk.source === 'proven' ? '#7b1fa2' : '#d62728';
         var mx = X(mk.time), my = Y(mk.separation);

@@ -1,0 +1,120 @@
+"""Reading songs and compressing them for the viewer (``soundfile``: WAV, FLAC, OGG and MP3).
+
+Every problem with a song raises :class:`AudioError` naming the file: unreadable or not audio,
+empty, or silent. Samples are mono float32 in [-1, 1] (channels averaged), at the file's rate.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from swarmchoreo.core.errors import ChoreoError
+
+__all__ = ["AUDIO_SUFFIXES", "Audio", "AudioError", "ViewerAudio", "read_audio", "viewer_audio"]
+
+AUDIO_SUFFIXES = (".wav", ".flac", ".ogg", ".oga", ".mp3")
+"""File types a song may have."""
+
+MAX_SONG_SECONDS = 3 * 3600.0
+"""Longest song read, seconds."""
+
+SILENCE_RMS = 1e-4
+"""A song whose RMS level (full scale 1) stays below this is silence."""
+
+VIEWER_RATE = 22_050
+"""Sample rate of the song embedded in a viewer, Hz."""
+
+
+class AudioError(ChoreoError, ValueError):
+    """A song cannot be used: unreadable, not audio, silent, no beat, or shorter than the show.
+    ``file`` is the song's path."""
+
+    def __init__(self, message: str, *, file: str | Path) -> None:
+        self.file = str(file)
+        super().__init__(f"{file}: {message}")
+
+
+@dataclass(frozen=True, eq=False)
+class Audio:
+    """A decoded song: ``samples`` (S,) mono float32, ``rate`` Hz, ``path``; ``duration`` s."""
+
+    samples: NDArray[np.float32]
+    rate: int
+    path: Path
+
+    @property
+    def duration(self) -> float:
+        return self.samples.size / float(self.rate)
+
+
+def audio_module(name: str, file: str | Path) -> Any:
+    """Import the optional audio library ``name`` (the ``audio`` extra), or an AudioError saying how
+    to install it."""
+    import importlib
+
+    try:
+        return importlib.import_module(name)
+    except ImportError:
+        raise AudioError(f"reading songs needs the {name} package: pip install 'swarmchoreo[audio]'",
+                         file=file) from None
+
+
+def read_audio(path: str | Path) -> Audio:
+    """Decode the song at ``path`` (mono float32); :class:`AudioError` if it is not usable audio."""
+    source = Path(path)
+    sf = audio_module("soundfile", source)
+    if source.suffix.lower() not in AUDIO_SUFFIXES:
+        raise AudioError(f"not a song file ({source.suffix or 'no suffix'}); use one of "
+                         f"{', '.join(AUDIO_SUFFIXES)}", file=source)
+    if not source.is_file():
+        raise AudioError("no such file" if not source.exists() else "not a regular file", file=source)
+    try:
+        info = sf.info(str(source))
+        if info.frames / max(info.samplerate, 1) > MAX_SONG_SECONDS:
+            raise AudioError(f"longer than {MAX_SONG_SECONDS / 3600:g} h", file=source)
+        data, rate = sf.read(str(source), dtype="float32", always_2d=True)
+    except AudioError:
+        raise
+    except (RuntimeError, sf.LibsndfileError, OSError, ValueError) as exc:
+        detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        raise AudioError(f"cannot be read as audio ({detail})", file=source) from None
+    if data.size == 0 or rate <= 0:
+        raise AudioError("has no audio samples", file=source)
+    mono = np.ascontiguousarray(data.mean(axis=1), dtype=np.float32)
+    if not np.all(np.isfinite(mono)):
+        raise AudioError("has non-finite samples", file=source)
+    rms = math.sqrt(float(np.mean(np.square(mono, dtype=np.float64))))
+    if rms < SILENCE_RMS:
+        raise AudioError(f"is silent (RMS level {rms:.1e}, {mono.size / rate:.1f} s)", file=source)
+    return Audio(samples=mono, rate=int(rate), path=source)
+
+
+@dataclass(frozen=True)
+class ViewerAudio:
+    """A song as the viewer embeds it: ``data`` bytes of type ``mime``, ``duration`` s."""
+
+    data: bytes
+    mime: str
+    duration: float
+
+
+def viewer_audio(path: str | Path, *, quality: float = 0.45) -> ViewerAudio:
+    """The song at ``path`` as compact OGG Vorbis (mono, 22.05 kHz; ``quality`` 0..1, libsndfile's
+    compression level inverted) for embedding in a viewer. Raises :class:`AudioError`."""
+    audio = read_audio(path)
+    sf = audio_module("soundfile", path)
+    samples = audio.samples
+    if audio.rate != VIEWER_RATE:
+        soxr = audio_module("soxr", path)
+        samples = soxr.resample(samples, audio.rate, VIEWER_RATE).astype(np.float32)
+    buffer = io.BytesIO()
+    sf.write(buffer, np.clip(samples, -1.0, 1.0), VIEWER_RATE, format="OGG", subtype="VORBIS",
+             compression_level=float(np.clip(1.0 - quality, 0.0, 1.0)))
+    return ViewerAudio(data=buffer.getvalue(), mime="audio/ogg", duration=samples.size / VIEWER_RATE)
