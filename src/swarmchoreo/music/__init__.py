@@ -5,5 +5,7 @@ Layer: above ``core`` only; ``show`` builds beat-aligned timelines with it, ``re
 """
 
 from swarmchoreo.music.audio import AUDIO_SUFFIXES, Audio, AudioError, ViewerAudio, read_audio, viewer_audio
+from swarmchoreo.music.beats import BeatGrid, beat_grid
 
-__all__ = ["AUDIO_SUFFIXES", "Audio", "AudioError", "ViewerAudio", "read_audio", "viewer_audio"]
+__all__ = ["AUDIO_SUFFIXES", "Audio", "AudioError", "BeatGrid", "ViewerAudio", "beat_grid", "read_audio",
+           "viewer_audio"]
