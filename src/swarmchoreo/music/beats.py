@@ -172,7 +172,7 @@ def beat_grid(
         if not 0.0 <= first_beat < duration:
             raise AudioError(f"first_beat {first_beat:g} s lies outside the song (0 to {duration:.2f} s)", file=path)
         beats = first_beat + period * np.arange(math.floor((duration - first_beat) / period + 1e-9) + 1)
-        beats = beats[beats < duration]
+        beats = np.asarray(beats[beats < duration], dtype=float)
         return BeatGrid(beats=beats, downbeats=beats[::meter].copy(), tempo=float(bpm), meter=meter, steady=True,
                         source="bpm", duration=duration, path=audio.path)
     if progress is not None:
