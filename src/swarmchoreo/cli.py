@@ -580,8 +580,9 @@ def export(
 # -- view -------------------------------------------------------------------------------------------
 def _do_view(plan_dir: Path, open_browser: bool, color_by: str, overwrite: bool = False) -> ExitCode:
     from swarmchoreo.core.files import check_destination
-    from swarmchoreo.io.planfile import read_manifest, read_plan
+    from swarmchoreo.io.planfile import plan_music_file, read_manifest, read_plan
     from swarmchoreo.report.viewer import write_viewer
+    from swarmchoreo.show import load_show
 
     if color_by not in ("segment", "speed"):
         error(f"--color-by must be segment or speed, not {color_by!r}")
@@ -589,8 +590,11 @@ def _do_view(plan_dir: Path, open_browser: bool, color_by: str, overwrite: bool 
     read_manifest(plan_dir)  # a plan directory at all, before its viewer.html is checked
     target = check_destination(plan_dir / "viewer.html", overwrite=overwrite, directory=False)
     choreo = read_plan(plan_dir)
+    song = plan_music_file(plan_dir)
+    music = None if song is None else load_show(plan_dir / "show.yaml", music_file=song).music
     _say_replacing(target, overwrite)
-    path = write_viewer(choreo, target, color_by=color_by, overwrite=overwrite)  # type: ignore[arg-type]
+    message("proving the plan and sampling it for the viewer ...")
+    path = write_viewer(choreo, target, color_by=color_by, overwrite=overwrite, music=music)  # type: ignore[arg-type]
     typer.echo(str(path))
     if open_browser:
         import webbrowser
@@ -606,10 +610,104 @@ def view(
     color_by: Annotated[str, typer.Option("--color-by", help="segment or speed.")] = "segment",
     overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace an existing DIR/viewer.html.")] = False,
 ) -> None:
-    """Write the interactive 3D viewer (self-contained HTML) of a planned show to DIR/viewer.html.
+    """Write the real-time 3D viewer (self-contained HTML, with the show's song) of a planned show to
+    DIR/viewer.html: play/pause (space), scrub, speed, segments, cameras, names, and the closest pair
+    while it plays.
 
     Refuses (exit 2) to replace an existing viewer.html unless --overwrite."""
     run(lambda: _do_view(plan_dir, open_browser, color_by, overwrite))
+
+
+# -- beats ------------------------------------------------------------------------------------------
+def _beats_lines(grid: Any, offset: float) -> list[str]:
+    """The beat grid bar by bar: ``bar   3   4.012   4.512 ...`` (song time, s)."""
+    lines = []
+    downbeats = list(grid.downbeats)
+    first = float(downbeats[0]) if downbeats else float(grid.beats[0])
+    lead = [float(b) for b in grid.beats if b < first - 1e-9]
+    if lead:
+        lines.append("pickup  " + " ".join(f"{b:8.3f}" for b in lead))
+    bars = [float(b) for b in grid.beats if b >= first - 1e-9]
+    for k in range(0, len(bars), grid.meter):
+        lines.append(f"bar {k // grid.meter + 1:3d} " + " ".join(f"{b:8.3f}" for b in bars[k:k + grid.meter]))
+    return lines
+
+
+def _do_beats(song: Path, show_path: Path | None, bpm: float | None, meter: int | None, out: Path | None,
+              overwrite: bool, as_json: bool) -> ExitCode:
+    from swarmchoreo.core.files import check_destination
+    from swarmchoreo.music import beat_grid
+    from swarmchoreo.music.figure import plot_beats
+
+    offset, segments, first_beat = 0.0, [], 0.0
+    if show_path is not None:
+        from swarmchoreo.show import load_show
+
+        loaded = load_show(show_path, music_file=song)
+        segments = loaded.timeline()
+        if loaded.spec.music is not None:
+            offset = loaded.spec.music.offset
+            meter = meter if meter is not None else loaded.spec.music.meter
+            bpm = bpm if bpm is not None else loaded.spec.music.bpm
+            first_beat = loaded.spec.music.first_beat or 0.0
+    figure = out if out is not None else Path(f"{song.stem}-beats.png")
+    check_destination(figure, overwrite=overwrite, directory=False)  # refused before the analysis
+    message(f"finding the beats of {song} ...")
+    grid = beat_grid(song, bpm=bpm, meter=4 if meter is None else meter, first_beat=first_beat)
+    plot_beats(grid, figure, segments=segments, offset=offset, overwrite=overwrite)
+    if as_json:
+        from swarmchoreo.core.jsonio import dumps
+
+        doc = {"song": str(song), "duration": grid.duration, "tempo": grid.tempo, "steady": grid.steady,
+               "source": grid.source, "meter": grid.meter, "beats": [round(float(b), 4) for b in grid.beats],
+               "downbeats": [round(float(b), 4) for b in grid.downbeats], "figure": str(figure),
+               "segments": [{"name": g.name, "start": g.start + offset, "end": g.end + offset} for g in segments]}
+        typer.echo(dumps(doc, indent=2))
+    else:
+        how = "from the given bpm" if grid.source == "bpm" else ("steady" if grid.steady else "drifting: the detected "
+                                                                  "beats are used")
+        typer.echo(f"song: {song} ({grid.duration:.2f} s)")
+        typer.echo(f"tempo: {grid.tempo:.2f} bpm ({how}), meter {grid.meter}")
+        typer.echo(f"beats: {grid.beats.size} from {grid.beats[0]:.3f} s to {grid.beats[-1]:.3f} s; "
+                   f"{grid.downbeats.size} bars")
+        if segments:
+            typer.echo("segments (song time, s): " + ", ".join(
+                f"{g.name} {g.start + offset:.3f}-{g.end + offset:.3f}" for g in segments))
+        typer.echo("beat grid (song time, s):")
+        for line in _beats_lines(grid, offset):
+            typer.echo("  " + line)
+        typer.echo(f"figure: {figure}")
+    return ExitCode.OK
+
+
+@app.command()
+def beats(
+    song: Annotated[
+        Path, typer.Argument(metavar="SONG", help="Song file (WAV, FLAC, OGG or MP3).", show_default=False)
+    ],
+    show: Annotated[
+        Path | None,
+        typer.Option("--show", metavar="SHOW", help="Show file set to this song: draw its segments (and use its "
+                     "music offset, meter and bpm).", show_default=False),
+    ] = None,
+    bpm: Annotated[
+        float | None,
+        typer.Option("--bpm", help="Tempo of a click-perfect track (no beat tracking).", show_default=False),
+    ] = None,
+    meter: Annotated[int | None, typer.Option("--meter", help="Beats per bar (default 4).", show_default=False)] = None,
+    out: Annotated[
+        Path | None,
+        typer.Option("-o", "--out", metavar="FILE", help="Figure to write (default SONG-beats.png here).",
+                     show_default=False),
+    ] = None,
+    overwrite: Annotated[bool, typer.Option("--overwrite", help="Replace an existing figure.")] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the beat grid as JSON.")] = False,
+) -> None:
+    """Find a song's tempo and beats: print the tempo and the beat grid bar by bar, and write a figure
+    of the waveform with its beats (and the show's segments with --show).
+
+    Exit 2 for a song that cannot be used (unreadable, silent, no beat)."""
+    run(lambda: _do_beats(song, show, bpm, meter, out, overwrite, as_json))
 
 
 # -- identify ---------------------------------------------------------------------------------------

@@ -11,6 +11,7 @@ Layout of a plan directory::
                     ``response.csv``, rebuilt on reading
     show.yaml       a copy of the show file it was planned from
     response.csv    the frequency response used for synchronization (sync modes other than none)
+    music/<song>    a copy of the show's song, when it has ``music:`` (show.yaml is read with it)
     safety.json     the safety proof at planning time (``safety.md`` is the human report)
     figures/        PNG figures
 
@@ -71,6 +72,7 @@ __all__ = [
     "PlanFileError",
     "PlanMismatchError",
     "plan_arrays",
+    "plan_music_file",
     "read_manifest",
     "read_plan",
     "write_plan",
@@ -390,7 +392,7 @@ def read_plan(directory: str | Path, *, response: Any = None) -> Choreography:
 
     show_path = d / "show.yaml"
     blobs["show.yaml"] = _read_bytes(show_path, "the show file the plan was made from")
-    show = load_show(show_path)
+    show = load_show(show_path, music_file=plan_music_file(d))
     if (d / "response.csv").is_file() or "response.csv" in manifest["sha256"]:
         blobs["response.csv"] = _read_bytes(d / "response.csv", "the frequency response of the sync mode")
 
@@ -502,6 +504,13 @@ def _span_differences(segments: list[PlannedSegment], timeline: list[Any], liste
     return out
 
 
+def plan_music_file(directory: str | Path) -> Path | None:
+    """The copy of the show's song in a plan directory (``music/<song>``), or ``None``."""
+    folder = Path(directory) / "music"
+    songs = sorted(p for p in folder.iterdir() if p.is_file()) if folder.is_dir() else []
+    return songs[0] if len(songs) == 1 else None
+
+
 # -- writing ------------------------------------------------------------------------------------------
 def write_plan(
     choreo: Choreography,
@@ -513,6 +522,7 @@ def write_plan(
     figures: Callable[[Choreography, Path, Any], dict[str, str]] | None = None,
     overwrite: bool = False,
     extra: Callable[[Path], None] | None = None,
+    music: str | Path | None = None,
 ) -> Path:
     """Write a plan directory (module docstring) atomically: everything appears at once, or nothing.
 
@@ -521,7 +531,8 @@ def write_plan(
     response used by the sync mode (saved as ``response.csv``). ``figures(choreo, figures_dir, report)``
     draws the figures into ``figures/`` and returns {caption: path relative to the plan} (e.g.
     :func:`swarmchoreo.report.figures.write_figures`; none without it). ``extra(tmp_dir)`` may add
-    more files (exports, a viewer) before the directory appears. An existing ``out_dir`` is replaced only with
+    more files (exports, a viewer) before the directory appears; ``music`` the show's song, copied as
+    ``music/<its name>``. An existing ``out_dir`` is replaced only with
     ``overwrite`` and only if it is an earlier swarmchoreo output (its ``manifest.json`` carries the
     ``producer`` marker)."""
     with atomic_directory(out_dir, overwrite=overwrite) as tmp:
@@ -530,6 +541,11 @@ def write_plan(
         if show_source is not None:
             (tmp / "show.yaml").write_bytes(Path(show_source).read_bytes())
             files.append("show.yaml")
+        if music is not None:
+            song = Path(music)
+            (tmp / "music").mkdir()
+            (tmp / "music" / song.name).write_bytes(song.read_bytes())
+            files.append(f"music/{song.name}")
         if response is not None:
             response.to_csv(tmp / "response.csv")
             files.append("response.csv")

@@ -15,6 +15,7 @@ Times are song times in seconds (0 = the first sample).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -158,7 +159,38 @@ def beat_grid(
     progress: Callable[[str], None] | None = None,
 ) -> BeatGrid:
     """The :class:`BeatGrid` of the song at ``path`` (module docstring). Raises :class:`AudioError`
-    naming the file when it cannot be read, is silent or has no beat."""
+    naming the file when it cannot be read, is silent or has no beat.
+
+    Results are kept for the process, keyed by the file's path, size and modification time and the
+    arguments (planning a show and reading its plan back analyse the song once)."""
+    source = Path(path)
+    try:
+        stat = source.stat()
+        key = (str(source.resolve()), stat.st_size, stat.st_mtime_ns, bpm, first_beat, meter)
+    except OSError:
+        key = None
+    if key is not None and key in _CACHE:
+        cached = _CACHE[key]
+        return cached if cached.path == source else dataclasses.replace(cached, path=source)
+    grid = _beat_grid(source, bpm=bpm, first_beat=first_beat, meter=meter, progress=progress)
+    if key is not None:
+        if len(_CACHE) >= 32:
+            _CACHE.pop(next(iter(_CACHE)))
+        _CACHE[key] = grid
+    return grid
+
+
+_CACHE: dict[tuple[object, ...], BeatGrid] = {}
+
+
+def _beat_grid(
+    path: Path,
+    *,
+    bpm: float | None,
+    first_beat: float,
+    meter: int,
+    progress: Callable[[str], None] | None,
+) -> BeatGrid:
     if isinstance(meter, bool) or not isinstance(meter, int) or not 1 <= meter <= 32:
         raise AudioError(f"meter must be an integer from 1 to 32, got {meter!r}", file=path)
     if progress is not None:
@@ -171,10 +203,10 @@ def beat_grid(
         period = 60.0 / float(bpm)
         if not 0.0 <= first_beat < duration:
             raise AudioError(f"first_beat {first_beat:g} s lies outside the song (0 to {duration:.2f} s)", file=path)
-        beats = first_beat + period * np.arange(math.floor((duration - first_beat) / period + 1e-9) + 1)
-        beats = np.asarray(beats[beats < duration], dtype=float)
-        return BeatGrid(beats=beats, downbeats=beats[::meter].copy(), tempo=float(bpm), meter=meter, steady=True,
-                        source="bpm", duration=duration, path=audio.path)
+        ticks = first_beat + period * np.arange(math.floor((duration - first_beat) / period + 1e-9) + 1)
+        grid: FloatArray = np.asarray(ticks[ticks < duration], dtype=np.float64)
+        return BeatGrid(beats=grid, downbeats=np.asarray(grid[::meter], dtype=np.float64), tempo=float(bpm),
+                        meter=meter, steady=True, source="bpm", duration=duration, path=audio.path)
     if progress is not None:
         progress("tracking beats")
     times, lows = track_beats(audio)

@@ -366,7 +366,7 @@ def write_viewer(
     heading = title if title is not None else (
         f"{name}: {n} drones, {float(choreo.end) - float(choreo.start):.1f} s, {len(data.segment_colors)} segments")
     note = (f"Desired motion, sampled every {data.dt:.3g} s and interpolated (within "
-            f"{1000 * data.interpolation_error:.1f} mm). Separation in collision-ellipsoid units: below 1 the "
+            f"{1000 * data.interpolation_error:.2f} mm). Separation in collision-ellipsoid units: below 1 the "
             "drones touch. Marks: proven = the proof's bound on the desired motion; flown = a simulated or "
             "logged flight.")
     page = _PAGE.format(title=html_lib.escape(heading), css=_asset("viewer.css"), div_id=VIEWER_DIV_ID,

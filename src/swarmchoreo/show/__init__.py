@@ -11,6 +11,7 @@ Format, version 1 (full reference: ``docs/show-format.md``)::
     name: my-show                   # optional (default: the file name)
     drones: 25                      # 1 .. 10000
     tempo: 120                      # bpm, optional; enables `beats:` and `duration_beats:`
+    music: {file: song.wav, offset: 0.0, meter: 4}   # optional, instead of tempo: beats from the song
     space: {min: [-2.5, -2.5, 0.0], max: [2.5, 2.5, 2.5]}      # flight box, m
     collision: {radii: [0.14, 0.14, 0.35]}                       # ellipsoid radii, m
     limits: {max_velocity: 3.0, max_acceleration: 12.0, max_tilt_deg: 35}  # + optional mass, max_thrust
@@ -21,7 +22,7 @@ Format, version 1 (full reference: ``docs/show-format.md``)::
     sequence:                       # primitive, transition, primitive, ..., primitive
       - wave:
           name: rolling             # optional, unique (default wave-1, ...)
-          duration: 10              # seconds (or duration_beats: 20 with a tempo)
+          duration: 10              # seconds (or duration_beats: 20 with a tempo or music, duration_bars: 4 with music)
           layout: {type: grid, rows: 5, cols: 5, size: [4, 4], center: [0, 0, 1.2]}
           surface: {size: [4, 4], origin: [-2, -2]}     # optional: default the layout's bounding box
           modes:                    # 1..64 modes; frequency per mode, or `speed:` (m/s) for all
@@ -54,20 +55,23 @@ from pathlib import Path
 from swarmchoreo.show.build import DEFAULT_LANDING_SECONDS, DEFAULT_TAKEOFF_SECONDS, Segment, Show, build_show
 from swarmchoreo.show.loader import LineMap, format_path, parse_yaml, read_yaml
 from swarmchoreo.show.model import MAX_DRONES, MAX_SHOW_SECONDS, SHOW_VERSION, ShowSpec
+from swarmchoreo.show.music import ShowMusic
 from swarmchoreo.show.validate import validate_spec
 
 
-def load_show(path: str | Path) -> Show:
+def load_show(path: str | Path, *, music_file: str | Path | None = None) -> Show:
     """Read, validate and build the show file at ``path``.
 
-    Raises :class:`~swarmchoreo.core.errors.ShowFileError` for any problem in the file and ``OSError``
-    when it cannot be read (missing, a directory, no permission).
+    ``music_file`` replaces the song the show names (a plan directory keeps its own copy). Raises
+    :class:`~swarmchoreo.core.errors.ShowFileError` for any problem in the file or its song and
+    ``OSError`` when it cannot be read (missing, a directory, no permission).
     """
     source = Path(path)
     file = str(path)
     data, lines, _ = read_yaml(source)
     spec = validate_spec(data, lines, file=file)
-    return build_show(spec, lines, file=file, source=source)
+    song = None if music_file is None else Path(music_file)
+    return build_show(spec, lines, file=file, source=source, music_file=song)
 
 
 def loads_show(text: str, *, file: str = "<show>") -> Show:
@@ -86,6 +90,7 @@ __all__ = [
     "LineMap",
     "Segment",
     "Show",
+    "ShowMusic",
     "ShowSpec",
     "format_path",
     "load_show",

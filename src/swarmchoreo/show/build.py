@@ -46,6 +46,7 @@ from swarmchoreo.show.model import (
     SphereLayout,
     WaveSpec,
 )
+from swarmchoreo.show.music import ShowMusic, resolve_music
 
 if TYPE_CHECKING:
     from swarmchoreo.primitives.checks import PrimitiveCheck
@@ -88,8 +89,10 @@ class Show:
     Attributes: ``name``; ``n_drones``; ``tempo`` (bpm or ``None``); ``limits``
     (:class:`~swarmchoreo.Limits`); ``collision`` (:class:`~swarmchoreo.Ellipsoid`); ``sync_mode``
     (``"none"``, ``"primitives"`` or ``"full"``); ``source`` (the file's path or ``None``); ``spec``
-    (the validated :class:`~swarmchoreo.show.model.ShowSpec`). Drone ``n`` is row ``n`` of the
-    first primitive's points (and of :meth:`home_points`).
+    (the validated :class:`~swarmchoreo.show.model.ShowSpec`); ``music`` the song
+    (:class:`~swarmchoreo.show.music.ShowMusic`: ``path``, ``offset``, beats) or ``None``, and then
+    ``tempo`` is the song's. Drone ``n`` is row ``n`` of the first primitive's points (and of
+    :meth:`home_points`).
     """
 
     name: str
@@ -104,6 +107,7 @@ class Show:
     _primitives: tuple[MotionPrimitive, ...] = field(repr=False)
     _home: FloatArray | None = field(repr=False)
     _lines: LineMap = field(repr=False)
+    music: ShowMusic | None = None
 
     def primitives(self) -> list[MotionPrimitive]:
         """The motion primitives in show order, with absolute ``start``/``end`` and their names."""
@@ -178,6 +182,8 @@ class _Builder:
         self.lines = lines
         self.file = file
         self.n = spec.drones
+        self.music: ShowMusic | None = None
+        self.tempo_now: float | None = spec.tempo  # the tempo frequencies in beats follow (per segment with music)
 
     def fail(self, path: PathKey, message: str, hint: str | None = None) -> ShowFileError:
         return ShowFileError(message, file=self.file, field=format_path(path) or None, line=self.lines.line(path),
@@ -187,7 +193,38 @@ class _Builder:
     def seconds(self, body: Any, path: PathKey) -> float:
         if body.duration is not None:
             return float(body.duration)
+        if body.duration_bars is not None:
+            raise self.fail((*path, "duration_bars"), "bars need music (its meter and beats)",
+                            hint="add `music: {file: song.wav}` at the top level, or give `duration_beats:`")
         return self.beats_to_seconds(float(body.duration_beats), (*path, "duration_beats"))
+
+    def end_of(self, start: float, body: Any, path: PathKey) -> float:
+        """Show time at which an entry starting at ``start`` ends (on a beat of the song with music)."""
+        if self.music is None:
+            return start + self.seconds(body, path)
+
+        def fail(message: str, hint: str | None) -> ShowFileError:
+            return self.fail(path, message, hint)
+
+        if body.duration is not None:
+            return self.music.end_after(start, seconds=float(body.duration), fail=fail)
+        if body.duration_bars is not None:
+            return self.music.end_after(start, beats=int(body.duration_bars) * self.music.meter, fail=fail)
+        beats = float(body.duration_beats)
+        if beats != round(beats):
+            raise self.fail((*path, "duration_beats"), f"with music, durations are whole beats (got {beats:g}), so "
+                            "that every boundary falls on a beat", hint=f"use {max(1, round(beats))}")
+        return self.music.end_after(start, beats=round(beats), fail=fail)
+
+    def phase_end(self, start: float, seconds: float, key: str) -> float:
+        """End of takeoff or landing (``key``), on a beat with music."""
+        if self.music is None:
+            return start + seconds
+
+        def fail(message: str, hint: str | None) -> ShowFileError:
+            return self.fail((key,), message, hint)
+
+        return self.music.end_after(start, seconds=seconds, fail=fail)
 
     def beats_to_seconds(self, beats: float, path: PathKey) -> float:
         if self.spec.tempo is None:
@@ -200,10 +237,10 @@ class _Builder:
             unit, hz = "hz", float(freq.hz)
         elif freq.beats is not None:
             unit = "beats"
-            if self.spec.tempo is None:
+            if self.tempo_now is None:
                 raise self.fail((*path, "beats"), "beats need a tempo",
-                                hint="add `tempo: <bpm>` at the top level of the show, or give `hz:`")
-            hz = float(self.spec.tempo) / 60.0 / float(freq.beats)
+                                hint="add `tempo: <bpm>` or `music:` at the top level of the show, or give `hz:`")
+            hz = float(self.tempo_now) / 60.0 / float(freq.beats)
         else:
             unit, hz = "rad_s", float(freq.rad_s) / (2 * math.pi)  # type: ignore[arg-type]
         self.check_hz(hz, (*path, unit))
@@ -456,15 +493,22 @@ class _Builder:
         size = (max(step_x * (cols - 1), 1e-9), max(step_y * (rows - 1), 1e-9))  # a single row/column is a line
         return np.asarray(layouts.grid(rows, cols, size=size, center=center)[: self.n])
 
-    def build(self, source: Path | None) -> Show:
+    def build(self, source: Path | None, music_file: Path | None = None) -> Show:
         spec = self.spec
+        if spec.music is not None:
+            if spec.tempo is not None:
+                raise self.fail(("tempo",), "give `tempo` or `music`, not both: the song sets the tempo",
+                                hint="remove `tempo`; for a click-perfect track give `music: {file: ..., bpm: ...}`")
+            self.music = resolve_music(spec.music, source=source, music_file=music_file,
+                                       fail=lambda path, message, hint: self.fail(path, message, hint))
         limits, collision = self.limits()
         home = self.home(limits, collision)
         segments: list[Segment] = []
         primitives: list[MotionPrimitive] = []
         t = 0.0
         if home is not None:
-            d = DEFAULT_TAKEOFF_SECONDS if spec.takeoff is None else float(spec.takeoff.duration)
+            d = self.phase_end(0.0, DEFAULT_TAKEOFF_SECONDS if spec.takeoff is None else float(spec.takeoff.duration),
+                               "takeoff")
             segments.append(Segment("takeoff", "takeoff", 0.0, d, "takeoff",
                                     self.lines.exact(("takeoff",)) or self.lines.exact(("home",))))
             t = d
@@ -490,8 +534,8 @@ class _Builder:
                 if i == last:
                     raise self.fail(("sequence", i), "the sequence ends with a transition",
                                     hint="a transition sits between two primitives; end with a primitive")
-            duration = self.seconds(body, path)
-            if t + duration > MAX_SHOW_SECONDS:
+            end = self.end_of(t, body, path)
+            if end > MAX_SHOW_SECONDS:
                 raise self.fail((*path, "duration"), f"the show would last more than {MAX_SHOW_SECONDS / 3600:g} h",
                                 hint="shorten the durations")
             counters[kind] = counters.get(kind, 0) + 1
@@ -501,7 +545,9 @@ class _Builder:
                                 f"duplicate name {name!r} (also used at line {names[name]})",
                                 hint="give each primitive and transition its own name")
             names[name] = self.lines.line((*path, "name") if body.name is not None else path) or 0
-            start, end = t, t + duration
+            start = t
+            if self.music is not None:
+                self.tempo_now = self.music.local_tempo(start, end)
             if is_prim:
                 builder = {"wave": self.wave, "rotation": self.rotation, "fourier": self.fourier}[kind]
                 primitives.append(builder(body, path, start, end, name))  # type: ignore[operator]
@@ -513,12 +559,14 @@ class _Builder:
             d = DEFAULT_LANDING_SECONDS if spec.landing is None else float(spec.landing.duration)
             if t + d > MAX_SHOW_SECONDS:
                 raise self.fail(("landing",), f"the show would last more than {MAX_SHOW_SECONDS / 3600:g} h")
-            segments.append(Segment("landing", "landing", t, t + d, "landing",
+            landed = self.phase_end(t, d, "landing")
+            segments.append(Segment("landing", "landing", t, landed, "landing",
                                     self.lines.exact(("landing",)) or self.lines.exact(("home",))))
         name = spec.name if spec.name is not None else (source.stem if source is not None else "show")
-        return Show(name=name, n_drones=self.n, tempo=spec.tempo, limits=limits, collision=collision,
+        tempo = self.music.tempo if self.music is not None else spec.tempo
+        return Show(name=name, n_drones=self.n, tempo=tempo, limits=limits, collision=collision,
                     sync_mode=spec.sync.mode, source=source, spec=spec, _segments=tuple(segments),
-                    _primitives=tuple(primitives), _home=home, _lines=self.lines)
+                    _primitives=tuple(primitives), _home=home, _lines=self.lines, music=self.music)
 
 
 def _t2(v: Any) -> tuple[float, float]:
@@ -540,6 +588,8 @@ def _closest_pair(pts: FloatArray, collision: Ellipsoid) -> tuple[int, int, floa
     return int(pairs[k, 0]), int(pairs[k, 1]), float(seps[k])
 
 
-def build_show(spec: ShowSpec, lines: LineMap, *, file: str, source: Path | None = None) -> Show:
-    """Build a :class:`Show` from a validated spec (raises ShowFileError for cross-field problems)."""
-    return _Builder(spec, lines, file).build(source)
+def build_show(spec: ShowSpec, lines: LineMap, *, file: str, source: Path | None = None,
+               music_file: Path | None = None) -> Show:
+    """Build a :class:`Show` from a validated spec (raises ShowFileError for cross-field problems);
+    ``music_file`` replaces the song the show names (a plan directory's copy)."""
+    return _Builder(spec, lines, file).build(source, music_file)

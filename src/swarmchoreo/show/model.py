@@ -188,14 +188,17 @@ class _Timed(_Spec):
     name: Name | None = None
     duration: Duration | None = None
     duration_beats: Annotated[float, Field(gt=0, le=1e7)] | None = None
+    duration_bars: Annotated[int, Field(ge=1, le=1_000_000)] | None = None
 
     @model_validator(mode="after")
     def _one_duration(self) -> Any:
-        if (self.duration is None) == (self.duration_beats is None):
+        given = [k for k in ("duration", "duration_beats", "duration_bars") if getattr(self, k) is not None]
+        if len(given) != 1:
             raise SpecError(
-                "give exactly one of duration (seconds) or duration_beats" if self.duration is not None
-                else "missing duration",
-                hint="e.g. `duration: 8` (seconds) or `duration_beats: 16` (needs `tempo`)",
+                f"give exactly one of duration (seconds), duration_beats or duration_bars (got {', '.join(given)})"
+                if given else "missing duration",
+                hint="e.g. `duration: 8` (seconds), `duration_beats: 16` (needs `tempo` or `music`) or "
+                "`duration_bars: 4` (needs `music`)",
                 key="duration",
             )
         return self
@@ -356,6 +359,26 @@ class SyncSpec(_Spec):
     mode: Literal["none", "primitives", "full"] = "none"
 
 
+class MusicSpec(_Spec):
+    """The show's song: ``file`` (WAV, FLAC, OGG or MP3; relative to the show file), ``offset`` (the
+    song's time, s, at show time 0: 12.5 starts the show 12.5 s into the song, -2 starts the song 2 s
+    after the show), ``meter`` (beats per bar) and, for a click-perfect track, ``bpm`` (the beats are
+    then ``first_beat + k * 60 / bpm`` instead of being found in the audio)."""
+
+    file: Annotated[str, Field(min_length=1, max_length=4096)]
+    offset: Annotated[float, Field(ge=-MAX_SHOW_SECONDS, le=MAX_SHOW_SECONDS)] = 0.0
+    meter: Annotated[int, Field(ge=1, le=32)] = 4
+    bpm: Annotated[float, Field(gt=0, le=MAX_TEMPO)] | None = None
+    first_beat: Annotated[float, Field(ge=0, le=MAX_SHOW_SECONDS)] | None = None
+
+    @model_validator(mode="after")
+    def _first_beat_needs_bpm(self) -> MusicSpec:
+        if self.first_beat is not None and self.bpm is None:
+            raise SpecError("first_beat goes with bpm (without bpm the beats are found in the song)",
+                            hint="remove `first_beat`, or give `bpm:` for a click-perfect track", key="first_beat")
+        return self
+
+
 class ShowSpec(_Spec):
     """The whole show file."""
 
@@ -364,6 +387,7 @@ class ShowSpec(_Spec):
     description: Annotated[str, Field(max_length=10_000)] | None = None
     drones: Count
     tempo: Annotated[float, Field(gt=0, le=MAX_TEMPO)] | None = None
+    music: MusicSpec | None = None
     space: SpaceSpec
     collision: CollisionSpec
     limits: LimitsSpec

@@ -141,5 +141,6 @@ def plan_and_prove(
         figures=write_figures,
         overwrite=overwrite,
         extra=None if extra is None else (lambda tmp: extra(tmp, done)),
+        music=None if loaded.music is None else loaded.music.path,
     )
     return done
