@@ -98,6 +98,20 @@ def _attack(y: np.ndarray, rate: int, peak: float) -> float:
     return (lo + k * step + width / 2) / rate
 
 
+MIN_ONSET_DB = 1.0
+"""Onsets must change the spectrum by at least this much (dB, 99th percentile) for beats to exist."""
+
+MIN_SALIENCE = 2.0
+"""The onset strength at the beats must be at least this many times its mean over the song."""
+
+
+def _salient(env: FloatArray, frames: np.ndarray) -> bool:
+    """Whether tracked beats stand out: onsets change the sound audibly (MIN_ONSET_DB) and the beats
+    sit on them (MIN_SALIENCE); a steady tone or plain noise has neither."""
+    at = np.array([env[max(0, f - 4): f + 5].max() for f in frames])
+    return float(np.percentile(env, 99)) >= MIN_ONSET_DB and float(at.mean()) >= MIN_SALIENCE * float(env.mean())
+
+
 def track_beats(audio: Audio) -> tuple[FloatArray, FloatArray]:
     """Refined beat times (s) of ``audio`` and the accent of each (bass energy and onset strength, for
     downbeats)."""
@@ -110,6 +124,8 @@ def track_beats(audio: Audio) -> tuple[FloatArray, FloatArray]:
     env = _onset_envelope(y, rate)
     _, frames = librosa.beat.beat_track(onset_envelope=env, sr=rate, hop_length=HOP, trim=True)
     frames = np.asarray(frames, dtype=int)
+    if frames.size and not _salient(env, frames):
+        frames = frames[:0]  # a tracker finds "beats" in anything: these stand out from nothing
     beats = []
     for f in frames:
         a, b = max(0, f - 4), min(env.size, f + 5)
