@@ -57,7 +57,7 @@ def demo(out: str | Path = "demo-out", *, overwrite: bool = False, progress: Pro
                 done = export_choreography(choreo, fmt, tmp / "exports" / name, unverified=False)
                 exports.append(dataclasses.replace(done, path=dest / "exports" / name))
             emit(progress, Stage.EXPORT, len(formats), len(formats))
-        write_viewer(choreo, tmp / "viewer.html")
+        write_viewer(choreo, tmp / "viewer.html", report=planned.report)
 
     with resources.as_file(builtin_show_path()) as show_path:
         # plan_and_prove checks (and claims) ``out`` before any work
