@@ -109,7 +109,7 @@ def beat_alignment(songs: list[tuple[str, float, float | None]], folder: Path) -
         song = write_song(song_path, kind, bpm, 40.0, after)
         wave = ("  - wave: {{name: w{k}, duration_beats: 8, layout: {{type: grid, rows: 2, cols: 2, size: [2, 2], "
                 "center: [0, 0, 1.2]}}, modes: [{{mu: [1, 1], sin: [0, 0, 0.2], frequency: {{beats: 4}}}}]}}\n")
-        count = int((song.beats[-1] - 2.0) / (12 * 60 / max(bpm, after or bpm)))
+        count = int((song.beats[-1] - song.beats[0] - 2.0) / (12 * 60 / min(bpm, after or bpm)))
         entries = "".join(wave.format(k=k) + ("  - transition: {duration_beats: 4}\n" if k < count - 1 else "")
                           for k in range(count))
         show_path = folder / f"{kind}-{bpm:g}.yaml"

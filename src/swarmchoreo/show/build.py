@@ -4,7 +4,9 @@ timeline, flight limits, collision ellipsoid and home positions.
 Cross-field rules are checked here and reported as :class:`~swarmchoreo.core.errors.ShowFileError`
 naming the file, the field path and the line: layout point counts must equal ``drones``; the
 sequence alternates primitive, transition, primitive, ... and starts and ends with a primitive;
-``beats`` and ``duration_beats`` need a ``tempo``; wave points must lie on the wave's surface;
+``beats`` and ``duration_beats`` need a ``tempo`` or ``music`` (``duration_bars`` needs ``music``,
+and with music every boundary falls on a beat: :mod:`swarmchoreo.show.music`); wave points must
+lie on the wave's surface;
 home positions must lie in the flight space and be separated; the whole show lasts at most 24 h.
 Errors raised by the primitive constructors (``PrimitiveError``, ``LimitsError``) are converted
 into ``ShowFileError`` at the offending entry.

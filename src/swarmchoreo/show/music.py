@@ -72,9 +72,10 @@ class ShowMusic:
             while k < grid.size and grid[k] <= song + 1e-6:
                 k += 1
         if k >= grid.size:
-            wanted = "its beats" if beats is not None else f"song time {song + float(seconds or 0):.2f} s"
+            wanted = (f"{beats} beats after song time {song:.2f} s" if beats is not None
+                      else f"at song time {song + float(seconds or 0):.2f} s")
             raise fail(f"the song {self.path} is shorter than the show: its last beat is at {grid[-1]:.2f} s "
-                       f"(of {self.grid.duration:.2f} s), before this entry ends ({wanted})",
+                       f"(of {self.grid.duration:.2f} s), and this entry ends {wanted}",
                        "shorten the show, lower `music.offset`, or use a longer song")
         return float(grid[k]) - self.offset
 
