@@ -131,6 +131,16 @@ def test_sampling_keeps_to_the_budget_for_big_swarms(fakes):
     assert small.n_samples == 61
 
 
+def test_the_floor_pads_and_the_box_are_the_shows(fakes):
+    choreo = fakes.make_choreo()
+    assert viewer_data(choreo).payload["pads"] is None  # no home positions: no pads
+    home = np.column_stack([np.linspace(-1.0, 1.0, 16), np.zeros(16), np.zeros(16)])
+    choreo.home = home
+    doc = viewer_data(choreo).payload
+    np.testing.assert_allclose(doc["pads"], home)
+    assert doc["box"] == {"min": list(choreo.limits.lower), "max": list(choreo.limits.upper)}
+
+
 def test_segment_colours_are_distinct_for_many_segments():
     for count in (2, 10, 13, 40):
         colours = segment_colors(count)

@@ -31,6 +31,8 @@ SILENCE_RMS = 1e-4
 VIEWER_RATE = 22_050
 """Sample rate of the song embedded in a viewer, Hz."""
 
+_BLOCK = 16_384
+
 
 class AudioError(ChoreoError, ValueError):
     """A song cannot be used: unreadable, not audio, silent, no beat, or shorter than the show.
@@ -115,6 +117,9 @@ def viewer_audio(path: str | Path, *, quality: float = 0.45) -> ViewerAudio:
         soxr = audio_module("soxr", path)
         samples = soxr.resample(samples, audio.rate, VIEWER_RATE).astype(np.float32)
     buffer = io.BytesIO()
-    sf.write(buffer, np.clip(samples, -1.0, 1.0), VIEWER_RATE, format="OGG", subtype="VORBIS",
-             compression_level=float(np.clip(1.0 - quality, 0.0, 1.0)))
+    clipped = np.clip(samples, -1.0, 1.0)
+    with sf.SoundFile(buffer, "w", samplerate=VIEWER_RATE, channels=1, format="OGG", subtype="VORBIS",
+                      compression_level=float(np.clip(1.0 - quality, 0.0, 1.0))) as out:
+        for k in range(0, clipped.size, _BLOCK):  # libsndfile's Vorbis encoder crashes on one long write
+            out.write(clipped[k:k + _BLOCK])
     return ViewerAudio(data=buffer.getvalue(), mime="audio/ogg", duration=samples.size / VIEWER_RATE)
