@@ -137,7 +137,7 @@ def test_the_floor_pads_and_the_box_are_the_shows(fakes):
     home = np.column_stack([np.linspace(-1.0, 1.0, 16), np.zeros(16), np.zeros(16)])
     choreo.home = home
     doc = viewer_data(choreo).payload
-    np.testing.assert_allclose(doc["pads"], home)
+    np.testing.assert_allclose(doc["pads"], home, atol=5e-4)  # millimetres
     assert doc["box"] == {"min": list(choreo.limits.lower), "max": list(choreo.limits.upper)}
 
 
@@ -200,6 +200,21 @@ def test_the_song_is_embedded_compressed(choreo, tmp_path):
     audio = payload_of(html)["audio"]
     assert audio["offset"] == 0.5 and audio["file"] == "song.wav"
     assert audio["duration"] == pytest.approx(14.0, abs=0.01)
+
+
+def test_a_five_minute_song_is_compressed_for_the_viewer(tmp_path):
+    import soundfile as sf
+
+    from swarmchoreo.music import viewer_audio
+
+    rate = 8000
+    t = np.arange(rate * 320) / rate
+    path = tmp_path / "long.flac"
+    sf.write(str(path), (0.3 * np.sin(2 * np.pi * 330 * t) * (1 + np.sin(2 * np.pi * 2 * t))).astype(np.float32), rate)
+    song = viewer_audio(path)  # one long Vorbis write used to crash libsndfile
+    assert song.mime == "audio/ogg" and song.data[:4] == b"OggS"
+    assert song.duration == pytest.approx(320.0, abs=0.01)
+    assert len(song.data) < 3_000_000
 
 
 def test_a_bad_song_is_an_error_naming_the_file(choreo, tmp_path):

@@ -2,12 +2,13 @@
 
 :func:`beat_grid` finds the beats with ``librosa``'s dynamic-programming beat tracker on an onset
 envelope with 5.8 ms frames, then refines each beat to the attack in the waveform (the steepest
-rise of the log energy in 1 ms steps, within 60 ms before the onset peak: the envelope's peak lags
-the attack by about 15 ms). When the refined beats keep one tempo (every beat within
-:data:`STEADY_TOLERANCE` of a straight line through them), the grid is that line, which averages
-out the remaining jitter; otherwise (the tempo drifts or changes) the grid is the refined beats
-themselves. Downbeats: every ``meter``-th beat, from the phase whose beats carry the most bass
-energy. With ``bpm`` given (a click-perfect track), the grid is ``first_beat + k * 60 / bpm``
+rise of the amplitude envelope in 1 ms steps, within 60 ms before the onset peak: the envelope's
+peak lags the attack by about 15 ms, and a lossy codec's quiet pre-echo does not move it). When
+the refined beats keep one tempo (every beat within :data:`STEADY_TOLERANCE` of a straight line
+through them), the grid is that line, which averages out the remaining jitter; otherwise (the
+tempo drifts or changes) the grid is the refined beats themselves. Downbeats: every
+``meter``-th beat, from the phase whose beats carry the most accent (bass energy and onset
+strength). With ``bpm`` given (a click-perfect track), the grid is ``first_beat + k * 60 / bpm``
 and the audio is only checked (readable, not silent).
 
 Times are song times in seconds (0 = the first sample).
@@ -81,7 +82,7 @@ def _onset_envelope(y: np.ndarray, rate: int) -> FloatArray:
 
 
 def _attack(y: np.ndarray, rate: int, peak: float) -> float:
-    """The steepest rise of the log energy (1 ms steps, 4 ms windows) in [peak - 60 ms, peak + 15 ms]."""
+    """The steepest rise of the amplitude envelope (1 ms steps, 4 ms windows) in [peak - 60 ms, peak + 15 ms]."""
     step, width = max(1, rate // 1000), max(4, rate // 250)
     lo = max(0, int((peak - 0.060) * rate))
     hi = min(y.size, int((peak + 0.015) * rate) + width)
@@ -92,7 +93,7 @@ def _attack(y: np.ndarray, rate: int, peak: float) -> float:
     energy = np.convolve(seg**2, np.ones(width) / width, mode="valid")[::step]
     if energy.size < 3:
         return peak
-    level = np.log(energy + 1e-10 * float(energy.max()) + 1e-20)
+    level = np.sqrt(energy)  # amplitude: a lossy codec's quiet pre-echo does not outrun the attack
     rise = level[2:] - level[:-2]
     k = int(np.argmax(rise)) + 1
     return (lo + k * step + width / 2) / rate

@@ -11,7 +11,7 @@ Format, version 1 (full reference: ``docs/show-format.md``)::
     name: my-show                   # optional (default: the file name)
     drones: 25                      # 1 .. 10000
     tempo: 120                      # bpm, optional; enables `beats:` and `duration_beats:`
-    music: {file: song.wav, offset: 0.0, meter: 4}   # optional, instead of tempo: beats from the song
+    # music: {file: song.wav, offset: 0.0, meter: 4}  # instead of tempo: beats found in the song
     space: {min: [-2.5, -2.5, 0.0], max: [2.5, 2.5, 2.5]}      # flight box, m
     collision: {radii: [0.14, 0.14, 0.35]}                       # ellipsoid radii, m
     limits: {max_velocity: 3.0, max_acceleration: 12.0, max_tilt_deg: 35}  # + optional mass, max_thrust
