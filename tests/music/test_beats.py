@@ -55,6 +55,16 @@ def test_beats_of_synthetic_songs(tmp_path, kind, bpm, after):
     assert np.mean(nearest(song.downbeats, grid.downbeats) < 0.02) >= 0.9
 
 
+def test_lossy_songs_keep_their_beats(tmp_path):
+    song = synthetic_song("steady", bpm=120.0, seconds=16.0, seed=3)
+    for suffix, fmt, level in ((".ogg", "OGG", 1.0), (".mp3", "MP3", 0.9)):  # the lowest qualities
+        path = tmp_path / f"lossy{suffix}"
+        sf.write(str(path), song.samples, song.rate, format=fmt, compression_level=level)
+        grid = beat_grid(path)
+        assert np.percentile(nearest(song.beats, grid.beats), 95) < 0.020, fmt
+        assert grid.tempo == pytest.approx(120.0, rel=0.01)
+
+
 def test_a_click_track_with_a_given_bpm(tmp_path):
     song = synthetic_song("click", bpm=100.0, seconds=10.0)
     path = write(tmp_path / "click.wav", song.samples)

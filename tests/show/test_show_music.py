@@ -48,7 +48,7 @@ def off_beat(times: np.ndarray, beats: np.ndarray) -> np.ndarray:
 
 
 def test_every_boundary_falls_on_a_true_beat(tmp_path):
-    _, song = write_song(tmp_path, "song.wav", bpm=128.0, seconds=40.0, seed=2)
+    _, song = write_song(tmp_path, "song.wav", bpm=128.0, seconds=24.0, seed=2)
     show_file = write_show(tmp_path, f"""music: {{file: song.wav, offset: 0.25, meter: 4}}
 home: {{type: grid, rows: 2, cols: 2, size: [2, 2], center: [0, 0, 0]}}
 takeoff: {{duration: 4}}
