@@ -299,11 +299,11 @@
       ctx.stroke(); ctx.globalAlpha = 1;
     }
     order.sort(function (a, b) { return SCR[3 * b + 2] - SCR[3 * a + 2]; });  // far to near
-    var base = Math.max(2.5, Math.min(9, 11 - 2 * Math.log10(N)));
+    var body = 0.6 * Math.min(D.radii[0], D.radii[1]) * basis.focal;  // a drone: 0.6 of its collision radius
     for (var n = 0; n < N; n++) {
       var dd = order[n], depth = SCR[3 * dd + 2];
       if (depth <= 0) continue;
-      var rad = Math.max(1.5, base * cam.dist / cam.zoom / depth);
+      var rad = Math.max(1.5, Math.min(10, body / depth));
       ctx.fillStyle = D.colorBy === 'speed' ? speedColour(SPD[dd]) : segColour;
       ctx.beginPath(); ctx.arc(SCR[3 * dd], SCR[3 * dd + 1], rad, 0, 2 * Math.PI); ctx.fill();
     }
