@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import soundfile as sf
 
-from swarmchoreo.core.errors import ShowFileError
+from swarmchoreo.core.errors import PlanMismatchError, ShowFileError
 from swarmchoreo.music.synth import synthetic_song
 from swarmchoreo.show import load_show
 
@@ -170,3 +170,8 @@ def test_the_song_travels_in_the_plan_directory_and_the_viewer(cli, tmp_path):
     assert code == 0, text
     html = (moved / "viewer.html").read_text()
     assert '<audio id="song"' in html and '"offset":0.5' in html.replace(" ", "")
+    # the song is evidence too: another song in its place is refused
+    other = synthetic_song("click", bpm=120.0, seconds=16.0, seed=9)
+    sf.write(str(copy), other.samples * 0.5, other.rate, format="OGG", subtype="VORBIS")
+    with pytest.raises(PlanMismatchError, match=r"music/song\.ogg differs"):
+        read_plan(moved)

@@ -23,7 +23,7 @@ Plan files are evidence, not trust. :func:`read_plan` accepts a directory only w
 belong together, and otherwise raises :class:`~swarmchoreo.core.errors.PlanMismatchError` (exit 3)
 naming each difference:
 
-- the sha256 of ``plan.npz``, ``show.yaml`` (and ``response.csv``) equal those of the manifest
+- the sha256 of ``plan.npz``, ``show.yaml`` (and ``response.csv``, ``music/<song>``) equal those of the manifest
   (manifest key ``sha256``);
 - the limits and collision radii stored in ``plan.npz`` equal those of ``show.yaml`` as loaded by
   :func:`~swarmchoreo.show.load_show`, and the returned choreography carries the show's;
@@ -392,7 +392,10 @@ def read_plan(directory: str | Path, *, response: Any = None) -> Choreography:
 
     show_path = d / "show.yaml"
     blobs["show.yaml"] = _read_bytes(show_path, "the show file the plan was made from")
-    show = load_show(show_path, music_file=plan_music_file(d))
+    song = plan_music_file(d)
+    show = load_show(show_path, music_file=song)
+    if song is not None:
+        blobs[f"music/{song.name}"] = _read_bytes(song, "the show's song")
     if (d / "response.csv").is_file() or "response.csv" in manifest["sha256"]:
         blobs["response.csv"] = _read_bytes(d / "response.csv", "the frequency response of the sync mode")
 
@@ -541,11 +544,13 @@ def write_plan(
         if show_source is not None:
             (tmp / "show.yaml").write_bytes(Path(show_source).read_bytes())
             files.append("show.yaml")
+        songs: list[str] = []
         if music is not None:
             song = Path(music)
             (tmp / "music").mkdir()
             (tmp / "music" / song.name).write_bytes(song.read_bytes())
-            files.append(f"music/{song.name}")
+            songs.append(f"music/{song.name}")
+            files.extend(songs)
         if response is not None:
             response.to_csv(tmp / "response.csv")
             files.append("response.csv")
@@ -565,7 +570,7 @@ def write_plan(
             "segments": [{"name": s.name, "kind": s.kind, "start": s.start, "end": s.end} for s in choreo.segments],
             "files": sorted(files),
             "figures": captions,
-            "sha256": {f: sha256((tmp / f).read_bytes()) for f in EVIDENCE if (tmp / f).is_file()},
+            "sha256": {f: sha256((tmp / f).read_bytes()) for f in (*EVIDENCE, *songs) if (tmp / f).is_file()},
         }
         if extra is not None:
             extra(tmp)
