@@ -644,8 +644,9 @@ def export(
 # -- view -------------------------------------------------------------------------------------------
 def _do_view(plan_dir: Path, open_browser: bool, color_by: str, overwrite: bool = False) -> ExitCode:
     from swarmchoreo.core.files import check_destination
-    from swarmchoreo.io.planfile import plan_music_file, read_manifest, read_plan
-    from swarmchoreo.report.viewer import write_viewer
+    from swarmchoreo.core.types import drone_names
+    from swarmchoreo.io.planfile import plan_music_file, read_manifest, read_plan, recorded_flown
+    from swarmchoreo.report.viewer import flown_marks, write_viewer
     from swarmchoreo.show import load_show
 
     if color_by not in ("segment", "speed"):
@@ -658,7 +659,10 @@ def _do_view(plan_dir: Path, open_browser: bool, color_by: str, overwrite: bool 
     music = None if song is None else load_show(plan_dir / "show.yaml", music_file=song).music
     _say_replacing(target, overwrite)
     message("proving the plan and sampling it for the viewer ...")
-    path = write_viewer(choreo, target, color_by=color_by, overwrite=overwrite, music=music)  # type: ignore[arg-type]
+    flown = recorded_flown(plan_dir)
+    marks = [] if flown is None else flown_marks(flown[0], drone_names(choreo.n_drones))
+    path = write_viewer(choreo, target, color_by=color_by, overwrite=overwrite, music=music,  # type: ignore[arg-type]
+                        marks=marks)
     typer.echo(str(path))
     if open_browser:
         import webbrowser

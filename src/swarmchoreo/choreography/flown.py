@@ -22,6 +22,11 @@ from swarmchoreo.core.jsonio import jsonable
 from swarmchoreo.core.types import drone_name
 
 
+def viewer_link(t: float) -> str:
+    """The link from a report in the plan directory to its viewer at show time ``t``."""
+    return f"viewer.html#t={t:.3f}"
+
+
 @dataclass(frozen=True)
 class FlownSegment:
     """Tracking error ``||flown - desired||`` (m) over one segment of one run: RMS and max."""
@@ -65,6 +70,7 @@ class FlownRun:
             "closest": [drone_name(d, n_drones) for d in self.closest], "closest_indices": list(self.closest),
             "time": self.time, "segment": self.segment, "segment_kind": self.segment_kind,
             "box_excursion": self.box_excursion, "box_drone": drone_name(self.box_drone, n_drones),
+            "box_drone_index": self.box_drone,
             "box_time": self.box_time, "rms": self.rms, "max": self.max,
             "segments": [vars(s) for s in self.segments],
         }
@@ -106,6 +112,28 @@ class FlownCheck:
         """The worst run's whole-show RMS tracking error (m)."""
         return max(r.rms for r in self.runs)
 
+    @classmethod
+    def from_dict(cls, doc: dict[str, Any]) -> FlownCheck:
+        """Rebuild a check from :meth:`to_dict` (KeyError/TypeError/ValueError when malformed)."""
+        runs = tuple(
+            FlownRun(run=int(r["run"]) - 1, delay_range=(float(r["delay_range"][0]), float(r["delay_range"][1])),
+                     min_separation=float(r["min_separation"]),
+                     closest=(int(r["closest_indices"][0]), int(r["closest_indices"][1])), time=float(r["time"]),
+                     segment=str(r["segment"]), segment_kind=str(r["segment_kind"]),
+                     box_excursion=float(r["box_excursion"]), box_drone=int(r.get("box_drone_index", 0)),
+                     box_time=float(r["box_time"]), rms=float(r["rms"]), max=float(r["max"]),
+                     segments=tuple(FlownSegment(str(s["name"]), str(s["kind"]), float(s["rms"]), float(s["max"]))
+                                    for s in r["segments"]))
+            for r in doc["runs"]
+        )
+        if not runs:
+            raise ValueError("no runs")
+        base = doc.get("baseline_rms")
+        return cls(runs=runs, setpoints=str(doc["setpoints"]), variation=float(doc["variation"]),
+                   delay_range=(float(doc["delay_range"][0]), float(doc["delay_range"][1])),
+                   rate_hz=float(doc["rate_hz"]), n_drones=int(doc["n_drones"]), seed=int(doc["seed"]),
+                   baseline_rms=None if base is None else float(base))
+
     def describe_worst(self) -> str:
         w = self.worst
         i, j = w.closest
@@ -116,7 +144,8 @@ class FlownCheck:
         return dict(jsonable({
             "runs": [r.to_dict(self.n_drones) for r in self.runs],
             "setpoints": self.setpoints, "variation": self.variation, "delay_range": list(self.delay_range),
-            "rate_hz": self.rate_hz, "seed": self.seed, "safe": self.safe, "min_separation": self.min_separation,
+            "rate_hz": self.rate_hz, "seed": self.seed, "n_drones": self.n_drones, "safe": self.safe,
+            "min_separation": self.min_separation,
             "worst_run": self.worst.run, "rms": self.rms, "baseline_rms": self.baseline_rms,
             "units": "measured on simulated flights: separations in ellipsoid units (>= 1 separated), "
                      "errors and excursions in m",
@@ -147,7 +176,8 @@ class FlownCheck:
         for r in self.runs:
             i, j = r.closest
             lines.append(
-                f"| {r.run + 1} | {r.min_separation:.3f} | {drone_name(i, n)}, {drone_name(j, n)} | {r.time:.2f} | "
+                f"| {r.run + 1} | {r.min_separation:.3f} | {drone_name(i, n)}, {drone_name(j, n)} | "
+                f"[{r.time:.2f}]({viewer_link(r.time)}) | "
                 f"{r.box_excursion:.3f} | {100 * r.rms:.2f} | {100 * r.max:.1f} |"
             )
         w = self.worst

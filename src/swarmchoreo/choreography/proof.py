@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from swarmchoreo.choreography.flown import FlownCheck
+from swarmchoreo.choreography.flown import FlownCheck, viewer_link
 from swarmchoreo.core.jsonio import jsonable as _jsonable
 from swarmchoreo.core.limits import GRAVITY, Ellipsoid, Limits
 from swarmchoreo.core.neighbours import nearest_neighbours
@@ -310,7 +310,8 @@ class SafetyReport:
         if self.closest is not None:
             i, j, t = self.closest
             lines += [f"Closest approach: {drone_name(i, self.n_drones)} and {drone_name(j, self.n_drones)} "
-                      f"at t = {t:.3f} s.", ""]
+                      f"at [t = {t:.3f} s]({viewer_link(t)}) (links open the plan's viewer, `swarmchoreo view`, "
+                      "at that time).", ""]
         if self.violations:
             lines += ["## Violations", ""]
             lines += [f"- **{v.kind}**: {v.message}" for v in self.violations]

@@ -56,6 +56,7 @@ from typing import Any
 import numpy as np
 
 from swarmchoreo.choreography import Choreography, PlannedSegment, with_full_sync
+from swarmchoreo.choreography.flown import FlownCheck
 from swarmchoreo.core.errors import ChoreoError, PlanFileError, PlanMismatchError
 from swarmchoreo.core.files import MANIFEST, PRODUCER, atomic_directory, is_temporary
 from swarmchoreo.core.jsonio import dumps
@@ -317,9 +318,9 @@ def _segments(data: _PlanData) -> list[PlannedSegment]:
     return segments
 
 
-def recorded_flown(directory: str | Path) -> dict[str, Any] | None:
-    """The flown runs recorded in a plan directory's ``safety.json`` (its ``flown`` section with the
-    report's ``flown_accepted``), or ``None`` when the show was not flown. Read it after
+def recorded_flown(directory: str | Path) -> tuple[FlownCheck, bool] | None:
+    """The flown runs recorded in a plan directory's ``safety.json`` and whether the user accepted a
+    shortfall (``flown_accepted``), or ``None`` when the show was not flown. Read it after
     :func:`read_plan`, which checks the file against the manifest's sha256."""
     path = Path(directory) / "safety.json"
     try:
@@ -329,9 +330,11 @@ def recorded_flown(directory: str | Path) -> dict[str, Any] | None:
     flown = doc.get("flown") if isinstance(doc, dict) else None
     if flown is None:
         return None
-    if not isinstance(flown, dict) or not isinstance(flown.get("safe"), bool):
-        raise PlanFileError(f"{path}: field 'flown' is malformed")
-    return {**flown, "accepted": bool(doc.get("flown_accepted", False))}
+    try:
+        check = FlownCheck.from_dict(flown)
+    except (KeyError, TypeError, ValueError, IndexError) as exc:
+        raise PlanFileError(f"{path}: field 'flown' is malformed ({exc!r})") from None
+    return check, bool(doc.get("flown_accepted", False))
 
 
 def read_manifest(directory: str | Path) -> dict[str, Any]:

@@ -459,6 +459,9 @@
     lastPair: null
   };
   window.swarmchoreoViewer = api;
+  // viewer.html#t=32.08 opens at that show time (the safety report links its closest pairs so)
+  var atHash = /(?:^#|&)t=([0-9.]+)/.exec(window.location.hash || '');
+  if (atHash) seek(Number(atHash[1]));
   resize();
   requestAnimationFrame(frame);
 })();

@@ -165,14 +165,27 @@ def _hermite_mid(p: FloatArray, v: FloatArray, dt: float) -> FloatArray:
     return 0.5 * (p[:-1] + p[1:]) + dt / 8.0 * (v[:-1] - v[1:])
 
 
-def _proven_mark(report: Any, names: Sequence[str]) -> CloseMark | None:
-    if report is None or getattr(report, "closest", None) is None:
-        return None
-    sep = float(report.min_separation)
-    if not sep < 1.0:
-        return None
-    i, j, t = report.closest
-    return CloseMark(time=float(t), drones=(names[int(i)], names[int(j)]), separation=sep, source="proven")
+def report_marks(report: Any, names: Sequence[str]) -> list[CloseMark]:
+    """The close pairs a safety report knows of: its proven minimum when below 1, and the closest
+    pair of every flown run that came closer than 1."""
+    out = []
+    if report is not None and getattr(report, "closest", None) is not None and float(report.min_separation) < 1.0:
+        i, j, t = report.closest
+        out.append(CloseMark(time=float(t), drones=(names[int(i)], names[int(j)]),
+                             separation=float(report.min_separation), source="proven"))
+    return out + flown_marks(getattr(report, "flown", None), names)
+
+
+def flown_marks(flown: Any, names: Sequence[str]) -> list[CloseMark]:
+    """The closest pair of every flown run (:class:`~swarmchoreo.choreography.flown.FlownCheck`) that
+    came closer than 1."""
+    out = []
+    for run in getattr(flown, "runs", ()):
+        if run.min_separation < 1.0:
+            i, j = run.closest
+            out.append(CloseMark(time=float(run.time), drones=(names[int(i)], names[int(j)]),
+                                 separation=float(run.min_separation), source="flown"))
+    return out
 
 
 def viewer_data(
@@ -240,8 +253,7 @@ def viewer_data(
         if unknown:
             raise ExportError(f"close mark at t = {m.time:g} s names {', '.join(unknown)}, not a drone of this "
                               f"show (cf01..{names[-1]})")
-    proven = _proven_mark(report, names)
-    all_marks = tuple(sorted(([proven] if proven is not None else []) + given, key=lambda m: m.time))
+    all_marks = tuple(sorted(report_marks(report, names) + given, key=lambda m: m.time))
     colours = segment_colors(len(segments))
     index = {name: k for k, name in enumerate(names)}
     home = getattr(choreo, "home", None)

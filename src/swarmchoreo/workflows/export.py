@@ -105,7 +105,7 @@ def export(
     choreo = read_plan(d)
     emit(progress, Stage.PROVE, 0, None)
     flown = recorded_flown(d)
-    safe = choreo.verify().safe and (flown is None or flown["safe"] or flown["accepted"])
+    safe = choreo.verify().safe and (flown is None or flown[0].safe or flown[1])
     if not safe and not force:
         return ExportResult(form, None, True, choreo.n_drones, None, refused=True)
     dest.parent.mkdir(parents=True, exist_ok=True)
