@@ -8,7 +8,7 @@ drones: 25
 music: {file: drums-120.ogg, offset: 0.0, meter: 4}    # relative to this file
 space: {min: [-2.5, -2.5, 0.0], max: [2.5, 2.5, 2.5]}
 collision: {radii: [0.14, 0.14, 0.35]}
-limits: {max_velocity: 3.0, max_acceleration: 12.0, max_tilt_deg: 35}
+limits: {max_velocity: 3.0, max_acceleration: 12.0, max_tilt_deg: 35, max_thrust: 0.40}   # 1.2 g: every drone of a +-10 % fleet flies it
 home: {type: grid, rows: 5, cols: 5, size: [4, 4], center: [0, 0, 0]}
 takeoff: {duration: 4}                                 # ends on the beat nearest 4 s
 landing: {duration: 4}
@@ -18,7 +18,7 @@ sequence:
       duration_bars: 4                                 # 16 beats
       layout: {type: grid, rows: 5, cols: 5, size: [4, 4], center: [0, 0, 1.2]}
       modes:
-        - {mu: [1, 2], sin: [0, 0, 0.4], frequency: {beats: 4}}   # one cycle per bar
+        - {mu: [1, 2], sin: [0, 0, 0.4], frequency: {beats: 8}}   # one cycle per two bars
   - transition: {name: to-disc, duration_beats: 8}
   - rotation:
       name: spinning-disc
@@ -34,4 +34,4 @@ sequence:
       layout: {type: radial, rings: 3, per_ring: 8, radius: 1.8, center: [0, 0, 1.2]}
       surface: {size: [4, 4]}
       modes:
-        - {mu: [1, 1], sin: [0, 0, 0.3], frequency: {beats: 4}}
+        - {mu: [1, 1], sin: [0, 0, 0.3], frequency: {beats: 8}}

@@ -602,7 +602,9 @@ def _export_line(result: ExportResult) -> str:
     return f"{result.format.value}: {result.path}{fit}"
 
 
-def _do_export(plan_dir: Path, fmt: str, out: Path | None, force: bool, overwrite: bool) -> ExitCode:
+def _do_export(
+    plan_dir: Path, fmt: str, out: Path | None, force: bool, overwrite: bool, bezier_degree: int = 3
+) -> ExitCode:
     from swarmchoreo.workflows import ExportFormat, export
 
     try:
@@ -610,8 +612,14 @@ def _do_export(plan_dir: Path, fmt: str, out: Path | None, force: bool, overwrit
     except ValueError as exc:
         error(str(exc))
         return ExitCode.INVALID
-    with _StageProgress() as progress:
-        result = export(plan_dir, form, out=out, force=force, overwrite=overwrite, progress=progress)
+    import warnings
+
+    with _StageProgress() as progress, warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        result = export(plan_dir, form, out=out, force=force, overwrite=overwrite, progress=progress,
+                        bezier_degree=bezier_degree)
+    for w in caught:
+        message(f"warning: {w.message}")
     if result.refused:
         error(
             f"{plan_dir}: the plan is not proven safe, or its flown runs came closer than the collision ellipsoid "
@@ -634,11 +642,15 @@ def export(
     ] = None,
     force: Annotated[bool, typer.Option("--force", help="Export even an unsafe plan, stamped as unverified.")] = False,
     overwrite: Overwrite = False,
+    bezier_degree: Annotated[
+        int, typer.Option("--bezier-degree", help="skyc: Bezier degree of the curves, 3 (default) or 2; 7 only "
+                          "for players that take it (Skybrush's viewer and Live reject it).")
+    ] = 3,
 ) -> None:
     """Export a planned show for a flight stack: Crazyswarm2 trajectories, setpoint streams or a Skybrush show.
 
     Refuses (exit 3) a plan that is not proven safe unless --force."""
-    run(lambda: _do_export(plan_dir, fmt, out, force, overwrite))
+    run(lambda: _do_export(plan_dir, fmt, out, force, overwrite, bezier_degree))
 
 
 # -- view -------------------------------------------------------------------------------------------

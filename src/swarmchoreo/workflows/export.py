@@ -8,10 +8,12 @@ from pathlib import Path
 from typing import Any
 
 from swarmchoreo.choreography import Choreography
+from swarmchoreo.core.errors import ExportError
 from swarmchoreo.core.files import MANIFEST
-from swarmchoreo.core.types import parse_enum
-from swarmchoreo.export import write_crazyswarm, write_setpoints, write_skyc
-from swarmchoreo.io.planfile import read_manifest, read_plan, recorded_flown
+from swarmchoreo.core.types import SyncMode, parse_enum
+from swarmchoreo.export import consumer_setpoints, write_crazyswarm, write_setpoints, write_skyc
+from swarmchoreo.io.planfile import plan_music_file, read_manifest, read_plan, recorded_flown
+from swarmchoreo.show import load_show
 from swarmchoreo.workflows.progress import Progress, Stage, claim_output, emit
 
 
@@ -55,10 +57,25 @@ def export_choreography(
     *,
     unverified: bool,
     overwrite: bool = False,
+    bezier_degree: int = 3,
+    music: Any = None,
 ) -> ExportResult:
     """Write ``choreo``'s command (``choreo.command()``: exactly what the simulator flies) as ``fmt``
-    to ``dest``. ``unverified`` stamps the export as not proven safe."""
+    to ``dest``. ``unverified`` stamps the export as not proven safe; ``bezier_degree`` (2, 3 or 7) is
+    the ``.skyc`` curves' degree; ``music`` (a show's :class:`~swarmchoreo.show.music.ShowMusic`) goes
+    into the ``.skyc`` media.
+
+    A compensated command is compensated for one setpoint path (``choreo.setpoints``); every format's
+    consumer flies through :func:`~swarmchoreo.export.consumer_setpoints`, and a command made for
+    another path is refused (:class:`~swarmchoreo.core.errors.ExportError`) rather than flown through
+    a closed loop it was not compensated for."""
     form = ExportFormat.parse(fmt)
+    consumer = consumer_setpoints(form.value)
+    if choreo.sync is not SyncMode.NONE and choreo.setpoints.value != consumer:
+        raise ExportError(
+            f"the plan's command is compensated for {choreo.setpoints.value} setpoints, but {form.value} is flown "
+            f"with {consumer} setpoints; plan the show again with `--setpoints {consumer}`"
+        )
     target: Any = choreo.command()  # read through the exporters' ChoreographyLike protocol
     path = Path(dest)
     if form is ExportFormat.CRAZYSWARM:
@@ -67,7 +84,8 @@ def export_choreography(
     if form is ExportFormat.SETPOINTS:
         sp = write_setpoints(target, path, unverified=unverified, overwrite=overwrite)
         return ExportResult(form, path, unverified, sp.n_drones, None)
-    sk = write_skyc(target, path, unverified=unverified, overwrite=overwrite)
+    sk = write_skyc(target, path, unverified=unverified, overwrite=overwrite, bezier_degree=bezier_degree,
+                    music=None if music is None else music.path, music_offset=0.0 if music is None else music.offset)
     return ExportResult(form, path, unverified, choreo.n_drones, float(sk.max_error))
 
 
@@ -86,6 +104,7 @@ def export(
     force: bool = False,
     overwrite: bool = False,
     progress: Progress | None = None,
+    bezier_degree: int = 3,
 ) -> ExportResult:
     """Export the plan in ``plan_dir`` as ``fmt`` to ``out`` (default :func:`export_destination`).
 
@@ -110,6 +129,9 @@ def export(
         return ExportResult(form, None, True, choreo.n_drones, None, refused=True)
     dest.parent.mkdir(parents=True, exist_ok=True)
     emit(progress, Stage.EXPORT, 0, 1, form.value)
-    result = export_choreography(choreo, form, dest, unverified=not safe, overwrite=overwrite)
+    song = plan_music_file(d)
+    music = None if song is None else load_show(d / "show.yaml", music_file=song).music
+    result = export_choreography(choreo, form, dest, unverified=not safe, overwrite=overwrite,
+                                 bezier_degree=bezier_degree, music=music)
     emit(progress, Stage.EXPORT, 1, 1, form.value)
     return result
