@@ -38,7 +38,7 @@ def test_a_command_compensated_for_position_setpoints_is_not_exported_for_full_f
     planned = plan_and_prove(src, sync="primitives", setpoints="position", flown=0)
     assert planned.safe and planned.choreography.setpoints.value == "position"
     for fmt in ("crazyswarm", "skyc", "setpoints"):
-        with pytest.raises(ExportError, match="compensated for position setpoints.*--setpoints full"):
+        with pytest.raises(ExportError, match=r"compensated for position setpoints.*--setpoints full"):
             export_choreography(planned.choreography, fmt, tmp_path / f"out-{fmt}", unverified=False)
         assert not (tmp_path / f"out-{fmt}").exists()
     # uncompensated, the command is the desired motion: any consumer may fly it
