@@ -301,7 +301,7 @@ def test_safety_report_names_the_drones_as_the_exports_do() -> None:
     sep = next(v for v in report.violations if v.kind == "separation")
     assert sep.drones == (0, 1) and sep.message.startswith("cross: cf01 and cf02: separation")
     md = report.to_markdown()
-    assert "Closest approach: cf01 and cf02 at t = " in md
+    assert "Closest approach: cf01 and cf02 at [t = " in md and "](viewer.html#t=" in md
     assert "- **separation**: cross: cf01 and cf02: separation" in md
     rows = [line for line in md.splitlines() if line.startswith("| cf0")]
     assert [row.split(" | ")[0] for row in rows] == ["| cf01", "| cf02"]  # per-drone table, 'drone' column

@@ -32,7 +32,7 @@ def test_plan_reports_name_drones_as_the_exports_do(cli, planned: Path) -> None:
     name = r"cf(0[1-9]|1\d|2[0-5])"
     assert re.search(rf"min separation [\d.]+ \({name} and {name} at t = [\d.]+ s\)", PLAN_OUTPUT[planned])
     md = (planned / "safety.md").read_text()
-    assert re.search(rf"Closest approach: {name} and {name} at t = ", md), md
+    assert re.search(rf"Closest approach: {name} and {name} at \[t = [\d.]+ s\]\(viewer.html#t=[\d.]+\)", md), md
     assert not re.search(r"drones? \d", md)
     safety = json.loads((planned / "safety.json").read_text())
     i, j = safety["closest"]["drone_indices"]

@@ -500,7 +500,10 @@ def _check_flight(manifest, events, drones, choreo, tol=1e-3, host_timing=True):
     hold at the start position, each part after its hold, and the pause at every boundary."""
     parts = manifest["parts"]
     starts = [e for e in events if e[0] == "start"]
-    assert [e[2] for e in starts] == [p["trajectory_id"] for p in parts]
+    land_at = manifest["landing"]["land_at"]
+    landing_part = next(k for k, p in enumerate(parts) if land_at <= p["end"] or k == len(parts) - 1)
+    # parts are started in order up to the one in which the land command takes over, none after it
+    assert [e[2] for e in starts] == [p["trajectory_id"] for p in parts[: landing_part + 1]]
     assert all(e[3] is True for e in starts)  # every broadcast is relative: what the C++ backend does anyway
     unicast = [e for e in events if e[0] == "unicast-start"]
     assert sorted(e[2] for e in unicast) == sorted(d["name"] for d in manifest["drones"])
@@ -527,7 +530,7 @@ def _check_flight(manifest, events, drones, choreo, tol=1e-3, host_timing=True):
             want = choreo.sample(tau, np.full(tau.size, d))
             err = np.linalg.norm(pos - want, axis=1).max()
             assert err <= tol, (entry["name"], k, err)
-        assert k == len(parts) - 1
+        assert k == landing_part
         assert drone.landed_at is not None
         assert drone.landed_at[1] == pytest.approx(manifest["landing"]["heights_m"][d], abs=1e-4)
     if not host_timing:
@@ -538,7 +541,7 @@ def _check_flight(manifest, events, drones, choreo, tol=1e-3, host_timing=True):
         assert starts[j][1] >= last_copy + parts[j - 1]["hold_s"] + parts[j - 1]["duration"] - 1e-9
     lands = [e for e in events if e[0] == "land"]
     assert len(lands) >= 1
-    expected = starts[-1][1] + parts[-1]["hold_s"] + manifest["landing"]["land_at"] - parts[-1]["start"]
+    expected = starts[-1][1] + parts[landing_part]["hold_s"] + land_at - parts[landing_part]["start"]
     assert lands[0][1] == pytest.approx(expected, abs=1e-6)
     assert events[-1][0] == "land"
 

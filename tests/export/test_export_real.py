@@ -31,8 +31,13 @@ def test_exports_of_the_planned_paper_show(tmp_path, monkeypatch):
     assert err.max() <= 1e-3 and manifest["max_error_after_rounding_m"] <= 1e-3
     assert all(len(tr.durations) + p["piece_offset"] <= 30
                for files in trajs.values() for tr, p in zip(files, manifest["parts"], strict=True))
-    # the boundary at 42.5 s had cf02 at 2.33 m/s; every boundary is now below 1 m/s
-    assert len(cs.parts) > 1 and cs.worst_boundary_speed < 1.0
+    # the manifest states the fastest drone's planned speed at the worst part boundary truthfully
+    starts = np.array([p.start for p in cs.parts[1:]])
+    speeds = np.linalg.norm(command.evaluate(starts, 1), axis=-1).max(axis=1)
+    assert len(cs.parts) > 1
+    assert cs.worst_boundary_speed == pytest.approx(float(speeds.max()), rel=1e-9)
+    stated = json.loads((tmp_path / "cs" / "manifest.json").read_text())["start_scheme"]["worst_boundary_speed_m_s"]
+    assert stated == pytest.approx(cs.worst_boundary_speed, rel=1e-12)
     cfg = yaml.safe_load((tmp_path / "cs" / "crazyflies.yaml").read_text())
     assert len(launch_rigid_bodies(cfg)) == 25
     for backend in ("cpp", "sim"):

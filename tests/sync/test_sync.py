@@ -321,7 +321,7 @@ def test_infeasible_amplification_names_frequency_and_axis():
     msg = str(exc.value)
     assert "wave1" in msg and "1 Hz" in msg and "axis x" in msg and "max_velocity" in msg
     assert (exc.value.frequency_hz, exc.value.axis) == (pytest.approx(1.0), "x")
-    assert f"max_velocity: {drone_name(exc.value.drone, mp.n_drones)} " in msg and "drone " not in msg
+    assert f"max_velocity: {drone_name(exc.value.drone, mp.n_drones)}: speed " in msg and "drone " not in msg
     # box: the 0.5 Hz z mode amplified 4x leaves a 1.0 m ceiling
     low = sc.Limits(box_min=(-3, -3, 0), box_max=(3, 3, 1.6), max_velocity=50.0, max_acceleration=500.0)
     resp_z = FrequencyResponse([0.5, 1.0], [[1.0, 1.0], [1.0, 1.0], [0.25, 1.0]], [[0.0, 0.0]] * 3)

@@ -258,7 +258,12 @@ def land(allcfs):
     allcfs.startTrajectory(PARTS[0][3], timescale=1.0, reverse=False, relative=True)
     for k in range(len(PARTS)):
         _suffix, start, end, _tid, _offset, hold = PARTS[k]
-        if k + 1 < len(PARTS):
+        if LAND_AT <= end or k + 1 == len(PARTS):
+            # the land command takes over within this part: later parts are never started
+            time_helper.sleep(max(0.0, t_k + hold + (LAND_AT - start) - time_helper.time()))
+            land(allcfs)
+            break
+        else:
             part_end = t_k + hold + (end - start)
             if k >= 1:
                 # Part k flies from the other region; part k + 1 replaces part k - 1.
@@ -271,9 +276,6 @@ def land(allcfs):
             time_helper.sleep(max(0.0, part_end + START_MARGIN - time_helper.time()))
             t_k = time_helper.time()
             allcfs.startTrajectory(PARTS[k + 1][3], timescale=1.0, reverse=False, relative=True)
-        else:
-            time_helper.sleep(max(0.0, t_k + hold + (LAND_AT - start) - time_helper.time()))
-            land(allcfs)
     time_helper.sleep(LAND_DURATION + 0.5)
     return 0
 
