@@ -137,12 +137,19 @@ def plan_and_prove(
     else:
         with planning_executor(scheduler=scheduler, workers=workers) as ex:
             choreo = plan_show(loaded, executor=ex, progress=tick, sync_response=resp, setpoints=path)
-    emit(progress, Stage.PROVE, 0, None)
-    report = choreo.verify()
-    if flown and report.proven:
-        emit(progress, Stage.FLY, 0, None, f"{flown} run(s)")
-        check = fly_verification(choreo, runs=int(flown), seed=seed)
-        report = report.with_flown(check, accepted=accept_flown)
+    # The flights need only the plan: they fly in a second process while the proof runs here, and
+    # count only once the show is proven.
+    pool = ProcessPoolExecutor(max_workers=1) if flown else None
+    try:
+        flight = None if pool is None else pool.submit(fly_verification, choreo, runs=int(flown), seed=seed)
+        emit(progress, Stage.PROVE, 0, None)
+        report = choreo.verify()
+        if flight is not None and report.proven:
+            emit(progress, Stage.FLY, 0, None, f"{flown} run(s)")
+            report = report.with_flown(flight.result(), accepted=accept_flown)
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
     result = PlanResult(show=loaded, choreography=choreo, report=report, response=resp, out=None)
     if out is None:
         return result
