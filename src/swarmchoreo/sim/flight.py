@@ -38,14 +38,16 @@ DEFAULT_DELAY_RANGE = (0.01, 0.04)
 
 
 class _Batch:
-    """Several commands side by side as one reference of their drones: evaluate -> (T, sum N, 3)."""
+    """Commands side by side as one reference of their drones, each ``(command, copies)`` evaluated
+    once and repeated: evaluate -> (T, sum copies x N, 3)."""
 
-    def __init__(self, commands: Sequence[object]) -> None:
+    def __init__(self, commands: Sequence[tuple[object, int]]) -> None:
         self.commands = commands
 
     def evaluate(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
         tt = np.atleast_1d(np.asarray(t, dtype=float))
-        return np.concatenate([np.asarray(c.evaluate(tt, derivative)) for c in self.commands], axis=1)  # type: ignore[attr-defined]
+        return np.concatenate([np.tile(np.asarray(c.evaluate(tt, derivative)), (1, copies, 1))  # type: ignore[attr-defined]
+                               for c, copies in self.commands], axis=1)
 
 
 def _draws(seed: int, runs: int, n: int, variation: float, delay_range: tuple[float, float]
@@ -84,7 +86,7 @@ def fly_verification(
     n = choreo.n_drones
     scales, delays = _draws(int(seed), int(runs), n, float(variation), (lo, hi))
     command = choreo.command()
-    flown = [command] * int(runs) + ([choreo.desired_only()] if baseline else [])
+    flown = [(command, int(runs))] + ([(choreo.desired_only(), 1)] if baseline else [])
     scale = np.concatenate([*scales, scales[:1].reshape(-1, 3)] if baseline else list(scales))
     delay = np.concatenate([*delays, delays[0]] if baseline else list(delays))
     if progress is not None:
