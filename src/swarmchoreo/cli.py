@@ -865,7 +865,8 @@ def _tracking_lines(runs: Sequence[Any]) -> list[str]:
 
 
 def _do_simulate(
-    plan_dir: Path, sync: str | None, response: Path | None, variation: float, seed: int, overwrite: bool
+    plan_dir: Path, sync: str | None, response: Path | None, variation: float, seed: int, overwrite: bool,
+    delay: float = 0.02, log: Path | None = None, noise: float = 0.0,
 ) -> ExitCode:
     from swarmchoreo.core.types import SyncMode
     from swarmchoreo.io.planfile import read_manifest
@@ -882,14 +883,20 @@ def _do_simulate(
             error(f"unknown sync mode {sync!r}: use none, primitives, full or all")
             return ExitCode.INVALID
         modes = [SyncMode.NONE] if mode is SyncMode.NONE else [SyncMode.NONE, mode]
+    for name, value, low in (("--variation", variation, 0.0), ("--delay", delay, 0.0), ("--noise", noise, 0.0)):
+        if not value >= low or value != value:
+            error(f"{name} must be >= {low:g}, got {value:g}")
+            return ExitCode.INVALID
     with _StageProgress() as progress:
         result = simulate(
             plan_dir, modes=modes, response=response, variation=variation, seed=seed, overwrite=overwrite,
-            progress=progress,
+            progress=progress, delay=delay, log=log, noise=noise,
         )
     for line in _tracking_lines(result.runs):
         message(line)
     message(f"wrote the tracking report to {result.out}")
+    if log is not None:
+        message(f"wrote the flight log {log} (learn from it with `swarmchoreo rehearse {plan_dir} --log {log} -o DIR`)")
     return ExitCode.OK
 
 
@@ -910,13 +917,78 @@ def simulate(
     ] = 0.0,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the parameter draws.")] = 0,
     overwrite: Overwrite = False,
+    delay: Annotated[float, typer.Option("--delay", help="Setpoint delay of the simulated drones, s.")] = 0.02,
+    log: Annotated[
+        Path | None,
+        typer.Option("--log", metavar="LOG.csv", help="Also write the flight of the plan's command as a flight log "
+                     "(t, drone, x_d, y_d, z_d = commanded, x, y, z = measured), for `swarmchoreo rehearse`.",
+                     show_default=False),
+    ] = None,
+    noise: Annotated[
+        float, typer.Option("--noise", help="Measurement noise added to the log's positions, m (e.g. 0.001).")
+    ] = 0.0,
 ) -> None:
     """Fly a planned show on the closed-loop Crazyflie simulator and report how well the drones track it.
 
     The plan's own sync mode flies exactly the command its exports write. Writes DIR/simulation/:
     tracking.json, tracking.md and figures (desired vs commanded reference vs actual, like the paper's
     Fig. 7; tracking error over time), and the simulated drones' closest approach."""
-    run(lambda: _do_simulate(plan_dir, sync, response, variation, seed, overwrite))
+    run(lambda: _do_simulate(plan_dir, sync, response, variation, seed, overwrite, delay, log, noise))
+
+
+# -- rehearse ---------------------------------------------------------------------------------------
+def _do_rehearse(plan_dir: Path, log: Path, out: Path, overwrite: bool, gain: float, flown: int,
+                 accept_flown: bool) -> ExitCode:
+    from swarmchoreo.workflows import rehearse
+
+    if not 0 < gain <= 1:
+        error(f"--gain: the learning gain must be in (0, 1], got {gain:g}")
+        return ExitCode.INVALID
+    if flown < 0:
+        error(f"--flown: the number of flown runs must be >= 0, got {flown}")
+        return ExitCode.INVALID
+    with _StageProgress() as progress:
+        result = rehearse(plan_dir, log, out=out, overwrite=overwrite, gain=gain, flown=flown,
+                          accept_flown=accept_flown, progress=progress)
+    r = result.rehearsal
+    worst_before = max((d.worst()[0] for d in r.step.drones), default=0.0)
+    worst_phase = max((d.worst()[1] for d in r.step.drones), default=0.0)
+    rms = [d.rms_error for d in r.tracking]
+    message(f"{log}: {len(r.tracking)} drones, clock offset {r.offset:+.3f} s; RMS tracking error in the log "
+            f"(flown, measured) {100 * min(rms):.1f}-{100 * max(rms):.1f} cm; worst amplitude / phase error "
+            f"{100 * worst_before:.2f} % / {worst_phase:.2f} deg (measured), learned per drone "
+            f"(report in {out / 'rehearsal.md'})")
+    code = _verdict(plan_dir, out, result.report)
+    if code is not ExitCode.OK:
+        return code
+    message(f"rehearsed plan proven safe: {_summary(result.report)}")
+    for exp in result.exports:
+        message(_export_line(exp))
+    message(f"wrote {out} (fly it, log it, and rehearse again to learn more)")
+    return ExitCode.OK
+
+
+@app.command()
+def rehearse(
+    plan_dir: PlanDir,
+    log: Annotated[
+        Path,
+        typer.Option("--log", metavar="LOG.csv", help="Flight log of the plan (t, drone, x_d, y_d, z_d = commanded, "
+                     "x, y, z = measured): from `swarmchoreo simulate --log` or fly.py --log.", show_default=False),
+    ],
+    out: OutDir,
+    overwrite: Overwrite = False,
+    gain: Annotated[float, typer.Option("--gain", help="Learning gain in (0, 1]: 1 learns all the log shows.")] = 1.0,
+    flown: FlownOpt = 4,
+    accept_flown: AcceptFlownOpt = False,
+) -> None:
+    """Learn every drone's command from a flight log of a plan (a rehearsal), prove it, fly it in
+    simulation and write the new plan (and the exports the plan had) to DIR.
+
+    Each drone is identified from the log band by band (primitives and transitions) and its command
+    updated by iterative learning; rehearsing the new plan's own log again converges. Exit 0 safe;
+    2 invalid input (a log with gaps, missing drones, a frozen axis, or of another plan); 3 unsafe."""
+    run(lambda: _do_rehearse(plan_dir, log, out, overwrite, gain, flown, accept_flown))
 
 
 # -- bench ------------------------------------------------------------------------------------------

@@ -97,7 +97,7 @@ def test_read_flight_log_groups_interleaved_drones(tmp_path):
     assert [rec.drone for rec in log.records] == ["cf1", "cf2", "cf3"]
     rec = log.records[1]
     np.testing.assert_allclose(rec.t, records[1][1], atol=1e-6)
-    np.testing.assert_array_equal(rec.desired, records[1][2])
+    np.testing.assert_array_equal(rec.commanded, records[1][2])
     assert rec.lines[0] == line_of(1, 0) and rec.lines[5] == line_of(1, 5)
 
 

@@ -49,7 +49,7 @@ from swarmchoreo.core.types import FloatArray, IntArray, SetpointPath, SyncMode
 from swarmchoreo.planning import TransitionPlan, plan_transition
 from swarmchoreo.primitives.motion import MotionPrimitive
 from swarmchoreo.show import Show
-from swarmchoreo.sync import FrequencyResponse, compensate, compensate_reference, default_response
+from swarmchoreo.sync import FrequencyResponse, ResponseSet, compensate, compensate_reference, default_response
 
 TRACKING_MARGIN = 0.3
 """Transitions, takeoff and landing are planned with the collision ellipsoid grown by this fraction
@@ -421,7 +421,7 @@ def plan_show(
     executor: Executor | None = None,
     progress: Callable[[int, int], None] | None = None,
     seed: int = 0,
-    sync_response: FrequencyResponse | None = None,
+    sync_response: FrequencyResponse | ResponseSet | None = None,
     command_limits: Limits | None = None,
     setpoints: SetpointPath | str = SetpointPath.FULL,
     tracking_margin: float = TRACKING_MARGIN,
@@ -467,7 +467,13 @@ def plan_show(
     compensated: list[MotionPrimitive] | None = None
     if mode is SyncMode.PRIMITIVES:
         assert response is not None
-        compensated = [compensate(mp, response, limits=envelope) for mp in designed]
+        responses = ResponseSet.of(response)
+        if responses.drones:
+            raise CompensationError(
+                f"sync primitives compensates every drone with one response, but the response set has responses for "
+                f"{', '.join(responses.drones)}; per-drone responses compensate with sync: full"
+            )
+        compensated = [compensate(mp, responses.fleet, limits=envelope) for mp in designed]
 
     # The sequence of motions to connect: home (static), primitives..., home (static).
     prims_iter = iter(range(len(designed)))
@@ -599,9 +605,10 @@ def plan_show(
     return desired
 
 
-def with_full_sync(choreo: Choreography, response: FrequencyResponse) -> Choreography:
+def with_full_sync(choreo: Choreography, response: FrequencyResponse | ResponseSet) -> Choreography:
     """``choreo``'s desired motion with sync ``full``: the command is the band-limited inversion of
-    the whole desired show through ``response`` (:data:`FULL_SYNC_MAX_AMPLIFICATION`, hold padding),
+    the whole desired show through ``response`` (a response, or a :class:`~swarmchoreo.sync.ResponseSet`:
+    each drone through its own; :data:`FULL_SYNC_MAX_AMPLIFICATION`, hold padding),
     faded out near the floor (:data:`~swarmchoreo.sync.compensate.FLOOR_FADE`), for the closed loop of
     ``choreo.setpoints``; deterministic. Plans nothing; returns a new choreography. The command is
     proven within ``choreo.command_limits`` by :meth:`Choreography.verify` (the certified engine on the

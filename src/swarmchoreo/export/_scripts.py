@@ -11,19 +11,22 @@ POSE_FREQUENCY_HZ = 10
 #: Argument parsing shared by fly.py and stream.py (``--backend``, ``--dry-run``, ``--skip-position-check``,
 #: ``--unverified-ok``).
 SHARED_ARGS = r'''def parse_args(argv):
-    opts = {"backend": "cpp", "dry_run": False, "skip_position_check": False, "unverified_ok": False}
+    opts = {"backend": "cpp", "dry_run": False, "skip_position_check": False, "unverified_ok": False, "log": None}
     args = list(argv)
     while args:
         arg = args.pop(0)
-        if arg == "--backend" and args:
-            opts["backend"] = args.pop(0)
-        elif arg.startswith("--backend="):
-            opts["backend"] = arg.split("=", 1)[1]
+        if arg in ("--backend", "--log") and args:
+            opts[arg[2:]] = args.pop(0)
+        elif arg.startswith("--backend=") or arg.startswith("--log="):
+            key, value = arg[2:].split("=", 1)
+            opts[key] = value
         elif arg in ("--dry-run", "--skip-position-check", "--unverified-ok"):
             opts[arg[2:].replace("-", "_")] = True
         else:
             raise SystemExit(f"unknown argument {arg!r} (options: --backend cpp|cflib|sim, --dry-run, "
-                             "--skip-position-check, --unverified-ok)")
+                             "--skip-position-check, --unverified-ok, --log LOG.csv)")
+    if opts["log"] is not None and Path(opts["log"]).exists():
+        raise SystemExit(f"--log: {opts['log']} exists; choose a new file (a flight log is never overwritten)")
     if opts["backend"] not in BACKENDS:
         raise SystemExit(f"--backend must be one of {', '.join(BACKENDS)}, got {opts['backend']!r}")
     return opts
@@ -62,6 +65,54 @@ SHARED_CHECK = r'''def check_positions(allcfs, time_helper, backend):
 
 '''
 
+#: The flight-log recorder shared by fly.py and stream.py (``--log LOG.csv``): the layout that
+#: ``swarmchoreo rehearse`` learns from (swarmchoreo.sync.flightlog), written when the show ends.
+SHARED_LOG = r'''LOG_RATE_HZ = @POSE_FREQUENCY@  # samples per second in --log (the /cfXX/pose rate of crazyflies.yaml)
+
+
+class FlightLog:
+    """--log: per sample and drone the show time t (s), the position the drone was commanded (x_d,
+    y_d, z_d: its uploaded trajectory or streamed setpoint, m) and its measured position (x, y, z:
+    the latest /cfXX/pose, m)."""
+
+    def __init__(self, path, allcfs, names, dry_run):
+        self.path, self.names, self.dry_run = Path(path), list(names), dry_run
+        self.cfs = allcfs.crazyfliesByName
+        self.rows = []
+        self.next_t = None
+
+    def due(self, show_t):
+        """Whether a sample is due at show time ``show_t`` (every 1 / LOG_RATE_HZ s of show time)."""
+        if self.next_t is not None and show_t < self.next_t - 1e-6:
+            return False
+        self.next_t = self.after(show_t)
+        return True
+
+    def after(self, show_t):
+        """The first sample time after ``show_t``, on the grid of 1 / LOG_RATE_HZ s of show time."""
+        return (int(show_t * LOG_RATE_HZ + 1e-6) + 1) / LOG_RATE_HZ
+
+    def sample(self, show_t, commanded):
+        for name, cmd in zip(self.names, commanded):
+            measured = cmd if self.dry_run else [float(v) for v in self.cfs[name].get_position()]
+            self.rows.append((show_t, name, *[float(v) for v in cmd], *measured))
+
+    def write(self):
+        part = self.path.with_name(self.path.name + ".part")
+        with open(part, "w") as fh:
+            fh.write("# flight log of @TITLE@: t show time (s); x_d, y_d, z_d the position each drone was "
+                     "commanded (m); x, y, z its measured position (m, /cfXX/pose)"
+                     + (" -- DRY RUN: measured = commanded, nothing flew" if self.dry_run else "") + "\n")
+            fh.write("t,drone,x_d,y_d,z_d,x,y,z\n")
+            for row in self.rows:
+                fh.write(f"{row[0]:.6f},{row[1]}," + ",".join(f"{v:.6f}" for v in row[2:]) + "\n")
+        part.replace(self.path)
+        print(f"wrote the flight log {self.path} ({len(self.rows)} rows): learn from it with "
+              "`swarmchoreo rehearse PLAN_DIR --log " + str(self.path) + " -o NEW_DIR`", file=sys.stderr)
+
+
+'''
+
 FLY_SCRIPT = r'''#!/usr/bin/env python3
 """Fly the choreography @TITLE@ (@N@ drones, @DURATION@ s) with Crazyswarm2's Python API.
 @BANNER@
@@ -95,7 +146,9 @@ The sequence of service calls (every start of every backend flies the plan in ab
  6. all/land (or cfXX/land if the heights differ) to LAND_CLEARANCE above each drone's final
     height, when the planned descent reaches that height; the motors stop when it is done.
 If an upload is not done UPLOAD_MARGIN before it is needed, all drones land at once instead.
-Options: --backend cpp|cflib|sim (default cpp), --dry-run, --skip-position-check, --unverified-ok.
+Options: --backend cpp|cflib|sim (default cpp), --dry-run, --skip-position-check, --unverified-ok,
+--log LOG.csv (record each drone's commanded and measured position at LOG_RATE_HZ while the show
+flies, for `swarmchoreo rehearse`; part boundaries' pauses are left out, so t is show time).
 """
 
 import sys
@@ -183,7 +236,42 @@ class DryRun:
         self.allcfs = DryRun.Server(lambda text: print(f"t={self.timeHelper.now:+9.3f} s  {text}"))
 
 
-@SHARED_ARGS@def load_trajectories(Trajectory):
+@SHARED_ARGS@@SHARED_LOG@def read_pieces(path):
+    """The pieces of a trajectory CSV: (duration, x, y, z coefficients, lowest power first)."""
+    pieces = []
+    for line in Path(path).read_text().splitlines()[1:]:
+        if line.strip():
+            v = [float(c) for c in line.split(",")]
+            pieces.append((v[0], v[1:9], v[9:17], v[17:25]))
+    return pieces
+
+
+def evaluate(pieces, tau):
+    """Position of a piecewise polynomial at ``tau`` s from its start (held after its end)."""
+    for duration, *coefs in pieces:
+        if tau <= duration or (duration, *coefs) == pieces[-1]:
+            u = min(max(tau, 0.0), duration)
+            return [sum(c * u**j for j, c in enumerate(axis)) for axis in coefs]
+        tau -= duration
+    return [0.0, 0.0, 0.0]
+
+
+def wait(time_helper, until, log=None, k=None, t_k=None):
+    """Sleep until ``until``; with a log, sample it meanwhile at its show times while part ``k``
+    (started at ``t_k``) flies (its leading hold and the pause after it are not show time)."""
+    while log is not None and k is not None:
+        _suffix, start, end, _tid, _offset, hold = PARTS[k]
+        show_t = start if log.next_t is None else max(log.next_t, start)
+        wall = t_k + hold + (show_t - start)
+        if show_t > end or wall > until:
+            break
+        time_helper.sleep(max(0.0, wall - time_helper.time()))
+        log.due(show_t)
+        log.sample(show_t, [evaluate(log.pieces[name][k], show_t - start + hold) for name in log.names])
+    time_helper.sleep(max(0.0, until - time_helper.time()))
+
+
+def load_trajectories(Trajectory):
     trajectories = {}
     for name in START_POSITIONS:
         home = Trajectory()
@@ -254,13 +342,26 @@ def land(allcfs):
             allcfs.crazyfliesByName[name].startTrajectory(HOME_HOLD_ID, timescale=1.0, reverse=False, relative=False)
     time_helper.sleep(SETTLE)
 
+    log = None
+    if opts["log"] is not None:
+        log = FlightLog(opts["log"], allcfs, START_POSITIONS, opts["dry_run"])
+        log.pieces = {name: [read_pieces(HERE / (name + part[0] + ".csv")) for part in PARTS]
+                      for name in START_POSITIONS}
+    try:
+        return fly_parts(time_helper, allcfs, trajectories, opts, log)
+    finally:
+        if log is not None:
+            log.write()
+
+
+def fly_parts(time_helper, allcfs, trajectories, opts, log):
     t_k = time_helper.time()
     allcfs.startTrajectory(PARTS[0][3], timescale=1.0, reverse=False, relative=True)
     for k in range(len(PARTS)):
         _suffix, start, end, _tid, _offset, hold = PARTS[k]
         if LAND_AT <= end or k + 1 == len(PARTS):
             # the land command takes over within this part: later parts are never started
-            time_helper.sleep(max(0.0, t_k + hold + (LAND_AT - start) - time_helper.time()))
+            wait(time_helper, t_k + hold + (LAND_AT - start), log, k, t_k)
             land(allcfs)
             break
         else:
@@ -273,7 +374,7 @@ def land(allcfs):
                 land(allcfs)
                 time_helper.sleep(LAND_DURATION + 0.5)
                 return 1
-            time_helper.sleep(max(0.0, part_end + START_MARGIN - time_helper.time()))
+            wait(time_helper, part_end + START_MARGIN, log, k, t_k)
             t_k = time_helper.time()
             allcfs.startTrajectory(PARTS[k + 1][3], timescale=1.0, reverse=False, relative=True)
     time_helper.sleep(LAND_DURATION + 0.5)
@@ -423,7 +524,7 @@ def land(allcfs):
             allcfs.crazyfliesByName[name].land(targetHeight=height, duration=LAND_DURATION)
 
 
-@SHARED_ARGS@@SHARED_CHECK@def stream(swarm, data, opts):
+@SHARED_ARGS@@SHARED_CHECK@@SHARED_LOG@def stream(swarm, data, opts):
     time_helper, allcfs = swarm.timeHelper, swarm.allcfs
     names = [str(n) for n in data["names"]]
     missing = [name for name in names if name not in allcfs.crazyfliesByName]
@@ -447,14 +548,21 @@ def land(allcfs):
     omega = prepare(data["omega"][:last])
     yaw = data["yaw"][:last]
     cfs = [allcfs.crazyfliesByName[name] for name in names]
-    for k in range(last):
-        for d, cf in enumerate(cfs):
-            cf.cmdFullState(pos[k, d], vel[k, d], acc[k, d], float(yaw[k, d]), omega[k, d])
-        time_helper.sleepForRate(RATE_HZ)
-    for cf in cfs:
-        cf.notifySetpointsStop(remainValidMillisecs=100)
-    land(allcfs)
-    time_helper.sleep(LAND_DURATION + 0.5)
+    log = None if opts["log"] is None else FlightLog(opts["log"], allcfs, names, opts["dry_run"])
+    try:
+        for k in range(last):
+            for d, cf in enumerate(cfs):
+                cf.cmdFullState(pos[k, d], vel[k, d], acc[k, d], float(yaw[k, d]), omega[k, d])
+            if log is not None and log.due(float(t[k])):
+                log.sample(float(t[k]), [[float(v) for v in data["position"][k, d]] for d in range(len(names))])
+            time_helper.sleepForRate(RATE_HZ)
+        for cf in cfs:
+            cf.notifySetpointsStop(remainValidMillisecs=100)
+        land(allcfs)
+        time_helper.sleep(LAND_DURATION + 0.5)
+    finally:
+        if log is not None:
+            log.write()
     return 0
 
 
@@ -483,7 +591,8 @@ if __name__ == "__main__":
 def render(template: str, values: dict[str, str]) -> str:
     """``template`` with the shared functions inserted and every ``@NAME@`` token of ``values`` (and
     ``@POSE_FREQUENCY@``) replaced."""
-    text = template.replace("@SHARED_ARGS@", SHARED_ARGS).replace("@SHARED_CHECK@", SHARED_CHECK)
+    text = (template.replace("@SHARED_ARGS@", SHARED_ARGS).replace("@SHARED_CHECK@", SHARED_CHECK)
+            .replace("@SHARED_LOG@", SHARED_LOG))
     for key, value in {"@POSE_FREQUENCY@": str(POSE_FREQUENCY_HZ), **values}.items():
         text = text.replace(key, value)
     return text

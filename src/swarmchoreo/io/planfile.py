@@ -10,7 +10,8 @@ Layout of a plan directory::
                     full the command is the deterministic inversion of the desired motion through
                     ``response.csv``, rebuilt on reading
     show.yaml       a copy of the show file it was planned from
-    response.csv    the frequency response used for synchronization (sync modes other than none)
+    response.csv    the frequency response used for synchronization (sync modes other than none): one
+                    response, or a response per drone and the fleet's (``ResponseSet``)
     music/<song>    a copy of the show's song, when it has ``music:`` (show.yaml is read with it)
     safety.json     the safety proof at planning time (``safety.md`` is the human report)
     figures/        PNG figures
@@ -469,9 +470,9 @@ def read_plan(directory: str | Path, *, response: Any = None) -> Choreography:
     except ChoreoError as exc:
         raise data.error(str(exc)) from None
     if full:  # the command is the deterministic inversion of the desired motion
-        from swarmchoreo.sync import FrequencyResponse
+        from swarmchoreo.sync import ResponseSet
 
-        resp = response if response is not None else FrequencyResponse.from_csv(d / "response.csv")
+        resp = response if response is not None else ResponseSet.from_csv(d / "response.csv")
         choreo = with_full_sync(choreo, resp)
     return choreo
 

@@ -755,10 +755,23 @@ def _draw_assignments(items: list[tuple[str, FloatArray, FloatArray]], limits: L
 
 
 def plot_bode(
-    response: Any, path: str | os.PathLike[str], *, model: bool = True, dpi: float = 100, overwrite: bool = True
+    response: Any,
+    path: str | os.PathLike[str],
+    *,
+    model: bool = True,
+    dpi: float = 100,
+    overwrite: bool = True,
+    title: str = "Closed-loop frequency response",
+    compare: Any = None,
+    compare_label: str = "fleet",
+    estimates: Any = None,
 ) -> Path:
-    """Bode plot PNG of a :class:`~swarmchoreo.sync.FrequencyResponse`: measured gain and phase per axis
-    (markers), and the fitted model (lines) when ``model``; frequencies in Hz, phase in degrees."""
+    """Bode plot PNG of a :class:`~swarmchoreo.sync.FrequencyResponse`: gain in dB and phase in
+    degrees over a logarithmic frequency axis (Hz), one colour per axis: the table (markers and
+    lines; with ``model``, the fitted model as thin lines). ``compare`` (another response, e.g. the
+    fleet's) is drawn dashed as ``compare_label``; ``estimates`` (x, y, z
+    :class:`~swarmchoreo.sync.AxisEstimate` or ``None``, e.g. a rehearsal log's) as hollow markers
+    where they count (weight > 0). ``title`` names it (a drone's name, for a per-drone plot)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -766,32 +779,48 @@ def plot_bode(
     fig = Figure(figsize=(8, 6), dpi=_check_dpi(dpi))
     FigureCanvasAgg(fig)
     ax_gain, ax_phase = fig.subplots(2, 1, sharex=True)
-    freqs = np.asarray(response.frequencies_hz, dtype=float)
-    freqs = np.broadcast_to(freqs, np.shape(response.gain))
     fitted = None
     if model:
         try:
             fitted = response.model if response.model is not None else response.fit_model()
         except Exception:  # a response too sparse to fit still gets its measured points drawn
             fitted = None
+
+    def db(g: Any) -> Any:
+        return 20.0 * np.log10(np.maximum(np.asarray(g, dtype=float), 1e-12))
+
     for axis, (name, color) in enumerate(zip("xyz", ("tab:blue", "tab:orange", "tab:green"), strict=True)):
-        f, g, p = freqs[axis], np.asarray(response.gain[axis]), np.asarray(response.phase[axis])
-        ok = np.isfinite(g)
-        if not np.any(ok):
+        f, g, p = response.measured(axis=axis)
+        if f.size == 0:
             continue
-        ax_gain.plot(f[ok], g[ok], "o", color=color, label=f"{name} measured")
-        ax_phase.plot(f[ok], np.degrees(p[ok]), "o", color=color)
+        ax_gain.plot(f, db(g), "o-", color=color, ms=3.5, lw=1.2, label=f"{name}")
+        ax_phase.plot(f, np.degrees(p), "o-", color=color, ms=3.5, lw=1.2)
+        if compare is not None:
+            fc, gc, pc = compare.measured(axis=axis)
+            if fc.size:
+                ax_gain.plot(fc, db(gc), "--", color=color, lw=0.9, alpha=0.7, label=f"{name} {compare_label}")
+                ax_phase.plot(fc, np.degrees(pc), "--", color=color, lw=0.9, alpha=0.7)
+        if estimates is not None and estimates[axis] is not None:
+            est = estimates[axis]
+            used = np.asarray(est.weight) > 0
+            if np.any(used):
+                h = np.asarray(est.response)[used]
+                ax_gain.plot(np.asarray(est.frequencies_hz)[used], db(np.abs(h)), "o", mfc="none", color=color, ms=6,
+                             label=f"{name} log")
+                ax_phase.plot(np.asarray(est.frequencies_hz)[used], np.degrees(np.unwrap(np.angle(h))), "o",
+                              mfc="none", color=color, ms=6)
         if fitted is not None:
-            fine = np.linspace(f[ok].min(), f[ok].max(), 200)
-            h = np.asarray(fitted.response(fine, axis=axis))
-            ax_gain.plot(fine, np.abs(h), "-", color=color, alpha=0.7, label=f"{name} model")
-            ax_phase.plot(fine, np.degrees(np.unwrap(np.angle(h))), "-", color=color, alpha=0.7)
-    ax_gain.set_ylabel("gain |H|")
-    ax_gain.axhline(1.0, color="0.6", lw=0.8, ls="--")
-    ax_gain.legend(fontsize=8, ncol=3)
-    ax_gain.grid(alpha=0.3)
+            fine = np.geomspace(f.min(), f.max(), 200)
+            hm = np.asarray(fitted.response(fine, axis=axis))
+            ax_gain.plot(fine, db(np.abs(hm)), "-", color=color, alpha=0.4, lw=0.8, label=f"{name} model")
+            ax_phase.plot(fine, np.degrees(np.unwrap(np.angle(hm))), "-", color=color, alpha=0.4, lw=0.8)
+    ax_gain.set_xscale("log")
+    ax_gain.set_ylabel("gain (dB)")
+    ax_gain.axhline(0.0, color="0.6", lw=0.8, ls="--")
+    ax_gain.legend(fontsize=7, ncol=3)
+    ax_gain.grid(alpha=0.3, which="both")
     ax_phase.set_ylabel("phase (deg)")
-    ax_phase.set_xlabel("frequency (Hz)")
-    ax_phase.grid(alpha=0.3)
-    fig.suptitle("Closed-loop frequency response")
+    ax_phase.set_xlabel("frequency (Hz, log scale)")
+    ax_phase.grid(alpha=0.3, which="both")
+    fig.suptitle(title)
     return _save(fig, out)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Literal
 
 import numpy as np
@@ -30,13 +31,14 @@ from numpy.typing import ArrayLike, NDArray
 
 from swarmchoreo.choreography import Choreography
 from swarmchoreo.core.errors import SimulationError
+from swarmchoreo.core.files import atomic_file
 from swarmchoreo.core.jsonio import jsonable as _jsonable
 from swarmchoreo.core.limits import Ellipsoid
 from swarmchoreo.core.neighbours import closest_pairs
 from swarmchoreo.core.types import FloatArray, IntArray, SetpointPath, SyncMode, drone_name
 from swarmchoreo.primitives.motion import MotionPrimitive
 from swarmchoreo.sim.simulate import SimResult, simulate
-from swarmchoreo.sync import fit_phasors
+from swarmchoreo.sync import fit_phasors, write_flight_log
 
 GROUPS = ("primitives", "primitives_settled", "transitions", "show")
 """Error groups of :attr:`ShowSimulation.rms`: primitive segments, primitives after the settle time,
@@ -166,6 +168,28 @@ class ShowSimulation:
             out["commanded"] = self.commanded.tolist()
             out["actual"] = self.actual.tolist()
         return dict(_jsonable(out))
+
+    def write_log(self, path: str | Path, *, noise: float = 0.0, seed: int = 0, overwrite: bool = False) -> Path:
+        """Write this flight as a flight log (:mod:`swarmchoreo.sync.flightlog`): per drone, named as
+        the exports name them, the command it was sent and its simulated position, plus white
+        Gaussian measurement noise of standard deviation ``noise`` m per axis (e.g. 0.001, motion
+        capture), drawn from ``seed``. Atomic; an existing ``path`` only with ``overwrite``."""
+        sigma = float(noise)
+        if not (math.isfinite(sigma) and sigma >= 0):
+            raise SimulationError(f"the measurement noise must be >= 0 m, got {noise!r}")
+        measured = self.actual
+        if sigma > 0:
+            measured = measured + np.random.default_rng(seed).normal(0.0, sigma, measured.shape)
+        n = self.desired_choreography.n_drones
+        comments = [f"swarmchoreo simulate: show {self.name!r}, sync {self.sync.value}, variation "
+                    f"{self.metadata.get('variation')}, seed {self.metadata.get('seed')}, delay "
+                    f"{self.metadata.get('delay')} s, measurement noise {sigma:g} m",
+                    "t: show time (s); x_d, y_d, z_d: the position each drone was commanded (m); "
+                    "x, y, z: its measured position (m)"]
+        with atomic_file(path, overwrite=overwrite) as tmp:
+            write_flight_log(tmp, self.t, [drone_name(d, n) for d in self.drones], self.commanded, measured,
+                             comments=comments)
+        return Path(path)
 
     def __repr__(self) -> str:
         return (f"ShowSimulation(name={self.name!r}, sync={self.sync.value!r}, drones={self.drones.size}, "

@@ -3,8 +3,12 @@
 * :class:`FrequencyResponse` — per-axis gain/phase look-up table (paper), with a fitted
   :class:`ResponseModel` (second order with delay, third order with delay or rational; one
   :class:`AxisModel` per axis) and a CSV round trip.
+* :class:`ResponseSet` — a response per drone name and the fleet's for the others.
 * :func:`identify` — sinusoidal tests on a closed-loop simulator passed in (sync never imports sim);
-  :func:`identify_from_log` — the same from a recorded flight log.
+  :func:`identify_from_log` — the same from a recorded flight log; :func:`identify_drones` — every
+  drone of any flight log (a show rehearsal included), band by band (:mod:`~swarmchoreo.sync.flightlog`
+  reads and writes the logs).
+* :func:`learn` — the iterative learning update of each drone's response from its rehearsal.
 * :func:`compensate` — the paper's amplitude scaling and phase shift of a motion primitive (eq. 7);
   :func:`compensate_reference` — band-limited, non-causal inversion of a whole reference, transitions
   included (:class:`CompensatedReference`).
@@ -21,21 +25,23 @@ from swarmchoreo.sync.compensate import (
     compensation_factors,
     inverse_filter,
 )
+from swarmchoreo.sync.flightlog import LOG_COLUMNS, DroneRecord, FlightLog, read_flight_log, write_flight_log
 from swarmchoreo.sync.identify import (
     DEFAULT_FREQUENCIES_HZ,
-    LOG_COLUMNS,
-    DroneRecord,
-    FlightLog,
+    AxisEstimate,
+    DroneEstimate,
     SineTestReference,
     default_amplitudes,
     estimate_frequency,
     fit_phasors,
     identify,
+    identify_drones,
     identify_from_log,
-    read_flight_log,
 )
+from swarmchoreo.sync.learn import BandUpdate, DroneUpdate, LearningStep, learn
 from swarmchoreo.sync.model import MODEL_KINDS, AxisModel, ResponseModel
-from swarmchoreo.sync.response import AXES, CSV_COLUMNS, FrequencyResponse, TableModel, unwrap_phase
+from swarmchoreo.sync.response import AXES, CSV_COLUMNS, FLEET, FrequencyResponse, TableModel, unwrap_phase
+from swarmchoreo.sync.response_set import ResponseSet
 
 
 def default_response(drone: str = "cf2x_L250", setpoints: SetpointPath | str = SetpointPath.FULL) -> FrequencyResponse:
@@ -60,14 +66,21 @@ __all__ = [
     "AXES",
     "CSV_COLUMNS",
     "DEFAULT_FREQUENCIES_HZ",
+    "FLEET",
     "LOG_COLUMNS",
     "MODEL_KINDS",
+    "AxisEstimate",
     "AxisModel",
+    "BandUpdate",
     "CompensatedReference",
+    "DroneEstimate",
     "DroneRecord",
+    "DroneUpdate",
     "FlightLog",
     "FrequencyResponse",
+    "LearningStep",
     "ResponseModel",
+    "ResponseSet",
     "SineTestReference",
     "TableModel",
     "compensate",
@@ -78,8 +91,11 @@ __all__ = [
     "estimate_frequency",
     "fit_phasors",
     "identify",
+    "identify_drones",
     "identify_from_log",
     "inverse_filter",
+    "learn",
     "read_flight_log",
     "unwrap_phase",
+    "write_flight_log",
 ]

@@ -15,13 +15,14 @@ Row = tuple[int, dict[str, str], dict[str, float]]
 """(line number, text fields by column, finite numeric fields by column)."""
 
 
-def read_table(path: str | Path, columns: Sequence[str], *, numeric: Sequence[str], what: str) -> tuple[
-    list[Row], list[str]
-]:
+def read_table(
+    path: str | Path, columns: Sequence[str], *, numeric: Sequence[str], what: str, optional: Sequence[str] = ()
+) -> tuple[list[Row], list[str]]:
     """Read ``path``: returns its data rows and its comment lines (without ``#``).
 
-    ``columns`` must all appear in the header; ``numeric`` ones must parse as finite floats. ``what``
-    names the file's kind in messages (e.g. "flight log")."""
+    ``columns`` must all appear in the header; ``optional`` ones are read when they do (text, absent
+    from the rows' fields otherwise); ``numeric`` ones must parse as finite floats. ``what`` names the
+    file's kind in messages (e.g. "flight log")."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
@@ -49,7 +50,7 @@ def read_table(path: str | Path, columns: Sequence[str], *, numeric: Sequence[st
                     f"{p}:{lineno}: missing column(s) {', '.join(missing)} in the header "
                     f"(need {', '.join(columns)}; got {', '.join(fields)})"
                 )
-            cols = {c: header.index(c) for c in columns}
+            cols = {c: header.index(c) for c in (*columns, *optional) if c in header}
             continue
         if len(fields) != len(header):
             raise LogFormatError(f"{p}:{lineno}: expected {len(header)} fields, got {len(fields)}")

@@ -33,9 +33,10 @@ from scipy.interpolate import BSpline, make_interp_spline
 from swarmchoreo.core.errors import ChoreoError, CompensationError
 from swarmchoreo.core.limits import GRAVITY, Limits
 from swarmchoreo.core.proof import ViolationKind, check_trajectory
-from swarmchoreo.core.types import FloatArray, drone_name
+from swarmchoreo.core.types import FloatArray, drone_name, drone_names
 from swarmchoreo.primitives import MotionPrimitive
 from swarmchoreo.sync.response import AXES, FrequencyResponse, ResponseModel, TableModel, parse_axes
+from swarmchoreo.sync.response_set import ResponseSet
 
 _TOL = 1e-9
 COMMAND_BOX_TOLERANCE = 1e-3
@@ -232,7 +233,8 @@ class CompensatedReference:
     on the padded span ``[span[0], span[1]]`` (``[t_start - pad, t_end + pad]``) in absolute show
     time; outside it raises :class:`CompensationError`. Attributes: ``t_start``, ``t_end`` (s), ``span``,
     ``rate_hz`` (sample rate of the spline knots), ``bandwidth_hz``, ``rolloff_hz``, ``model`` (the
-    :class:`ResponseModel` or :class:`TableModel` inverted), ``axes`` (compensated axis indices),
+    :class:`ResponseModel` or :class:`TableModel` inverted, the fleet's), ``responses`` (the
+    :class:`~swarmchoreo.sync.ResponseSet` inverted, ``None`` for a ``model``), ``axes`` (compensated axis indices),
     ``n_drones``, and over the
     samples in ``[t_start, t_end]``: ``peak_speed`` and ``peak_acceleration`` (N,) (m/s, m/s^2) and
     ``max_correction`` (N,), the largest distance between compensated and original position (m).
@@ -256,8 +258,10 @@ class CompensatedReference:
         peak_speed: FloatArray,
         peak_acceleration: FloatArray,
         max_correction: FloatArray,
+        responses: ResponseSet | None = None,
     ) -> None:
         self._spline = spline
+        self.responses = responses
         self.t_start = float(t_start)
         self.t_end = float(t_end)
         self.span = (float(span[0]), float(span[1]))
@@ -381,7 +385,7 @@ class ReferenceWindow:
 
 def compensate_reference(
     reference: Reference,
-    response: FrequencyResponse,
+    response: FrequencyResponse | ResponseSet,
     *,
     t_start: float,
     t_end: float,
@@ -403,7 +407,10 @@ def compensate_reference(
     ``reference.evaluate(t (T,), derivative=0)`` must give (T, N, 3) positions (m) at absolute show
     times (s). The inverted model is ``model`` (e.g. ``response.resolved_model()``, a fitted
     :class:`ResponseModel`), by default the measured table itself (:class:`TableModel`: linear
-    interpolation, as the paper compensates, anchored at ``H(0) = 1``).
+    interpolation, as the paper compensates, anchored at ``H(0) = 1``). With a
+    :class:`~swarmchoreo.sync.ResponseSet`, drone ``n`` (named ``cf01``, ... in drone order) is
+    inverted through its own response (the fleet's when it has none; ``model``, when given, for all)
+    and commanded against its steady offset, and the band is the one every drone's table covers.
     ``bandwidth_hz`` is where the raised-cosine roll-off of width ``rolloff_hz`` starts; by default the
     lowest of the highest measured frequencies of the compensated axes (minus ``rolloff_hz`` for the
     table, so the roll-off ends where the measurements do), lowered to below the first
@@ -442,29 +449,35 @@ def compensate_reference(
     if isinstance(chunk, bool) or not isinstance(chunk, (int, np.integer)) or chunk < 1:
         raise CompensationError(f"chunk must be a positive integer, got {chunk!r}")
     ax = parse_axes(axes)
-    mdl = model if model is not None else TableModel(response)
-    for i in ax:
-        if not np.isfinite(mdl.gain[i]):
-            raise CompensationError(f"the response model has no parameters for axis {AXES[i]}; "
-                                    f"measure it or pass axes without it")
+    responses = ResponseSet.of(response)
+    # one model per distinct response (the fleet's first): drones share their response's model
+    distinct: list[FrequencyResponse] = [responses.fleet, *responses.drones.values()]
+    models: list[ResponseModel | TableModel] = [model] if model is not None else [TableModel(r) for r in distinct]
+    for mdl in models:
+        for i in ax:
+            if not np.isfinite(mdl.gain[i]):
+                raise CompensationError(f"the response model has no parameters for axis {AXES[i]}; "
+                                        f"measure it or pass axes without it")
     if bandwidth_hz is None:
-        highs = []
-        for i in ax:
-            if i in response.measured_axes:
-                highs.append(response.frequency_range(axis=i)[1])
-            elif np.isfinite(mdl.fitted_range_hz[i, 1]):
-                highs.append(float(mdl.fitted_range_hz[i, 1]))
-            else:
-                raise CompensationError(f"axis {AXES[i]} has no measured range: pass bandwidth_hz")
-        bw = float(min(highs))
-        if isinstance(mdl, TableModel):
-            bw -= rolloff_hz  # the roll-off ends at the table's top: nothing is extrapolated
+        bw = math.inf
+        for resp, mdl in zip(distinct if model is None else [responses.fleet], models, strict=True):
+            highs = []
+            for i in ax:
+                if i in resp.measured_axes:
+                    highs.append(resp.frequency_range(axis=i)[1])
+                elif np.isfinite(mdl.fitted_range_hz[i, 1]):
+                    highs.append(float(mdl.fitted_range_hz[i, 1]))
+                else:
+                    raise CompensationError(f"axis {AXES[i]} has no measured range: pass bandwidth_hz")
+            bw = min(bw, float(min(highs)) - (rolloff_hz if isinstance(mdl, TableModel) else 0.0))
+            # (the table's roll-off ends at its top: nothing is extrapolated)
         # keep the amplification 1 / |H| below max_amplification inside the band
-        for i in ax:
-            fgrid = np.linspace(0.0, bw, max(2, math.ceil(bw / 1e-3) + 1))
-            weak = np.nonzero(np.abs(mdl.response(fgrid, axis=i)) < 1.0 / max_amplification)[0]
-            if weak.size:
-                bw = min(bw, float(fgrid[max(int(weak[0]) - 1, 0)]))
+        for mdl in models:
+            for i in ax:
+                fgrid = np.linspace(0.0, bw, max(2, math.ceil(bw / 1e-3) + 1))
+                weak = np.nonzero(np.abs(mdl.response(fgrid, axis=i)) < 1.0 / max_amplification)[0]
+                if weak.size:
+                    bw = min(bw, float(fgrid[max(int(weak[0]) - 1, 0)]))
         if bw <= 0:
             raise CompensationError(f"the model gain is below 1/max_amplification = {1 / max_amplification:g} "
                                     "at every frequency: pass bandwidth_hz")
@@ -472,13 +485,14 @@ def compensate_reference(
         bw = float(bandwidth_hz)
     if not math.isfinite(bw) or bw <= 0:
         raise CompensationError(f"bandwidth_hz must be > 0, got {bandwidth_hz}")
-    if isinstance(mdl, TableModel):
-        top = float(np.min(mdl.fitted_range_hz[list(ax), 1]))
-        if bw + rolloff_hz > top * (1 + 1e-9):
-            raise CompensationError(
-                f"bandwidth_hz + rolloff_hz = {bw + rolloff_hz:g} Hz reaches above the highest measured frequency "
-                f"{top:g} Hz; lower them or pass a fitted model (model=response.resolved_model())"
-            )
+    for mdl in models:
+        if isinstance(mdl, TableModel):
+            top = float(np.min(mdl.fitted_range_hz[list(ax), 1]))
+            if bw + rolloff_hz > top * (1 + 1e-9):
+                raise CompensationError(
+                    f"bandwidth_hz + rolloff_hz = {bw + rolloff_hz:g} Hz reaches above the highest measured "
+                    f"frequency {top:g} Hz; lower them or pass a fitted model (model=response.resolved_model())"
+                )
     if 2.0 * (bw + rolloff_hz) >= rate_hz:
         raise CompensationError(
             f"rate_hz {rate_hz:g} must exceed twice bandwidth_hz + rolloff_hz = {2 * (bw + rolloff_hz):g} Hz"
@@ -517,13 +531,22 @@ def compensate_reference(
 
     freqs = rfftfreq(n_total, dt)
     y = x.copy()
+    if model is not None:
+        groups = [(models[0], np.arange(n_drones))]
+    else:  # the drones of each distinct response, in drone order
+        own = responses.in_drone_order(n_drones)
+        which = np.array([next(k for k, r in enumerate(distinct) if r is resp) for resp in own], dtype=np.intp)
+        groups = [(mdl, np.nonzero(which == k)[0]) for k, mdl in enumerate(models) if np.any(which == k)]
     for i in ax:
-        filt = inverse_filter(mdl, freqs, axis=i, bandwidth_hz=bw, rolloff_hz=rolloff_hz)[:, None]
-        for c0 in range(0, n_drones, int(chunk)):
-            sl = slice(c0, min(n_drones, c0 + int(chunk)))
-            y[:, sl, i] = irfft(rfft(x[:, sl, i], axis=0) * filt, n_total, axis=0)
+        for mdl, members in groups:
+            filt = inverse_filter(mdl, freqs, axis=i, bandwidth_hz=bw, rolloff_hz=rolloff_hz)[:, None]
+            for c0 in range(0, members.size, int(chunk)):
+                sl = members[c0 : c0 + int(chunk)]
+                y[:, sl, i] = irfft(rfft(x[:, sl, i], axis=0) * filt, n_total, axis=0)
     if not np.all(np.isfinite(y)):
         raise CompensationError("the compensated reference is not finite (model response too small in band?)")
+    if model is None and responses.offsets:  # each drone's steady offset, countered
+        y -= np.array([responses.offset(name) for name in drone_names(n_drones)])[None, :, :]
     if floor is not None:
         low, high = FLOOR_FADE
         weight = _smooth_step((x[..., 2] - float(floor) - low) / (high - low))[..., None]
@@ -543,9 +566,10 @@ def compensate_reference(
     accel = np.linalg.norm(acc, axis=-1)
     result = CompensatedReference(
         spline=spline, t_start=t_start, t_end=t_end, span=(float(grid[0]), float(grid[-1])), rate_hz=rate_hz,
-        bandwidth_hz=bw, rolloff_hz=rolloff_hz, model=mdl, axes=ax, n_drones=n_drones,
+        bandwidth_hz=bw, rolloff_hz=rolloff_hz, model=models[0], axes=ax, n_drones=n_drones,
         peak_speed=speed.max(axis=0), peak_acceleration=accel.max(axis=0),
         max_correction=np.linalg.norm(pos - orig, axis=-1).max(axis=0),
+        responses=responses if model is None else None,
     )
     if limits is not None:
         _check_samples(tg, pos, speed, accel, acc, limits)

@@ -13,19 +13,14 @@ desired and to the actual position of the excited axis over whole cycles after a
 response is the ratio of the two complex amplitudes. Phases are unwrapped over frequency with the
 lowest frequency in (-3 pi/2, pi/2].
 
-Flight-log CSV layout (long format, one row per drone and sample): optional comment lines starting
-with ``#``, a header naming at least the columns ``t, drone, x_d, y_d, z_d, x, y, z`` (any order,
-case-insensitive; other columns are ignored), then rows with ``t`` absolute time (s), ``drone`` an
-identifier (any text), ``x_d, y_d, z_d`` the desired (commanded) position (m) and ``x, y, z`` the
-measured position (m). Rows of different drones may be interleaved; each drone's rows must be in
-strictly increasing time, regularly sampled (every step within 10 % of the median step, none longer
-than 3 times the median) and cover at least 2 full cycles of the excited frequency after ``settle``.
+Flight logs are read by :mod:`swarmchoreo.sync.flightlog`; a sine-test log must cover at least 2
+full cycles of the excited frequency after ``settle``.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -37,15 +32,13 @@ from scipy.optimize import minimize_scalar
 
 from swarmchoreo.core.errors import CompensationError, LogFormatError, SimulationError
 from swarmchoreo.core.types import FloatArray
-from swarmchoreo.sync._table import read_table
+from swarmchoreo.sync.flightlog import FlightLog, read_flight_log
 from swarmchoreo.sync.response import AXES, FrequencyResponse, parse_axes, unwrap_phase
 
 DEFAULT_FREQUENCIES_HZ: tuple[float, ...] = (0.2, 0.3, 0.4, 0.5, 0.6, 0.75, 0.9, 1.0, 1.25, 1.5, 1.75, 2.0)
 """Default identification grid (Hz): dense enough that the phase changes by well under 180 degrees
 between neighbours, so it unwraps reliably."""
 
-LOG_COLUMNS: tuple[str, ...] = ("t", "drone", "x_d", "y_d", "z_d", "x", "y", "z")
-"""Required columns of a flight-log CSV."""
 
 # Coefficients of the degree-9 smooth step p(u) = u^5 (126 - 420 u + 540 u^2 - 315 u^3 + 70 u^4), lowest
 # power first: p(0) = 0, p(1) = 1, derivatives 1..4 vanish at both ends.
@@ -313,90 +306,6 @@ def identify(
     return FrequencyResponse(f, gain, phase, source=source)
 
 
-# --------------------------------------------------------------------------------------------------
-# Flight logs
-# --------------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class DroneRecord:
-    """One drone's samples from a flight log: ``t`` (K,) s, ``desired`` and ``actual`` (K, 3) m and
-    ``lines`` (K,) the 1-based file line of each sample."""
-
-    drone: str
-    t: FloatArray
-    desired: FloatArray
-    actual: FloatArray
-    lines: NDArray[np.intp]
-
-
-@dataclass(frozen=True)
-class FlightLog:
-    """A parsed flight log: the file ``path`` and one :class:`DroneRecord` per drone in order of first
-    appearance."""
-
-    path: str
-    records: tuple[DroneRecord, ...]
-
-
-def read_flight_log(
-    path: str | Path, *, max_jitter: float = 0.1, max_gap: float = 3.0, min_samples: int = 8
-) -> FlightLog:
-    """Parse and validate a flight-log CSV (layout in the module docstring).
-
-    Raises :class:`LogFormatError` naming the file, the line and the problem for: a missing file,
-    missing columns, a wrong number of fields, a non-numeric or non-finite (NaN, inf) value, time that
-    does not strictly increase per drone, a step longer than ``max_gap`` times the median step (a gap),
-    a step deviating from the median by more than ``max_jitter`` times it (irregular sampling) and a
-    drone with fewer than ``min_samples`` samples.
-    """
-    p = Path(path)
-    numeric = [c for c in LOG_COLUMNS if c != "drone"]
-    table, _ = read_table(p, LOG_COLUMNS, numeric=numeric, what="flight log")
-    rows: dict[str, list[tuple[int, list[float]]]] = {}
-    for lineno, texts, values in table:
-        rows.setdefault(texts["drone"], []).append((lineno, [values[c] for c in numeric]))
-
-    records = []
-    for drone, samples in rows.items():
-        lines = np.array([s[0] for s in samples], dtype=np.intp)
-        data = np.array([s[1] for s in samples], dtype=float)
-        t = data[:, 0]
-        dt = np.diff(t)
-        back = np.nonzero(dt <= 0)[0]
-        if back.size:
-            k = int(back[0])
-            raise LogFormatError(
-                f"{p}:{lines[k + 1]}: time is not increasing for drone {drone}: t={t[k + 1]:g} s after "
-                f"t={t[k]:g} s on line {lines[k]}"
-            )
-        if t.size < min_samples:
-            raise LogFormatError(
-                f"{p}:{lines[0]}-{lines[-1]}: drone {drone} has only {t.size} samples (need >= {min_samples})"
-            )
-        med = float(np.median(dt))
-        gaps = np.nonzero(dt > max_gap * med)[0]
-        if gaps.size:
-            k = int(gaps[0])
-            raise LogFormatError(
-                f"{p}:{lines[k + 1]}: gap in the record of drone {drone}: {dt[k]:.6g} s between t={t[k]:g} s "
-                f"(line {lines[k]}) and t={t[k + 1]:g} s, more than {max_gap:g} x the median step {med:.6g} s"
-            )
-        jitter = np.nonzero(np.abs(dt - med) > max_jitter * med)[0]
-        if jitter.size:
-            k = int(jitter[0])
-            raise LogFormatError(
-                f"{p}:{lines[k + 1]}: irregular sampling for drone {drone}: step {dt[k]:.6g} s from line "
-                f"{lines[k]} differs from the median step {med:.6g} s by more than {100 * max_jitter:g} %"
-            )
-        for arr in (t, lines):
-            arr.setflags(write=False)
-        desired = data[:, 1:4].copy()
-        actual = data[:, 4:7].copy()
-        desired.setflags(write=False)
-        actual.setflags(write=False)
-        records.append(DroneRecord(drone=drone, t=t.copy(), desired=desired, actual=actual, lines=lines))
-    return FlightLog(path=str(p), records=tuple(records))
-
-
 def estimate_frequency(t: FloatArray, y: FloatArray) -> float:
     """Dominant frequency (Hz) of a regularly sampled signal ``y`` (K,) at times ``t`` (K,) s: the peak
     of the Hann-windowed, zero-padded FFT, refined by minimizing the residual of a least-squares sinusoid
@@ -460,7 +369,7 @@ def identify_from_log(
             )
         ts = rec.t[sel]
         for i in ax:
-            yd, ya = rec.desired[sel, i], rec.actual[sel, i]
+            yd, ya = rec.commanded[sel, i], rec.measured[sel, i]
             if float(np.ptp(yd)) < min_amplitude:
                 continue
             if given is None:
@@ -514,3 +423,155 @@ def identify_from_log(
         ok = ~np.isnan(phase[i])
         phase[i, ok] = unwrap_phase(phase[i, ok])
     return FrequencyResponse(grid, gain, phase, source=p)
+
+
+# --------------------------------------------------------------------------------------------------
+# Per-drone identification from any flight log
+# --------------------------------------------------------------------------------------------------
+WEIGHT_ERRORS = (0.01, 0.05)
+"""Relative standard errors of a band's estimate at and above which it counts fully (weight 1) and
+not at all (weight 0), linearly in between: the learning update trusts an estimate by its noise."""
+
+
+@dataclass(frozen=True)
+class AxisEstimate:
+    """One drone's closed-loop response on one axis, estimated from a flight log band by band.
+
+    Per band ``k``: ``frequencies_hz[k]``, the input-energy centroid of the band (where the estimate
+    stands), ``response[k]`` the complex ``H = sum Y conj(U) / sum |U|^2`` over the band's FFT bins
+    (``U`` commanded, ``Y`` measured), ``rel_error[k]`` its relative standard error (from the
+    residual ``Y - H U`` in the band: noise, non-linearity, the response's change across the band)
+    and ``weight[k]`` in [0, 1] from it (:data:`WEIGHT_ERRORS`; 0: the log does not excite the band
+    enough to say). ``amplitude[k]`` is the commanded amplitude in the band (m)."""
+
+    frequencies_hz: FloatArray
+    response: NDArray[np.complex128]
+    rel_error: FloatArray
+    weight: FloatArray
+    amplitude: FloatArray
+
+    @property
+    def used(self) -> NDArray[np.bool_]:
+        """Bands whose estimate counts (weight > 0)."""
+        return np.asarray(self.weight > 0)
+
+
+@dataclass(frozen=True)
+class DroneEstimate:
+    """The estimates of one drone (``axes``: x, y, z, ``None`` for an axis the log does not move),
+    from ``samples`` samples over ``seconds`` s on lines ``lines`` of the log."""
+
+    drone: str
+    axes: tuple[AxisEstimate | None, AxisEstimate | None, AxisEstimate | None]
+    samples: int
+    seconds: float
+    lines: tuple[int, int]
+
+
+def frequency_bands(grid_hz: ArrayLike) -> FloatArray:
+    """Band edges (K + 1,) around the frequencies ``grid_hz`` (K,) Hz: midpoints between neighbours,
+    the outer bands as wide as their inner halves."""
+    g = _check_frequencies(grid_hz)
+    if g.size == 1:
+        return np.array([g[0] / 2, g[0] * 1.5])
+    mid = (g[1:] + g[:-1]) / 2
+    return np.concatenate([[max(g[0] - (mid[0] - g[0]), g[0] / 2)], mid, [g[-1] + (g[-1] - mid[-1])]])
+
+
+def estimate_bands(
+    t: FloatArray, commanded: FloatArray, measured: FloatArray, edges: FloatArray, *, min_bins: int = 3
+) -> AxisEstimate:
+    """:class:`AxisEstimate` of one axis from regularly sampled ``commanded`` (the input: what was
+    commanded, or any reference) and ``measured`` (K,) positions at ``t`` (K,) s, over the bands
+    between ``edges`` (B + 1,) Hz.
+
+    The ratio of spectra over the whole record: each signal less the straight line through its end
+    values (their means over half a second; a drone at rest on its pad at both ends of a show: no
+    window is needed), transformed by
+    FFT, and per band the least-squares ratio of the measured to the commanded bins. Bands with
+    fewer than ``min_bins`` bins get weight 0."""
+    dt = float(np.median(np.diff(t)))
+    k = t.size
+
+    edge = max(1, min(k // 10, round(0.5 / dt)))  # end values: means over half a second (noise)
+
+    def detrended(y: FloatArray) -> FloatArray:
+        u = np.linspace(0.0, 1.0, k)
+        first, last = float(np.mean(y[:edge])), float(np.mean(y[-edge:]))
+        return np.asarray(y - (first + (last - first) * u))
+
+    u_f = rfft(detrended(commanded))
+    y_f = rfft(detrended(measured))
+    freqs = rfftfreq(k, dt)
+    n_bands = edges.size - 1
+    fc = (edges[:-1] + edges[1:]) / 2
+    resp = np.zeros(n_bands, dtype=complex)
+    rel = np.full(n_bands, np.inf)
+    amp = np.zeros(n_bands)
+    for b in range(n_bands):
+        sel = (freqs >= edges[b]) & (freqs < edges[b + 1])
+        if np.count_nonzero(sel) < min_bins:
+            continue
+        ub, yb = u_f[sel], y_f[sel]
+        energy = float(np.sum(np.abs(ub) ** 2))
+        amp[b] = 2.0 * math.sqrt(energy) / k
+        if energy <= 0:
+            continue
+        h = complex(np.sum(yb * np.conj(ub)) / energy)
+        fc[b] = float(np.sum(freqs[sel] * np.abs(ub) ** 2) / energy)
+        resid = float(np.sum(np.abs(yb - h * ub) ** 2)) / max(int(np.count_nonzero(sel)) - 1, 1)
+        resp[b] = h
+        rel[b] = math.sqrt(resid / energy) / max(abs(h), 1e-12)
+    lo, hi = WEIGHT_ERRORS
+    weight = np.clip((hi - rel) / (hi - lo), 0.0, 1.0)
+    weight[~np.isfinite(rel)] = 0.0
+    return AxisEstimate(frequencies_hz=fc, response=resp, rel_error=rel, weight=weight, amplitude=amp)
+
+
+def identify_drones(
+    log: FlightLog,
+    *,
+    grid_hz: ArrayLike,
+    drones: Sequence[str] | None = None,
+    min_motion: float = 0.01,
+    against: Mapping[str, FloatArray] | None = None,
+) -> tuple[DroneEstimate, ...]:
+    """Identify every drone of ``log`` (or the named ``drones``, in that order) axis by axis on the
+    bands around ``grid_hz`` (:func:`frequency_bands`, :func:`estimate_bands`), from what each was
+    commanded and where it was measured: the show's primitives excite their modes, its transitions
+    the frequencies between, and a band neither excites gets weight 0. With ``against`` (drone name
+    -> (K, 3) positions at the record's samples, e.g. the desired motion) the measured positions are
+    related to those instead of the commanded ones (the tracking ratio).
+
+    Raises :class:`LogFormatError` naming the file and lines for a drone the log lacks, and for a
+    measured axis that stays constant (within ``min_motion`` m) while the command moves it by more
+    (a drone that did not fly, or a frozen motion-capture channel): never a silent wrong estimate.
+    An axis whose command stays within ``min_motion`` has no estimate (``None``)."""
+    edges = frequency_bands(grid_hz)
+    wanted = [r.drone for r in log.records] if drones is None else list(drones)
+    out = []
+    for name in wanted:
+        rec = log.record(name)
+        if rec is None:
+            have = ", ".join(r.drone for r in log.records[:6]) + (" ..." if len(log.records) > 6 else "")
+            raise LogFormatError(f"{log.path}: the log has no record of drone {name} (it has {have})")
+        where = f"{log.path}:{rec.lines[0]}-{rec.lines[-1]}"
+        axes: list[AxisEstimate | None] = []
+        inputs = rec.commanded if against is None else np.asarray(against[name], dtype=float)
+        if inputs.shape != rec.commanded.shape:
+            raise LogFormatError(f"{where}: {inputs.shape} positions to relate drone {name}'s to, expected "
+                                 f"{rec.commanded.shape}")
+        for i in range(3):
+            u, y = inputs[:, i], rec.measured[:, i]
+            if float(np.ptp(u)) < min_motion:
+                axes.append(None)
+                continue
+            if float(np.ptp(y)) < min_motion:
+                raise LogFormatError(
+                    f"{where}: the measured {AXES[i]} of drone {name} stays within {min_motion:g} m while its command "
+                    f"moves {float(np.ptp(u)):.3g} m: the drone did not fly or its position was not measured"
+                )
+            axes.append(estimate_bands(rec.t, u, y, edges))
+        out.append(DroneEstimate(drone=name, axes=(axes[0], axes[1], axes[2]), samples=int(rec.t.size),
+                                 seconds=float(rec.t[-1] - rec.t[0]), lines=(int(rec.lines[0]), int(rec.lines[-1]))))
+    return tuple(out)

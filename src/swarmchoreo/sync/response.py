@@ -40,6 +40,8 @@ CSV_COLUMNS: tuple[str, str, str, str] = ("axis", "frequency_hz", "gain", "phase
 """Columns of the frequency-response CSV file."""
 
 _RANGE_TOL = 1e-9  # relative tolerance on the measured frequency range
+FLEET = "fleet"
+"""The ``drone`` value of a response file's fleet rows (an empty field means the same)."""
 
 
 def parse_axes(axes: str | ArrayLike) -> tuple[int, ...]:
@@ -309,35 +311,52 @@ class FrequencyResponse:
 
         Raises :class:`LogFormatError` naming the file and line for a missing file, a missing or
         unknown column, a non-numeric, non-finite, negative or duplicate value; and for an empty table.
+        A file with per-drone rows (a ``drone`` column naming drones) is a response set: read it with
+        :meth:`swarmchoreo.sync.ResponseSet.from_csv`.
         """
         p = Path(path)
-        table, comments = read_table(p, CSV_COLUMNS, numeric=CSV_COLUMNS[1:], what="frequency response file")
-        source = next((c[len("source:"):].strip() for c in comments if c.startswith("source:")), "")
-        points: dict[int, dict[float, tuple[float, float, int]]] = {0: {}, 1: {}, 2: {}}
-        for lineno, texts, values in table:
-            name = texts["axis"].lower()
-            if name not in AXES:
-                raise LogFormatError(f"{p}:{lineno}: axis must be x, y or z, got {texts['axis']!r}")
-            f, g, ph = (values[c] for c in CSV_COLUMNS[1:])
-            if f <= 0:
-                raise LogFormatError(f"{p}:{lineno}: frequency_hz must be > 0, got {f:g}")
-            if g < 0:
-                raise LogFormatError(f"{p}:{lineno}: gain must be >= 0, got {g:g}")
-            i = AXES.index(name)
-            if f in points[i]:
-                raise LogFormatError(
-                    f"{p}:{lineno}: duplicate point for axis {name} at {f:g} Hz (first on line {points[i][f][2]})"
-                )
-            points[i][f] = (g, ph, lineno)
-        grid = np.array(sorted({f for d in points.values() for f in d}), dtype=float)
-        gain = np.full((3, grid.size), np.nan)
-        phase = np.full((3, grid.size), np.nan)
-        for i in range(3):
-            for f, (g, ph, _) in points[i].items():
-                k = int(np.searchsorted(grid, f))
-                gain[i, k] = g
-                phase[i, k] = ph
-        return cls(grid, gain, phase, source=source or str(p))
+        table, comments = read_table(p, CSV_COLUMNS, numeric=CSV_COLUMNS[1:], what="frequency response file",
+                                     optional=("drone",))
+        per_drone = [(lineno, texts["drone"]) for lineno, texts, _ in table if (texts.get("drone") or FLEET) != FLEET]
+        if per_drone:
+            lineno, name = per_drone[0]
+            raise LogFormatError(f"{p}:{lineno}: a row for drone {name!r}: this is a per-drone response set, not "
+                                 "one response (read it with ResponseSet.from_csv)")
+        return response_from_rows(p, table, comments)
+
+
+def response_from_rows(p: Path, table: list[Any], comments: list[str]) -> FrequencyResponse:
+    """The :class:`FrequencyResponse` of CSV rows read by ``read_table`` from ``p`` (one response's rows)."""
+    source = next((c[len("source:"):].strip() for c in comments if c.startswith("source:")), "")
+    points: dict[int, dict[float, tuple[float, float, int]]] = {0: {}, 1: {}, 2: {}}
+    for lineno, texts, values in table:
+        name = texts["axis"].lower()
+        if name not in AXES:
+            raise LogFormatError(f"{p}:{lineno}: axis must be x, y or z, got {texts['axis']!r}")
+        f, g, ph = (values[c] for c in CSV_COLUMNS[1:])
+        if f <= 0:
+            raise LogFormatError(f"{p}:{lineno}: frequency_hz must be > 0, got {f:g}")
+        if g < 0:
+            raise LogFormatError(f"{p}:{lineno}: gain must be >= 0, got {g:g}")
+        i = AXES.index(name)
+        if f in points[i]:
+            raise LogFormatError(
+                f"{p}:{lineno}: duplicate point for axis {name} at {f:g} Hz (first on line {points[i][f][2]})"
+            )
+        points[i][f] = (g, ph, lineno)
+    grid = np.array(sorted({f for d in points.values() for f in d}), dtype=float)
+    gain = np.full((3, grid.size), np.nan)
+    phase = np.full((3, grid.size), np.nan)
+    for i in range(3):
+        for f, (g, ph, _) in points[i].items():
+            k = int(np.searchsorted(grid, f))
+            gain[i, k] = g
+            phase[i, k] = ph
+    first = table[0][0] if table else 0
+    try:
+        return FrequencyResponse(grid, gain, phase, source=source or str(p))
+    except CompensationError as exc:
+        raise LogFormatError(f"{p}:{first}: {exc}") from None
 
 
 def _rebuild_response(f: FloatArray, gain: FloatArray, phase: FloatArray, model: ResponseModel | None,

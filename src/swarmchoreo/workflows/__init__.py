@@ -6,13 +6,22 @@ progress through a callback (:class:`ProgressEvent`) and returns a typed result:
 * :func:`plan_and_prove` -> :class:`PlanResult` (plan directory, proof);
 * :func:`export` -> :class:`ExportResult` (flight files of the command);
 * :func:`simulate` -> :class:`SimulationResult` (the command flown on the simulator, tracking report);
+* :func:`rehearse` -> :class:`RehearseResult` (every drone's command learned from a flight log);
 * :func:`demo` -> :class:`DemoResult` (the built-in show end to end).
 """
 
 from swarmchoreo.workflows.demo import DemoResult, demo
 from swarmchoreo.workflows.export import ExportFormat, ExportResult, export, export_choreography, export_destination
-from swarmchoreo.workflows.plan import PlanResult, builtin_show_path, load_response, plan_and_prove, planning_executor
+from swarmchoreo.workflows.plan import (
+    PlanResult,
+    builtin_show_path,
+    load_response,
+    plan_and_prove,
+    planning_executor,
+    prove_and_fly,
+)
 from swarmchoreo.workflows.progress import Progress, ProgressEvent, Stage, claim_output
+from swarmchoreo.workflows.rehearse import RehearseResult, rehearse
 from swarmchoreo.workflows.simulate import SimulationResult, choreography_for, default_modes, simulate
 
 __all__ = [
@@ -22,6 +31,7 @@ __all__ = [
     "PlanResult",
     "Progress",
     "ProgressEvent",
+    "RehearseResult",
     "SimulationResult",
     "Stage",
     "builtin_show_path",
@@ -35,5 +45,7 @@ __all__ = [
     "load_response",
     "plan_and_prove",
     "planning_executor",
+    "prove_and_fly",
+    "rehearse",
     "simulate",
 ]

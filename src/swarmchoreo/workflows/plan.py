@@ -20,7 +20,7 @@ from swarmchoreo.io.planfile import write_plan
 from swarmchoreo.report.figures import write_figures
 from swarmchoreo.show import Show, load_show
 from swarmchoreo.sim.flight import DEFAULT_RUNS, fly_verification
-from swarmchoreo.sync import FrequencyResponse, default_response
+from swarmchoreo.sync import FrequencyResponse, ResponseSet, default_response
 from swarmchoreo.workflows.progress import Progress, Stage, claim_output, emit
 
 
@@ -33,7 +33,7 @@ class PlanResult:
     show: Show
     choreography: Choreography
     report: SafetyReport
-    response: FrequencyResponse | None
+    response: FrequencyResponse | ResponseSet | None
     out: Path | None
 
     @property
@@ -46,10 +46,16 @@ def builtin_show_path() -> Traversable:
     return resources.files("swarmchoreo") / "data" / "paper_performance.yaml"
 
 
-def load_response(path: str | Path | None, setpoints: SetpointPath | str = SetpointPath.FULL) -> FrequencyResponse:
-    """The frequency response in the CSV ``path``, or the built-in one of the simulated Crazyflie for
-    the setpoint path ``setpoints``."""
-    return FrequencyResponse.from_csv(path) if path is not None else default_response(setpoints=setpoints)
+def load_response(
+    path: str | Path | None, setpoints: SetpointPath | str = SetpointPath.FULL
+) -> FrequencyResponse | ResponseSet:
+    """The frequency response in the CSV ``path`` (a per-drone :class:`~swarmchoreo.sync.ResponseSet`
+    when it has per-drone rows), or the built-in one of the simulated Crazyflie for the setpoint path
+    ``setpoints``."""
+    if path is None:
+        return default_response(setpoints=setpoints)
+    responses = ResponseSet.from_csv(path)
+    return responses if responses.drones else responses.fleet
 
 
 @contextmanager
@@ -76,13 +82,36 @@ def planning_executor(*, scheduler: str | None = None, workers: int | None = Non
         yield None
 
 
+def prove_and_fly(
+    choreo: Choreography, *, flown: int = DEFAULT_RUNS, accept_flown: bool = False, seed: int = 0,
+    progress: Progress | None = None,
+) -> SafetyReport:
+    """Prove ``choreo`` (:meth:`~swarmchoreo.Choreography.verify`) and, when proven, fly it ``flown``
+    times in closed-loop simulation (:func:`~swarmchoreo.sim.flight.fly_verification`, seeded by
+    ``seed``; 0 skips it): the report with its flown runs (``accept_flown`` recorded)."""
+    # The flights need only the plan: they fly in a second process while the proof runs here, and
+    # count only once the show is proven.
+    pool = ProcessPoolExecutor(max_workers=1) if flown else None
+    try:
+        flight = None if pool is None else pool.submit(fly_verification, choreo, runs=int(flown), seed=seed)
+        emit(progress, Stage.PROVE, 0, None)
+        report = choreo.verify()
+        if flight is not None and report.proven:
+            emit(progress, Stage.FLY, 0, None, f"{flown} run(s)")
+            report = report.with_flown(flight.result(), accepted=accept_flown)
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
+    return report
+
+
 def plan_and_prove(
     show: str | Path | Show,
     *,
     out: str | Path | None = None,
     overwrite: bool = False,
     sync: SyncMode | str | None = None,
-    response: FrequencyResponse | str | Path | None = None,
+    response: FrequencyResponse | ResponseSet | str | Path | None = None,
     scheduler: str | None = None,
     workers: int | None = None,
     executor: Executor | None = None,
@@ -124,9 +153,9 @@ def plan_and_prove(
         loaded = dataclasses.replace(loaded, sync_mode=SyncMode.parse(sync).value)
     mode = SyncMode.parse(loaded.sync_mode)
     path = SetpointPath.parse(setpoints)
-    resp: FrequencyResponse | None = None
+    resp: FrequencyResponse | ResponseSet | None = None
     if mode is not SyncMode.NONE:
-        resp = response if isinstance(response, FrequencyResponse) else load_response(response, path)
+        resp = response if isinstance(response, (FrequencyResponse, ResponseSet)) else load_response(response, path)
 
     def tick(done: int, total: int) -> None:
         emit(progress, Stage.PLAN, done, total)
@@ -137,19 +166,7 @@ def plan_and_prove(
     else:
         with planning_executor(scheduler=scheduler, workers=workers) as ex:
             choreo = plan_show(loaded, executor=ex, progress=tick, sync_response=resp, setpoints=path)
-    # The flights need only the plan: they fly in a second process while the proof runs here, and
-    # count only once the show is proven.
-    pool = ProcessPoolExecutor(max_workers=1) if flown else None
-    try:
-        flight = None if pool is None else pool.submit(fly_verification, choreo, runs=int(flown), seed=seed)
-        emit(progress, Stage.PROVE, 0, None)
-        report = choreo.verify()
-        if flight is not None and report.proven:
-            emit(progress, Stage.FLY, 0, None, f"{flown} run(s)")
-            report = report.with_flown(flight.result(), accepted=accept_flown)
-    finally:
-        if pool is not None:
-            pool.shutdown(wait=False, cancel_futures=True)
+    report = prove_and_fly(choreo, flown=flown, accept_flown=accept_flown, seed=seed, progress=progress)
     result = PlanResult(show=loaded, choreography=choreo, report=report, response=resp, out=None)
     if out is None:
         return result

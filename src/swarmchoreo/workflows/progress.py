@@ -16,6 +16,7 @@ class Stage(StrEnum):
 
     REPLACE = "replacing"
     PLAN = "planning transitions"
+    LEARN = "learning each drone's command from the log"
     PROVE = "proving the show safe"
     FLY = "flying the show in simulation"
     WRITE = "writing the plan"

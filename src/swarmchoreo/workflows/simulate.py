@@ -8,12 +8,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from swarmchoreo.choreography import Choreography, plan_show, with_full_sync
+from swarmchoreo.core.errors import SimulationError
 from swarmchoreo.core.types import SyncMode
 from swarmchoreo.io.planfile import read_plan
 from swarmchoreo.report.tracking import write_tracking_report
 from swarmchoreo.show import load_show
 from swarmchoreo.sim.tracking import ShowSimulation, simulate_show
-from swarmchoreo.sync import FrequencyResponse
+from swarmchoreo.sync import FrequencyResponse, ResponseSet
 from swarmchoreo.workflows.plan import load_response
 from swarmchoreo.workflows.progress import Progress, Stage, claim_output, emit
 
@@ -39,7 +40,7 @@ def default_modes(plan_mode: SyncMode) -> tuple[SyncMode, ...]:
 
 
 def choreography_for(
-    plan: Choreography, mode: SyncMode, *, show_file: Path | None, response: FrequencyResponse
+    plan: Choreography, mode: SyncMode, *, show_file: Path | None, response: FrequencyResponse | ResponseSet
 ) -> Choreography:
     """The choreography that sync ``mode`` flies, with ``plan``'s desired motion: ``plan`` itself for
     its own mode (exactly what its exports write), its desired motion commanded as it is for
@@ -62,12 +63,15 @@ def simulate(
     plan: str | Path | Choreography,
     *,
     modes: Sequence[SyncMode | str] | None = None,
-    response: FrequencyResponse | str | Path | None = None,
+    response: FrequencyResponse | ResponseSet | str | Path | None = None,
     variation: float = 0.0,
     seed: int = 0,
     out: str | Path | None = None,
     overwrite: bool = False,
     progress: Progress | None = None,
+    delay: float = 0.02,
+    log: str | Path | None = None,
+    noise: float = 0.0,
 ) -> SimulationResult:
     """Fly the plan (a plan directory or a :class:`~swarmchoreo.Choreography`) on the simulator for
     each sync mode in ``modes`` (default :func:`default_modes`) and write the tracking report to
@@ -76,7 +80,10 @@ def simulate(
     The plan's own mode flies exactly the plan's command, the one its exports write; other modes
     are built by :func:`choreography_for`. ``response`` (a response or a CSV path; default the
     plan's ``response.csv``, else the built-in one) compensates the modes the plan does not hold.
-    ``variation`` and ``seed``: per-drone parameter variation of the simulated drones."""
+    ``variation`` and ``seed``: per-drone parameter variation of the simulated drones; ``delay`` (s)
+    their setpoint delay. ``log``: also write the flight of the plan's own mode as a flight log
+    (:meth:`~swarmchoreo.sim.ShowSimulation.write_log`, with ``noise`` m of measurement noise), what
+    ``swarmchoreo rehearse`` learns from."""
     if isinstance(plan, Choreography):
         choreo, plan_dir = plan, None
     else:
@@ -87,20 +94,28 @@ def simulate(
             raise ValueError("simulate needs out= for a choreography that is not a plan directory")
         out = plan_dir / "simulation"
     claim_output(out, overwrite=overwrite, directory=True, progress=progress)  # an earlier report: before flying
-    if isinstance(response, FrequencyResponse):
+    if log is not None:
+        claim_output(log, overwrite=overwrite, directory=False, progress=progress)
+    resp: FrequencyResponse | ResponseSet
+    if isinstance(response, (FrequencyResponse, ResponseSet)):
         resp = response
     elif response is None and plan_dir is not None and (plan_dir / "response.csv").is_file():
         resp = load_response(plan_dir / "response.csv")
     else:
         resp = load_response(response, choreo.setpoints)
     wanted = default_modes(choreo.sync) if modes is None else tuple(SyncMode.parse(m) for m in modes)
+    if log is not None and choreo.sync not in wanted:
+        raise SimulationError(f"--log records the plan's own command (sync {choreo.sync.value}): fly that mode too")
     show_file = None if plan_dir is None else plan_dir / "show.yaml"
     runs = []
     for k, mode in enumerate(wanted):
         emit(progress, Stage.SIMULATE, k, len(wanted), f"sync {mode.value}")
         flown = choreography_for(choreo, mode, show_file=show_file, response=resp)
         source = None if mode is SyncMode.NONE else resp.source
-        runs.append(simulate_show(flown, variation=variation, seed=seed, response_source=source))
+        runs.append(simulate_show(flown, variation=variation, seed=seed, delay=delay, response_source=source))
     emit(progress, Stage.SIMULATE, len(wanted), len(wanted))
+    if log is not None:
+        own = next(r for r in runs if r.sync is choreo.sync)
+        own.write_log(log, noise=noise, seed=seed, overwrite=overwrite)
     files = write_tracking_report(runs, out, overwrite=overwrite)
     return SimulationResult(runs=tuple(runs), out=Path(out), files=tuple(files))
