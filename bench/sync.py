@@ -23,6 +23,16 @@ drones with +/- ``--variation`` (10 %) parameter variation (mass, thrust curve, 
    flip and fall — try ``--show`` with your own). Compensated references are checked against relaxed limits
    (``Limits.command_envelope``: 4 m/s, 15 m/s^2, no tilt limit, the show's box grown by ``--box-margin`` 0.1 m:
    the full-show inversion leads the landing approach and dips up to a few cm under the floor).
+   Shows fly full feed-forward (as every export does) and are compensated with
+   ``default_response(setpoints="full")``.
+3. Rehearsals (``--rehearsals`` 2, skip with ``--skip-rehearsals``): every drone's command learned
+   from its own flight logs (``swarmchoreo.sync.identify_drones`` and ``learn``, logs with ``--noise``
+   1 mm of measurement noise). The sweep of 1. flown by the held-out drones with full feed-forward,
+   starting from the fleet's full-path response, then rehearsed: each drone's worst amplitude and
+   phase error over ``--band`` after 0, 1 and 2 rehearsals, with the drones' closed loop as
+   identified (20 ms delay) and unlike it (40 ms). Then the show (sync full) flown by one fleet and
+   rehearsed with ``swarmchoreo.rehearse``: RMS tracking error per rehearsal and the flown check of
+   the last plan (``--flown`` runs).
 
 Usage: ``.venv/bin/python bench/sync.py [--json out.json] [--report DIR] [--quick]``
 """
@@ -39,6 +49,7 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 import math  # noqa: E402
 import sys  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
 from importlib import resources  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -53,15 +64,21 @@ from swarmchoreo.core.types import SyncMode, drone_name  # noqa: E402
 from swarmchoreo.report.tracking import write_tracking_report  # noqa: E402
 from swarmchoreo.show import loads_show  # noqa: E402
 from swarmchoreo.sim import simulate  # noqa: E402
+from swarmchoreo.sim.flight import fly_verification  # noqa: E402
 from swarmchoreo.sim.tracking import ShowSimulation, simulate_show  # noqa: E402
 from swarmchoreo.sync import (  # noqa: E402
     FrequencyResponse,
+    ResponseSet,
     SineTestReference,
     compensate_reference,
     default_amplitudes,
     default_response,
     fit_phasors,
     identify,
+    identify_drones,
+    learn,
+    read_flight_log,
+    write_flight_log,
 )
 
 AXES = "xyz"
@@ -70,6 +87,9 @@ TARGET_AMP = 0.03  # residual amplitude error, fraction
 TARGET_PHASE_DEG = 3.0
 TARGET_PRIMITIVES = 5.0  # RMS reduction over the primitives
 TARGET_SHOW = 3.0  # RMS reduction over the whole show with full compensation
+TARGET_REHEARSED = {1: (0.03, 3.0), 2: (0.015, 1.5)}  # worst drone after 1 and 2 rehearsals: amplitude, deg
+TARGET_REHEARSED_OTHER_LOOP = {2: (0.03, 3.0)}  # logs from a closed loop unlike the fleet response's
+TARGET_REHEARSED_SHOW_RMS = 0.02  # m, whole built-in show after two rehearsals
 
 
 # --------------------------------------------------------------------------------------------------
@@ -151,25 +171,126 @@ def run_sweep(response: FrequencyResponse, *, freqs: np.ndarray, axes: str, n_dr
         t0 = time.perf_counter()
         sim = simulate(refs[mode], t_start=0.0, t_end=t_end, setpoints="position", delay=delay, variation=variation,
                        seed=seed)
-        want = desired.evaluate(sim.t)
-        rows = []
-        for w in schedule:
-            i = int(w["axis"])
-            m = (sim.t >= w["meas_start"] - 1e-9) & (sim.t <= w["meas_end"] + 1e-9)
-            y = np.concatenate([want[m, :, i], sim.positions[m, :, i]], axis=1)
-            p, _ = fit_phasors(sim.t[m], y, [w["f"]])
-            ratio = p[0, n_drones:] / p[0, :n_drones]
-            amp_err = np.abs(ratio) - 1.0
-            # phase on the branch nearest the nominal response's (unwrapped) phase when uncompensated, else 0
-            ref = float(response.gain_phase(w["f"], axis=i)[1]) if mode == "none" else 0.0
-            ph_err = np.degrees(np.angle(ratio * np.exp(-1j * ref)) + ref)
-            rows.append({"axis": AXES[i], "f": w["f"], "amplitude_error": amp_err.tolist(),
-                         "phase_error_deg": ph_err.tolist(), "amp_mean": float(amp_err.mean()),
-                         "amp_worst": float(amp_err[np.argmax(np.abs(amp_err))]), "phase_mean": float(ph_err.mean()),
-                         "phase_worst": float(ph_err[np.argmax(np.abs(ph_err))])})
+        rows = sweep_errors(sim, desired, schedule, response if mode == "none" else None)
         results["modes"][mode] = {"rows": rows, "wall_s": time.perf_counter() - t0,
                                   "parameter_scale": sim.metadata["parameter_scale"].tolist()}
     return results
+
+
+def sweep_errors(sim: Any, desired: SumReference, schedule: list[dict[str, float]],
+                 branch: FrequencyResponse | None) -> list[dict[str, Any]]:
+    """Per sweep window: each drone's amplitude and phase error of the flown against the desired
+    motion (least-squares sin/cos fit over the window's whole cycles). ``branch``: the phase is taken
+    on the branch nearest this response's unwrapped phase (for uncompensated flights), else near 0."""
+    want = desired.evaluate(sim.t)
+    n_drones = want.shape[1]
+    rows = []
+    for w in schedule:
+        i = int(w["axis"])
+        m = (sim.t >= w["meas_start"] - 1e-9) & (sim.t <= w["meas_end"] + 1e-9)
+        y = np.concatenate([want[m, :, i], sim.positions[m, :, i]], axis=1)
+        p, _ = fit_phasors(sim.t[m], y, [w["f"]])
+        ratio = p[0, n_drones:] / p[0, :n_drones]
+        amp_err = np.abs(ratio) - 1.0
+        ref = float(branch.gain_phase(w["f"], axis=i)[1]) if branch is not None else 0.0
+        ph_err = np.degrees(np.angle(ratio * np.exp(-1j * ref)) + ref)
+        rows.append({"axis": AXES[i], "f": w["f"], "amplitude_error": amp_err.tolist(),
+                     "phase_error_deg": ph_err.tolist(), "amp_mean": float(amp_err.mean()),
+                     "amp_worst": float(amp_err[np.argmax(np.abs(amp_err))]), "phase_mean": float(ph_err.mean()),
+                     "phase_worst": float(ph_err[np.argmax(np.abs(ph_err))])})
+    return rows
+
+
+# --------------------------------------------------------------------------------------------------
+# Rehearsals: every drone's command learned from its own flight logs
+# --------------------------------------------------------------------------------------------------
+def rehearse_sweep(response: FrequencyResponse, *, freqs: np.ndarray, axes: str, n_drones: int, variation: float,
+                   seed: int, delay: float, settle: float, rehearsals: int, noise: float,
+                   band: tuple[float, float], log_dir: Path) -> dict[str, Any]:
+    """The sweep flown by the held-out drones with full feed-forward, compensated with the fleet
+    ``response`` (the one identified on the nominal drone with a 20 ms delay), then ``rehearsals``
+    times: log (with ``noise`` m of measurement noise), identify every drone from its log, learn
+    (gain 1), compensate drone by drone, fly again. Per iteration each drone's worst amplitude and
+    phase error over ``band``."""
+    schedule = sweep_schedule(freqs, axes, settle=settle, min_cycles=3, min_seconds=4.0, gap=1.0)
+    amp = dict(zip(freqs.tolist(), default_amplitudes(freqs).tolist(), strict=True))
+    cols = math.ceil(math.sqrt(n_drones))
+    k = np.arange(n_drones)
+    centers = np.stack([(k % cols - (cols - 1) / 2) * 1.5, (k // cols - 0.5) * 1.5, np.full(n_drones, 1.2)], axis=1)
+    desired = sweep_reference(schedule, centers, amp, None)
+    t_end = schedule[-1]["stop"] + schedule[-1]["ramp"] + 1.0
+    names = [drone_name(d, n_drones) for d in range(n_drones)]
+    grid = np.unique(np.concatenate([response.measured(axis=i)[0] for i in range(3)]))
+    responses = ResponseSet.of(response)
+    out: list[dict[str, Any]] = []
+    for it in range(rehearsals + 1):
+        t0 = time.perf_counter()
+        command = compensate_reference(desired, responses, t_start=0.0, t_end=t_end, axes="xyz", pad_mode="reference")
+        sim = simulate(command, t_start=0.0, t_end=t_end, setpoints="full", delay=delay, variation=variation,
+                       seed=seed)
+        rows = [r for r in sweep_errors(sim, desired, schedule, None) if band[0] - 1e-9 <= r["f"] <= band[1] + 1e-9]
+        amp_w = np.max(np.abs([r["amplitude_error"] for r in rows]), axis=0)
+        ph_w = np.max(np.abs([r["phase_error_deg"] for r in rows]), axis=0)
+        out.append({"rehearsals": it, "worst_amplitude": amp_w.tolist(), "worst_phase_deg": ph_w.tolist(),
+                    "wall_s": time.perf_counter() - t0})
+        if it == rehearsals:
+            break
+        want = desired.evaluate(sim.t)
+        measured = sim.positions + np.random.default_rng(seed + 100 + it).normal(0.0, noise, sim.positions.shape)
+        path = write_flight_log(log_dir / f"sweep-{it}.csv", sim.t, names, command.evaluate(sim.t), measured)
+        log = read_flight_log(path)
+        plant = identify_drones(log, grid_hz=grid)
+        tracking = identify_drones(log, grid_hz=grid, against={d: want[:, n] for n, d in enumerate(names)})
+        steady = {d: np.mean(measured[:, n] - want[:, n], axis=0) for n, d in enumerate(names)}
+        responses = learn(responses, plant, tracking, steady=steady).responses
+    return {"iterations": out, "seconds": t_end, "delay": delay, "noise": noise}
+
+
+def print_rehearsed_sweep(label: str, res: dict[str, Any], band: tuple[float, float],
+                          targets: dict[int, tuple[float, float]]) -> dict[str, Any]:
+    n = len(res["iterations"][0]["worst_amplitude"])
+    print(f"\n## Rehearsals, {label}: {n} held-out drones, full feed-forward, {1e3 * res['delay']:g} ms delay, "
+          f"{1e3 * res['noise']:g} mm measurement noise in the logs; each drone's worst |error| over {band[0]:g}-"
+          f"{band[1]:g} Hz (flown, measured)")
+    heads = " ".join(f"{drone_name(d, n):>13}" for d in range(n))
+    print(f"{'rehearsals':>10} {heads} {'worst drone':>16}  target")
+    verdicts = {}
+    for it in res["iterations"]:
+        pairs = zip(it["worst_amplitude"], it["worst_phase_deg"], strict=True)
+        cells = [f"{100 * a:5.2f}%/{p:5.2f}d" for a, p in pairs]
+        wa, wp = max(it["worst_amplitude"]), max(it["worst_phase_deg"])
+        target = targets.get(it["rehearsals"])
+        verdict = "-"
+        if target is not None:
+            ok = wa <= target[0] and wp <= target[1]
+            verdict = f"<= {100 * target[0]:g} % / {target[1]:g} deg: {'met' if ok else 'MISSED'}"
+            verdicts[it["rehearsals"]] = ok
+        print(f"{it['rehearsals']:>10} " + " ".join(f"{c:>13}" for c in cells) + f" {100 * wa:6.2f}%/{wp:5.2f}d  "
+              f"{verdict}")
+    return verdicts
+
+
+def rehearse_show(show: Any, response: FrequencyResponse, *, variation: float, seed: int, delay: float,
+                  rehearsals: int, noise: float, log_dir: Path, flown_runs: int) -> dict[str, Any]:
+    """The show planned with sync full, flown by one simulated fleet (+-variation, ``seed``), then
+    ``rehearsals`` times: log, ``swarmchoreo.rehearse``, fly again. RMS tracking per iteration; the
+    last plan's flown check."""
+    choreo = sc.plan_show(dataclasses.replace(show, sync_mode="full"), sync_response=response)
+    out = []
+    for it in range(rehearsals + 1):
+        run = simulate_show(choreo, variation=variation, seed=seed, delay=delay)
+        per_drone = np.sqrt(np.mean(run.error_norm**2, axis=0))
+        worst = int(np.argmax(per_drone))
+        out.append({"rehearsals": it, "rms_show": run.rms["show"], "rms_primitives": run.rms["primitives"],
+                    "worst_drone": drone_name(worst, choreo.n_drones),
+                    "worst_drone_rms": float(per_drone[worst]),
+                    "min_separation_sampled": run.min_separation.value})
+        if it == rehearsals:
+            break
+        log = run.write_log(log_dir / f"show-{it}.csv", noise=noise, seed=seed + it, overwrite=True)
+        choreo = sc.rehearse(choreo, log).choreography
+    flown = fly_verification(choreo, runs=flown_runs, seed=seed) if flown_runs else None
+    return {"iterations": out, "flown": None if flown is None else flown.to_dict()}
 
 
 def print_sweep(res: dict[str, Any], band: tuple[float, float]) -> dict[str, Any]:
@@ -333,6 +454,10 @@ def main() -> int:
                         "built-in response (identical by construction)")
     parser.add_argument("--skip-sweep", action="store_true")
     parser.add_argument("--skip-show", action="store_true")
+    parser.add_argument("--skip-rehearsals", action="store_true")
+    parser.add_argument("--rehearsals", type=int, default=2, help="rehearsals per loop (default 2)")
+    parser.add_argument("--noise", type=float, default=0.001, help="measurement noise of the logs, m (default 0.001)")
+    parser.add_argument("--flown", type=int, default=4, help="flown-check runs of the rehearsed show (default 4)")
     parser.add_argument("--quick", action="store_true", help="sweep 0.2/0.5/0.8/1.2 Hz on x only")
     parser.add_argument("--json", type=Path, default=None, help="write all figures to this JSON file")
     parser.add_argument("--report", type=Path, default=None, help="write the show tracking report (JSON, "
@@ -342,13 +467,15 @@ def main() -> int:
 
     if args.identify:
         t0 = time.perf_counter()
-        response = identify(frequencies_hz=np.round(np.arange(0.1, 2.01, 0.1), 10), simulator=simulate)
+        response = identify(frequencies_hz=np.round(np.arange(0.1, 2.01, 0.1), 10), simulator=simulate,
+                            setpoints="position")
         print(f"identified on the nominal drone in {time.perf_counter() - t0:.1f} s: {response.source}")
     else:
-        response = default_response()
-        print(f"response: built-in default_response() = {response.source}")
-    print(f"held-out drones: +/-{100 * args.variation:g} % parameter variation (seed {args.seed}), position-only "
-          f"setpoints, {1e3 * args.delay:g} ms delay")
+        response = default_response(setpoints="position")
+        print(f"sweep response: built-in default_response(setpoints='position') = {response.source}")
+    show_response = default_response(setpoints="full")  # shows fly full feed-forward, as their exports do
+    print(f"held-out drones: +/-{100 * args.variation:g} % parameter variation (seed {args.seed}), "
+          f"{1e3 * args.delay:g} ms delay; the sweep flies position-only setpoints, shows full feed-forward")
     report: dict[str, Any] = {"response": response.source, "variation": args.variation, "seed": args.seed,
                               "delay": args.delay}
 
@@ -371,7 +498,7 @@ def main() -> int:
         if args.no_check:  # an envelope nothing leaves
             limits = show.limits.command_envelope(max_velocity=1e6, max_acceleration=1e9, margin=1e3)
         print(f"\ncommands checked against: {'nothing (--no-check)' if args.no_check else limits}")
-        runs = run_show(show, response, limits=limits, variation=args.variation, seed=args.seed, delay=args.delay,
+        runs = run_show(show, show_response, limits=limits, variation=args.variation, seed=args.seed, delay=args.delay,
                         settle=1.0)
         report["show"] = {"name": show.name, "amplitude_scale": args.amplitude_scale, "checked": not args.no_check,
                           "limits": str(limits), **print_show(runs)}
@@ -379,6 +506,47 @@ def main() -> int:
         if args.report is not None and sims:
             paths = write_tracking_report(sims, args.report, overwrite=True)
             print("report: " + ", ".join(str(p) for p in paths))
+    if not args.skip_rehearsals:
+        band = (args.band[0], args.band[1])
+        freqs = np.array([0.2, 0.5, 0.8, 1.2] if args.quick else sorted(args.frequencies), dtype=float)
+        axes = "x" if args.quick else args.axes
+        fleet = show_response
+        log_dir = Path(tempfile.mkdtemp(prefix="swarmchoreo-rehearsals-"))
+        report["rehearsals"] = {"response": fleet.source, "logs": str(log_dir)}
+        for label, delay, targets in (("closed loop as identified (20 ms)", args.delay, TARGET_REHEARSED),
+                                      ("closed loop unlike the fleet response (40 ms)", 0.04,
+                                       TARGET_REHEARSED_OTHER_LOOP)):
+            res = rehearse_sweep(fleet, freqs=freqs, axes=axes, n_drones=args.drones, variation=args.variation,
+                                 seed=args.seed, delay=delay, settle=args.settle, rehearsals=args.rehearsals,
+                                 noise=args.noise, band=band, log_dir=log_dir)
+            res["targets_met"] = print_rehearsed_sweep(label, res, band, targets)
+            report["rehearsals"][f"sweep_{round(1e3 * delay)}ms"] = res
+        if not args.skip_show:
+            show = bench_show(args.show, args.amplitude_scale)
+            t0 = time.perf_counter()
+            res = rehearse_show(show, fleet, variation=args.variation, seed=args.seed, delay=args.delay,
+                                rehearsals=args.rehearsals, noise=args.noise, log_dir=log_dir,
+                                flown_runs=args.flown)
+            print(f"\n## Rehearsals of the show {show.name!r} (sync full, one simulated fleet: +/-"
+                  f"{100 * args.variation:g} %, seed {args.seed}; logs with {1e3 * args.noise:g} mm noise; "
+                  f"{time.perf_counter() - t0:.0f} s)")
+            print(f"{'rehearsals':>10} {'RMS show':>9} {'RMS prims':>9} {'worst drone RMS':>17} "
+                  f"{'min sep (sampled)':>18}")
+            for it in res["iterations"]:
+                print(f"{it['rehearsals']:>10} {100 * it['rms_show']:7.2f}cm {100 * it['rms_primitives']:7.2f}cm "
+                      f"{100 * it['worst_drone_rms']:8.2f}cm {it['worst_drone']:>6} "
+                      f"{it['min_separation_sampled']:18.3f}")
+            last = res["iterations"][-1]
+            ok = last["rms_show"] <= TARGET_REHEARSED_SHOW_RMS
+            print(f"whole-show RMS after {last['rehearsals']} rehearsals (flown, measured): "
+                  f"{100 * last['rms_show']:.2f} cm (target <= {100 * TARGET_REHEARSED_SHOW_RMS:g} cm: "
+                  f"{'met' if ok else 'MISSED'})")
+            if res["flown"] is not None:
+                f = res["flown"]
+                print(f"flown check of the rehearsed plan ({len(f['runs'])} runs of +/-10 % drones, 10-40 ms delays, "
+                      f"measured): min separation {f['min_separation']:.3f} (target >= 1.0 in every run: "
+                      f"{'met' if f['min_separation'] >= 1.0 else 'MISSED'})")
+            report["rehearsals"]["show"] = res
     report["wall_s"] = time.perf_counter() - t_all
     print(f"\ntotal wall time {report['wall_s']:.1f} s")
     if args.json is not None:
