@@ -195,3 +195,26 @@ def test_fly_py_records_a_log_rehearse_accepts(planned: Path, tmp_path: Path) ->
     again = subprocess.run([sys.executable, str(fly), "--dry-run", "--log", str(log)], capture_output=True, text=True,
                            check=False)
     assert again.returncode != 0 and "never overwritten" in again.stderr
+
+
+def test_plan_compensates_each_drone_with_its_own_response_from_a_set_file(cli, planned: Path, tmp_path) -> None:
+    from swarmchoreo.sync import FrequencyResponse, default_response
+
+    fleet = default_response()
+    slow = FrequencyResponse(fleet.frequencies_hz, fleet.gain * 1.03, fleet.phase * 0.95, source="a quicker drone")
+    ResponseSet(fleet=fleet, drones={"cf02": slow}, offsets={"cf03": (0.0, 0.0, -0.02)}).to_csv(tmp_path / "set.csv")
+    out = tmp_path / "plan"
+    code, text = cli("plan", str(planned / "show.yaml"), "-o", str(out), "--response", str(tmp_path / "set.csv"),
+                     "--flown", "0", "--workers", "1")
+    assert code == 0, text
+    mine, base = read_plan(out), read_plan(planned)
+    t = np.linspace(mine.start, mine.end, 3000)
+    diff = np.abs(mine.command().evaluate(t) - base.command().evaluate(t)).max(axis=(0, 2))
+    assert diff[0] < 1e-9 and diff[3] < 1e-9  # the fleet's drones keep the fleet's command
+    assert diff[1] > 0.002  # cf02 is compensated for its own, quicker loop
+    # cf03 is commanded 2 cm higher where it flies (its learned sag), never near the floor
+    lift = mine.command().evaluate(t)[:, 2, 2] - base.command().evaluate(t)[:, 2, 2]
+    high = mine.evaluate(t)[:, 2, 2] > 0.35
+    np.testing.assert_allclose(lift[high], 0.02, atol=1e-9)
+    assert np.all(np.abs(lift[mine.evaluate(t)[:, 2, 2] < 0.015]) < 1e-9)
+    assert "cf02,x," in (out / "response.csv").read_text()
