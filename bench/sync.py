@@ -152,16 +152,24 @@ def sweep_reference(schedule: list[dict[str, float]], centers: np.ndarray, amp: 
     return SumReference(centers, pieces)
 
 
-def run_sweep(response: FrequencyResponse, *, freqs: np.ndarray, axes: str, n_drones: int, variation: float,
-              seed: int, delay: float, settle: float) -> dict[str, Any]:
-    """Fly the sweep for each mode on the same held-out drones; per (axis, f) errors over the drones."""
+def sweep_setup(freqs: np.ndarray, axes: str, n_drones: int, settle: float) -> tuple[
+    list[dict[str, float]], dict[float, float], np.ndarray, SumReference, float
+]:
+    """The sweep's schedule, amplitudes per frequency, drone centres (a grid at 1.2 m), desired
+    reference and duration (s)."""
     schedule = sweep_schedule(freqs, axes, settle=settle, min_cycles=3, min_seconds=4.0, gap=1.0)
     amp = dict(zip(freqs.tolist(), default_amplitudes(freqs).tolist(), strict=True))
     cols = math.ceil(math.sqrt(n_drones))
     k = np.arange(n_drones)
     centers = np.stack([(k % cols - (cols - 1) / 2) * 1.5, (k // cols - 0.5) * 1.5, np.full(n_drones, 1.2)], axis=1)
     desired = sweep_reference(schedule, centers, amp, None)
-    t_end = schedule[-1]["stop"] + schedule[-1]["ramp"] + 1.0
+    return schedule, amp, centers, desired, schedule[-1]["stop"] + schedule[-1]["ramp"] + 1.0
+
+
+def run_sweep(response: FrequencyResponse, *, freqs: np.ndarray, axes: str, n_drones: int, variation: float,
+              seed: int, delay: float, settle: float) -> dict[str, Any]:
+    """Fly the sweep for each mode on the same held-out drones; per (axis, f) errors over the drones."""
+    schedule, amp, centers, desired, t_end = sweep_setup(freqs, axes, n_drones, settle)
     refs: dict[str, Any] = {"none": desired, "primitives": sweep_reference(schedule, centers, amp, response)}
     refs["full"] = compensate_reference(desired, response, t_start=0.0, t_end=t_end, axes=axes,
                                         pad_mode="reference")
@@ -212,13 +220,7 @@ def rehearse_sweep(response: FrequencyResponse, *, freqs: np.ndarray, axes: str,
     times: log (with ``noise`` m of measurement noise), identify every drone from its log, learn
     (gain 1), compensate drone by drone, fly again. Per iteration each drone's worst amplitude and
     phase error over ``band``."""
-    schedule = sweep_schedule(freqs, axes, settle=settle, min_cycles=3, min_seconds=4.0, gap=1.0)
-    amp = dict(zip(freqs.tolist(), default_amplitudes(freqs).tolist(), strict=True))
-    cols = math.ceil(math.sqrt(n_drones))
-    k = np.arange(n_drones)
-    centers = np.stack([(k % cols - (cols - 1) / 2) * 1.5, (k // cols - 0.5) * 1.5, np.full(n_drones, 1.2)], axis=1)
-    desired = sweep_reference(schedule, centers, amp, None)
-    t_end = schedule[-1]["stop"] + schedule[-1]["ramp"] + 1.0
+    schedule, _, _, desired, t_end = sweep_setup(freqs, axes, n_drones, settle)
     names = [drone_name(d, n_drones) for d in range(n_drones)]
     grid = np.unique(np.concatenate([response.measured(axis=i)[0] for i in range(3)]))
     responses = ResponseSet.of(response)

@@ -372,8 +372,8 @@ SyncOpt = Annotated[
 ]
 FlownOpt = Annotated[
     int,
-    typer.Option("--flown", metavar="K", help="Fly the proven show K times in closed-loop simulation (±10 % drones, "
-                 "10-40 ms delays) before calling it safe; 0 skips it."),
+    typer.Option("--flown", metavar="K", min=0, help="Fly the proven show K times in closed-loop simulation "
+                 "(±10 % drones, 10-40 ms delays) before calling it safe; 0 skips it."),
 ]
 AcceptFlownOpt = Annotated[
     bool,
@@ -532,9 +532,6 @@ def _do_plan(
     mode = _sync_option(sync)
     if setpoints not in ("full", "position"):
         error(f"--setpoints: unknown setpoint path {setpoints!r}: use full or position")
-        return ExitCode.INVALID
-    if flown < 0:
-        error(f"--flown: the number of flown runs must be >= 0, got {flown}")
         return ExitCode.INVALID
     with _StageProgress() as progress:
         result = plan_and_prove(
@@ -883,10 +880,6 @@ def _do_simulate(
             error(f"unknown sync mode {sync!r}: use none, primitives, full or all")
             return ExitCode.INVALID
         modes = [SyncMode.NONE] if mode is SyncMode.NONE else [SyncMode.NONE, mode]
-    for name, value, low in (("--variation", variation, 0.0), ("--delay", delay, 0.0), ("--noise", noise, 0.0)):
-        if not value >= low or value != value:
-            error(f"{name} must be >= {low:g}, got {value:g}")
-            return ExitCode.INVALID
     with _StageProgress() as progress:
         result = simulate(
             plan_dir, modes=modes, response=response, variation=variation, seed=seed, overwrite=overwrite,
@@ -917,7 +910,7 @@ def simulate(
     ] = 0.0,
     seed: Annotated[int, typer.Option("--seed", help="Seed of the parameter draws.")] = 0,
     overwrite: Overwrite = False,
-    delay: Annotated[float, typer.Option("--delay", help="Setpoint delay of the simulated drones, s.")] = 0.02,
+    delay: Annotated[float, typer.Option("--delay", min=0.0, help="Setpoint delay of the simulated drones, s.")] = 0.02,
     log: Annotated[
         Path | None,
         typer.Option("--log", metavar="LOG.csv", help="Also write the flight of the plan's command as a flight log "
@@ -925,7 +918,7 @@ def simulate(
                      show_default=False),
     ] = None,
     noise: Annotated[
-        float, typer.Option("--noise", help="Measurement noise added to the log's positions, m (e.g. 0.001).")
+        float, typer.Option("--noise", min=0.0, help="Measurement noise added to the log's positions, m (e.g. 0.001).")
     ] = 0.0,
 ) -> None:
     """Fly a planned show on the closed-loop Crazyflie simulator and report how well the drones track it.
@@ -943,9 +936,6 @@ def _do_rehearse(plan_dir: Path, log: Path, out: Path, overwrite: bool, gain: fl
 
     if not 0 < gain <= 1:
         error(f"--gain: the learning gain must be in (0, 1], got {gain:g}")
-        return ExitCode.INVALID
-    if flown < 0:
-        error(f"--flown: the number of flown runs must be >= 0, got {flown}")
         return ExitCode.INVALID
     with _StageProgress() as progress:
         result = rehearse(plan_dir, log, out=out, overwrite=overwrite, gain=gain, flown=flown,
@@ -1047,9 +1037,6 @@ def bench_transitions(
 def _do_demo(out: Path, overwrite: bool, flown: int) -> ExitCode:
     from swarmchoreo.workflows import demo
 
-    if flown < 0:
-        error(f"--flown: the number of flown runs must be >= 0, got {flown}")
-        return ExitCode.INVALID
     with _StageProgress() as progress:
         result = demo(out, overwrite=overwrite, progress=progress, flown=flown)
     show = result.plan.show
