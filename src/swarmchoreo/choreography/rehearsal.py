@@ -41,6 +41,9 @@ from swarmchoreo.sync import (
 )
 from swarmchoreo.sync.compensate import FLOOR_FADE
 
+COVERAGE = 0.75
+"""The fraction of the show a drone's record must cover (fly.py stops logging when the land command
+takes over the descent)."""
 COMMAND_MATCH_RMS = 0.01
 """Metres: the largest RMS difference between a drone's logged command and the plan's (after the
 clock offset) for the log to count as a flight of this plan."""
@@ -158,10 +161,10 @@ def rehearse(choreo: Choreography, log: FlightLog | str | Path, *, gain: float =
         assert rec is not None
         inside = (rec.t - offset >= choreo.start - 1e-9) & (rec.t - offset <= choreo.end + 1e-9)
         where = f"{log.path}:{rec.lines[0]}-{rec.lines[-1]}"
-        if np.count_nonzero(inside) < 0.9 * (choreo.duration / max(float(np.median(np.diff(rec.t))), 1e-9)):
+        if np.count_nonzero(inside) < COVERAGE * (choreo.duration / max(float(np.median(np.diff(rec.t))), 1e-9)):
             raise LogFormatError(f"{where}: the record of drone {name} covers {np.count_nonzero(inside)} samples "
                                  f"of the {choreo.duration:g} s show (log time = show time {offset:+.3f} s): it must "
-                                 "cover the whole show")
+                                 f"cover at least {100 * COVERAGE:g} % of it")
         ts = rec.t[inside] - offset
         drones = np.full(ts.size, k)
         cmd_rms = _rms(rec.commanded[inside] - command.sample(ts, drones))
