@@ -218,3 +218,25 @@ def test_plan_compensates_each_drone_with_its_own_response_from_a_set_file(cli, 
     np.testing.assert_allclose(lift[high], 0.02, atol=1e-9)
     assert np.all(np.abs(lift[mine.evaluate(t)[:, 2, 2] < 0.015]) < 1e-9)
     assert "cf02,x," in (out / "response.csv").read_text()
+
+
+def test_sync_primitives_compensates_each_point_through_the_drone_that_flies_it(tmp_path) -> None:
+    from swarmchoreo.sync import FrequencyResponse, compensate, default_response
+
+    show = tmp_path / "prims.yaml"
+    show.write_text(SHOW.replace("SYNC", "primitives"))
+    loaded = sc.load_show(show)
+    fleet = default_response()
+    quick = FrequencyResponse(fleet.frequencies_hz, fleet.gain * 1.03, fleet.phase * 0.95, source="a quicker drone")
+    base = sc.plan_show(loaded, sync_response=fleet)
+    mine = sc.plan_show(loaded, sync_response=ResponseSet(fleet=fleet, drones={"cf03": quick}))
+    for seg_base, seg in zip(base.segments, mine.segments, strict=True):
+        if seg.kind != "primitive":
+            continue
+        point = int(seg.order[2])  # the point cf03 flies in this primitive
+        others = [p for p in range(4) if p != point]
+        np.testing.assert_allclose(seg.command.sin_amplitudes[:, others], seg_base.command.sin_amplitudes[:, others])
+        alone = compensate(seg.trajectory, quick)  # every point through cf03's response
+        np.testing.assert_allclose(seg.command.sin_amplitudes[:, point], alone.sin_amplitudes[:, point])
+        assert not np.allclose(seg.command.sin_amplitudes[:, point], seg_base.command.sin_amplitudes[:, point])
+    assert mine.verify().proven

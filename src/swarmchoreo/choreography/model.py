@@ -442,7 +442,9 @@ def plan_show(
     The show's ``sync`` mode (:class:`~swarmchoreo.core.types.SyncMode`) compensates for the closed
     loop of the setpoint path ``setpoints`` (:class:`~swarmchoreo.core.types.SetpointPath`; default
     ``full``, what uploaded trajectories and full-state streams fly) with ``sync_response`` (a
-    :class:`~swarmchoreo.sync.FrequencyResponse`; default the built-in response of the simulated
+    :class:`~swarmchoreo.sync.FrequencyResponse`, or a :class:`~swarmchoreo.sync.ResponseSet` whose
+    drones are each compensated through their own, point by point for ``primitives`` (the point a
+    drone flies in each primitive follows from the desired plans' assignments); default the built-in response of the simulated
     Crazyflie for that path) and holds the command to ``command_limits`` (default
     ``show.limits.command_envelope()``). The desired motion is the same whatever the mode.
     Compensation that takes a command outside the envelope raises
@@ -465,31 +467,27 @@ def plan_show(
     home = show.home_points()
     options = tuple(sorted(planner_options.items()))
     compensated: list[MotionPrimitive] | None = None
-    if mode is SyncMode.PRIMITIVES:
-        assert response is not None
-        responses = ResponseSet.of(response)
-        if responses.drones:
-            raise CompensationError(
-                f"sync primitives compensates every drone with one response, but the response set has responses for "
-                f"{', '.join(responses.drones)}; per-drone responses compensate with sync: full"
-            )
+    responses = None if response is None else ResponseSet.of(response)
+    if mode is SyncMode.PRIMITIVES and responses is not None and not responses.drones:
+        # one response for all: compensate now, so an infeasible primitive fails before planning
         compensated = [compensate(mp, responses.fleet, limits=envelope) for mp in designed]
 
     # The sequence of motions to connect: home (static), primitives..., home (static).
     prims_iter = iter(range(len(designed)))
     jobs: list[_Job] = []
-    command_ends: list[tuple[MotionPrimitive, MotionPrimitive]] = []  # the command's (mp1, mp2) per job
+    # the command's (mp1, mp2) per job: a static primitive, or the index of a compensated primitive
+    command_ends: list[tuple[MotionPrimitive | int, MotionPrimitive | int]] = []
     plan_slots: list[int] = []  # timeline index of each job
     current: int | None = None  # index of the last primitive, -1 for a static home
     static: MotionPrimitive | None = None
     pending: int | None = None
     motions: dict[int, int] = {}
 
-    def ends(index: int | None, fallback: MotionPrimitive | None) -> tuple[MotionPrimitive, MotionPrimitive]:
+    def ends(index: int | None, fallback: MotionPrimitive | None) -> tuple[MotionPrimitive, MotionPrimitive | int]:
         if index is None or index < 0:
             assert fallback is not None
             return fallback, fallback
-        return designed[index], (compensated[index] if compensated is not None else designed[index])
+        return designed[index], index
 
     for k, seg in enumerate(timeline):
         if seg.kind == "primitive":
@@ -536,9 +534,19 @@ def plan_show(
         plans = [p for p, _ in planned]
         command_plans: list[TransitionPlan] = []
         if n_command:
+            if compensated is None:  # each drone's own response: who flies which point is known now
+                assert responses is not None
+                by_slot = dict(zip(plan_slots, plans, strict=True))
+                compensated = _compensate_per_drone(designed, timeline, motions, by_slot, responses, show.n_drones,
+                                                    envelope)
+            done = compensated
+
+            def end(c: MotionPrimitive | int) -> MotionPrimitive:
+                return done[c] if isinstance(c, int) else c
+
             # The command between compensated primitives keeps the desired motion's assignments.
             cjobs = [
-                replace(job, mp1=c1, mp2=c2, limits=envelope, assignment=plan.assignment, margins=(used,))
+                replace(job, mp1=end(c1), mp2=end(c2), limits=envelope, assignment=plan.assignment, margins=(used,))
                 for job, (c1, c2), (plan, used) in zip(jobs, command_ends, planned, strict=True)
             ]
             command_plans = [p for p, _ in _run_all(cjobs, executor, progress, offset=len(jobs), total=total)]
@@ -584,7 +592,7 @@ def plan_show(
             continue
         if seg.kind == "primitive":
             i = motions[k]
-            command = compensated[i] if compensated is not None else None
+            command = compensated[i] if compensated is not None and mode is SyncMode.PRIMITIVES else None
             segments.append(
                 PlannedSegment(seg.name, "primitive", seg.start, seg.end, designed[i], sigma.copy(), command=command)
             )
@@ -603,6 +611,25 @@ def plan_show(
         assert response is not None
         return with_full_sync(desired, response)
     return desired
+
+
+def _compensate_per_drone(
+    designed: list[MotionPrimitive], timeline: Sequence[Any], motions: dict[int, int], plans: dict[int, TransitionPlan],
+    responses: ResponseSet, n_drones: int, envelope: Limits,
+) -> list[MotionPrimitive]:
+    """Each primitive compensated point by point through the response of the drone that flies the
+    point (drone ``n`` is point ``n`` of the first primitive; each transition's assignment relabels)."""
+    own = responses.in_drone_order(n_drones)
+    sigma = np.arange(n_drones, dtype=np.intp)  # sigma[n]: the point drone n flies
+    out: dict[int, MotionPrimitive] = {}
+    for k, seg in enumerate(timeline):
+        if seg.kind == "primitive":
+            i = motions[k]
+            flies = np.argsort(sigma)  # flies[p]: the drone at point p
+            out[i] = compensate(designed[i], [own[d] for d in flies], limits=envelope)
+        elif seg.kind != "takeoff" and k in plans:
+            sigma = plans[k].assignment[sigma]
+    return [out[i] for i in range(len(designed))]
 
 
 def with_full_sync(choreo: Choreography, response: FrequencyResponse | ResponseSet) -> Choreography:

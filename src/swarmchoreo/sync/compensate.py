@@ -23,6 +23,7 @@ derivatives 0..6 are continuous (0..4 are what the simulators and exporters use)
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from typing import Any, Protocol
 
 import numpy as np
@@ -115,12 +116,15 @@ def compensation_factors(
 
 def compensate(
     primitive: MotionPrimitive,
-    response: FrequencyResponse,
+    response: FrequencyResponse | Sequence[FrequencyResponse],
     *,
     limits: Limits | None = None,
     model: bool = False,
 ) -> MotionPrimitive:
     """The paper's synchronized reference (eq. 7) for ``primitive`` as a new MotionPrimitive.
+
+    ``response`` is one response for every point, or one per point (the response of the drone
+    that flies it: each point is compensated through its own).
 
     ``kappa``/``phi`` from :func:`compensation_factors`; amplitudes are rewritten in closed form
     (module docstring); centres, points, frequencies, times and name are kept. With ``limits`` the
@@ -132,15 +136,22 @@ def compensate(
     """
     if not isinstance(primitive, MotionPrimitive):
         raise CompensationError(f"compensate needs a MotionPrimitive, got {type(primitive).__name__}")
-    if not isinstance(response, FrequencyResponse):
-        raise CompensationError(f"compensate needs a FrequencyResponse, got {type(response).__name__}")
-    kappa, phi = compensation_factors(primitive, response, model=model)
+    per_point = [response] * primitive.n_drones if isinstance(response, FrequencyResponse) else list(response)
+    if len(per_point) != primitive.n_drones or not all(isinstance(r, FrequencyResponse) for r in per_point):
+        raise CompensationError(f"compensate needs a FrequencyResponse, or one per point ({primitive.n_drones}), "
+                                f"got {type(response).__name__}")
     a = primitive.sin_amplitudes
     b = primitive.cos_amplitudes
-    k = kappa[:, None, :]
-    c, s = np.cos(phi)[:, None, :], np.sin(phi)[:, None, :]
-    new_a = k * (a * c - b * s)
-    new_b = k * (a * s + b * c)
+    new_a, new_b = np.empty_like(a), np.empty_like(b)
+    kappa = np.ones((primitive.n_modes, 3))
+    for resp in {id(r): r for r in per_point}.values():  # each distinct response on its points
+        pts = np.array([p for p, r in enumerate(per_point) if r is resp], dtype=np.intp)
+        kap, phi = compensation_factors(primitive, resp, model=model)
+        k = kap[:, None, :]
+        c, s = np.cos(phi)[:, None, :], np.sin(phi)[:, None, :]
+        new_a[:, pts] = (k * (a[:, pts] * c - b[:, pts] * s))
+        new_b[:, pts] = (k * (a[:, pts] * s + b[:, pts] * c))
+        kappa = np.maximum(kappa, kap)  # the largest amplification, for the feasibility message
     try:
         out = primitive.replace(sin_amplitudes=new_a, cos_amplitudes=new_b)
     except ChoreoError as exc:  # pragma: no cover - shapes are preserved
