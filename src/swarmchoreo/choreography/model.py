@@ -444,7 +444,8 @@ def plan_show(
     ``full``, what uploaded trajectories and full-state streams fly) with ``sync_response`` (a
     :class:`~swarmchoreo.sync.FrequencyResponse`, or a :class:`~swarmchoreo.sync.ResponseSet` whose
     drones are each compensated through their own, point by point for ``primitives`` (the point a
-    drone flies in each primitive follows from the desired plans' assignments); default the built-in response of the simulated
+    drone flies in each primitive follows from the desired plans' assignments); default the
+    built-in response of the simulated
     Crazyflie for that path) and holds the command to ``command_limits`` (default
     ``show.limits.command_envelope()``). The desired motion is the same whatever the mode.
     Compensation that takes a command outside the envelope raises
