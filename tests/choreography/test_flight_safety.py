@@ -178,3 +178,66 @@ def test_the_plan_workflow_flies_the_show_and_records_it(tmp_path: Path) -> None
     assert "## Flown (2 simulated runs, measured)" in md and "## Command (sync full" in md
     skipped = plan_and_prove(dataclasses.replace(load_show(src)), flown=0)
     assert skipped.report.flown is None and skipped.report.verdict() == "SAFE (proven; not flown)"
+
+
+def _recorded_figures(choreo: Choreography, runs: int, seed: int) -> list[tuple[float, tuple[int, int], float, float]]:
+    """The flown figures the one-batch flight records: every run flown side by side in one simulator
+    call, the closest pair brute force over every recorded sample and pair (first in time, then in
+    pair order), the RMS over every sample and drone."""
+    from swarmchoreo.sim.plant import parameter_scales
+    from swarmchoreo.sim.simulate import run_simulation
+
+    n = choreo.n_drones
+    scales, delays = [], []
+    for k in range(runs):
+        rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(k,)))
+        scales.append(parameter_scales(n, 0.1, rng))
+        delays.append(rng.uniform(0.01, 0.04, n))
+    command = choreo.command()
+
+    class Side:
+        def evaluate(self, t: np.ndarray, derivative: int = 0) -> np.ndarray:
+            return np.tile(command.evaluate(t, derivative), (1, runs, 1))
+
+    res = run_simulation(Side(), t_start=choreo.start, t_end=choreo.end, setpoints=choreo.setpoints.value,
+                         delay=np.concatenate(delays), parameter_scale=np.concatenate(scales))
+    desired = choreo.evaluate(res.t)
+    iu, ju = np.triu_indices(n, 1)
+    out = []
+    for k in range(runs):
+        q = res.positions[:, k * n:(k + 1) * n] * choreo.collision.inverse
+        d = np.linalg.norm(q[:, iu] - q[:, ju], axis=-1)
+        ti, p = np.unravel_index(int(np.argmin(d)), d.shape)
+        rms = float(np.sqrt(np.mean(np.sum((res.positions[:, k * n:(k + 1) * n] - desired) ** 2, axis=-1))))
+        out.append((float(d[ti, p]), (int(iu[p]), int(ju[p])), float(res.t[ti]), rms))
+    return out
+
+
+def test_flown_figures_are_those_of_every_recorded_pair_and_sample_whatever_the_batches(full: Choreography) -> None:
+    expected = _recorded_figures(full, 2, seed=5)
+    whole = fly_verification(full, runs=2, seed=5, baseline=False)
+    for run, (sep, pair, when, rms) in zip(whole.runs, expected, strict=True):
+        # one batch, as recorded: the same flights, so the same separation bit for bit
+        assert (run.min_separation, run.closest, run.time) == (sep, pair, when)
+        assert run.rms == pytest.approx(rms, rel=1e-12)
+    # a budget of a few drones per batch: each run flown alone, its drones in batches of 2
+    from swarmchoreo.sim.flight import SIM_BYTES_PER_DRONE_SAMPLE, flight_groups
+
+    n_samples = int(round((full.end - full.start) * 100)) + 1
+    small = 2 * SIM_BYTES_PER_DRONE_SAMPLE * n_samples
+    assert flight_groups(full, 2, False, small) == [[0], [1]]
+    split = fly_verification(full, runs=2, seed=5, baseline=False, batch_bytes=small)
+    for run, (sep, pair, when, rms) in zip(split.runs, expected, strict=True):
+        assert run.closest == pair and run.time == when
+        assert run.min_separation == pytest.approx(sep, rel=1e-9) and run.rms == pytest.approx(rms, rel=1e-9)
+
+
+def test_flown_runs_on_an_executor_give_the_same_figures(full: Choreography) -> None:
+    from swarmchoreo.sim.flight import SIM_BYTES_PER_DRONE_SAMPLE
+
+    n_samples = int(round((full.end - full.start) * 100)) + 1
+    budget = 9 * SIM_BYTES_PER_DRONE_SAMPLE * n_samples  # one flight per group: the groups fly in parallel
+    here = fly_verification(full, runs=2, seed=1, batch_bytes=budget)
+    with ThreadPoolExecutor(2) as pool:
+        there = fly_verification(full, runs=2, seed=1, batch_bytes=budget, executor=pool)
+    assert json.dumps(there.to_dict(), sort_keys=True) == json.dumps(here.to_dict(), sort_keys=True)
