@@ -223,7 +223,7 @@ def test_flown_figures_are_those_of_every_recorded_pair_and_sample_whatever_the_
     # a budget of a few drones per batch: each run flown alone, its drones in batches of 2
     from swarmchoreo.sim.flight import SIM_BYTES_PER_DRONE_SAMPLE, flight_groups
 
-    n_samples = int(round((full.end - full.start) * 100)) + 1
+    n_samples = round((full.end - full.start) * 100) + 1
     small = 2 * SIM_BYTES_PER_DRONE_SAMPLE * n_samples
     assert flight_groups(full, 2, False, small) == [[0], [1]]
     split = fly_verification(full, runs=2, seed=5, baseline=False, batch_bytes=small)
@@ -235,7 +235,7 @@ def test_flown_figures_are_those_of_every_recorded_pair_and_sample_whatever_the_
 def test_flown_runs_on_an_executor_give_the_same_figures(full: Choreography) -> None:
     from swarmchoreo.sim.flight import SIM_BYTES_PER_DRONE_SAMPLE
 
-    n_samples = int(round((full.end - full.start) * 100)) + 1
+    n_samples = round((full.end - full.start) * 100) + 1
     budget = 9 * SIM_BYTES_PER_DRONE_SAMPLE * n_samples  # one flight per group: the groups fly in parallel
     here = fly_verification(full, runs=2, seed=1, batch_bytes=budget)
     with ThreadPoolExecutor(2) as pool:
