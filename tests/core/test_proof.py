@@ -147,3 +147,24 @@ def test_a_24_h_show_of_a_periodic_wave_proves_like_its_12_s_version() -> None:
         assert getattr(day, name) == pytest.approx(getattr(short, name), abs=1e-6), name
     # The sampled per-drone table covers one period of the wave, which every later period repeats.
     assert [d.min_separation for d in day.per_drone] == pytest.approx([d.min_separation for d in short.per_drone])
+
+
+def test_items_refined_in_blocks_give_a_proof_within_tolerance_of_the_dense_minimum() -> None:
+    # 300 signals f_p(t) = cos(w_p t + phi_p) + c_p with known Lipschitz and curvature bounds
+    rng = np.random.default_rng(4)
+    w, phi, c = rng.uniform(0.5, 6.0, 300), rng.uniform(0, 2 * np.pi, 300), rng.uniform(0.0, 0.5, 300)
+
+    def f(items: np.ndarray, t: np.ndarray) -> np.ndarray:
+        return np.cos(w[items] * t + phi[items]) + c[items]
+
+    whole = certified_minimum(f, w, curvature=w**2, start=0.0, end=7.0, initial_samples=64, tolerance=1e-6)
+    blocks = certified_minimum(f, w, curvature=w**2, start=0.0, end=7.0, initial_samples=64, tolerance=1e-6,
+                               grid_budget=64 * 7)  # 7 items per block: 43 blocks
+    t = np.linspace(0.0, 7.0, 200_001)
+    dense = np.cos(np.multiply.outer(w, t) + phi[:, None]) + c[:, None]
+    for res in (whole, blocks):
+        assert res.lower_bound <= dense.min() + 1e-12  # a proof
+        assert res.lower_bound >= dense.min() - 1e-5  # and tight
+        assert np.all(res.item_lower_bound <= dense.min(axis=1) + 1e-12)
+    assert blocks.item == int(np.argmin(dense.min(axis=1)))
+    assert blocks.value == pytest.approx(whole.value, abs=1e-6)

@@ -185,3 +185,72 @@ def test_negative_frequencies_are_checked_like_positive_ones() -> None:
     a, b = check_primitive(ccw, limits=LIMITS, collision=ELL), check_primitive(cw, limits=LIMITS, collision=ELL)
     assert b.peak_speed == pytest.approx(a.peak_speed, rel=1e-6) == pytest.approx(1.0, rel=1e-4)
     assert b.min_separation == pytest.approx(a.min_separation, rel=1e-6)
+
+
+def _spinning_disc(tilt_deg: float, n: int = 30, rate: float = 0.9) -> sc.MotionPrimitive:
+    from swarmchoreo.primitives.rotation import rotation_matrix
+
+    body = sc.layouts.disc(n=n, radius=1.1, center=(0.0, 0.0, 0.0))
+    body[:, 2] = np.linspace(-0.3, 0.3, n)  # a body with depth, so that the axis component matters
+    return sc.rigid_rotation(body, origin=(0.2, -0.1, 1.5), angular_rate=rate,
+                             orientation=rotation_matrix((1.0, 0.3, 0.0), math.radians(tilt_deg)),
+                             start=2.0, end=2.0 + 2 * math.pi / rate)
+
+
+@pytest.mark.parametrize(("tilt_deg", "radii"), [
+    (0.0, (0.2, 0.2, 0.4)),    # vertical axis, round in x-y: separations are constant (body-frame path)
+    (0.0, (0.15, 0.25, 0.4)),  # vertical axis but x and y radii differ: the metric is not invariant
+    (35.0, (0.2, 0.2, 0.4)),   # tilted axis: the metric is not invariant
+    (90.0, (0.1, 0.3, 0.2)),
+])
+def test_rigid_rotations_are_proven_in_the_body_frame_and_agree_with_dense_sampling(
+    tilt_deg: float, radii: tuple[float, float, float]
+) -> None:
+    from swarmchoreo.core.proof import check_trajectory, rigid_frame
+
+    mp = _spinning_disc(tilt_deg)
+    ell = sc.Ellipsoid(radii)
+    frame = rigid_frame(mp)
+    assert frame is not None and float(frame.residual.max()) < 1e-12
+    t = np.linspace(mp.start, mp.end, 6001)
+    p = mp.evaluate(t)
+    i, j = np.triu_indices(mp.n_drones, 1)
+    sep = np.linalg.norm((p[:, i] - p[:, j]) / np.array(radii), axis=-1)  # (T, P)
+    dense = sep.min()
+    res = check_trajectory(mp, limits=None, collision=ell)
+    assert res.min_separation <= dense + 1e-9  # a proof
+    assert res.min_separation >= min(dense, 3.0) - 1e-3  # and tight
+    assert res.min_separation <= res.min_separation_sampled <= dense + 1e-3
+    # every listed pair's bound holds, and every pair left out stays at least the cap apart
+    per_pair = sep.min(axis=0)
+    listed = {(int(a), int(b)): k for k, (a, b) in enumerate(res.pair_separations.pairs)}
+    for k, (a, b) in enumerate(zip(i, j, strict=True)):
+        if (int(a), int(b)) in listed:
+            assert res.pair_separations.lower[listed[(int(a), int(b))]] <= per_pair[k] + 1e-9
+        else:
+            assert per_pair[k] >= 3.0 - 1e-9
+    # fewer pairs than those of the swept body's boxes
+    lo, hi = mp.position_bounds()
+    assert res.pair_separations.pairs.shape[0] < overlapping_pairs(lo, hi, 3.0 * np.array(radii))[0].size
+
+
+def test_a_wave_and_a_two_mode_motion_are_not_rigid() -> None:
+    from swarmchoreo.core.proof import rigid_frame
+
+    assert rigid_frame(_wave()) is None
+    mp = _spinning_disc(20.0)
+    two = mp.replace(sin_amplitudes=np.concatenate([mp.sin_amplitudes, 0.1 * mp.sin_amplitudes]),
+                     cos_amplitudes=np.concatenate([mp.cos_amplitudes, 0.1 * mp.cos_amplitudes]),
+                     frequencies=[0.9, 1.8])
+    assert rigid_frame(two) is None
+    # a drone nudged off the rigid body: no longer rigid
+    bent = mp.replace(cos_amplitudes=mp.cos_amplitudes + np.r_[[[1e-3, 0, 0]], np.zeros((mp.n_drones - 1, 3))][None])
+    assert rigid_frame(bent) is None
+
+
+def _wave() -> sc.MotionPrimitive:
+    pts = sc.layouts.grid(rows=4, cols=4, size=(3.0, 3.0), center=(0, 0, 1.2))
+    amp = np.zeros((1, 16, 3))
+    amp[0, :, 2] = np.linspace(-0.2, 0.2, 16)
+    return sc.MotionPrimitive(points=pts, center=pts, sin_amplitudes=amp, cos_amplitudes=np.zeros_like(amp),
+                              frequencies=[2.0], start=0.0, end=5.0)

@@ -31,6 +31,10 @@ from swarmchoreo.core.neighbours import BRUTE_FORCE_MAX_DRONES, pairs_within
 
 Signal = Callable[[NDArray[np.intp], NDArray[np.float64]], NDArray[np.float64]]
 
+GRID_BUDGET = 1_000_000
+"""Grid intervals (items x initial samples) refined together at most by :func:`certified_minimum`:
+about 40 MB of interval arrays, whatever the number of items."""
+
 
 @dataclass(frozen=True)
 class CertifiedMinimum:
@@ -73,6 +77,7 @@ def certified_minimum(
     max_rounds: int = 60,
     max_intervals: int = 4_000_000,
     chunk: int = 2_000_000,
+    grid_budget: int = GRID_BUDGET,
 ) -> CertifiedMinimum:
     """Certified minimum over ``[start, end]`` of the signals ``f_p``, ``p = 0..P-1``.
 
@@ -85,6 +90,13 @@ def certified_minimum(
     ``require``, intervals are refined until their bound reaches it even if that is tighter than
     ``tolerance`` (a figure within ``tolerance`` of a limit is then still proven on the right side
     of it); when a sample is below it, the ordinary tolerance applies.
+
+    Memory: items are taken in consecutive blocks of at most ``grid_budget // initial_samples``
+    items (one block when they fit), each refined on its own with the smallest sample of the blocks
+    before it as the common target, so at most ``grid_budget`` grid intervals and ``max_intervals``
+    live intervals are held at once, plus O(P) per-item figures: never items x samples. Every
+    block's bound is a proof, so the combined ``lower_bound`` (their minimum) is one; it is within
+    ``tolerance`` of the smallest sample as before.
     """
     lip = np.asarray(lipschitz, dtype=float).ravel()
     n_items = lip.size
@@ -98,6 +110,39 @@ def certified_minimum(
     if not end > start:
         raise ValueError(f"empty window [{start}, {end}]")
     s = max(int(initial_samples), 2)
+    per = max(1, int(grid_budget) // s)
+    if n_items <= per:
+        return _certified_block(func, lip, curv, start, end, s, tolerance, threshold, require, max_rounds,
+                                max_intervals, chunk, np.inf)
+    parts: list[CertifiedMinimum] = []
+    best = np.inf
+    for lo in range(0, n_items, per):
+        hi = min(n_items, lo + per)
+
+        def sub(items: NDArray[np.intp], t: NDArray[np.float64], lo: int = lo) -> NDArray[np.float64]:
+            return func(items + lo, t)
+
+        part = _certified_block(sub, lip[lo:hi], None if curv is None else curv[lo:hi], start, end, s, tolerance,
+                                threshold, require, max_rounds, max_intervals, chunk, best)
+        parts.append(part)
+        best = min(best, part.value)
+    first = min(range(len(parts)), key=lambda k: (parts[k].value, k))
+    win = parts[first]
+    return CertifiedMinimum(
+        float(min(p.lower_bound for p in parts)), win.value, first * per + win.item, win.time,
+        np.concatenate([p.item_minimum for p in parts]), int(sum(p.evaluations for p in parts)),
+        np.concatenate([p.item_lower_bound for p in parts]), any(p.exhausted for p in parts),
+    )
+
+
+def _certified_block(
+    func: Signal, lip: NDArray[np.float64], curv: NDArray[np.float64] | None, start: float, end: float, s: int,
+    tolerance: float, threshold: float | None, require: float | None, max_rounds: int, max_intervals: int,
+    chunk: int, outside_best: float,
+) -> CertifiedMinimum:
+    """:func:`certified_minimum` of one block of items; ``outside_best`` is the smallest sample of
+    other items (``inf`` when none), which lowers the refinement target like a sample of its own."""
+    n_items = lip.size
     grid = np.linspace(start, end, s)
 
     # Initial grid, evaluated in chunks of items to bound memory.
@@ -129,8 +174,9 @@ def certified_minimum(
         bound = 0.5 * (fa + fb) - lip[it] * 0.5 * h
         if curv is not None:
             bound = np.maximum(bound, np.minimum(fa, fb) - curv[it] * (h * h / 8.0))
-        target = best_value - tolerance if threshold is None else min(best_value - tolerance, threshold)
-        if require is not None and best_value >= require:
+        best_known = min(best_value, outside_best)
+        target = best_known - tolerance if threshold is None else min(best_known - tolerance, threshold)
+        if require is not None and best_known >= require:
             target = max(target, require)
         live = bound < target
         if np.any(~live):

@@ -43,6 +43,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from swarmchoreo.core.certify import CertifiedMinimum, certified_minimum, overlapping_pairs
 from swarmchoreo.core.limits import GRAVITY, Ellipsoid, Limits
+from swarmchoreo.core.neighbours import pairs_within
 from swarmchoreo.core.types import FloatArray, IntArray, drone_name
 
 SEPARATION_REPORT_CAP = 3.0
@@ -547,6 +548,86 @@ def box_figure(traj: BoundedTrajectory, limits: Limits, *, tight: bool = True) -
     return _Figure(res.lower_bound, res.value, int(item_drone[max(res.item, 0)]), res.time, res.exhausted, v)
 
 
+RIGID_RTOL = 1e-9
+"""A single-mode motion counts as a rigid rotation (:func:`rigid_frame`) when it departs from one by
+at most this fraction of its size (the departure is then subtracted from the proven bounds)."""
+
+
+@runtime_checkable
+class ModalTrajectory(Protocol):
+    """A motion ``center + sum_m sin_amplitudes[m] sin(w_m t) + cos_amplitudes[m] cos(w_m t)``
+    (``center`` (N, 3), amplitudes (M, N, 3), ``frequencies`` (M,) rad/s): a motion primitive."""
+
+    @property
+    def center(self) -> FloatArray: ...
+
+    @property
+    def sin_amplitudes(self) -> FloatArray: ...
+
+    @property
+    def cos_amplitudes(self) -> FloatArray: ...
+
+    @property
+    def frequencies(self) -> FloatArray: ...
+
+
+@dataclass(frozen=True)
+class RigidFrame:
+    """A rigid rotation about a fixed axis at a constant rate: with ``theta = w t``,
+    ``x_i(t) - x_j(t) = R_axis(theta) (points[i] - points[j])`` up to ``residual[i] + residual[j]``
+    metres, for every t. ``points`` (N, 3) are the drones at ``theta = 0`` (m), ``axis`` (3,) a unit
+    vector, ``residual`` (N,) per drone how far (m) the motion may be from that rigid model."""
+
+    points: FloatArray
+    axis: FloatArray
+    residual: FloatArray
+
+
+def rigid_frame(traj: object) -> RigidFrame | None:
+    """The :class:`RigidFrame` of a single-mode motion ``C + A sin(w t) + B cos(w t)`` (attributes
+    ``center`` (N, 3), ``sin_amplitudes``/``cos_amplitudes`` (1, N, 3), ``frequencies`` (1,), as a
+    :class:`~swarmchoreo.MotionPrimitive` has) that rotates its drones rigidly about one axis, else
+    None. Such a motion is ``C + R_u(w t) B`` with ``A = u x B``, ``B`` perpendicular to ``u`` and the
+    centres ``C`` on one line along ``u``; the departure from that model is measured per drone and
+    kept as ``residual`` (a motion departing by more than ``RIGID_RTOL`` of its size is not rigid)."""
+    if not isinstance(traj, ModalTrajectory):
+        return None
+    centre = np.asarray(traj.center, dtype=float)
+    sin_a = np.asarray(traj.sin_amplitudes, dtype=float)
+    cos_a = np.asarray(traj.cos_amplitudes, dtype=float)
+    freq = np.asarray(traj.frequencies, dtype=float)
+    if freq.shape != (1,) or freq[0] == 0 or sin_a.shape != (1, *centre.shape) or centre.ndim != 2:
+        return None
+    a, b = sin_a[0], cos_a[0]
+    size = float(np.max(np.linalg.norm(b, axis=1), initial=0.0))
+    if centre.shape[0] < 2 or size == 0.0:
+        return None
+    k = int(np.argmax(np.linalg.norm(b, axis=1)))
+    u = np.cross(b[k], a[k])
+    if not np.linalg.norm(u) > 0:
+        return None
+    u = u / np.linalg.norm(u)
+    b_model = b - np.outer(b @ u, u)
+    a_model = np.cross(u, b_model)
+    c_model = centre[k] + np.outer((centre - centre[k]) @ u, u)
+    residual = np.linalg.norm(centre - c_model, axis=1) + np.sqrt(
+        np.sum((a - a_model) ** 2, axis=1) + np.sum((b - b_model) ** 2, axis=1))
+    scale = size + float(np.max(np.linalg.norm(centre - centre[k], axis=1)))
+    if float(residual.max()) > RIGID_RTOL * scale:
+        return None
+    return RigidFrame(c_model + b_model, u, residual)
+
+
+def _rotation_drift(axis: FloatArray, inv: FloatArray) -> float:
+    """``c`` such that ``|E^-1 R v|^2 >= |E^-1 v|^2 - c |v|^2`` for every rotation ``R`` about ``axis``:
+    ``R^T G R - G`` (``G = E^-2``) is a sum of terms with the commutator ``[G, K]`` (``K`` the cross
+    product with ``axis``), at most ``6 ||[G, K]||_F`` in norm; 0 when the ellipsoid metric is
+    invariant under the rotation (a vertical axis with equal x and y radii, or a sphere)."""
+    g = np.diag(inv**2)
+    kx = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    return 6.0 * float(np.linalg.norm(g @ kx - kx @ g))
+
+
 def separation_figures(
     traj: BoundedTrajectory, collision: Ellipsoid, *, tight: bool = True
 ) -> tuple[CertifiedMinimum | None, PairSeparations, Violation | None]:
@@ -557,26 +638,60 @@ def separation_figures(
     acceleration norms, ``f = ||.||^2`` has ``|f'| <= 2 D V`` and ``|f''| <= 2 (V^2 + D A)``.
     ``tight=False`` only proves ``>= 1`` (what the planner needs): candidate pairs are those whose
     boxes come within one radius, and intervals already proven above 1 are not refined, so the
-    figures above 1 are valid but loose bounds."""
+    figures above 1 are valid but loose bounds.
+
+    A rigid rotation (:func:`rigid_frame`) is proven in its body frame: a pair's difference only
+    rotates, ``R (p_i - p_j)``, so its length is constant and ``||E^-1 R v|| >= |v| / max(radii)``.
+    The candidate pairs are those of the layout within ``cap * max(radii)`` (a KD-tree on the
+    drones at ``theta = 0``), never every pair of the swept body. When the ellipsoid metric is
+    invariant under the rotation (vertical axis and equal x, y radii) each candidate's separation
+    is the constant ``||E^-1 v||`` (less the bound of :func:`_rotation_drift` and the model
+    residual): one evaluation of the layout, no refinement over time. Otherwise (a tilted axis)
+    the candidates are refined over the window like any other pair."""
     inv = collision.inverse
-    lo, hi = traj.position_bounds()
     cap = SEPARATION_REPORT_CAP if tight else 1.0
-    i, j = overlapping_pairs(lo, hi, cap * np.asarray(collision.radii))
+    rigid = rigid_frame(traj)
+    drift = math.inf
+    if rigid is not None:
+        slack = 2.0 * float(rigid.residual.max()) * float(inv.max())
+        drift = _rotation_drift(rigid.axis, inv)
+        if drift <= 1e-12 * float(np.max(inv**2)):
+            pts = rigid.points * inv
+            found = pairs_within(pts, cap + slack + 1e-9)
+        else:
+            found = pairs_within(rigid.points, (cap + slack) * float(np.max(collision.radii)))
+        i, j = found[:, 0], found[:, 1]
+    else:
+        lo, hi = traj.position_bounds()
+        i, j = overlapping_pairs(lo, hi, cap * np.asarray(collision.radii))
     if i.size == 0:
         return None, _NO_PAIRS, None
-    reach = np.maximum(hi[i] - lo[j], hi[j] - lo[i])
-    dist = np.linalg.norm(reach * inv, axis=1)
-    vel = traj.relative_norm_bound(1, i, j, scale=inv)
-    acc = traj.relative_norm_bound(2, i, j, scale=inv)
 
     def f(items: NDArray[np.intp], t: FloatArray) -> FloatArray:
         d = traj.sample_difference(t, i[items], j[items]) * inv
         return np.einsum("ij,ij->i", d, d)
 
-    res = _certify(
-        f, 2 * dist * vel, 2 * (vel * vel + dist * acc), traj,
-        tolerance=SEPARATION_TOLERANCE, threshold=None if tight else 1.0, require=1.0,
-    )
+    if rigid is not None and drift <= 1e-12 * float(np.max(inv**2)):
+        gap = rigid.points[i] - rigid.points[j]
+        scaled = gap * inv
+        sq = np.einsum("ij,ij->i", scaled, scaled) - drift * np.einsum("ij,ij->i", gap, gap)
+        const = np.sqrt(np.maximum(sq, 0.0))
+        lower_p = np.maximum(const - (rigid.residual[i] + rigid.residual[j]) * float(inv.max()), 0.0) ** 2
+        items = np.arange(i.size, dtype=np.intp)
+        seen = f(items, np.full(i.size, traj.start))
+        lower_p = np.minimum(lower_p, seen)
+        best = int(np.argmin(seen))
+        res = CertifiedMinimum(float(lower_p.min()), float(seen[best]), best, traj.start, seen, int(i.size), lower_p)
+    else:
+        lo, hi = traj.position_bounds()
+        reach = np.maximum(hi[i] - lo[j], hi[j] - lo[i])
+        dist = np.linalg.norm(reach * inv, axis=1)
+        vel = traj.relative_norm_bound(1, i, j, scale=inv)
+        acc = traj.relative_norm_bound(2, i, j, scale=inv)
+        res = _certify(
+            f, 2 * dist * vel, 2 * (vel * vel + dist * acc), traj,
+            tolerance=SEPARATION_TOLERANCE, threshold=None if tight else 1.0, require=1.0,
+        )
     pairs = PairSeparations(
         np.stack([i, j], axis=1), np.sqrt(np.maximum(res.item_lower_bound, 0.0)), np.sqrt(res.item_minimum)
     )
@@ -784,6 +899,7 @@ __all__ = [
     "BoundedTrajectory",
     "PairSeparations",
     "PeriodicTrajectory",
+    "RigidFrame",
     "TrajectoryCheck",
     "Violation",
     "ViolationKind",
@@ -792,6 +908,7 @@ __all__ = [
     "continuity_error",
     "merge_checks",
     "one_period",
+    "rigid_frame",
     "separation_figures",
     "worst_per_kind",
 ]
