@@ -375,6 +375,16 @@ FlownOpt = Annotated[
     typer.Option("--flown", metavar="K", help="Fly the proven show K times in closed-loop simulation (±10 % drones, "
                  "10-40 ms delays) before calling it safe; 0 skips it."),
 ]
+SchedulerOpt = Annotated[
+    str | None,
+    typer.Option(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="Plan the transitions and fly the flown runs on a Dask cluster: its address (e.g. tcp://host:8786), "
+        "or local:K for a local Dask cluster of K worker processes (needs the cluster extra).",
+        show_default=False,
+    ),
+]
 AcceptFlownOpt = Annotated[
     bool,
     typer.Option("--accept-flown", help="Accept a show whose flown separation falls below 1 (the report records it)."),
@@ -566,15 +576,7 @@ def plan(
     overwrite: Overwrite = False,
     sync: SyncOpt = None,
     response: ResponseOpt = None,
-    scheduler: Annotated[
-        str | None,
-        typer.Option(
-            "--scheduler",
-            metavar="ADDRESS",
-            help="Plan the transitions on a Dask cluster (e.g. tcp://host:8786).",
-            show_default=False,
-        ),
-    ] = None,
+    scheduler: SchedulerOpt = None,
     workers: Annotated[
         int | None,
         typer.Option("--workers", help="Local worker processes (default: one per core).", show_default=False),
@@ -972,14 +974,14 @@ def bench_transitions(
 
 
 # -- demo -------------------------------------------------------------------------------------------
-def _do_demo(out: Path, overwrite: bool, flown: int) -> ExitCode:
+def _do_demo(out: Path, overwrite: bool, flown: int, scheduler: str | None = None) -> ExitCode:
     from swarmchoreo.workflows import demo
 
     if flown < 0:
         error(f"--flown: the number of flown runs must be >= 0, got {flown}")
         return ExitCode.INVALID
     with _StageProgress() as progress:
-        result = demo(out, overwrite=overwrite, progress=progress, flown=flown)
+        result = demo(out, overwrite=overwrite, progress=progress, flown=flown, scheduler=scheduler)
     show = result.plan.show
     report = result.plan.report
     message(f"built-in show {show.name!r}: {show.n_drones} drones, {show.duration:g} s, sync {show.sync_mode}")
@@ -999,10 +1001,11 @@ def demo(
     out: Annotated[Path, typer.Option("-o", "--out", metavar="DIR", help="Output directory.")] = Path("demo-out"),
     overwrite: Overwrite = False,
     flown: FlownOpt = 4,
+    scheduler: SchedulerOpt = None,
 ) -> None:
     """Run the built-in show end to end: the paper's one-minute 25-drone performance, planned, proven safe,
     flown in simulation, exported in all three formats, with report, figures and viewer."""
-    run(lambda: _do_demo(out, overwrite, flown))
+    run(lambda: _do_demo(out, overwrite, flown, scheduler))
 
 
 # -- entry point ------------------------------------------------------------------------------------

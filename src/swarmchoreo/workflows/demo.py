@@ -42,10 +42,12 @@ def demo(
     overwrite: bool = False,
     progress: Progress | None = None,
     flown: int = DEFAULT_RUNS,
+    scheduler: str | None = None,
 ) -> DemoResult:
     """Plan, prove and fly (``flown`` simulated runs) the built-in show into the plan directory ``out``;
     when it is safe, export it in every format (``out/exports/``); always write the viewer
-    (``out/viewer.html``)."""
+    (``out/viewer.html``). ``scheduler``: plan and fly on a Dask cluster (an address or ``local:K``,
+    see :func:`~swarmchoreo.workflows.plan.planning_executor`)."""
     started = time.perf_counter()
     dest = Path(out)
     exports: list[ExportResult] = []
@@ -66,7 +68,7 @@ def demo(
     with resources.as_file(builtin_show_path()) as show_path:
         # plan_and_prove checks (and claims) ``out`` before any work
         planned = plan_and_prove(show_path, out=dest, overwrite=overwrite, progress=progress, extra=extras,
-                                 flown=flown)
+                                 flown=flown, scheduler=scheduler)
     return DemoResult(
         plan=planned,
         exports=tuple(exports),

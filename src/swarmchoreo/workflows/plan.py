@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable, Iterator
-from concurrent.futures import Executor, ProcessPoolExecutor
+from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
 from importlib import resources
@@ -52,20 +52,54 @@ def load_response(path: str | Path | None, setpoints: SetpointPath | str = Setpo
     return FrequencyResponse.from_csv(path) if path is not None else default_response(setpoints=setpoints)
 
 
+def _local_workers(scheduler: str) -> int | None:
+    """K of ``local:K`` (a Dask LocalCluster of K worker processes; ``local`` alone: 2), None for a
+    cluster address (``localhost:8786`` is one)."""
+    if scheduler != "local" and not scheduler.startswith("local:"):
+        return None
+    _, _, count = scheduler.partition(":")
+    try:
+        workers = int(count) if count else 2
+    except ValueError:
+        workers = 0
+    if workers < 1:
+        raise PlanningError(f"--scheduler {scheduler!r}: use local:K with K >= 1 worker(s), or a cluster address "
+                            "such as tcp://host:8786")
+    return workers
+
+
 @contextmanager
 def planning_executor(*, scheduler: str | None = None, workers: int | None = None) -> Iterator[Executor | None]:
-    """The executor to plan on, closed on exit: a Dask cluster at ``scheduler`` (needs the
-    ``cluster`` extra), a pool of ``workers`` local processes, or ``None`` (plan_show's own pool)."""
+    """The executor to plan (and fly the flown runs) on, closed on exit: a Dask cluster at
+    ``scheduler`` (an address such as ``tcp://host:8786``, or ``local:K`` for a Dask
+    ``LocalCluster`` of K single-threaded worker processes started here; needs the ``cluster``
+    extra), a pool of ``workers`` local processes, or ``None`` (plan_show's own pool).
+    Raises :class:`~swarmchoreo.core.errors.PlanningError` for a malformed ``local:K`` or a
+    scheduler that cannot be reached."""
     if scheduler:
+        local = _local_workers(scheduler)
         try:
-            from dask.distributed import Client  # optional dependency: imported where used
+            from dask.distributed import Client, LocalCluster  # optional dependency: imported where used
         except ImportError:
             raise PlanningError("--scheduler needs dask.distributed: pip install 'swarmchoreo[cluster]'") from None
-        client = Client(scheduler)
+        cluster = None
+        try:
+            if local is not None:
+                cluster = LocalCluster(n_workers=local, threads_per_worker=1, processes=True,
+                                       dashboard_address=None)
+                client = Client(cluster)
+            else:
+                client = Client(scheduler, timeout=30)
+        except (OSError, TimeoutError) as exc:
+            if cluster is not None:
+                cluster.close()
+            raise PlanningError(f"--scheduler {scheduler!r}: cannot reach the Dask scheduler: {exc}") from None
         try:
             yield client.get_executor()
         finally:
             client.close()
+            if cluster is not None:
+                cluster.close()
     elif workers is not None:
         pool = ProcessPoolExecutor(max_workers=max(1, int(workers)))
         try:
@@ -74,6 +108,34 @@ def planning_executor(*, scheduler: str | None = None, workers: int | None = Non
             pool.shutdown()
     else:
         yield None
+
+
+def _plan_prove_fly(
+    show: Show, executor: Executor | None, tick: Callable[[int, int], None], resp: FrequencyResponse | None,
+    path: SetpointPath, flown: int, seed: int, accept_flown: bool, progress: Progress | None,
+    fly_on: Executor | None = None,
+) -> tuple[Choreography, SafetyReport]:
+    """Plan on ``executor``, then prove here while the flown runs fly beside the proof: on
+    ``fly_on`` (a cluster) when given, else in one local process. The flights count only once the
+    show is proven; their figures do not depend on where they fly."""
+    choreo = plan_show(show, executor=executor, progress=tick, sync_response=resp, setpoints=path)
+    pool: Executor | None = None
+    if flown:
+        # on a cluster a local thread waits for the cluster's flights; else one local process flies
+        pool = ThreadPoolExecutor(max_workers=1) if fly_on is not None else ProcessPoolExecutor(max_workers=1)
+    try:
+        flight = None
+        if pool is not None:
+            flight = pool.submit(fly_verification, choreo, runs=int(flown), seed=seed, executor=fly_on)
+        emit(progress, Stage.PROVE, 0, None)
+        report = choreo.verify()
+        if flight is not None and report.proven:
+            emit(progress, Stage.FLY, 0, None, f"{flown} run(s)")
+            report = report.with_flown(flight.result(), accepted=accept_flown)
+    finally:
+        if pool is not None:
+            pool.shutdown(wait=False, cancel_futures=True)
+    return choreo, report
 
 
 def plan_and_prove(
@@ -101,9 +163,11 @@ def plan_and_prove(
     ``sync`` overrides the show's sync mode; ``response`` is the frequency response (a
     :class:`~swarmchoreo.sync.FrequencyResponse` or a CSV path; default the built-in one) used
     when the mode is not ``none``. The planner runs on ``executor`` if given (the caller owns it),
-    else on a Dask cluster at ``scheduler`` or ``workers`` local processes (created and closed
-    here), else plan_show's default pool. An existing ``out`` is checked before any work
-    (replaced only with ``overwrite``). ``extra(tmp_dir, result)`` may add files to the plan
+    else on a Dask cluster at ``scheduler`` (an address, or ``local:K`` for a local Dask cluster of
+    K workers; :func:`planning_executor`) or ``workers`` local processes (created and closed here),
+    else plan_show's default pool. On a Dask cluster the flown runs fly on it too. The plan files
+    and the safety report are the same, byte for byte, whatever the executor. An existing ``out``
+    is checked before any work (replaced only with ``overwrite``). ``extra(tmp_dir, result)`` may add files to the plan
     directory before it appears. An unsafe show is still written (with its safety report): the
     result says ``safe`` False.
 
@@ -133,23 +197,12 @@ def plan_and_prove(
 
     emit(progress, Stage.PLAN, 0, None)
     if executor is not None:
-        choreo = plan_show(loaded, executor=executor, progress=tick, sync_response=resp, setpoints=path)
+        choreo, report = _plan_prove_fly(loaded, executor, tick, resp, path, flown, seed, accept_flown, progress,
+                                         fly_on=executor)
     else:
         with planning_executor(scheduler=scheduler, workers=workers) as ex:
-            choreo = plan_show(loaded, executor=ex, progress=tick, sync_response=resp, setpoints=path)
-    # The flights need only the plan: they fly in a second process while the proof runs here, and
-    # count only once the show is proven.
-    pool = ProcessPoolExecutor(max_workers=1) if flown else None
-    try:
-        flight = None if pool is None else pool.submit(fly_verification, choreo, runs=int(flown), seed=seed)
-        emit(progress, Stage.PROVE, 0, None)
-        report = choreo.verify()
-        if flight is not None and report.proven:
-            emit(progress, Stage.FLY, 0, None, f"{flown} run(s)")
-            report = report.with_flown(flight.result(), accepted=accept_flown)
-    finally:
-        if pool is not None:
-            pool.shutdown(wait=False, cancel_futures=True)
+            choreo, report = _plan_prove_fly(loaded, ex, tick, resp, path, flown, seed, accept_flown, progress,
+                                             fly_on=ex if scheduler else None)
     result = PlanResult(show=loaded, choreography=choreo, report=report, response=resp, out=None)
     if out is None:
         return result
