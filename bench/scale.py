@@ -3,7 +3,7 @@
 
 The show is written here in the show format (``version: 1``; see ``examples/mixed-show.yaml``):
 takeoff from a ground grid, then a repeating cycle of a rolling wave on a grid, a tilted spinning
-disc, a rippling radial wave and a disc spinning about the vertical, with planned transitions
+disc, a rippling wave on a sunflower disc and a disc spinning about the vertical, with planned transitions
 between them, then landing. Every length of the 25-drone example scales with ``sqrt(N / 25)``
 (the density stays that of the example), speeds stay within the limits (the spin rates fall as
 the radius grows), and the cycle repeats until the show lasts about ``--duration`` seconds.
@@ -45,16 +45,6 @@ def _rows_cols(n: int) -> tuple[int, int]:
     return rows, n // rows
 
 
-def _radial(n: int) -> tuple[int, int, str]:
-    """Rings, drones per ring and whether a centre drone: ``rings x per_ring (+1) = n``, rings near
-    ``sqrt(n / 8)`` (the 25-drone example's 3 rings of 8)."""
-    want = math.sqrt(n / 8.0)
-    best = min(((abs(r - want), r, m) for m in (0, 1) for r in range(1, n) if (n - m) % r == 0 and (n - m) // r >= 3),
-               default=(0.0, 1, 0))
-    _, r, m = best
-    return r, (n - m) // r, "true" if m else "false"
-
-
 def show_yaml(n: int, duration: float) -> str:
     """The benchmark show of ``n`` drones lasting about ``duration`` s, as show-file text."""
     s = math.sqrt(n / 25.0)
@@ -65,7 +55,7 @@ def show_yaml(n: int, duration: float) -> str:
     lift = round(4.0 + 0.5 * s, 1)
     disc_r = 1.6 * s
     spin_hz = round(min(0.16, 0.8 / (2 * math.pi * disc_r)), 4)  # rim speed <= 0.8 m/s
-    rings, per_ring, centre = _radial(n)
+    tilt = round(min(10.0, math.degrees(math.asin(min(1.0, 0.9 / disc_r)))), 2)  # the rim within 0.9 m of 1.3 m
     cycle = [
         ("wave", f"""  - wave:
       name: rolling-wave-{{k}}
@@ -80,12 +70,12 @@ def show_yaml(n: int, duration: float) -> str:
       layout: {{{{type: disc, radius: {disc_r:.3f}, center: [0, 0, 0]}}}}
       origin: [0, 0, 1.3]
       rate: {{{{hz: {-spin_hz}}}}}
-      tilt_deg: 10
+      tilt_deg: {tilt}
 """),
         ("wave", f"""  - wave:
       name: ripple-{{k}}
       duration: {{d}}
-      layout: {{{{type: radial, rings: {rings}, per_ring: {per_ring}, radius: {1.8 * s:.3f}, center: [0, 0, 1.2], with_center: {centre}}}}}
+      layout: {{{{type: disc, radius: {1.8 * s:.3f}, center: [0, 0, 1.2]}}}}
       surface: {{{{size: [{4 * s:.3f}, {4 * s:.3f}]}}}}
       modes:
         - {{{{mu: [1, 1], sin: [0, 0, 0.3], frequency: {{{{hz: 0.25}}}}}}}}
@@ -183,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
     from swarmchoreo.show import loads_show
     from swarmchoreo.sim.flight import fly_verification
     from swarmchoreo.workflows import export
-    from swarmchoreo.workflows.plan import planning_executor
+    from swarmchoreo.workflows.plan import load_response, planning_executor
 
     out = args.out or Path(tempfile.mkdtemp(prefix="scale-"))
     out.mkdir(parents=True, exist_ok=True)
@@ -196,9 +186,11 @@ def main(argv: list[str] | None = None) -> int:
                     lambda c: f"{sum(x.safe for x in c)}/{len(c)} primitives safe; min separation "
                               f"{min(x.min_separation for x in c):.3f} (proven bound)")
 
+    response = load_response(None, "full") if show.sync_mode != "none" else None
+
     def plan_on(workers: int) -> Any:
         with ProcessPoolExecutor(max_workers=workers) as pool:
-            return plan_show(show, executor=pool)
+            return plan_show(show, executor=pool, sync_response=response)
 
     def plan_note(c: Any) -> str:
         return f"{len(c.plans)} plans, success {c.success}"
@@ -229,7 +221,7 @@ def main(argv: list[str] | None = None) -> int:
                                  f"worst RMS {100 * f.rms:.2f} cm (measured)")
         report = report.with_flown(flown)
     st.run("write plan", lambda: write_plan(choreo, out / "plan", report=report, show_source=source,
-                                            overwrite=True))
+                                            response=response, overwrite=True))
     st.run("export setpoints", lambda: export(out / "plan", "setpoints", out=out / "setpoints", overwrite=True),
            lambda r: "refused" if r.refused else "written")
     print()
