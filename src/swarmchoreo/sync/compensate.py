@@ -315,6 +315,7 @@ class ReferenceWindow:
         self.end = float(end)
         self.n_drones = reference.n_drones
         self._coef: dict[int, FloatArray] = {}
+        self._splines: dict[int, BSpline] = {}
         self._knots = 0
 
     def __repr__(self) -> str:
@@ -335,17 +336,39 @@ class ReferenceWindow:
     def over(self, start: float, end: float) -> ReferenceWindow:
         return ReferenceWindow(self.reference, start, end)
 
-    def sample(self, t: ArrayLike, drones: ArrayLike, derivative: int = 0) -> FloatArray:
-        """Drone ``drones[k]`` at ``t[k]`` for paired (K,) arrays -> (K, 3)."""
+    def _paired(self, t: ArrayLike, drones: ArrayLike, derivative: int) -> FloatArray:
+        """Drone ``drones[k]`` at ``t[k]`` from the k + 1 B-spline coefficients active there (the
+        spline's basis at ``t`` times that drone's coefficients): O(K) work and memory, where
+        evaluating every drone at every time would be O(K N)."""
         tt = np.atleast_1d(np.asarray(t, dtype=float))
         dd = np.asarray(drones, dtype=np.intp)
-        return np.asarray(self.reference.evaluate(tt, derivative)[np.arange(tt.size), dd])
+        self.reference.evaluate(tt[:0], derivative)  # validates the derivative order
+        lo, hi = self.reference.span
+        eps = 1e-9 * max(1.0, abs(lo), abs(hi))
+        if tt.size and (not np.all(np.isfinite(tt)) or tt.min() < lo - eps or tt.max() > hi + eps):
+            self.reference.evaluate(tt, derivative)  # raises the reference's own error
+        spline = self._derivative_spline(derivative)
+        knots, k = spline.t, spline.k
+        n_coef = knots.size - k - 1
+        coef = spline.c[:n_coef]
+        x = np.clip(tt, max(lo, knots[k]), min(hi, knots[n_coef]))
+        basis = BSpline.design_matrix(x, knots, k).tocsr()
+        cols = basis.indices.reshape(tt.size, k + 1)
+        weights = basis.data.reshape(tt.size, k + 1)
+        return np.asarray(np.einsum("kj,kjd->kd", weights, coef[cols, dd[:, None]]))
+
+    def _derivative_spline(self, derivative: int) -> BSpline:
+        if derivative not in self._splines:
+            spline = self.reference._spline
+            self._splines[derivative] = spline if derivative == 0 else spline.derivative(derivative)
+        return self._splines[derivative]
+
+    def sample(self, t: ArrayLike, drones: ArrayLike, derivative: int = 0) -> FloatArray:
+        """Drone ``drones[k]`` at ``t[k]`` for paired (K,) arrays -> (K, 3)."""
+        return self._paired(t, drones, derivative)
 
     def sample_difference(self, t: ArrayLike, i: ArrayLike, j: ArrayLike, derivative: int = 0) -> FloatArray:
-        tt = np.atleast_1d(np.asarray(t, dtype=float))
-        x = self.reference.evaluate(tt, derivative)
-        rows = np.arange(tt.size)
-        return np.asarray(x[rows, np.asarray(i, dtype=np.intp)] - x[rows, np.asarray(j, dtype=np.intp)])
+        return self._paired(t, i, derivative) - self._paired(t, j, derivative)
 
     def position_bounds(self) -> tuple[FloatArray, FloatArray]:
         c = self.coefficients(0)
