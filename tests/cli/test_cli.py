@@ -218,3 +218,12 @@ def test_cli_import_is_light() -> None:
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize("command", ["plan", "demo"])
+def test_a_malformed_local_scheduler_exits_2_with_a_message(tmp_path: Path, command: str) -> None:
+    args = [command, str(write_show(tmp_path, 0.05, 0.1))] if command == "plan" else [command]
+    result = CliRunner().invoke(app, [*args, "-o", str(tmp_path / "out"), "--scheduler", "local:none"])
+    assert result.exit_code == 2, result.output
+    assert "local:K" in result.output and "Traceback" not in result.output
+    assert not (tmp_path / "out" / "safety.json").exists()

@@ -6,7 +6,12 @@ minimum separation is a proven lower bound of ``min_t min_{i<j} ||E^-1 (x_i(t) -
 thrust are proven upper bounds, the box margin a proven lower bound: the guarantee holds between
 samples, not just at them. A primitive whose frequencies share a common period
 (:attr:`~swarmchoreo.primitives.motion.MotionPrimitive.period`) is proven over one period whatever
-its duration; an incommensurate one over its whole window.
+its duration; an incommensurate one over its whole window. A rigid rotation
+(:func:`~swarmchoreo.core.proof.rigid_frame`) has its separations proven in the body frame: only
+the layout's neighbours within the report cap are examined, not every pair of the swept body, and
+when the ellipsoid metric is invariant under the rotation (a vertical axis with equal x and y radii)
+each separation is one constant. Memory stays within the certified minimum's grid budget
+(:data:`~swarmchoreo.core.certify.GRID_BUDGET`) whatever the fleet.
 """
 
 from __future__ import annotations
