@@ -182,9 +182,9 @@ def main(argv: list[str] | None = None) -> int:
     st = Stages()
     show = st.run("load", lambda: loads_show(text, file=str(source)),
                   lambda s: f"{s.n_drones} drones, {s.duration:.0f} s, {len(s.timeline())} segments")
-    checks = st.run("check (every primitive proven)", show.check,
-                    lambda c: f"{sum(x.safe for x in c)}/{len(c)} primitives safe; min separation "
-                              f"{min(x.min_separation for x in c):.3f} (proven bound)")
+    st.run("check (every primitive proven)", show.check,
+           lambda c: f"{sum(x.safe for x in c)}/{len(c)} primitives safe; min separation "
+                     f"{min(x.min_separation for x in c):.3f} (proven bound)")
 
     response = load_response(None, "full") if show.sync_mode != "none" else None
 
