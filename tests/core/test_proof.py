@@ -168,3 +168,28 @@ def test_items_refined_in_blocks_give_a_proof_within_tolerance_of_the_dense_mini
         assert np.all(res.item_lower_bound <= dense.min(axis=1) + 1e-12)
     assert blocks.item == int(np.argmin(dense.min(axis=1)))
     assert blocks.value == pytest.approx(whole.value, abs=1e-6)
+
+
+def test_items_whose_floor_is_above_the_worst_sample_are_proven_without_samples() -> None:
+    # 400 signals c_p + 0.3 cos(w_p t): the floor c_p - 0.3 is exact for the lowest ones
+    rng = np.random.default_rng(9)
+    w, c = rng.uniform(0.5, 3.0, 400), rng.uniform(0.0, 5.0, 400)
+    calls: list[int] = []
+
+    def f(items: np.ndarray, t: np.ndarray) -> np.ndarray:
+        calls.append(items.size)
+        return c[items] + 0.3 * np.cos(w[items] * t)
+
+    kwargs = dict(curvature=0.3 * w**2, start=0.0, end=6.0, initial_samples=50, tolerance=1e-6, grid_budget=500)
+    plain = certified_minimum(f, 0.3 * w, **kwargs)
+    n_plain = sum(calls)
+    calls.clear()
+    pruned = certified_minimum(f, 0.3 * w, floor=c - 0.3, **kwargs)
+    t = np.linspace(0.0, 6.0, 60001)
+    dense = (c[:, None] + 0.3 * np.cos(np.multiply.outer(w, t))).min(axis=1)
+    for res in (plain, pruned):
+        assert dense.min() - 1e-5 <= res.lower_bound <= dense.min() + 1e-12
+        assert np.all(res.item_lower_bound <= dense + 1e-12)
+    assert pruned.item == plain.item == int(np.argmin(dense))
+    assert sum(calls) < n_plain / 4  # most items were never sampled
+    assert np.isinf(pruned.item_minimum).sum() > 300

@@ -78,6 +78,7 @@ def certified_minimum(
     max_intervals: int = 4_000_000,
     chunk: int = 2_000_000,
     grid_budget: int = GRID_BUDGET,
+    floor: ArrayLike | None = None,
 ) -> CertifiedMinimum:
     """Certified minimum over ``[start, end]`` of the signals ``f_p``, ``p = 0..P-1``.
 
@@ -91,12 +92,16 @@ def certified_minimum(
     ``tolerance`` (a figure within ``tolerance`` of a limit is then still proven on the right side
     of it); when a sample is below it, the ordinary tolerance applies.
 
-    Memory: items are taken in consecutive blocks of at most ``grid_budget // initial_samples``
-    items (one block when they fit), each refined on its own with the smallest sample of the blocks
-    before it as the common target, so at most ``grid_budget`` grid intervals and ``max_intervals``
-    live intervals are held at once, plus O(P) per-item figures: never items x samples. Every
-    block's bound is a proof, so the combined ``lower_bound`` (their minimum) is one; it is within
-    ``tolerance`` of the smallest sample as before.
+    Memory: items are taken in blocks of at most ``grid_budget // initial_samples`` items (one
+    block when they fit), each refined on its own with the smallest sample of the blocks before it
+    as the common target, so at most ``grid_budget`` grid intervals and ``max_intervals`` live
+    intervals are held at once, plus O(P) per-item figures: never items x samples. Every block's
+    bound is a proof, so the combined ``lower_bound`` (their minimum) is one; it is within
+    ``tolerance`` of the smallest sample as before. ``floor`` (P,), an a-priori lower bound of each
+    item over the window, orders the blocks (lowest floor first), and once the items left all have
+    a floor at or above the refinement target they are not sampled at all: they count at their
+    floor (``item_lower_bound``) with no sample (``item_minimum`` inf), like an interval proven
+    above the target. With one block ``floor`` is not used.
     """
     lip = np.asarray(lipschitz, dtype=float).ravel()
     n_items = lip.size
@@ -114,25 +119,37 @@ def certified_minimum(
     if n_items <= per:
         return _certified_block(func, lip, curv, start, end, s, tolerance, threshold, require, max_rounds,
                                 max_intervals, chunk, np.inf)
-    parts: list[CertifiedMinimum] = []
-    best = np.inf
+    low = None if floor is None else np.broadcast_to(np.asarray(floor, dtype=float).ravel(), lip.shape)
+    order = np.arange(n_items, dtype=np.intp) if low is None else np.argsort(low, kind="stable").astype(np.intp)
+    item_min = np.full(n_items, np.inf)
+    item_lower = np.full(n_items, np.inf) if low is None else low.copy()
+    lower, best, best_item, best_time, evaluations, exhausted = np.inf, np.inf, -1, float(start), 0, False
     for lo in range(0, n_items, per):
-        hi = min(n_items, lo + per)
+        block = order[lo:lo + per]
+        if low is not None:
+            target = best - tolerance if threshold is None else min(best - tolerance, threshold)
+            if require is not None and best >= require:
+                target = max(target, require)
+            if float(low[block[0]]) >= target:
+                # every item left is proven at its floor: none can be the minimum within tolerance
+                lower = min(lower, float(low[block[0]]))
+                break
 
-        def sub(items: NDArray[np.intp], t: NDArray[np.float64], lo: int = lo) -> NDArray[np.float64]:
-            return func(items + lo, t)
+        def sub(items: NDArray[np.intp], t: NDArray[np.float64], block: NDArray[np.intp] = block
+                ) -> NDArray[np.float64]:
+            return func(block[items], t)
 
-        part = _certified_block(sub, lip[lo:hi], None if curv is None else curv[lo:hi], start, end, s, tolerance,
+        part = _certified_block(sub, lip[block], None if curv is None else curv[block], start, end, s, tolerance,
                                 threshold, require, max_rounds, max_intervals, chunk, best)
-        parts.append(part)
-        best = min(best, part.value)
-    first = min(range(len(parts)), key=lambda k: (parts[k].value, k))
-    win = parts[first]
-    return CertifiedMinimum(
-        float(min(p.lower_bound for p in parts)), win.value, first * per + win.item, win.time,
-        np.concatenate([p.item_minimum for p in parts]), int(sum(p.evaluations for p in parts)),
-        np.concatenate([p.item_lower_bound for p in parts]), any(p.exhausted for p in parts),
-    )
+        item_min[block] = part.item_minimum
+        item_lower[block] = part.item_lower_bound
+        lower = min(lower, part.lower_bound)
+        evaluations += part.evaluations
+        exhausted = exhausted or part.exhausted
+        if part.value < best:
+            best, best_item, best_time = part.value, int(block[part.item]), part.time
+    return CertifiedMinimum(float(lower), float(best), best_item, best_time, item_min, int(evaluations), item_lower,
+                            exhausted)
 
 
 def _certified_block(

@@ -315,7 +315,9 @@ def _certify(
 
     With ``floor`` (an a-priori lower bound per item, e.g. from the trajectory's bounds) and
     ``threshold``, items whose floor already reaches the threshold are proven without a sample (they
-    count at their floor, with no sampled value: ``item_minimum`` inf); the others are refined."""
+    count at their floor, with no sampled value: ``item_minimum`` inf); the others are refined.
+    Without a threshold the floor orders the certifier's blocks of items, so that items whose floor
+    is above the swarm's worst sample are not sampled when there are more than one block."""
     lip = np.asarray(lipschitz, dtype=float)
     curv = np.broadcast_to(np.asarray(curvature, dtype=float), lip.shape)
     active = np.arange(lip.size, dtype=np.intp)
@@ -324,7 +326,7 @@ def _certify(
     if active.size == lip.size:
         return certified_minimum(func, lip, curvature=curv, start=traj.start, end=traj.end,
                                  initial_samples=traj.suggested_samples(), tolerance=tolerance, require=require,
-                                 threshold=threshold)
+                                 threshold=threshold, floor=floor)
     assert floor is not None
     item_lower = np.asarray(floor, dtype=float).copy()
     item_min = np.full(lip.size, np.inf)
@@ -382,7 +384,7 @@ def _squared_peak(
         tolerance=1e-6 * max(1.0, float(np.max(x)) ** 2),
         require=require,
         threshold=None if tight else (-np.inf if require is None else require),
-        floor=None if tight else -(x * x),
+        floor=-(x * x),
     )
     return _Figure(math.sqrt(max(0.0, -res.lower_bound)), math.sqrt(max(0.0, -res.value)), res.item, res.time,
                    res.exhausted)
@@ -443,7 +445,7 @@ def tilt_figure(traj: BoundedTrajectory, limits: Limits, peak_acceleration: floa
     else:
         vertical = _certify(
             w_z, ax3[:, 2], ax4[:, 2], traj, tolerance=0.01 * GRAVITY,
-            threshold=None if tight else 0.2 * GRAVITY, floor=None if tight else prior,
+            threshold=None if tight else 0.2 * GRAVITY, floor=prior,
         )
         floor_n = np.maximum(vertical.item_lower_bound, prior)
     floor = float(floor_n.min())
@@ -491,7 +493,7 @@ def tilt_figure(traj: BoundedTrajectory, limits: Limits, peak_acceleration: floa
         tol = math.sin(math.radians(TILT_TOLERANCE_DEG)) ** 2
     res = _certify(
         neg_sin2, lip, curv, traj, tolerance=max(tol, 1e-12), require=require,
-        threshold=None if tight else require, floor=None if tight else -prior_sin2,
+        threshold=None if tight else require, floor=-prior_sin2,
     )
 
     def deg_of(neg: float) -> float:
@@ -520,12 +522,11 @@ def box_figure(traj: BoundedTrajectory, limits: Limits, *, tight: bool = True) -
         x = traj.sample(t, item_drone[items])[np.arange(items.size), ax]
         return np.where(item_upper[items], hi[ax] - x, x - lo[ax])
 
-    prior = None
+    plo, phi = traj.position_bounds()
+    prior = np.where(
+        item_upper, hi[item_axis] - phi[item_drone, item_axis], plo[item_drone, item_axis] - lo[item_axis]
+    )
     if not tight:
-        plo, phi = traj.position_bounds()
-        prior = np.where(
-            item_upper, hi[item_axis] - phi[item_drone, item_axis], plo[item_drone, item_axis] - lo[item_axis]
-        )
         if float(prior.min(initial=0.0)) >= -BOX_TOLERANCE:
             return _Figure(float(prior.min(initial=np.inf)), math.inf, int(item_drone[int(np.argmin(prior))]),
                            traj.start, False)
@@ -688,9 +689,12 @@ def separation_figures(
         dist = np.linalg.norm(reach * inv, axis=1)
         vel = traj.relative_norm_bound(1, i, j, scale=inv)
         acc = traj.relative_norm_bound(2, i, j, scale=inv)
+        # a-priori floor (tight figures only): the squared scaled gap between the two position boxes
+        gap = np.maximum(0.0, np.maximum(lo[j] - hi[i], lo[i] - hi[j])) * inv
         res = _certify(
             f, 2 * dist * vel, 2 * (vel * vel + dist * acc), traj,
             tolerance=SEPARATION_TOLERANCE, threshold=None if tight else 1.0, require=1.0,
+            floor=np.einsum("ij,ij->i", gap, gap) if tight else None,
         )
     pairs = PairSeparations(
         np.stack([i, j], axis=1), np.sqrt(np.maximum(res.item_lower_bound, 0.0)), np.sqrt(res.item_minimum)
