@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -161,16 +162,15 @@ class CommandSafety:
         return lines
 
 
-def command_segments(choreo: Choreography) -> list[tuple[Any, Any]]:
-    """``(segment, command trajectory in show drone order over the segment's span)`` per segment."""
-    out = []
+def command_segments(choreo: Choreography) -> Iterator[tuple[Any, Any]]:
+    """``(segment, command trajectory in show drone order over the segment's span)`` per segment,
+    made one at a time (a window of a whole-show reference holds its own coefficients)."""
     for seg in choreo.segments:
         if choreo.reference is not None:
-            out.append((seg, choreo.reference.over(seg.start, seg.end)))
+            yield seg, choreo.reference.over(seg.start, seg.end)
         else:
             traj, _ = flown(in_show_order(seg.command_trajectory, seg.order), seg.start, seg.end)
-            out.append((seg, traj))
-    return out
+            yield seg, traj
 
 
 def verify_command(choreo: Choreography) -> CommandSafety:

@@ -31,6 +31,10 @@ from swarmchoreo.core.neighbours import BRUTE_FORCE_MAX_DRONES, pairs_within
 
 Signal = Callable[[NDArray[np.intp], NDArray[np.float64]], NDArray[np.float64]]
 
+EVALUATION_CHUNK = 262_144
+"""Signal evaluations per call of the signal at most (a signal's temporaries are a few hundred
+bytes per evaluation: a B-spline's basis and coefficients, a primitive's modes)."""
+
 GRID_BUDGET = 1_000_000
 """Grid intervals (items x initial samples) refined together at most by :func:`certified_minimum`:
 about 40 MB of interval arrays, whatever the number of items."""
@@ -76,7 +80,7 @@ def certified_minimum(
     require: float | None = None,
     max_rounds: int = 60,
     max_intervals: int = 4_000_000,
-    chunk: int = 2_000_000,
+    chunk: int = EVALUATION_CHUNK,
     grid_budget: int = GRID_BUDGET,
     floor: ArrayLike | None = None,
 ) -> CertifiedMinimum:
@@ -207,7 +211,7 @@ def _certified_block(
             break
         it, a, b, fa, fb = it[live], a[live], b[live], fa[live], fb[live]
         mid = 0.5 * (a + b)
-        fm = func(it, mid)
+        fm = np.concatenate([func(it[c:c + chunk], mid[c:c + chunk]) for c in range(0, it.size, chunk)])
         evaluations += it.size
         np.minimum.at(item_min, it, fm)
         k = int(np.argmin(fm))

@@ -321,16 +321,28 @@ class ReferenceWindow:
     def __repr__(self) -> str:
         return f"ReferenceWindow({self.reference!r}, {self.start:g}-{self.end:g} s)"
 
+    def _local(self, derivative: int) -> BSpline:
+        """The reference's spline (or its ``derivative``-th derivative) built from the knots and
+        coefficients active in the window only: equal to it on the window, O(window) memory."""
+        if derivative not in self._splines:
+            if 0 not in self._splines:
+                spline = self.reference._spline
+                t, k = spline.t, spline.k
+                n_coef = t.size - k - 1
+                first = int(np.clip(np.searchsorted(t, self.start, side="right") - 1, k, n_coef - 1))
+                last = int(np.clip(np.searchsorted(t, self.end, side="left") - 1, k, n_coef - 1))
+                self._splines[0] = BSpline(t[first - k : last + k + 2], spline.c[first - k : last + 1], k)
+            if derivative:
+                self._splines[derivative] = self._splines[0].derivative(derivative)
+        return self._splines[derivative]
+
     def coefficients(self, derivative: int) -> FloatArray:
         """The B-spline coefficients of the ``derivative``-th derivative active in the window, (M, N, 3)."""
         if derivative not in self._coef:
-            spline = self.reference._spline if derivative == 0 else self.reference._spline.derivative(derivative)
-            t, k = spline.t, spline.k
-            n_coef = spline.c.shape[0]
-            first = int(np.clip(np.searchsorted(t, self.start, side="right") - 1, k, n_coef - 1))
-            last = int(np.clip(np.searchsorted(t, self.end, side="left") - 1, k, n_coef - 1))
-            self._coef[derivative] = np.asarray(spline.c[first - k : last + 1])
-            self._knots = max(self._knots, last - first + 1)
+            spline = self._local(derivative)
+            n_coef = spline.t.size - spline.k - 1
+            self._coef[derivative] = np.asarray(spline.c[:n_coef])
+            self._knots = max(self._knots, self._local(0).t.size - 2 * spline.k - 1)
         return self._coef[derivative]
 
     def over(self, start: float, end: float) -> ReferenceWindow:
@@ -347,7 +359,7 @@ class ReferenceWindow:
         eps = 1e-9 * max(1.0, abs(lo), abs(hi))
         if tt.size and (not np.all(np.isfinite(tt)) or tt.min() < lo - eps or tt.max() > hi + eps):
             self.reference.evaluate(tt, derivative)  # raises the reference's own error
-        spline = self._derivative_spline(derivative)
+        spline = self._local(derivative)
         knots, k = spline.t, spline.k
         n_coef = knots.size - k - 1
         coef = spline.c[:n_coef]
@@ -356,12 +368,6 @@ class ReferenceWindow:
         cols = basis.indices.reshape(tt.size, k + 1)
         weights = basis.data.reshape(tt.size, k + 1)
         return np.asarray(np.einsum("kj,kjd->kd", weights, coef[cols, dd[:, None]]))
-
-    def _derivative_spline(self, derivative: int) -> BSpline:
-        if derivative not in self._splines:
-            spline = self.reference._spline
-            self._splines[derivative] = spline if derivative == 0 else spline.derivative(derivative)
-        return self._splines[derivative]
 
     def sample(self, t: ArrayLike, drones: ArrayLike, derivative: int = 0) -> FloatArray:
         """Drone ``drones[k]`` at ``t[k]`` for paired (K,) arrays -> (K, 3)."""
