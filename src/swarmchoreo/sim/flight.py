@@ -210,6 +210,8 @@ def _window_separation(scaled: FloatArray, offset: int, best: _Closest) -> None:
     """Update ``best`` with the window ``scaled`` (W, N, 3; ellipsoid units) starting at sample ``offset``:
     only pairs whose swept boxes come within ``best`` (the cap before the first) on every axis can be closer."""
     n = scaled.shape[1]
+    if best.value <= 0.0:
+        return  # two drones already coincide: nothing is closer
     margin = best.value if math.isfinite(best.value) else SEPARATION_REPORT_CAP
     i, j = overlapping_pairs(scaled.min(axis=0), scaled.max(axis=0), np.full(3, margin))
     found = False
