@@ -31,6 +31,14 @@ from swarmchoreo.core.neighbours import BRUTE_FORCE_MAX_DRONES, pairs_within
 
 Signal = Callable[[NDArray[np.intp], NDArray[np.float64]], NDArray[np.float64]]
 
+EVALUATION_CHUNK = 262_144
+"""Signal evaluations per call of the signal at most (a signal's temporaries are a few hundred
+bytes per evaluation: a B-spline's basis and coefficients, a primitive's modes)."""
+
+GRID_BUDGET = 1_000_000
+"""Grid intervals (items x initial samples) refined together at most by :func:`certified_minimum`:
+about 40 MB of interval arrays, whatever the number of items."""
+
 
 @dataclass(frozen=True)
 class CertifiedMinimum:
@@ -72,7 +80,9 @@ def certified_minimum(
     require: float | None = None,
     max_rounds: int = 60,
     max_intervals: int = 4_000_000,
-    chunk: int = 2_000_000,
+    chunk: int = EVALUATION_CHUNK,
+    grid_budget: int = GRID_BUDGET,
+    floor: ArrayLike | None = None,
 ) -> CertifiedMinimum:
     """Certified minimum over ``[start, end]`` of the signals ``f_p``, ``p = 0..P-1``.
 
@@ -85,6 +95,17 @@ def certified_minimum(
     ``require``, intervals are refined until their bound reaches it even if that is tighter than
     ``tolerance`` (a figure within ``tolerance`` of a limit is then still proven on the right side
     of it); when a sample is below it, the ordinary tolerance applies.
+
+    Memory: items are taken in blocks of at most ``grid_budget // initial_samples`` items (one
+    block when they fit), each refined on its own with the smallest sample of the blocks before it
+    as the common target, so at most ``grid_budget`` grid intervals and ``max_intervals`` live
+    intervals are held at once, plus O(P) per-item figures: never items x samples. Every block's
+    bound is a proof, so the combined ``lower_bound`` (their minimum) is one; it is within
+    ``tolerance`` of the smallest sample as before. ``floor`` (P,), an a-priori lower bound of each
+    item over the window, orders the blocks (lowest floor first), and once the items left all have
+    a floor at or above the refinement target they are not sampled at all: they count at their
+    floor (``item_lower_bound``) with no sample (``item_minimum`` inf), like an interval proven
+    above the target. With one block ``floor`` is not used.
     """
     lip = np.asarray(lipschitz, dtype=float).ravel()
     n_items = lip.size
@@ -98,6 +119,51 @@ def certified_minimum(
     if not end > start:
         raise ValueError(f"empty window [{start}, {end}]")
     s = max(int(initial_samples), 2)
+    per = max(1, int(grid_budget) // s)
+    if n_items <= per:
+        return _certified_block(func, lip, curv, start, end, s, tolerance, threshold, require, max_rounds,
+                                max_intervals, chunk, np.inf)
+    low = None if floor is None else np.broadcast_to(np.asarray(floor, dtype=float).ravel(), lip.shape)
+    order = np.arange(n_items, dtype=np.intp) if low is None else np.argsort(low, kind="stable").astype(np.intp)
+    item_min = np.full(n_items, np.inf)
+    item_lower = np.full(n_items, np.inf) if low is None else low.copy()
+    lower, best, best_item, best_time, evaluations, exhausted = np.inf, np.inf, -1, float(start), 0, False
+    for lo in range(0, n_items, per):
+        block = order[lo:lo + per]
+        if low is not None:
+            target = best - tolerance if threshold is None else min(best - tolerance, threshold)
+            if require is not None and best >= require:
+                target = max(target, require)
+            if float(low[block[0]]) >= target:
+                # every item left is proven at its floor: none can be the minimum within tolerance
+                lower = min(lower, float(low[block[0]]))
+                break
+
+        def sub(items: NDArray[np.intp], t: NDArray[np.float64], block: NDArray[np.intp] = block
+                ) -> NDArray[np.float64]:
+            return func(block[items], t)
+
+        part = _certified_block(sub, lip[block], None if curv is None else curv[block], start, end, s, tolerance,
+                                threshold, require, max_rounds, max_intervals, chunk, best)
+        item_min[block] = part.item_minimum
+        item_lower[block] = part.item_lower_bound
+        lower = min(lower, part.lower_bound)
+        evaluations += part.evaluations
+        exhausted = exhausted or part.exhausted
+        if part.value < best:
+            best, best_item, best_time = part.value, int(block[part.item]), part.time
+    return CertifiedMinimum(float(lower), float(best), best_item, best_time, item_min, int(evaluations), item_lower,
+                            exhausted)
+
+
+def _certified_block(
+    func: Signal, lip: NDArray[np.float64], curv: NDArray[np.float64] | None, start: float, end: float, s: int,
+    tolerance: float, threshold: float | None, require: float | None, max_rounds: int, max_intervals: int,
+    chunk: int, outside_best: float,
+) -> CertifiedMinimum:
+    """:func:`certified_minimum` of one block of items; ``outside_best`` is the smallest sample of
+    other items (``inf`` when none), which lowers the refinement target like a sample of its own."""
+    n_items = lip.size
     grid = np.linspace(start, end, s)
 
     # Initial grid, evaluated in chunks of items to bound memory.
@@ -129,8 +195,9 @@ def certified_minimum(
         bound = 0.5 * (fa + fb) - lip[it] * 0.5 * h
         if curv is not None:
             bound = np.maximum(bound, np.minimum(fa, fb) - curv[it] * (h * h / 8.0))
-        target = best_value - tolerance if threshold is None else min(best_value - tolerance, threshold)
-        if require is not None and best_value >= require:
+        best_known = min(best_value, outside_best)
+        target = best_known - tolerance if threshold is None else min(best_known - tolerance, threshold)
+        if require is not None and best_known >= require:
             target = max(target, require)
         live = bound < target
         if np.any(~live):
@@ -144,7 +211,7 @@ def certified_minimum(
             break
         it, a, b, fa, fb = it[live], a[live], b[live], fa[live], fb[live]
         mid = 0.5 * (a + b)
-        fm = func(it, mid)
+        fm = np.concatenate([func(it[c:c + chunk], mid[c:c + chunk]) for c in range(0, it.size, chunk)])
         evaluations += it.size
         np.minimum.at(item_min, it, fm)
         k = int(np.argmin(fm))
