@@ -163,9 +163,14 @@ def certified_minimum(
 def overlapping_pairs(lo: ArrayLike, hi: ArrayLike, margin: ArrayLike) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     """All pairs ``i < j`` whose boxes ``[lo, hi]`` (N, 3), each grown by ``margin / 2`` (3,) on
     every side, overlap: the pairs that might come within ``margin`` of each other on every axis.
+    Lexicographic order (by ``i``, then ``j``).
 
-    Boxes are scaled by ``1 / margin`` so the test becomes unit-margin; a KD-tree on box centres
-    with radius ``1 + 2 * max half-diagonal`` finds the candidates, then the exact box test filters.
+    Boxes are scaled by ``1 / margin`` so the test becomes unit-margin. Up to
+    ``BRUTE_FORCE_MAX_DRONES`` boxes every pair is tested; beyond, a KD-tree on box centres with
+    radius ``1 + 2 * max half-diagonal`` finds the candidates when the boxes are small against the
+    layout, and a sort-and-sweep along the widest axis otherwise (a few large swept boxes would
+    make that radius cover everything): O(N log N + pairs overlapping on that axis), never N^2.
+    The exact box test then filters.
     """
     lo_a = np.asarray(lo, dtype=float)
     hi_a = np.asarray(hi, dtype=float)
@@ -178,11 +183,33 @@ def overlapping_pairs(lo: ArrayLike, hi: ArrayLike, margin: ArrayLike) -> tuple[
     centre = 0.5 * (lo_s + hi_s)
     half = 0.5 * (hi_s - lo_s)
     reach = 1.0 + 2.0 * float(np.max(half))
-    if reach * 4 > float(np.max(np.ptp(centre, axis=0))) or n <= BRUTE_FORCE_MAX_DRONES:
+    spread = np.ptp(centre, axis=0)
+    if n <= BRUTE_FORCE_MAX_DRONES:
         i, j = np.triu_indices(n, k=1)
+    elif reach * 4 > float(np.max(spread)):
+        i, j = _sweep_pairs(lo_s, hi_s, int(np.argmax(spread)))
     else:
         pairs = pairs_within(centre, reach * np.sqrt(3.0), method="tree")
         i, j = pairs[:, 0], pairs[:, 1]
     gap = np.abs(centre[i] - centre[j]) - half[i] - half[j]
     keep = np.all(gap < 1.0, axis=1)
     return i[keep].astype(np.intp), j[keep].astype(np.intp)
+
+
+def _sweep_pairs(lo: NDArray[np.float64], hi: NDArray[np.float64], axis: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Pairs ``i < j`` (lexicographic) whose unit-margin intervals overlap on ``axis``
+    (``lo_j < hi_i + 1`` and ``lo_i < hi_j + 1``): sort by the lower ends, and for each box take the
+    boxes sorted after it that start before its upper end plus the margin."""
+    order = np.argsort(lo[:, axis], kind="stable")
+    lo_k, hi_k = lo[order, axis], hi[order, axis]
+    n = order.size
+    end = np.searchsorted(lo_k, hi_k + 1.0, side="left")
+    first = np.arange(1, n + 1)
+    count = np.maximum(end - first, 0)
+    total = int(count.sum())
+    p = np.repeat(np.arange(n), count)
+    q = np.repeat(first - np.cumsum(count) + count, count) + np.arange(total)
+    a, b = order[p], order[q]
+    i, j = np.minimum(a, b), np.maximum(a, b)
+    sort = np.lexsort((j, i))
+    return i[sort].astype(np.intp), j[sort].astype(np.intp)
