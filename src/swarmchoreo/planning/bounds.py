@@ -249,39 +249,38 @@ class LinearBounds:
         )
 
     def rows(self) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """Active constraint rows ``(G, lo, hi)`` with ``lo <= G x <= hi``."""
+        """Active constraint rows ``(G, lo, hi)`` with ``lo <= G x <= hi``: box rows (bound point, then
+        axis), then velocity and acceleration facets (bound point, then facet), then tilt facets."""
         nf = self.nf
-        g_rows: list[FloatArray] = []
-        lo: list[float] = []
-        hi: list[float] = []
         lim = self.limits
-        for r in sorted(self.active[0]):
-            for a in range(3):
-                row = np.zeros(3 * nf)
-                row[a * nf : (a + 1) * nf] = self.lin[0][r]
-                g_rows.append(row)
-                lo.append(lim.lower[a] + _MARGIN - self.base[0][r, a])
-                hi.append(lim.upper[a] - _MARGIN - self.base[0][r, a])
+        g_parts: list[FloatArray] = []
+        lo_parts: list[FloatArray] = []
+        hi_parts: list[FloatArray] = []
+        box = np.array(sorted(self.active[0]), dtype=np.intp)
+        if box.size:
+            eye = np.eye(3)
+            g_parts.append(np.einsum("ab,rf->rabf", eye, self.lin[0][box]).reshape(-1, 3 * nf))
+            lo_parts.append((lim.lower[None, :] + _MARGIN - self.base[0][box]).reshape(-1))
+            hi_parts.append((lim.upper[None, :] - _MARGIN - self.base[0][box]).reshape(-1))
+
+        def facet_rows(k: int, facets: dict[int, set[int]], normals: FloatArray, h: FloatArray) -> None:
+            pairs = [(r, f) for r in sorted(facets) for f in sorted(facets[r])]
+            if not pairs:
+                return
+            r_idx, f_idx = (np.array(v, dtype=np.intp) for v in zip(*pairs, strict=True))
+            g_parts.append(np.einsum("ca,cf->caf", normals[f_idx], self.lin[k][r_idx]).reshape(-1, 3 * nf))
+            per_point = [np.array(sorted(facets[r]), dtype=np.intp) for r in sorted(facets) if facets[r]]
+            ids = [r for r in sorted(facets) if facets[r]]
+            hi_parts.append(np.concatenate([h[fs] - normals[fs] @ self.base[k][r] for r, fs in zip(ids, per_point,
+                                                                                                 strict=True)]))
+            lo_parts.append(np.full(r_idx.size, -np.inf))
+
         for k, vmax in ((1, lim.max_velocity), (2, lim.max_acceleration)):
-            for r in sorted(self.active[k]):
-                # n_f . (base + lin z) <= h_f vmax for the facets f cut so far
-                fs = np.array(sorted(self.facets[k].get(r, set())), dtype=np.intp)
-                if fs.size == 0:
-                    continue
-                block = np.kron(self.normals[fs], self.lin[k][r][None, :])  # (F', 3 nf)
-                g_rows.extend(block)
-                rhs = self.offsets[fs] * vmax * (1 - _MARGIN) - self.normals[fs] @ self.base[k][r]
-                hi.extend(rhs.tolist())
-                lo.extend([-np.inf] * len(rhs))
+            active = {r: self.facets[k].get(r, set()) for r in self.active[k]}
+            facet_rows(k, active, self.normals, self.offsets * vmax * (1 - _MARGIN))
         if lim.max_tilt_deg is not None:
             rows, h = tilt_pyramid(lim.max_tilt_deg)
-            for r in sorted(self.tilt):
-                fs = np.array(sorted(self.tilt[r]), dtype=np.intp)
-                block = np.kron(rows[fs], self.lin[2][r][None, :])
-                g_rows.extend(block)
-                rhs = h * (1 - _MARGIN) - rows[fs] @ self.base[2][r]
-                hi.extend(rhs.tolist())
-                lo.extend([-np.inf] * len(rhs))
-        if not g_rows:
+            facet_rows(2, self.tilt, rows, np.full(rows.shape[0], h * (1 - _MARGIN)))
+        if not g_parts:
             return np.zeros((0, 3 * nf)), np.zeros(0), np.zeros(0)
-        return np.array(g_rows), np.array(lo), np.array(hi)
+        return np.concatenate(g_parts), np.concatenate(lo_parts), np.concatenate(hi_parts)
