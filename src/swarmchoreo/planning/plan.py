@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -189,6 +190,7 @@ def plan_transition(
     assignment: str | ArrayLike = "min-snap",
     seed: int = 0,
     repair: bool = True,
+    executor: Executor | None = None,
 ) -> TransitionPlan:
     """Plan a smooth, collision-free transition from ``mp1`` (left at ``start``) to ``mp2`` (joined at ``end``).
 
@@ -202,7 +204,9 @@ def plan_transition(
     drones' pairings are penalized), degree + 4, and another drone order; for a limits failure, a
     limits-aware re-assignment (pairings at least as fast, on a straight line, as the slowest failing one
     are excluded) and degree + 4. The first verified plan is returned and ``report.repairs`` logs the
-    attempts. A repaired plan may therefore have a different degree or assignment than asked. Before any
+    attempts. A repaired plan may therefore have a different degree or assignment than asked.
+    ``executor`` (a ``concurrent.futures.Executor``, e.g. a process pool or ``dask`` client's executor):
+    independent groups of colliding drones are resolved on it in parallel; the plan does not depend on it. Before any
     of this, pairings whose straight line alone needs more than ``max_velocity`` are excluded from a
     computed assignment when a full assignment without them exists.
 
@@ -250,7 +254,7 @@ def plan_transition(
         rep = TransitionReport(success=False, backend=backend, assignment_cost=float(cmat[np.arange(n), a].sum()))
         rep.times.update(times)
         options = _Attempt(start=ts, end=te, limits=limits, collision=collision, weights=w, degree=deg,
-                           samples=samples, backend=backend, order_seed=order_seed)
+                           samples=samples, backend=backend, order_seed=order_seed, executor=executor)
         return _attempt(s_der, e_all, a, options, rep)
 
     first = run(assign, degree, None)
@@ -329,6 +333,7 @@ class _Attempt:
     samples: int
     backend: str
     order_seed: int | None
+    executor: Executor | None = None
 
 
 def _attempt(
@@ -365,7 +370,8 @@ def _attempt(
     traj = cand_traj
     while True:
         t1 = time.perf_counter()
-        clear, pairs, stats = resolve(prob, samples=k, backend=opt.backend, order_seed=opt.order_seed)
+        clear, pairs, stats = resolve(prob, samples=k, backend=opt.backend, order_seed=opt.order_seed,
+                                        executor=opt.executor)
         times["resolve"] = times.get("resolve", 0.0) + time.perf_counter() - t1
         report.iterations += stats.iterations
         report.qp_solves += stats.qp_solves

@@ -41,6 +41,7 @@ the result is checked against all drones and any new violation is added.
 from __future__ import annotations
 
 import time
+from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -160,6 +161,12 @@ _DEFAULT_BIAS = np.array([0.31, 0.17, 0.93])
 _STEPS = np.array([-2.4, -1.6, -0.8, 0.0, 0.8, 1.6, 2.4])
 _LATTICE = np.stack(np.meshgrid(_STEPS, _STEPS, _STEPS, indexing="ij"), axis=-1).reshape(-1, 3)
 """Candidate target displacements in ellipsoid-scaled units (343 points)."""
+_OFFSETS = np.stack(np.meshgrid(*(np.arange(3),) * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+
+
+def move_sq(lat: FloatArray, w: FloatArray) -> FloatArray:
+    """W-weighted squared length of each lattice displacement (L,)."""
+    return np.asarray(np.einsum("la,a->l", lat**2, w))
 
 
 class DroneSolver:
@@ -239,22 +246,39 @@ class DroneSolver:
         move = np.einsum("la,a->l", lat**2, w)
         bias = _DEFAULT_BIAS / np.linalg.norm(_DEFAULT_BIAS)
         move = move - 1e-3 * float(np.max(w)) * (lat @ bias)
-        diff = lat[:, None, :] - lat[None, :, :]
-        trans = 2.0 * np.einsum("xya,a->xy", diff**2, w)
-        zero = int(np.argmin(np.linalg.norm(lat, axis=1)))
-        # Feasibility penalty per (sample, lattice point): total shortfall below the margin.
-        short = np.zeros((f, lat.shape[0]))
-        for a in range(0, y.shape[0], 2000):
-            b = min(y.shape[0], a + 2000)
-            sep = np.linalg.norm(y[a:b, None, :] + lat[None], axis=-1)
-            np.add.at(short, k_i[a:b], np.maximum(marg[a:b, None] - sep, 0.0))
+        # Node costs are needed at the samples inside some ellipsoid only (the runs): the feasibility
+        # penalty per (sample, lattice point) is the total shortfall below the margin.
+        rows = np.flatnonzero(inside_k[k_i])
+        samples = np.flatnonzero(inside_k)
+        slot = np.full(f, -1, dtype=np.intp)
+        slot[samples] = np.arange(samples.size)
+        # Only lattice points within the margin of -y on every axis can fall short: with the lattice step
+        # 0.8 and margins <= SAMPLE_MARGIN that is at most 3 steps per axis (27 of the 343 points per row).
+        step = float(_STEPS[1] - _STEPS[0])
+        m = _STEPS.size
+        yr, mr = y[rows], marg[rows]
+        first = np.ceil((-yr - mr[:, None] - _STEPS[0]) / step - 1e-9).astype(np.intp)  # (R, 3)
+        idx = first[:, None, :] + _OFFSETS[None]  # (R, 27, 3)
+        valid = np.all((idx >= 0) & (idx < m), axis=-1)
+        idx = np.clip(idx, 0, m - 1)
+        sep = np.linalg.norm(yr[:, None, :] + _STEPS[idx], axis=-1)
+        gap = np.where(valid, np.maximum(mr[:, None] - sep, 0.0), 0.0)
+        flat = (idx[..., 0] * m + idx[..., 1]) * m + idx[..., 2]
+        cell = slot[k_i[rows]][:, None] * lat.shape[0] + flat
+        short = np.bincount(cell.ravel(), weights=gap.ravel(), minlength=samples.size * lat.shape[0])
+        short = short.reshape(samples.size, lat.shape[0])
         # Targets outside the flight box are penalized the same way (in scaled units).
         lim = self.prob.limits
-        q = pn[:, None, :] + lat[None, :, :] * self.prob.radii  # (F-1, L, 3) metres
+        q = pn[samples, None, :] + lat[None, :, :] * self.prob.radii  # (S, L, 3) metres
         out_box = np.maximum(lim.lower - q, 0.0) + np.maximum(q - lim.upper, 0.0)
         short += np.sum(out_box * self.inv, axis=-1)
         big = 1e3 * float(np.max(w))
         node = move[None, :] + big * short
+        # Moves from / to the zero displacement (just outside a run), and the separable per-axis
+        # transition costs 2 w_a (s_p - s_q)^2 of the lattice's 7 steps: the min-plus product with the full
+        # (L, L) transition matrix is done one axis at a time (exact, 3 x 7^4 instead of 7^6 per sample).
+        to_zero = 2.0 * move_sq(lat, w)
+        t_axis = [2.0 * w[a] * (_STEPS[:, None] - _STEPS[None, :]) ** 2 for a in range(3)]
         k = 0
         while k < f:
             if not inside_k[k]:
@@ -264,17 +288,33 @@ class DroneSolver:
             while k < f and inside_k[k]:
                 k += 1
             b = k  # run [a, b)
-            cost = trans[zero] + node[a]
-            back = np.zeros((b - a, lat.shape[0]), dtype=np.intp)
+            cost = to_zero + node[slot[a]]
+            back: list[tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]] = []
             for i in range(a + 1, b):
-                tot = cost[:, None] + trans
-                back[i - a] = np.argmin(tot, axis=0)
-                cost = tot[back[i - a], np.arange(lat.shape[0])] + node[i]
-            cost = cost + trans[:, zero]
-            c = int(np.argmin(cost))
+                c = cost.reshape(m, m, m)
+                t0 = c[:, None, :, :] + t_axis[0][:, :, None, None]  # (p0, q0, x1, x2)
+                a0 = np.argmin(t0, axis=0)
+                c = t0.min(axis=0)
+                t1 = c[:, :, None, :] + t_axis[1][None, :, :, None]  # (q0, p1, q1, x2)
+                a1 = np.argmin(t1, axis=1)
+                c = t1.min(axis=1)
+                t2 = c[:, :, :, None] + t_axis[2][None, None, :, :]  # (q0, q1, p2, q2)
+                a2 = np.argmin(t2, axis=2)
+                c = t2.min(axis=2)
+                back.append((a0, a1, a2))
+                cost = c.reshape(-1) + node[slot[i]]
+            cost = cost + to_zero
+            c_idx = int(np.argmin(cost))
             for i in range(b - 1, a - 1, -1):
-                out[i] = lat[c]
-                c = int(back[i - a, c])
+                out[i] = lat[c_idx]
+                if i == a:
+                    break
+                a0, a1, a2 = back[i - a - 1]
+                q0, q1, q2 = c_idx // (m * m), (c_idx // m) % m, c_idx % m
+                p2 = int(a2[q0, q1, q2])
+                p1 = int(a1[q0, q1, p2])
+                p0 = int(a0[q0, p1, p2])
+                c_idx = (p0 * m + p1) * m + p2
         return out
 
     def _near(self, pn: FloatArray, others: FloatArray, radius: float | FloatArray) -> FloatArray:
@@ -443,22 +483,174 @@ class DroneSolver:
         return None
 
 
+NEIGHBOUR_REACH = 4.0
+"""Ellipsoid units around a colliding drone's sampled path within which other drones take part in its
+group's resolution (as movable drones when they collide too, else as fixed obstacles); a solve's
+constraints and targets only ever look within ``NEAR`` and 4 units of the drone's current path."""
+MAX_ROUNDS = 4
+"""Rounds of (global broad phase -> per-group resolution): a group's result is re-checked against every
+drone, and groups whose solutions came within reach of each other are merged and solved again."""
+
+
+def collision_groups(
+    pos: FloatArray, radii: FloatArray, pairs: NDArray[np.intp]
+) -> list[tuple[NDArray[np.intp], NDArray[np.intp]]]:
+    """Independent resolution groups for the sampled collision ``pairs`` (E, 2) of sample positions
+    ``pos`` (N, F, 3): the connected components of the collision graph, merged where their drones'
+    sampled paths come within :data:`NEIGHBOUR_REACH` of each other. Returns per group (in the order of
+    its smallest drone) its colliding drones (sorted) and its neighbours (drones in no collision within
+    reach of one of them, sorted; a neighbour may belong to several groups). Drones in no collision and
+    near no colliding drone appear in no group. Cost: one box broad phase, O(N log N + close pairs)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = pos.shape[0]
+    if pairs.shape[0] == 0:
+        return []
+    lo, hi = pos.min(axis=1), pos.max(axis=1)
+    i, j = overlapping_pairs(lo, hi, radii * NEIGHBOUR_REACH)
+    colliding = np.zeros(n, dtype=bool)
+    colliding[pairs.ravel()] = True
+    both = colliding[i] & colliding[j]
+    a = np.concatenate([pairs[:, 0], i[both]])
+    b = np.concatenate([pairs[:, 1], j[both]])
+    graph = coo_matrix((np.ones(a.size), (a, b)), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    label = np.where(colliding, label, -1)
+    # Fixed neighbours: non-colliding drones near a colliding one, attached to that one's group.
+    one = colliding[i] != colliding[j]
+    mov = np.where(colliding[i[one]], i[one], j[one])
+    fix = np.where(colliding[i[one]], j[one], i[one])
+    idx = np.flatnonzero(colliding)  # increasing, so each group's members come out sorted
+    order = np.argsort(label[idx], kind="stable")
+    members = np.split(idx[order], np.flatnonzero(np.diff(label[idx][order])) + 1)
+    by_label: dict[int, NDArray[np.intp]] = {}
+    if fix.size:
+        lab = label[mov]
+        o2 = np.argsort(lab, kind="stable")
+        cuts = np.flatnonzero(np.diff(lab[o2])) + 1
+        for part_lab, part in zip(lab[o2][np.concatenate([[0], cuts])], np.split(fix[o2], cuts), strict=True):
+            by_label[int(part_lab)] = np.unique(part)
+    empty = np.zeros(0, dtype=np.intp)
+    groups = [(m.astype(np.intp), by_label.get(int(label[m[0]]), empty).astype(np.intp)) for m in members]
+    groups.sort(key=lambda g: int(g[0][0]))
+    return groups
+
+
+def _subproblem(prob: ResolveProblem, drones: NDArray[np.intp]) -> ResolveProblem:
+    return ResolveProblem(
+        d=prob.d[drones], z_cand=prob.z_cand[drones], z=prob.z[drones].copy(), duration=prob.duration,
+        limits=prob.limits, radii=prob.radii, weights=prob.weights, degree=prob.degree,
+    )
+
+
+@dataclass(frozen=True)
+class _GroupTask:
+    prob: ResolveProblem  # the group's drones (colliding ones and neighbours) in increasing global index
+    movable: NDArray[np.bool_]
+    samples: int
+    backend: str
+    max_iterations: int
+    order_seed: int | None
+
+
+def _solve_group(task: _GroupTask) -> tuple[bool, FloatArray, NDArray[np.intp], ResolveStats]:
+    """Executor body: resolve one group; returns (clear, new free points of the group, pairs left (local
+    indices), stats)."""
+    prob = task.prob
+    grid = sample_grid(prob.degree, task.samples)
+    clear, pairs, stats = _resolve_local(prob, grid, task.movable, backend=task.backend,
+                                         max_iterations=task.max_iterations, order_seed=task.order_seed)
+    return clear, prob.z, pairs, stats
+
+
 def resolve(
-    prob: ResolveProblem, *, samples: int, backend: str, max_iterations: int = 20, order_seed: int | None = None
+    prob: ResolveProblem, *, samples: int, backend: str, max_iterations: int = 20, order_seed: int | None = None,
+    executor: Executor | None = None, split: bool = True,
 ) -> tuple[bool, FloatArray, ResolveStats]:
     """Resolve sampled collisions in place (``prob.z``); returns (no sampled collisions left, remaining pairs, stats).
 
     ``backend``: ``"scp"``, ``"ipopt"`` or ``"auto"`` (scp, with flipped edges for stuck drones; once that
     makes no progress, ipopt for the drones scp could not fix).
     ``order_seed``: when given, ties and the order of equal out-degree drones are shuffled with it
-    (a repair: a different drone order)."""
+    (a repair: a different drone order).
+
+    ``split=True`` (default): the colliding drones are split into independent groups
+    (:func:`collision_groups`: components of the collision graph with their fixed neighbours), each
+    resolved on its own (on ``executor`` when given, a ``concurrent.futures.Executor``; the result does
+    not depend on it: every group starts from the same state), then every drone is checked again and
+    what still collides is regrouped, for up to :data:`MAX_ROUNDS` rounds. Drones outside every group
+    are left alone and never looked at pair by pair. ``split=False`` resolves all drones as one group."""
     t0 = time.perf_counter()
     stats = ResolveStats()
     grid = sample_grid(prob.degree, samples)
     pos = prob.positions(grid)
     pairs, _ = sample_collisions(pos, prob.radii, SAMPLE_MARGIN, prob)
-    if pairs.shape[0] == 0:
+    n_all = prob.d.shape[0]
+    if not split:
+        clear, pairs, stats = _resolve_local(prob, grid, np.ones(n_all, dtype=bool), backend=backend,
+                                             max_iterations=max_iterations, order_seed=order_seed)
         stats.seconds = time.perf_counter() - t0
+        return clear, pairs, stats
+    failed_before: set[tuple[int, ...]] = set()
+    for _round in range(MAX_ROUNDS):
+        if pairs.shape[0] == 0:
+            break
+        tasks: list[tuple[NDArray[np.intp], _GroupTask]] = []
+        groups = collision_groups(pos, prob.radii, pairs)
+        # A neighbour of one group may avoid within it; one shared by several groups stays fixed in all of
+        # them, so that no drone is changed by two groups at once.
+        shared = np.bincount(np.concatenate([near for _, near in groups]).astype(np.intp), minlength=n_all) > 1
+        for members, near in groups:
+            key = tuple(members.tolist())
+            if key in failed_before:
+                continue
+            drones = np.union1d(members, near).astype(np.intp)
+            seed = None if order_seed is None else int(np.random.SeedSequence([order_seed, int(members[0])])
+                                                       .generate_state(1)[0])
+            tasks.append((drones, _GroupTask(_subproblem(prob, drones), ~shared[drones], samples,
+                                             backend, max_iterations, seed)))
+        if not tasks:
+            break
+        if executor is not None and len(tasks) > 1:
+            results = list(executor.map(_solve_group, [t for _, t in tasks]))
+        else:
+            results = [_solve_group(t) for _, t in tasks]
+        passes = 0
+        for (drones, task), (clear, z, _left, st) in zip(tasks, results, strict=True):
+            movable = drones[task.movable]
+            prob.z[movable] = z[task.movable]
+            if not clear:
+                failed_before.add(tuple(movable.tolist()))
+            passes = max(passes, st.iterations)
+            stats.drone_solves += st.drone_solves
+            stats.qp_solves += st.qp_solves
+            stats.ipopt_solves += st.ipopt_solves
+            stats.skipped += st.skipped
+            stats.scp_failed |= {int(drones[k]) for k in st.scp_failed}
+        stats.iterations += passes
+        pos = prob.positions(grid)
+        pairs, _ = sample_collisions(pos, prob.radii, SAMPLE_MARGIN, prob)
+    stats.seconds = time.perf_counter() - t0
+    return pairs.shape[0] == 0, pairs, stats
+
+
+def _resolve_local(
+    prob: ResolveProblem, grid: SampleGrid, movable: NDArray[np.bool_], *, backend: str, max_iterations: int,
+    order_seed: int | None,
+) -> tuple[bool, FloatArray, ResolveStats]:
+    """The paper's pass loop over the drones of ``prob`` (in place); only ``movable`` drones avoid (the
+    others are fixed obstacles). Returns (no sampled collision involving a movable drone left, those pairs,
+    stats)."""
+    stats = ResolveStats()
+
+    def collisions(pos: FloatArray) -> FloatArray:
+        found, _ = sample_collisions(pos, prob.radii, SAMPLE_MARGIN, prob)
+        return found[movable[found[:, 0]] | movable[found[:, 1]]] if found.shape[0] else found
+
+    pos = prob.positions(grid)
+    pairs = collisions(pos)
+    if pairs.shape[0] == 0:
         return True, pairs, stats
     solvers: dict[str, DroneSolver] = {}
 
@@ -480,6 +672,8 @@ def resolve(
             break
         # Directed edges: avoider -> other (higher index avoids, unless the pair was flipped).
         avoid = np.where([(int(a), int(b)) in flipped for a, b in pairs], pairs[:, 1], pairs[:, 0])
+        other = np.where(avoid == pairs[:, 0], pairs[:, 1], pairs[:, 0])
+        avoid = np.where(movable[avoid], avoid, other)  # a fixed drone never avoids
         outdeg = np.bincount(avoid, minlength=n_all)
         drones = np.flatnonzero(outdeg)
         key = -outdeg[drones].astype(float)
@@ -516,7 +710,7 @@ def resolve(
             prob.z[n] = x.reshape(3, -1)
             pos[n] = prob.positions(grid, [n])[0]
             progress = True
-        pairs, _ = sample_collisions(pos, prob.radii, SAMPLE_MARGIN, prob)
+        pairs = collisions(pos)
         if not progress:
             # Another order: the partner of a stuck avoider avoids instead.
             new_flip = False
@@ -534,5 +728,4 @@ def resolve(
                 failures.clear()
                 continue
             break
-    stats.seconds = time.perf_counter() - t0
     return pairs.shape[0] == 0, pairs, stats
