@@ -119,6 +119,16 @@ BOUNDARY_TIME = (10.0, 40.0)
 MAX_ATTEMPTS = 200
 """Draws of one primitive's parameters before the generator gives up on it."""
 
+WINDOW_SPEED_FRACTION = 0.5
+"""A transition window must let the longest move of some assignment be flown on a straight line at
+this fraction of ``max_velocity`` (average speed) ..."""
+WINDOW_ACCELERATION_FRACTION = 0.5
+"""... and, from rest to rest, at this fraction of ``max_acceleration`` (bang-bang: ``4 d / T^2``)."""
+WINDOW_STRETCH = 1.1
+"""A window too short for that bound is lengthened to this factor times the bound (t_e moves later)."""
+MAX_WINDOW_STRETCHES = 8
+"""Lengthenings of one window before the generator gives up on the case."""
+
 ProgressCallback = Callable[[int, int], None]
 """``progress(done, total)``: called in the calling process after each planned case, counts in plans."""
 
@@ -131,7 +141,9 @@ class GeneratorStats:
     """Counts of the rejection sampling: accepted primitives per kind and rejected draws per
     ``(kind, reason)``. Reasons are short tags: ``separation``, ``speed``, ``acceleration``, ``box``,
     ``free-fall``, ``tilt``, ``thrust`` (from the primitive check), ``layout`` (static spacing too small
-    before any motion) and ``box-fit`` (the swept envelope cannot be placed inside the space)."""
+    before any motion) and ``box-fit`` (the swept envelope cannot be placed inside the space). Transition
+    windows too short for the straight-line bound (:func:`required_duration`) are counted under kind
+    ``"window"`` with reason ``window-speed`` or ``window-acceleration`` (the binding one)."""
 
     accepted: Counter[str] = field(default_factory=Counter)
     rejected: Counter[tuple[str, str]] = field(default_factory=Counter)
@@ -588,7 +600,9 @@ def random_pair(
     ``space`` defaults to :func:`default_space` of ``n_drones`` (the paper's 5 m x 5 m x 2 m for 25);
     ``limits`` to :func:`generation_limits` of that space; ``collision`` is an Ellipsoid, three radii or
     ``"sim"``/``"exp"`` (:data:`RADII`). ``t_s`` is uniform in 10-40 s, mp1 flies 4-8 s up to it, the
-    transition lasts 2-8 s and mp2 flies 4-8 s from ``t_e``. ``seed``/``index`` are only recorded in the
+    transition lasts 2-8 s and mp2 flies 4-8 s from ``t_e``; a window shorter than
+    :func:`required_duration` is lengthened (``t_e`` moves later, counted as a ``"window"`` rejection)
+    until it is feasible by that bound. ``seed``/``index`` are only recorded in the
     returned case. Rejected draws are added to ``stats`` and counted in ``BenchCase.rejections``.
     ``check=False``: see :func:`random_primitive` (timing-only uses).
     """
@@ -606,6 +620,25 @@ def random_pair(
                   max_attempts=max_attempts, stats=tally, check=check)
     mp1 = random_primitive(rng, start=t_s - w1, end=t_s, **common)  # type: ignore[arg-type]
     mp2 = random_primitive(rng, start=t_e, end=t_e + w2, **common)  # type: ignore[arg-type]
+    p1 = mp1.evaluate(np.array([t_s]))[0]
+    for _ in range(MAX_WINDOW_STRETCHES + 1):
+        need, binding = required_duration(p1, mp2.evaluate(np.array([t_e]))[0], lim)
+        if t_e - t_s >= need:
+            break
+        # Too short for the straight-line bound: lengthen the window (t_e later). The same primitive
+        # flies the later window when its check covered every phase (periodic within its window);
+        # otherwise the shifted window is checked again, and redrawn if it fails.
+        tally.rejected[("window", binding)] += 1
+        t_e = t_s + WINDOW_STRETCH * need
+        shifted = mp2.over(t_e, t_e + w2)
+        covered = mp2.period is not None and mp2.period <= mp2.duration
+        if covered or not check or check_primitive(shifted, limits=lim, collision=ell).safe:
+            mp2 = shifted
+        else:
+            mp2 = random_primitive(rng, start=t_e, end=t_e + w2, **common)  # type: ignore[arg-type]
+    else:
+        raise PrimitiveError(f"no transition window within {MAX_WINDOW_STRETCHES} lengthenings meets the "
+                             f"straight-line bound (last needed {need:.2f} s)")
     if stats is not None:
         stats.merge(tally)
     return BenchCase(
@@ -613,6 +646,45 @@ def random_pair(
         kinds=(mp1.name.split(":")[0], mp2.name.split(":")[0]), rejections=tally.n_rejected,
         collision=ell, limits=lim,
     )
+
+
+def bottleneck_distance(start: ArrayLike, end: ArrayLike) -> float:
+    """The smallest possible longest move (m) over all assignments of ``start`` (N, 3) to ``end`` (N, 3)
+    positions: ``min_assignment max_i ||end[a(i)] - start[i]||`` (bottleneck assignment; a binary search
+    over the pairwise distances with a maximum bipartite matching at each threshold)."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import maximum_bipartite_matching
+    from scipy.spatial.distance import cdist
+
+    a = np.asarray(start, dtype=float)
+    b = np.asarray(end, dtype=float)
+    dist = cdist(a, b)
+    n = dist.shape[0]
+    if n == 0:
+        return 0.0
+    floor = max(float(dist.min(axis=1).max()), float(dist.min(axis=0).max()))
+    values = np.unique(dist[dist >= floor])
+    lo, hi = 0, values.size - 1  # the answer is one of the distances; values[hi] always works
+    while lo < hi:
+        mid = (lo + hi) // 2
+        match = maximum_bipartite_matching(csr_matrix(dist <= values[mid]), perm_type="column")
+        if np.all(match >= 0):
+            hi = mid
+        else:
+            lo = mid + 1
+    return float(values[lo])
+
+
+def required_duration(start: ArrayLike, end: ArrayLike, limits: Limits) -> tuple[float, str]:
+    """The shortest transition window (s) that the straight-line bound allows from positions ``start``
+    (N, 3) to ``end`` (N, 3) under ``limits``, and which bound binds (``"window-speed"`` or
+    ``"window-acceleration"``): with ``d`` the :func:`bottleneck_distance`, ``T >= d / (f_v v_max)`` and
+    ``T >= 2 sqrt(d / (f_a a_max))`` (rest to rest), ``f_v`` = :data:`WINDOW_SPEED_FRACTION`,
+    ``f_a`` = :data:`WINDOW_ACCELERATION_FRACTION`."""
+    d = bottleneck_distance(start, end)
+    t_v = d / (WINDOW_SPEED_FRACTION * float(limits.max_velocity))
+    t_a = 2.0 * math.sqrt(d / (WINDOW_ACCELERATION_FRACTION * float(limits.max_acceleration)))
+    return (t_v, "window-speed") if t_v >= t_a else (t_a, "window-acceleration")
 
 
 def case_rng(seed: int, index: int) -> np.random.Generator:
