@@ -297,3 +297,26 @@ def test_main_cli_prints_tables_and_writes_json(tmp_path) -> None:  # type: igno
     assert cm is not None and cm.n_large == 30 and cm.n_small == 12
     assert cm.max_relative_difference < 1e-8 and cm.pairwise_time_small > 0
     assert data["cost_matrix"]["speedup"] == pytest.approx(cm.speedup)
+
+
+def test_windows_at_1000_drones_meet_the_straight_line_bound() -> None:
+    """Every drawn window lets some assignment fly each move on a straight line within the fractions of
+    the limits: checked with an independent 0/1 assignment (a pairing is allowed when its average speed
+    and its rest-to-rest bang-bang acceleration 4 d / T^2 are within the fractions)."""
+    from scipy.optimize import linear_sum_assignment
+    from scipy.spatial.distance import cdist
+
+    stats = bt.GeneratorStats()
+    for k in range(3):
+        c = bt.case(k, seed=0, n_drones=1000, collision="sim", stats=stats, check=False)
+        assert c.mp2.start == c.end and c.mp1.end == c.start
+        d = cdist(c.mp1.evaluate(np.array([c.start]))[0], c.mp2.evaluate(np.array([c.end]))[0])
+        t = c.duration
+        lim = bt.generation_limits(n_drones=1000)
+        bad = (d > bt.WINDOW_SPEED_FRACTION * lim.max_velocity * t) | (
+            4.0 * d / t**2 > bt.WINDOW_ACCELERATION_FRACTION * lim.max_acceleration
+        )
+        rows, cols = linear_sum_assignment(bad.astype(float))
+        assert bad[rows, cols].sum() == 0
+    # At 1000 drones the 2-8 s draw is often too short: the lengthenings are tallied as window rejections.
+    assert sum(v for (kind, _), v in stats.rejected.items() if kind == "window") > 0

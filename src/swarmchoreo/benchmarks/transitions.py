@@ -120,7 +120,7 @@ MAX_ATTEMPTS = 200
 """Draws of one primitive's parameters before the generator gives up on it."""
 
 WINDOW_SPEED_FRACTION = 0.5
-"""A transition window must let the longest move of some assignment be flown on a straight line at
+"""A transition window must let the longest move of an assignment (:func:`longest_move`) be flown on a straight line at
 this fraction of ``max_velocity`` (average speed) ..."""
 WINDOW_ACCELERATION_FRACTION = 0.5
 """... and, from rest to rest, at this fraction of ``max_acceleration`` (bang-bang: ``4 d / T^2``)."""
@@ -648,40 +648,28 @@ def random_pair(
     )
 
 
-def bottleneck_distance(start: ArrayLike, end: ArrayLike) -> float:
-    """The smallest possible longest move (m) over all assignments of ``start`` (N, 3) to ``end`` (N, 3)
-    positions: ``min_assignment max_i ||end[a(i)] - start[i]||`` (bottleneck assignment; a binary search
-    over the pairwise distances with a maximum bipartite matching at each threshold)."""
-    from scipy.sparse import csr_matrix
-    from scipy.sparse.csgraph import maximum_bipartite_matching
+def longest_move(start: ArrayLike, end: ArrayLike) -> float:
+    """The longest move (m) of the assignment of ``start`` (N, 3) to ``end`` (N, 3) positions that
+    minimizes the total distance (``scipy.optimize.linear_sum_assignment``). It is an actual
+    assignment's longest move, so a window that lets it be flown lets that assignment be flown: an upper
+    bound on the bottleneck (smallest possible longest move), which it usually equals or nearly equals."""
+    from scipy.optimize import linear_sum_assignment
     from scipy.spatial.distance import cdist
 
-    a = np.asarray(start, dtype=float)
-    b = np.asarray(end, dtype=float)
-    dist = cdist(a, b)
-    n = dist.shape[0]
-    if n == 0:
+    dist = cdist(np.asarray(start, dtype=float), np.asarray(end, dtype=float))
+    if dist.size == 0:
         return 0.0
-    floor = max(float(dist.min(axis=1).max()), float(dist.min(axis=0).max()))
-    values = np.unique(dist[dist >= floor])
-    lo, hi = 0, values.size - 1  # the answer is one of the distances; values[hi] always works
-    while lo < hi:
-        mid = (lo + hi) // 2
-        match = maximum_bipartite_matching(csr_matrix(dist <= values[mid]), perm_type="column")
-        if np.all(match >= 0):
-            hi = mid
-        else:
-            lo = mid + 1
-    return float(values[lo])
+    rows, cols = linear_sum_assignment(dist)
+    return float(dist[rows, cols].max())
 
 
 def required_duration(start: ArrayLike, end: ArrayLike, limits: Limits) -> tuple[float, str]:
     """The shortest transition window (s) that the straight-line bound allows from positions ``start``
     (N, 3) to ``end`` (N, 3) under ``limits``, and which bound binds (``"window-speed"`` or
-    ``"window-acceleration"``): with ``d`` the :func:`bottleneck_distance`, ``T >= d / (f_v v_max)`` and
+    ``"window-acceleration"``): with ``d`` the :func:`longest_move`, ``T >= d / (f_v v_max)`` and
     ``T >= 2 sqrt(d / (f_a a_max))`` (rest to rest), ``f_v`` = :data:`WINDOW_SPEED_FRACTION`,
     ``f_a`` = :data:`WINDOW_ACCELERATION_FRACTION`."""
-    d = bottleneck_distance(start, end)
+    d = longest_move(start, end)
     t_v = d / (WINDOW_SPEED_FRACTION * float(limits.max_velocity))
     t_a = 2.0 * math.sqrt(d / (WINDOW_ACCELERATION_FRACTION * float(limits.max_acceleration)))
     return (t_v, "window-speed") if t_v >= t_a else (t_a, "window-acceleration")

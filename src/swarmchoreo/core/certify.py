@@ -196,7 +196,9 @@ def overlapping_pairs(lo: ArrayLike, hi: ArrayLike, margin: ArrayLike) -> tuple[
     return i[keep].astype(np.intp), j[keep].astype(np.intp)
 
 
-def _sweep_pairs(lo: NDArray[np.float64], hi: NDArray[np.float64], axis: int) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+def _sweep_pairs(
+    lo: NDArray[np.float64], hi: NDArray[np.float64], axis: int
+) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
     """Pairs ``i < j`` (lexicographic) whose unit-margin intervals overlap on ``axis``
     (``lo_j < hi_i + 1`` and ``lo_i < hi_j + 1``): sort by the lower ends, and for each box take the
     boxes sorted after it that start before its upper end plus the margin."""

@@ -493,7 +493,7 @@ drone, and groups whose solutions came within reach of each other are merged and
 
 
 def collision_groups(
-    pos: FloatArray, radii: FloatArray, pairs: NDArray[np.intp]
+    pos: FloatArray, radii: FloatArray, pairs: NDArray[Any]
 ) -> list[tuple[NDArray[np.intp], NDArray[np.intp]]]:
     """Independent resolution groups for the sampled collision ``pairs`` (E, 2) of sample positions
     ``pos`` (N, F, 3): the connected components of the collision graph, merged where their drones'
@@ -554,7 +554,7 @@ class _GroupTask:
     order_seed: int | None
 
 
-def _solve_group(task: _GroupTask) -> tuple[bool, FloatArray, NDArray[np.intp], ResolveStats]:
+def _solve_group(task: _GroupTask) -> tuple[bool, FloatArray, FloatArray, ResolveStats]:
     """Executor body: resolve one group; returns (clear, new free points of the group, pairs left (local
     indices), stats)."""
     prob = task.prob
@@ -577,10 +577,11 @@ def resolve(
 
     ``split=True`` (default): the colliding drones are split into independent groups
     (:func:`collision_groups`: components of the collision graph with their fixed neighbours), each
-    resolved on its own (on ``executor`` when given, a ``concurrent.futures.Executor``; the result does
-    not depend on it: every group starts from the same state), then every drone is checked again and
-    what still collides is regrouped, for up to :data:`MAX_ROUNDS` rounds. Drones outside every group
-    are left alone and never looked at pair by pair. ``split=False`` resolves all drones as one group."""
+    resolved on its own (on ``executor`` when given, a ``concurrent.futures.Executor``; the result
+    does not depend on it: every group starts from the same state), then every drone is checked again
+    and what still collides is regrouped, for up to :data:`MAX_ROUNDS` rounds (groups with a drone of a
+    group that could not be cleared are not tried again: the same pass loop would fail the same way).
+    Drones outside every group are left alone and never looked at pair by pair. ``split=False`` resolves all drones as one group."""
     t0 = time.perf_counter()
     stats = ResolveStats()
     grid = sample_grid(prob.degree, samples)
@@ -592,7 +593,7 @@ def resolve(
                                              max_iterations=max_iterations, order_seed=order_seed)
         stats.seconds = time.perf_counter() - t0
         return clear, pairs, stats
-    failed_before: set[tuple[int, ...]] = set()
+    stuck = np.zeros(n_all, dtype=bool)  # drones of groups that could not be cleared: not retried
     for _round in range(MAX_ROUNDS):
         if pairs.shape[0] == 0:
             break
@@ -602,8 +603,7 @@ def resolve(
         # them, so that no drone is changed by two groups at once.
         shared = np.bincount(np.concatenate([near for _, near in groups]).astype(np.intp), minlength=n_all) > 1
         for members, near in groups:
-            key = tuple(members.tolist())
-            if key in failed_before:
+            if np.any(stuck[members]):
                 continue
             drones = np.union1d(members, near).astype(np.intp)
             seed = None if order_seed is None else int(np.random.SeedSequence([order_seed, int(members[0])])
@@ -621,7 +621,7 @@ def resolve(
             movable = drones[task.movable]
             prob.z[movable] = z[task.movable]
             if not clear:
-                failed_before.add(tuple(movable.tolist()))
+                stuck[drones] = True
             passes = max(passes, st.iterations)
             stats.drone_solves += st.drone_solves
             stats.qp_solves += st.qp_solves

@@ -1,0 +1,170 @@
+"""Scaling of the planner: the broad phase, the split into independent groups, a formerly slow case."""
+
+from __future__ import annotations
+
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+import pytest
+
+import swarmchoreo as sc
+from swarmchoreo.benchmarks.transitions import case
+from swarmchoreo.core.certify import overlapping_pairs
+from swarmchoreo.planning.basis import boundary_vector
+from swarmchoreo.planning.candidates import candidates
+from swarmchoreo.planning.resolve import (
+    NEIGHBOUR_REACH,
+    SAMPLE_MARGIN,
+    ResolveProblem,
+    collision_groups,
+    resolve,
+    sample_collisions,
+    sample_grid,
+)
+from swarmchoreo.planning.verify import boundary_derivatives
+
+RADII = np.array([0.14, 0.14, 0.35])
+
+
+def _brute_box_pairs(lo: np.ndarray, hi: np.ndarray, margin: np.ndarray) -> set[tuple[int, int]]:
+    out = set()
+    for i in range(len(lo)):
+        for j in range(i + 1, len(lo)):
+            if np.all(lo[j] - margin / 2 < hi[i] + margin / 2) and np.all(lo[i] - margin / 2 < hi[j] + margin / 2):
+                out.add((i, j))
+    return out
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_box_broad_phase_finds_exactly_the_brute_force_pairs(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(70, 260))  # above the brute-force size, so the tree or the sweep answers
+    lo = rng.uniform(0.0, 30.0, size=(n, 3)) * [1.0, 1.0, 0.1]
+    size = rng.exponential(0.4, size=(n, 3))
+    if seed % 2:
+        size[rng.integers(n, size=3)] *= 60.0  # a few long swept boxes (the sweep's case)
+    hi = lo + size
+    margin = rng.uniform(0.1, 1.5, size=3)
+    i, j = overlapping_pairs(lo, hi, margin)
+    found = list(zip(i.tolist(), j.tolist(), strict=True))
+    assert found == sorted(found)  # lexicographic, no duplicates
+    assert set(found) == _brute_box_pairs(lo, hi, margin)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_sampled_collisions_are_the_brute_force_pairs(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    n, k = 150, 12
+    start = rng.uniform([-6, -6, 0.2], [6, 6, 1.8], size=(n, 3))
+    end = start + rng.normal(scale=1.5 if seed % 2 else 0.3, size=(n, 3))
+    pos = start[:, None] + np.linspace(0, 1, k)[None, :, None] * (end - start)[:, None]
+    pairs, sep = sample_collisions(pos, RADII, SAMPLE_MARGIN)
+    expect = {}
+    for a in range(n):
+        for b in range(a):
+            s = min(np.linalg.norm((pos[a, t] - pos[b, t]) / RADII) for t in range(k))
+            if s < SAMPLE_MARGIN:
+                expect[(a, b)] = s
+    assert {(int(a), int(b)) for a, b in pairs} == set(expect)
+    for (a, b), s in zip(pairs.tolist(), sep.tolist(), strict=True):
+        assert s == pytest.approx(expect[(a, b)], rel=1e-12)
+
+
+def test_collision_groups_are_components_with_their_neighbours() -> None:
+    rng = np.random.default_rng(3)
+    n, k = 120, 8
+    base = rng.uniform([-8, -8, 0.2], [8, 8, 1.8], size=(n, 3))
+    base[100:] = base[:20] + np.array([0.1, 0.0, 0.0])  # 20 close pairs, some of them near each other
+    pos = np.repeat(base[:, None], k, axis=1) + rng.normal(scale=0.02, size=(n, k, 3))
+    pairs, _ = sample_collisions(pos, RADII, SAMPLE_MARGIN)
+    assert pairs.shape[0] >= 20
+    groups = collision_groups(pos, RADII, pairs)
+    assert any(nb.size for _, nb in groups) and len(groups) > 1
+    # Brute force: union-find over the collision pairs and the reach pairs among colliding drones.
+    colliding = sorted({int(v) for v in pairs.ravel()})
+    parent = {d: d for d in colliding}
+
+    def find(d: int) -> int:
+        while parent[d] != d:
+            d = parent[d]
+        return d
+
+    def near(a: int, b: int, reach: float) -> bool:
+        lo_a, hi_a, lo_b, hi_b = pos[a].min(0), pos[a].max(0), pos[b].min(0), pos[b].max(0)
+        m = reach * RADII / 2
+        return bool(np.all(lo_b - m < hi_a + m) and np.all(lo_a - m < hi_b + m))
+
+    links = [tuple(p) for p in pairs.tolist()]
+    links += [(a, b) for a in colliding for b in colliding if a < b and near(a, b, NEIGHBOUR_REACH)]
+    for a, b in links:
+        parent[find(a)] = find(b)
+    expect_members = {}
+    for d in colliding:
+        expect_members.setdefault(find(d), []).append(d)
+    got_members = sorted(tuple(m.tolist()) for m, _ in groups)
+    assert got_members == sorted(tuple(v) for v in expect_members.values())
+    for members, neighbours in groups:
+        expect = {o for o in range(n) if o not in colliding and any(near(o, m, NEIGHBOUR_REACH) for m in members)}
+        assert set(neighbours.tolist()) == expect
+    grouped = {int(d) for m, nb in groups for d in (*m, *nb)}
+    assert grouped < set(range(n))  # far, quiet drones are in no group
+
+
+def _swap_cluster(centre: np.ndarray, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """Four drones on a square that cross to the opposite corners (every pair meets in the middle)."""
+    square = np.array([[-0.5, -0.5, 0.0], [0.5, -0.5, 0.0], [0.5, 0.5, 0.0], [-0.5, 0.5, 0.0]])
+    p = centre + square + rng.normal(scale=0.03, size=(4, 3))
+    return p, p[[2, 3, 0, 1]]
+
+
+def _two_cluster_problem() -> ResolveProblem:
+    rng = np.random.default_rng(5)
+    a0, a1 = _swap_cluster(np.array([-3.0, 0.0, 1.0]), rng)
+    b0, b1 = _swap_cluster(np.array([3.0, 0.0, 1.0]), rng)
+    still = np.array([[0.0, 3.0, 1.0], [0.0, -3.0, 1.0]])
+    p0, p1 = np.vstack([a0, b0, still]), np.vstack([a1, b1, still])
+    zeros = np.zeros((1, len(p0), 3))
+    mp1 = sc.MotionPrimitive(p0, center=p0, sin_amplitudes=zeros, cos_amplitudes=zeros, frequencies=[1.0],
+                             start=0.0, end=10.0)
+    mp2 = sc.MotionPrimitive(p1, center=p1, sin_amplitudes=zeros, cos_amplitudes=zeros, frequencies=[1.0],
+                             start=14.0, end=20.0)
+    limits = sc.Limits(box_min=(-5, -5, 0), box_max=(5, 5, 2), max_velocity=3.0, max_acceleration=10.0)
+    d = boundary_vector(boundary_derivatives(mp1, 10.0), boundary_derivatives(mp2, 14.0), 4.0)
+    cand = candidates(d, duration=4.0, limits=limits, degree=14)
+    assert not cand.failed
+    return ResolveProblem(d=d, z_cand=cand.free.copy(), z=cand.free.copy(), duration=4.0, limits=limits,
+                          radii=RADII, weights=np.ones(3), degree=14)
+
+
+def test_groups_solved_apart_equal_one_solve_of_all_drones() -> None:
+    whole, apart, pooled = _two_cluster_problem(), _two_cluster_problem(), _two_cluster_problem()
+    grid = sample_grid(14, 10)
+    pairs, _ = sample_collisions(apart.positions(grid), RADII, SAMPLE_MARGIN, apart)
+    groups = collision_groups(apart.positions(grid), RADII, pairs)
+    assert [m.tolist() for m, _ in groups] == [[0, 1, 2, 3], [4, 5, 6, 7]]
+    ok_whole, _, _ = resolve(whole, samples=10, backend="scp", split=False)
+    ok_apart, _, _ = resolve(apart, samples=10, backend="scp")
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        ok_pooled, _, _ = resolve(pooled, samples=10, backend="scp", executor=pool)
+    assert ok_whole and ok_apart and ok_pooled
+    assert not np.allclose(whole.z, whole.z_cand)  # there was something to resolve
+    np.testing.assert_allclose(apart.z, whole.z, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(pooled.z, apart.z)
+    np.testing.assert_array_equal(apart.z[8:], apart.z_cand[8:])  # drones in no close pair are left alone
+
+
+# Case 53 of seed 0 at the experiment radii took 33 s on the planner before the targets and limit rows
+# were vectorized (most of it in the Viterbi targets of a few drones); it must still plan and verify.
+def test_formerly_slow_experiment_radii_case_plans_and_verifies() -> None:
+    bench = case(53, seed=0, n_drones=25, collision="exp")
+    plan = sc.plan_transition(bench.mp1, bench.mp2, start=bench.start, end=bench.end, limits=bench.limits,
+                              collision=bench.collision, seed=0)
+    assert plan.success and plan.report.resolved_drones > 0
+    t = np.linspace(plan.start, plan.end, 2001)
+    x = plan.evaluate(t)
+    i, j = np.triu_indices(plan.n_drones, 1)
+    assert np.linalg.norm((x[:, i] - x[:, j]) / np.asarray(bench.collision.radii), axis=-1).min() >= 1.0
+    assert np.linalg.norm(plan.evaluate(t, 1), axis=-1).max() <= bench.limits.max_velocity
+    for k in range(5):
+        np.testing.assert_allclose(plan.evaluate(np.array([plan.end]), k)[0],
+                                   bench.mp2.evaluate(np.array([plan.end]), k)[0][plan.assignment], atol=1e-8)
