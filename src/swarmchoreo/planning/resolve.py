@@ -581,7 +581,8 @@ def resolve(
     does not depend on it: every group starts from the same state), then every drone is checked again
     and what still collides is regrouped, for up to :data:`MAX_ROUNDS` rounds (groups with a drone of a
     group that could not be cleared are not tried again: the same pass loop would fail the same way).
-    Drones outside every group are left alone and never looked at pair by pair. ``split=False`` resolves all drones as one group."""
+    Drones outside every group are left alone and never looked at pair by pair. ``split=False`` resolves
+    all drones as one group."""
     t0 = time.perf_counter()
     stats = ResolveStats()
     grid = sample_grid(prob.degree, samples)
