@@ -289,7 +289,7 @@ def test_main_cli_prints_tables_and_writes_json(tmp_path) -> None:  # type: igno
     result = bt.main_cli(1, 25, 1, radii="exp", backend="scp", seed=3, json_path=out, cost_matrix_sizes=(30, 12),
                          progress=lambda d, t: calls.append((d, t)), console=Console(file=buffer, width=200))
     text = buffer.getvalue()
-    assert "Transition planning" in text and "Primitive generation" in text and "cost matrix" in text
+    assert "Transition planning" in text and "Generation (rejection sampling" in text and "cost matrix" in text
     assert calls[-1] == (1, 1)
     data = json.loads(out.read_text())
     assert data["config"]["radii"] == {"exp": [0.28, 0.28, 0.85]}

@@ -22,7 +22,11 @@ volume (85 % success with radii (0.14, 0.14, 0.35) m). This module re-creates th
   refuses any primitive whose acceleration bound could reach free fall (tilt is then unbounded);
 * timing: mp1 flies a 4-8 s window ending at ``t_s``, drawn uniformly in 10-40 s of show time (so
   the phase of every mode at the boundary is random); the transition lasts 2-8 s (uniform); mp2
-  flies a 4-8 s window starting at ``t_e``;
+  flies a 4-8 s window starting at ``t_e``; a window too short for the straight-line bound
+  (:func:`required_duration`: the longest move of the min-total-distance assignment at half
+  ``max_velocity`` on average and at half ``max_acceleration`` rest to rest) is lengthened to 1.1 times
+  that bound and counted as a ``"window"`` rejection (at 25 drones this almost never happens; at 1000
+  drones in 31.6 m x 31.6 m it is the rule, so the benchmark measures the planner, not infeasible draws);
 * every primitive is valid by rejection: it must pass
   :func:`swarmchoreo.primitives.checks.check_primitive` (certified separation >= 1 under the radii
   it is generated for, inside the box, within the limits). The kind is drawn first and kept; its
@@ -841,7 +845,7 @@ class BenchResult:
         """Rejection sampling figures per radii set as a ``rich.table.Table``."""
         from rich.table import Table
 
-        table = Table(title="Primitive generation (rejection sampling, check_primitive)")
+        table = Table(title="Generation (rejection sampling: check_primitive; windows: straight-line bound)")
         for name in ("radii", "accepted", "rejected", "rejection rate", "rejections by reason", "kinds accepted"):
             table.add_column(name)
         for label, stats in self.generation.items():
