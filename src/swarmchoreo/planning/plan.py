@@ -366,12 +366,13 @@ def _attempt(
         radii=np.asarray(opt.collision.radii), weights=opt.weights, degree=degree,
     )
     k = opt.samples
+    focus: IntArray | None = None  # after a K doubling: the drones of the unproven pairs
     ver: TrajectoryCheck | None = None
     traj = cand_traj
     while True:
         t1 = time.perf_counter()
         clear, pairs, stats = resolve(prob, samples=k, backend=opt.backend, order_seed=opt.order_seed,
-                                        executor=opt.executor)
+                                        executor=opt.executor, focus=focus)
         times["resolve"] = times.get("resolve", 0.0) + time.perf_counter() - t1
         report.iterations += stats.iterations
         report.qp_solves += stats.qp_solves
@@ -396,6 +397,9 @@ def _attempt(
             break
         if ver.failed() == {ViolationKind.SEPARATION} and k * 2 <= MAX_SAMPLES:
             k *= 2  # the paper's K doubling: a collision hides between samples
+            # Only the unproven pairs' drones are re-solved on the finer grid (the proof checks all).
+            unproven = ver.pair_separations.unproven
+            focus = np.unique(unproven.ravel()).astype(np.intp) if unproven.size else None
             continue
         report.failure = FailureReason.VERIFICATION_FAILED
         report.reason = f"verification failed at K={k}: " + "; ".join(v.message for v in ver.violations)

@@ -566,7 +566,7 @@ def _solve_group(task: _GroupTask) -> tuple[bool, FloatArray, FloatArray, Resolv
 
 def resolve(
     prob: ResolveProblem, *, samples: int, backend: str, max_iterations: int = 20, order_seed: int | None = None,
-    executor: Executor | None = None, split: bool = True,
+    executor: Executor | None = None, split: bool = True, focus: NDArray[np.intp] | None = None,
 ) -> tuple[bool, FloatArray, ResolveStats]:
     """Resolve sampled collisions in place (``prob.z``); returns (no sampled collisions left, remaining pairs, stats).
 
@@ -582,7 +582,14 @@ def resolve(
     and what still collides is regrouped, for up to :data:`MAX_ROUNDS` rounds (groups with a drone of a
     group that could not be cleared are not tried again: the same pass loop would fail the same way).
     Drones outside every group are left alone and never looked at pair by pair. ``split=False`` resolves
-    all drones as one group."""
+    all drones as one group.
+
+    ``focus`` (drone indices, with ``split``): only sampled collisions involving one of these drones are
+    resolved, by these drones' groups alone (neighbours stay fixed). The planner passes the drones of the
+    pairs its verification could not prove after a K doubling: on the finer grid, every pair that the
+    coarser solve held exactly at ``SAMPLE_MARGIN`` dips slightly below it between the old samples, and
+    re-solving all of those costs minutes on large swarms while proving nothing more (the verification
+    still checks every pair)."""
     t0 = time.perf_counter()
     stats = ResolveStats()
     grid = sample_grid(prob.degree, samples)
@@ -595,6 +602,17 @@ def resolve(
         stats.seconds = time.perf_counter() - t0
         return clear, pairs, stats
     stuck = np.zeros(n_all, dtype=bool)  # drones of groups that could not be cleared: not retried
+    in_focus = None
+    if focus is not None:
+        in_focus = np.zeros(n_all, dtype=bool)
+        in_focus[np.asarray(focus, dtype=np.intp)] = True
+
+    def focused(found: FloatArray) -> FloatArray:
+        if in_focus is None or found.shape[0] == 0:
+            return found
+        return found[in_focus[found[:, 0]] | in_focus[found[:, 1]]]
+
+    pairs = focused(pairs)
     for _round in range(MAX_ROUNDS):
         if pairs.shape[0] == 0:
             break
@@ -609,7 +627,8 @@ def resolve(
             drones = np.union1d(members, near).astype(np.intp)
             seed = None if order_seed is None else int(np.random.SeedSequence([order_seed, int(members[0])])
                                                        .generate_state(1)[0])
-            tasks.append((drones, _GroupTask(_subproblem(prob, drones), ~shared[drones], samples,
+            may_move = ~shared[drones] if in_focus is None else np.isin(drones, members)
+            tasks.append((drones, _GroupTask(_subproblem(prob, drones), may_move, samples,
                                              backend, max_iterations, seed)))
         if not tasks:
             break
@@ -631,7 +650,7 @@ def resolve(
             stats.scp_failed |= {int(drones[k]) for k in st.scp_failed}
         stats.iterations += passes
         pos = prob.positions(grid)
-        pairs, _ = sample_collisions(pos, prob.radii, SAMPLE_MARGIN, prob)
+        pairs = focused(sample_collisions(pos, prob.radii, SAMPLE_MARGIN, prob)[0])
     stats.seconds = time.perf_counter() - t0
     return pairs.shape[0] == 0, pairs, stats
 
