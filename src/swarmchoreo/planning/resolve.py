@@ -132,26 +132,47 @@ class ResolveProblem:
         return np.asarray(np.einsum("kb,nab->nka", grid.base_map, d) + np.einsum("kf,naf->nka", grid.free_map, z))
 
 
+SAMPLE_CHUNK = 16
+"""Consecutive samples per box of the sampled-collision broad phase: per-chunk boxes of a long move stay
+small, so only pairs that are close at the same time become candidates."""
+
+
 def sample_collisions(
     pos: FloatArray, radii: FloatArray, threshold: float, prob: ResolveProblem | None = None
 ) -> tuple[FloatArray, FloatArray]:
     """Pairs (i > j) whose sampled separation drops below ``threshold`` (ellipsoid units) at some sample,
     or below the pair's target :meth:`ResolveProblem.margins` (times ``1 - 1e-6``) when ``prob`` is given.
 
-    ``pos`` (N, K, 3). Pair pruning by the per-drone boxes of the samples. Returns (pairs (E, 2), min sep (E,))."""
+    ``pos`` (N, K, 3). Broad phase: per chunk of :data:`SAMPLE_CHUNK` samples, the pairs whose boxes of
+    those samples come within ``threshold`` radii (:func:`~swarmchoreo.core.certify.overlapping_pairs`,
+    O(N log N + close pairs)); each candidate is measured on its chunk's samples only. Returns
+    (pairs (E, 2) as (higher index, lower index), min sep (E,))."""
     n = pos.shape[0]
     if n < 2 or pos.shape[1] == 0:
         return np.zeros((0, 2), dtype=np.intp), np.zeros(0)
-    lo, hi = pos.min(axis=1), pos.max(axis=1)
-    i, j = overlapping_pairs(lo, hi, radii * threshold)
-    if i.size == 0:
-        return np.zeros((0, 2), dtype=np.intp), np.zeros(0)
     inv = 1.0 / radii
-    sep = np.empty(i.size)
-    step = max(1, 2_000_000 // max(1, pos.shape[1]))
-    for a in range(0, i.size, step):
-        b = min(i.size, a + step)
-        sep[a:b] = np.linalg.norm((pos[i[a:b]] - pos[j[a:b]]) * inv, axis=-1).min(axis=1)
+    found_i, found_j, found_s = [], [], []
+    for c0 in range(0, pos.shape[1], SAMPLE_CHUNK):
+        seg = pos[:, c0 : c0 + SAMPLE_CHUNK]
+        i, j = overlapping_pairs(seg.min(axis=1), seg.max(axis=1), radii * threshold)
+        if i.size == 0:
+            continue
+        sep = np.empty(i.size)
+        step = max(1, 2_000_000 // max(1, seg.shape[1]))
+        for a in range(0, i.size, step):
+            b = min(i.size, a + step)
+            sep[a:b] = np.linalg.norm((seg[i[a:b]] - seg[j[a:b]]) * inv, axis=-1).min(axis=1)
+        found_i.append(i)
+        found_j.append(j)
+        found_s.append(sep)
+    if not found_i:
+        return np.zeros((0, 2), dtype=np.intp), np.zeros(0)
+    i, j, sep = np.concatenate(found_i), np.concatenate(found_j), np.concatenate(found_s)
+    order = np.lexsort((j, i))  # per pair, the smallest separation over its chunks
+    i, j, sep = i[order], j[order], sep[order]
+    first = np.flatnonzero(np.r_[True, (np.diff(i) != 0) | (np.diff(j) != 0)])
+    sep = np.minimum.reduceat(sep, first)
+    i, j = i[first], j[first]
     bad = sep < threshold if prob is None else sep < prob.margins(i, j) * (1 - 1e-6)
     pairs = np.stack([np.maximum(i[bad], j[bad]), np.minimum(i[bad], j[bad])], axis=1)
     return pairs, sep[bad]
