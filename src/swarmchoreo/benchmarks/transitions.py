@@ -22,7 +22,11 @@ volume (85 % success with radii (0.14, 0.14, 0.35) m). This module re-creates th
   refuses any primitive whose acceleration bound could reach free fall (tilt is then unbounded);
 * timing: mp1 flies a 4-8 s window ending at ``t_s``, drawn uniformly in 10-40 s of show time (so
   the phase of every mode at the boundary is random); the transition lasts 2-8 s (uniform); mp2
-  flies a 4-8 s window starting at ``t_e``;
+  flies a 4-8 s window starting at ``t_e``; a window too short for the straight-line bound
+  (:func:`required_duration`: the longest move of the min-total-distance assignment at half
+  ``max_velocity`` on average and at half ``max_acceleration`` rest to rest) is lengthened to 1.1 times
+  that bound and counted as a ``"window"`` rejection (at 25 drones this almost never happens; at 1000
+  drones in 31.6 m x 31.6 m it is the rule, so the benchmark measures the planner, not infeasible draws);
 * every primitive is valid by rejection: it must pass
   :func:`swarmchoreo.primitives.checks.check_primitive` (certified separation >= 1 under the radii
   it is generated for, inside the box, within the limits). The kind is drawn first and kept; its
@@ -119,6 +123,16 @@ BOUNDARY_TIME = (10.0, 40.0)
 MAX_ATTEMPTS = 200
 """Draws of one primitive's parameters before the generator gives up on it."""
 
+WINDOW_SPEED_FRACTION = 0.5
+"""A transition window must let the longest move of an assignment (:func:`longest_move`) be flown on a straight line at
+this fraction of ``max_velocity`` (average speed) ..."""
+WINDOW_ACCELERATION_FRACTION = 0.5
+"""... and, from rest to rest, at this fraction of ``max_acceleration`` (bang-bang: ``4 d / T^2``)."""
+WINDOW_STRETCH = 1.1
+"""A window too short for that bound is lengthened to this factor times the bound (t_e moves later)."""
+MAX_WINDOW_STRETCHES = 8
+"""Lengthenings of one window before the generator gives up on the case."""
+
 ProgressCallback = Callable[[int, int], None]
 """``progress(done, total)``: called in the calling process after each planned case, counts in plans."""
 
@@ -131,7 +145,9 @@ class GeneratorStats:
     """Counts of the rejection sampling: accepted primitives per kind and rejected draws per
     ``(kind, reason)``. Reasons are short tags: ``separation``, ``speed``, ``acceleration``, ``box``,
     ``free-fall``, ``tilt``, ``thrust`` (from the primitive check), ``layout`` (static spacing too small
-    before any motion) and ``box-fit`` (the swept envelope cannot be placed inside the space)."""
+    before any motion) and ``box-fit`` (the swept envelope cannot be placed inside the space). Transition
+    windows too short for the straight-line bound (:func:`required_duration`) are counted under kind
+    ``"window"`` with reason ``window-speed`` or ``window-acceleration`` (the binding one)."""
 
     accepted: Counter[str] = field(default_factory=Counter)
     rejected: Counter[tuple[str, str]] = field(default_factory=Counter)
@@ -588,7 +604,9 @@ def random_pair(
     ``space`` defaults to :func:`default_space` of ``n_drones`` (the paper's 5 m x 5 m x 2 m for 25);
     ``limits`` to :func:`generation_limits` of that space; ``collision`` is an Ellipsoid, three radii or
     ``"sim"``/``"exp"`` (:data:`RADII`). ``t_s`` is uniform in 10-40 s, mp1 flies 4-8 s up to it, the
-    transition lasts 2-8 s and mp2 flies 4-8 s from ``t_e``. ``seed``/``index`` are only recorded in the
+    transition lasts 2-8 s and mp2 flies 4-8 s from ``t_e``; a window shorter than
+    :func:`required_duration` is lengthened (``t_e`` moves later, counted as a ``"window"`` rejection)
+    until it is feasible by that bound. ``seed``/``index`` are only recorded in the
     returned case. Rejected draws are added to ``stats`` and counted in ``BenchCase.rejections``.
     ``check=False``: see :func:`random_primitive` (timing-only uses).
     """
@@ -606,6 +624,25 @@ def random_pair(
                   max_attempts=max_attempts, stats=tally, check=check)
     mp1 = random_primitive(rng, start=t_s - w1, end=t_s, **common)  # type: ignore[arg-type]
     mp2 = random_primitive(rng, start=t_e, end=t_e + w2, **common)  # type: ignore[arg-type]
+    p1 = mp1.evaluate(np.array([t_s]))[0]
+    for _ in range(MAX_WINDOW_STRETCHES + 1):
+        need, binding = required_duration(p1, mp2.evaluate(np.array([t_e]))[0], lim)
+        if t_e - t_s >= need:
+            break
+        # Too short for the straight-line bound: lengthen the window (t_e later). The same primitive
+        # flies the later window when its check covered every phase (periodic within its window);
+        # otherwise the shifted window is checked again, and redrawn if it fails.
+        tally.rejected[("window", binding)] += 1
+        t_e = t_s + WINDOW_STRETCH * need
+        shifted = mp2.over(t_e, t_e + w2)
+        covered = mp2.period is not None and mp2.period <= mp2.duration
+        if covered or not check or check_primitive(shifted, limits=lim, collision=ell).safe:
+            mp2 = shifted
+        else:
+            mp2 = random_primitive(rng, start=t_e, end=t_e + w2, **common)  # type: ignore[arg-type]
+    else:
+        raise PrimitiveError(f"no transition window within {MAX_WINDOW_STRETCHES} lengthenings meets the "
+                             f"straight-line bound (last needed {need:.2f} s)")
     if stats is not None:
         stats.merge(tally)
     return BenchCase(
@@ -613,6 +650,33 @@ def random_pair(
         kinds=(mp1.name.split(":")[0], mp2.name.split(":")[0]), rejections=tally.n_rejected,
         collision=ell, limits=lim,
     )
+
+
+def longest_move(start: ArrayLike, end: ArrayLike) -> float:
+    """The longest move (m) of the assignment of ``start`` (N, 3) to ``end`` (N, 3) positions that
+    minimizes the total distance (``scipy.optimize.linear_sum_assignment``). It is an actual
+    assignment's longest move, so a window that lets it be flown lets that assignment be flown: an upper
+    bound on the bottleneck (smallest possible longest move), which it usually equals or nearly equals."""
+    from scipy.optimize import linear_sum_assignment
+    from scipy.spatial.distance import cdist
+
+    dist = cdist(np.asarray(start, dtype=float), np.asarray(end, dtype=float))
+    if dist.size == 0:
+        return 0.0
+    rows, cols = linear_sum_assignment(dist)
+    return float(dist[rows, cols].max())
+
+
+def required_duration(start: ArrayLike, end: ArrayLike, limits: Limits) -> tuple[float, str]:
+    """The shortest transition window (s) that the straight-line bound allows from positions ``start``
+    (N, 3) to ``end`` (N, 3) under ``limits``, and which bound binds (``"window-speed"`` or
+    ``"window-acceleration"``): with ``d`` the :func:`longest_move`, ``T >= d / (f_v v_max)`` and
+    ``T >= 2 sqrt(d / (f_a a_max))`` (rest to rest), ``f_v`` = :data:`WINDOW_SPEED_FRACTION`,
+    ``f_a`` = :data:`WINDOW_ACCELERATION_FRACTION`."""
+    d = longest_move(start, end)
+    t_v = d / (WINDOW_SPEED_FRACTION * float(limits.max_velocity))
+    t_a = 2.0 * math.sqrt(d / (WINDOW_ACCELERATION_FRACTION * float(limits.max_acceleration)))
+    return (t_v, "window-speed") if t_v >= t_a else (t_a, "window-acceleration")
 
 
 def case_rng(seed: int, index: int) -> np.random.Generator:
@@ -781,7 +845,7 @@ class BenchResult:
         """Rejection sampling figures per radii set as a ``rich.table.Table``."""
         from rich.table import Table
 
-        table = Table(title="Primitive generation (rejection sampling, check_primitive)")
+        table = Table(title="Generation (rejection sampling: check_primitive; windows: straight-line bound)")
         for name in ("radii", "accepted", "rejected", "rejection rate", "rejections by reason", "kinds accepted"):
             table.add_column(name)
         for label, stats in self.generation.items():
