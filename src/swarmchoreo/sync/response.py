@@ -23,6 +23,8 @@ from __future__ import annotations
 
 import csv
 import math
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -290,20 +292,16 @@ class FrequencyResponse:
     def to_csv(self, path: str | Path) -> Path:
         """Write the measured points as CSV (layout in the module docstring); returns the path.
         Floats are written with 17 significant digits, so :meth:`from_csv` restores them exactly."""
-        out = Path(path)
-        with out.open("w", newline="", encoding="utf-8") as fh:
-            fh.write("# swarmchoreo frequency response\n")
-            fh.write("# axis: x|y|z; frequency_hz: Hz (> 0); gain: |H| (>= 0); "
-                     "phase_rad: arg H in radians, unwrapped, negative = lag\n")
-            if self.source:
-                fh.write("# source: " + self.source.replace("\n", " ") + "\n")
-            writer = csv.writer(fh, lineterminator="\n")
-            writer.writerow(CSV_COLUMNS)
-            for i in range(3):
-                fm, gm, pm = self.measured(axis=i)
-                for f, g, p in zip(fm, gm, pm, strict=True):
-                    writer.writerow([AXES[i], f"{f:.17g}", f"{g:.17g}", f"{p:.17g}"])
-        return out
+        with csv_writer(path, "swarmchoreo frequency response", "", self.source, CSV_COLUMNS) as writer:
+            writer.writerows(self.rows())
+        return Path(path)
+
+    def rows(self) -> Iterator[list[str]]:
+        """The CSV rows of the measured points: axis, frequency, gain, phase (17 significant digits)."""
+        for i in range(3):
+            fm, gm, pm = self.measured(axis=i)
+            for f, g, p in zip(fm, gm, pm, strict=True):
+                yield [AXES[i], f"{f:.17g}", f"{g:.17g}", f"{p:.17g}"]
 
     @classmethod
     def from_csv(cls, path: str | Path) -> FrequencyResponse:
@@ -323,6 +321,21 @@ class FrequencyResponse:
             raise LogFormatError(f"{p}:{lineno}: a row for drone {name!r}: this is a per-drone response set, not "
                                  "one response (read it with ResponseSet.from_csv)")
         return response_from_rows(p, table, comments)
+
+
+@contextmanager
+def csv_writer(path: str | Path, title: str, columns_doc: str, source: str, header: Sequence[str]) -> Iterator[Any]:
+    """A CSV writer on ``path`` after the response files' comment lines (``title``, what the columns
+    mean, with ``columns_doc`` first, and ``source``) and ``header``."""
+    with Path(path).open("w", newline="", encoding="utf-8") as fh:
+        fh.write(f"# {title}\n")
+        fh.write(f"# {columns_doc}axis: x|y|z; frequency_hz: Hz (> 0); gain: |H| (>= 0); "
+                 "phase_rad: arg H in radians, unwrapped, negative = lag\n")
+        if source:
+            fh.write("# source: " + source.replace("\n", " ") + "\n")
+        writer = csv.writer(fh, lineterminator="\n")
+        writer.writerow(header)
+        yield writer
 
 
 def response_from_rows(p: Path, table: list[Any], comments: list[str]) -> FrequencyResponse:

@@ -19,7 +19,6 @@ single-response file is a valid response set.
 
 from __future__ import annotations
 
-import csv
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -29,7 +28,7 @@ from typing import Any
 from swarmchoreo.core.errors import CompensationError, LogFormatError
 from swarmchoreo.core.types import drone_names
 from swarmchoreo.sync._table import read_table
-from swarmchoreo.sync.response import AXES, CSV_COLUMNS, FLEET, FrequencyResponse, response_from_rows
+from swarmchoreo.sync.response import AXES, CSV_COLUMNS, FLEET, FrequencyResponse, csv_writer, response_from_rows
 
 
 @dataclass(frozen=True, eq=True)
@@ -107,24 +106,15 @@ class ResponseSet:
     def to_csv(self, path: str | Path) -> Path:
         """Write the set (module docstring); floats with 17 significant digits, so :meth:`from_csv`
         restores it exactly. Returns the path."""
-        out = Path(path)
-        with out.open("w", newline="", encoding="utf-8") as fh:
-            fh.write("# swarmchoreo frequency responses per drone\n")
-            fh.write("# drone: a drone name, or fleet for drones without their own; axis: x|y|z; frequency_hz: Hz "
-                     "(> 0); gain: |H| (>= 0); phase_rad: arg H in radians, unwrapped, negative = lag\n")
-            if self.source:
-                fh.write("# source: " + self.source.replace("\n", " ") + "\n")
-            writer = csv.writer(fh, lineterminator="\n")
-            writer.writerow(("drone", *CSV_COLUMNS, "offset_m"))
+        columns = "drone: a drone name, or fleet for drones without their own; "
+        header = ("drone", *CSV_COLUMNS, "offset_m")
+        with csv_writer(path, "swarmchoreo frequency responses per drone", columns, self.source, header) as writer:
             for name, resp in ((FLEET, self.fleet), *self.drones.items()):
-                for i in range(3):
-                    fm, gm, pm = resp.measured(axis=i)
-                    for f, g, p in zip(fm, gm, pm, strict=True):
-                        writer.writerow([name, AXES[i], f"{f:.17g}", f"{g:.17g}", f"{p:.17g}", ""])
+                writer.writerows([name, *row, ""] for row in resp.rows())
             for name, off in self.offsets.items():
                 for i in range(3):
                     writer.writerow([name, AXES[i], "0", "1", "0", f"{off[i]:.17g}"])
-        return out
+        return Path(path)
 
     @classmethod
     def from_csv(cls, path: str | Path) -> ResponseSet:
