@@ -435,6 +435,29 @@ def test_full_compensation_derivatives_are_consistent():
     assert comp.evaluate(3.0).shape == (2, 3)
 
 
+def test_paired_samples_equal_the_spline_at_every_derivative_on_and_off_the_grid():
+    comp = compensate_reference(SineTransitionSine(), exact_response(), t_start=0.0, t_end=25.0)
+    rng = np.random.default_rng(3)
+    lo, hi = comp.span
+    # random times, the span's ends and the knots themselves (where the knot interval changes)
+    t = np.concatenate([rng.uniform(lo, hi, 400), [lo, hi], comp._spline.t[comp._spline.k:-comp._spline.k][::37]])
+    drones = rng.integers(0, comp.n_drones, t.size)
+    window = comp.over(9.0, 15.0)
+    grid = np.linspace(window.start, window.end, window.suggested_samples())
+    inside = rng.uniform(9.0, 15.0, 200)
+    mixed = np.concatenate([grid, inside])  # grid times come from the window's table, the others from the basis
+    mixed_drones = rng.integers(0, comp.n_drones, mixed.size)
+    for k in range(7):
+        # scipy's derivative spline as the oracle (its in-place evaluate(nu=k) is less exact at high k)
+        spline = comp._spline.derivative(k) if k else comp._spline
+        want = spline(t)[np.arange(t.size), drones]
+        np.testing.assert_allclose(comp.sample(t, drones, k), want, rtol=1e-9, atol=1e-9)
+        want = spline(mixed)[np.arange(mixed.size), mixed_drones]
+        np.testing.assert_allclose(window.sample(mixed, mixed_drones, k), want, rtol=1e-9, atol=1e-9)
+    with pytest.raises(CompensationError, match="outside the compensated span"):
+        comp.sample([hi + 1.0], [0])
+
+
 def test_full_compensation_checks_feasibility():
     ref = SineTransitionSine()
     # a sluggish closed loop (gain < 1 at 0.5 and 0.8 Hz): compensation must amplify

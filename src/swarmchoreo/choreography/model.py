@@ -356,14 +356,7 @@ class CommandedShow:
         """Commanded drone ``drones[k]`` at ``t[k]`` for paired (K,) arrays -> (K, 3)."""
         if self.reference is None:
             return self.choreography._sample_by_segment(t, drones, derivative, command=True)
-        tt = np.asarray(t, dtype=float)
-        dd = np.asarray(drones, dtype=np.intp)
-        out = np.empty((tt.size, 3))
-        step = max(1, 4_000_000 // (3 * self.n_drones))  # bound the (T, N, 3) block in memory
-        for lo in range(0, tt.size, step):
-            block = np.asarray(self.reference.evaluate(tt[lo : lo + step], derivative))
-            out[lo : lo + step] = block[np.arange(block.shape[0]), dd[lo : lo + step]]
-        return out
+        return np.asarray(self.reference.sample(t, drones, derivative))
 
 
 # -- planning ---------------------------------------------------------------------------------------

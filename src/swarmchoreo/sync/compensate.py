@@ -45,6 +45,9 @@ COMMAND_BOX_TOLERANCE = 1e-3
 micrometres around drones at rest on the floor, which is not a flight outside the space."""
 SPLINE_DEGREE = 7
 REFERENCE_MEMORY_BUDGET = 4 * 2**30
+GRID_TABLE_VALUES = 2**24
+"""Values (8 bytes each) a :class:`ReferenceWindow` may hold per derivative for its grid table:
+every drone on its suggested grid (128 MiB; a 1000-drone window on the 4096-sample cap needs 94 MiB)."""
 """Bytes a whole-reference compensation may hold (its samples and spline are (T, N, 3) arrays)."""
 FLOOR_FADE = (0.02, 0.30)
 """Heights (m) above the floor between which a whole-reference correction fades in: none below the
@@ -296,9 +299,8 @@ class CompensatedReference:
         """This reference on ``[start, end]`` as a bounded trajectory for the certified engine."""
         return ReferenceWindow(self, start, end)
 
-    def evaluate(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
-        """Compensated positions or their ``derivative``-th time derivative (from the spline
-        coefficients): (T, N, 3) for ``t`` (T,), (N, 3) for a scalar."""
+    def _checked(self, t: ArrayLike, derivative: int) -> FloatArray:
+        """``t`` as an array, once ``derivative`` is a valid order and every time lies in the span."""
         if isinstance(derivative, bool) or not isinstance(derivative, (int, np.integer)) or not (
             0 <= derivative < SPLINE_DEGREE
         ):
@@ -309,7 +311,62 @@ class CompensatedReference:
         if tt.size and (not np.all(np.isfinite(tt)) or tt.min() < lo - eps or tt.max() > hi + eps):
             bad = tt[~np.isfinite(tt) | (tt < lo - eps) | (tt > hi + eps)].reshape(-1)[0]
             raise CompensationError(f"time {bad:g} s is outside the compensated span {lo:g}-{hi:g} s")
+        return tt
+
+    def evaluate(self, t: ArrayLike, derivative: int = 0) -> FloatArray:
+        """Compensated positions or their ``derivative``-th time derivative (from the spline
+        coefficients): (T, N, 3) for ``t`` (T,), (N, 3) for a scalar."""
+        tt = self._checked(t, derivative)
+        lo, hi = self.span
         return np.asarray(self._spline(np.clip(tt, lo, hi), nu=int(derivative)))
+
+    def sample(self, t: ArrayLike, drones: ArrayLike, derivative: int = 0) -> FloatArray:
+        """Drone ``drones[k]`` at ``t[k]`` for paired (K,) arrays -> (K, 3) (:func:`paired_values`)."""
+        tt = np.atleast_1d(self._checked(t, derivative))
+        return paired_values(self._spline, tt, np.asarray(drones, dtype=np.intp), self.span, int(derivative))
+
+
+def _basis(knots: FloatArray, last: NDArray[np.intp], x: FloatArray, degree: int) -> FloatArray:
+    """The degree-``degree`` B-spline basis functions ``B_{last-degree..last}`` at ``x`` in the knot
+    interval ``[knots[last], knots[last + 1]]`` (non-empty), (K, degree + 1): Cox-de Boor's triangle,
+    vectorized over K."""
+    out = [np.ones(x.size)]
+    left = [x - knots[last + 1 - r] for r in range(degree + 1)]
+    right = [knots[last + r] - x for r in range(degree + 1)]
+    for r in range(1, degree + 1):
+        saved = np.zeros(x.size)
+        for m in range(r):
+            temp = out[m] / (right[m + 1] + left[r - m])
+            out[m] = saved + right[m + 1] * temp
+            saved = left[r - m] * temp
+        out.append(saved)
+    return np.stack(out, axis=1)
+
+
+def paired_values(
+    spline: BSpline, t: FloatArray, drones: NDArray[np.intp], span: tuple[float, float], derivative: int = 0
+) -> FloatArray:
+    """Drone ``drones[k]`` of ``spline`` (coefficients (M, N, 3)) or its ``derivative``-th derivative
+    at ``t[k]`` (clipped to ``span``), (K, 3), from the k + 1 coefficients of that drone active
+    there: O(K) work and memory, where evaluating every drone at every time would be O(K N).
+
+    The derivative's coefficients are the active ones differenced on the spot (de Boor,
+    ``c_i <- (k - r + 1) (c_i - c_{i-1}) / (t_{i+k-r+1} - t_i)``) and weighted by the degree k - d basis
+    on the same knots, so no derivative spline of every drone is ever built."""
+    knots, k = spline.t, spline.k
+    n_coef = knots.size - k - 1
+    if t.size == 0:
+        return np.zeros((0, 3))
+    x = np.clip(t, max(span[0], knots[k]), min(span[1], knots[n_coef]))
+    last = np.clip(np.searchsorted(knots, x, side="right") - 1, k, n_coef - 1)  # x in [t_last, t_last+1]
+    weights = _basis(knots, last, x, k - derivative)
+    rows = last[:, None] - k + np.arange(k + 1)
+    c = np.asarray(spline.c)[rows, drones[:, None]]  # (K, k + 1, 3)
+    for r in range(1, derivative + 1):
+        i = rows[:, r:]
+        gap = knots[i + k - r + 1] - knots[i]
+        c = (k - r + 1) * (c[:, 1:] - c[:, :-1]) / gap[..., None]
+    return np.asarray(np.einsum("kj,kjd->kd", weights, c))
 
 
 class ReferenceWindow:
@@ -331,6 +388,8 @@ class ReferenceWindow:
         self.n_drones = reference.n_drones
         self._coef: dict[int, FloatArray] = {}
         self._splines: dict[int, BSpline] = {}
+        self._grid: dict[int, FloatArray] = {}
+        self._grid_times: FloatArray | None = None
         self._knots = 0
 
     def __repr__(self) -> str:
@@ -363,26 +422,47 @@ class ReferenceWindow:
     def over(self, start: float, end: float) -> ReferenceWindow:
         return ReferenceWindow(self.reference, start, end)
 
+    def _grid_table(self, derivative: int) -> FloatArray | None:
+        """Every drone on the window's :meth:`suggested_samples` grid, (S, N, 3), evaluated once
+        (one banded product of the basis and the coefficients), or None when it would exceed
+        ``GRID_TABLE_VALUES`` values."""
+        if derivative not in self._grid:
+            s = self.suggested_samples()
+            if s * self.n_drones * 3 > GRID_TABLE_VALUES:
+                return None
+            if self._grid_times is None:
+                self._grid_times = np.linspace(self.start, self.end, s)
+            lo, hi = self.reference.span
+            self._grid[derivative] = np.asarray(self._local(derivative)(np.clip(self._grid_times, lo, hi)))
+        return self._grid[derivative]
+
     def _paired(self, t: ArrayLike, drones: ArrayLike, derivative: int) -> FloatArray:
         """Drone ``drones[k]`` at ``t[k]`` from the k + 1 B-spline coefficients active there (the
         spline's basis at ``t`` times that drone's coefficients): O(K) work and memory, where
-        evaluating every drone at every time would be O(K N)."""
-        tt = np.atleast_1d(np.asarray(t, dtype=float))
+        evaluating every drone at every time would be O(K N).
+
+        Times on the window's :meth:`suggested_samples` grid (where the certified engine starts,
+        most of its evaluations) are read from :meth:`_grid_table`: O(N x grid) memory, bounded by
+        ``GRID_TABLE_VALUES``, for the life of this window."""
+        tt = np.atleast_1d(self.reference._checked(t, derivative))
         dd = np.asarray(drones, dtype=np.intp)
-        self.reference.evaluate(tt[:0], derivative)  # validates the derivative order
-        lo, hi = self.reference.span
-        eps = 1e-9 * max(1.0, abs(lo), abs(hi))
-        if tt.size and (not np.all(np.isfinite(tt)) or tt.min() < lo - eps or tt.max() > hi + eps):
-            self.reference.evaluate(tt, derivative)  # raises the reference's own error
-        spline = self._local(derivative)
-        knots, k = spline.t, spline.k
-        n_coef = knots.size - k - 1
-        coef = spline.c[:n_coef]
-        x = np.clip(tt, max(lo, knots[k]), min(hi, knots[n_coef]))
-        basis = BSpline.design_matrix(x, knots, k).tocsr()
-        cols = basis.indices.reshape(tt.size, k + 1)
-        weights = basis.data.reshape(tt.size, k + 1)
-        return np.asarray(np.einsum("kj,kjd->kd", weights, coef[cols, dd[:, None]]))
+        table = self._grid_table(derivative) if tt.size else None
+        if table is not None:
+            s = table.shape[0]
+            idx = np.clip(np.rint((tt - self.start) * ((s - 1) / (self.end - self.start))), 0, s - 1).astype(np.intp)
+            assert self._grid_times is not None
+            hit = self._grid_times[idx] == tt
+            if hit.all():
+                return np.asarray(table[idx, dd])
+            out = np.empty((tt.size, 3))
+            out[hit] = table[idx[hit], dd[hit]]
+            miss = ~hit
+            out[miss] = self._basis_paired(tt[miss], dd[miss], derivative)
+            return out
+        return self._basis_paired(tt, dd, derivative)
+
+    def _basis_paired(self, tt: FloatArray, dd: NDArray[np.intp], derivative: int) -> FloatArray:
+        return paired_values(self._local(0), tt, dd, self.reference.span, derivative)
 
     def sample(self, t: ArrayLike, drones: ArrayLike, derivative: int = 0) -> FloatArray:
         """Drone ``drones[k]`` at ``t[k]`` for paired (K,) arrays -> (K, 3)."""
@@ -418,9 +498,12 @@ class ReferenceWindow:
         return np.asarray(np.linalg.norm(d, axis=-1).max(axis=0))
 
     def suggested_samples(self) -> int:
-        """Two samples per knot interval in the window, at least 64."""
-        self.coefficients(0)
-        return max(64, 2 * self._knots)
+        """Uniform samples that resolve the reference's band over the window: 16 per period of its
+        band edge (``bandwidth_hz + rolloff_hz``), 64..4096, like a primitive's fastest mode. The
+        certified engine refines only the intervals whose bound needs it, so a grid at the knot rate
+        (100 Hz) would cost more evaluations for the same proof."""
+        edge = self.reference.bandwidth_hz + self.reference.rolloff_hz
+        return int(np.clip(np.ceil((self.end - self.start) * edge * 16) + 1, 64, 4096))
 
 
 def compensate_reference(
