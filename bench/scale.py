@@ -17,7 +17,8 @@ peak separately):
    workers (the same plans: asserted byte for byte), and the speed-up;
 3. ``prove``: the whole-show proof of the desired motion and the command (``verify``);
 4. ``fly``: the flown verification (``--flown`` runs, default 4, plus the baseline);
-5. ``export``: the plan directory written and exported as a setpoint stream.
+5. ``export``: the plan directory written and exported (``--export``, default ``skyc,crazyswarm``;
+   ``setpoints`` writes the 100 Hz stream, about 150 bytes of CSV per drone and tick).
 
     .venv/bin/python bench/scale.py --drones 100 --duration 60      # a few minutes
     .venv/bin/python bench/scale.py                                  # 1000 drones, 300 s
@@ -156,6 +157,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--scheduler", default=None,
                         help="fly on a Dask cluster at ADDRESS, or local:K for a LocalCluster of K workers")
     parser.add_argument("--no-speedup", action="store_true", help="plan once, on 2 workers")
+    parser.add_argument("--export", default="skyc,crazyswarm",
+                        help="comma-separated export formats (skyc, crazyswarm, setpoints)")
     parser.add_argument("--show-only", action="store_true", help="write the show file and stop")
     parser.add_argument("-o", "--out", type=Path, default=None, help="directory (or show file with --show-only)")
     args = parser.parse_args(argv)
@@ -222,8 +225,9 @@ def main(argv: list[str] | None = None) -> int:
         report = report.with_flown(flown)
     st.run("write plan", lambda: write_plan(choreo, out / "plan", report=report, show_source=source,
                                             response=response, overwrite=True))
-    st.run("export setpoints", lambda: export(out / "plan", "setpoints", out=out / "setpoints", overwrite=True),
-           lambda r: "refused" if r.refused else "written")
+    for fmt in filter(None, args.export.split(",")):
+        st.run(f"export {fmt}", lambda fmt=fmt: export(out / "plan", fmt, out=out / fmt, overwrite=True),
+               lambda r: "refused" if r.refused else "written")
     print()
     print(f"## Scale: {show.n_drones} drones, {show.duration:.0f} s ({out})")
     print()

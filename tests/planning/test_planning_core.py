@@ -269,3 +269,30 @@ def test_hull_bounds_and_pieces_bound_the_curve() -> None:
         np.testing.assert_allclose(part.evaluate(tt, 2), traj.evaluate(tt, 2), rtol=1e-9, atol=1e-9)
     assert max(float(part.norm_bound(1).max()) for part in parts) <= float(traj.norm_bound(1).max()) + 1e-12
     np.testing.assert_array_equal(traj.reordered([3, 2, 1, 0]).control_points, traj.control_points[::-1])
+
+
+def test_a_limits_qp_whose_duality_gap_stalls_is_accepted_when_its_iterate_is_feasible() -> None:
+    # A 4-drone limits QP from a 1000-drone takeoff (rows active at the boundary states): PIQP's
+    # duality gap stalls at ~1e-9 with a feasible iterate; it must not read as "limits infeasible".
+    from pathlib import Path
+
+    from scipy.optimize import LinearConstraint, minimize
+
+    from swarmchoreo.planning.qp import solve_qp
+
+    data = np.load(Path(__file__).parents[1] / "data" / "qp_stalled_gap.npz")
+    hess, grad, g, lo, hi = (data[k] for k in ("hess", "grad", "g", "lo", "hi"))
+    ok, x, status = solve_qp(hess, grad, g, lo, hi)
+    assert ok and status == "PIQP_MAX_ITER_REACHED"
+    scale = np.linalg.norm(g, axis=1)
+    assert np.all(g @ x >= lo - 1e-8 * scale) and np.all(g @ x <= hi + 1e-8 * scale)
+    # as good as an independent solver's optimum
+    h, c = hess / np.abs(hess).max(), grad / np.abs(hess).max()
+    ref = minimize(lambda z: 0.5 * z @ h @ z + c @ z, x, jac=lambda z: h @ z + c, hess=lambda z: h,
+                   method="trust-constr", constraints=[LinearConstraint(g, lo, hi)],
+                   options={"maxiter": 2000, "gtol": 1e-12, "xtol": 1e-14})
+    cost = 0.5 * x @ h @ x + c @ x
+    assert cost <= ref.fun + 1e-7 * abs(ref.fun), (cost, ref.fun)
+    empty = lo.copy()
+    empty[0] = hi[0] + 1.0  # a row no point satisfies: nothing may be accepted
+    assert not solve_qp(hess, grad, g, empty, hi)[0]

@@ -400,6 +400,22 @@ def test_fast_simulation_equals_package_simulation() -> None:
     np.testing.assert_allclose(fast.rotor_speeds, pkg.rotor_speeds, rtol=1e-12)
 
 
+def test_compiled_loop_equals_the_numpy_loop() -> None:
+    ref = Sines(CENTERS3, [0.8, 1.2, 0.5], [0.3, 0.1, 0.2])
+    for substeps in (1, 2):
+        kw = dict(t_start=0.0, t_end=3.0, setpoints="full", variation=0.2, seed=5, substeps=substeps,
+                  delay=np.array([0.0, 0.02, 0.05]))
+        compiled = run_simulation(ref, **kw)  # type: ignore[arg-type]
+        numpy_loop = run_simulation(ref, backend="fast", **kw)  # type: ignore[arg-type]
+        assert compiled.metadata["backend"] == "compiled" and numpy_loop.metadata["backend"] == "fast"
+        for name in ("positions", "velocities", "attitudes", "body_rates", "thrust"):
+            np.testing.assert_allclose(getattr(compiled, name), getattr(numpy_loop, name), rtol=0, atol=1e-11,
+                                       err_msg=f"{name}, {substeps} substeps")
+        np.testing.assert_allclose(compiled.rotor_speeds, numpy_loop.rotor_speeds, rtol=1e-12)
+    rk4 = run_simulation(ref, t_start=0.0, t_end=0.5, integrator="rk4")
+    assert rk4.metadata["backend"] == "fast"  # the compiled loop is Euler's
+
+
 # --------------------------------------------------------------------------------------------------
 # errors and the scipy import trap
 # --------------------------------------------------------------------------------------------------

@@ -10,6 +10,11 @@ import piqp
 from swarmchoreo.core.types import FloatArray
 from swarmchoreo.planning.bounds import LinearBounds
 
+MAX_ITER = 250
+"""Interior-point iterations of a first attempt (a well-posed limits QP takes 10-30)."""
+FEASIBILITY_TOL = 1e-9
+"""Largest violation of a normalized row for which an iterate that ran out of iterations is accepted."""
+
 
 @dataclass
 class QPResult:
@@ -29,7 +34,7 @@ def solve_qp(
     solver.settings.verbose = False
     solver.settings.eps_abs = 1e-9
     solver.settings.eps_rel = 1e-10
-    solver.settings.max_iter = 250
+    solver.settings.max_iter = MAX_ITER
     p = np.asfortranarray(hess / scale)
     c = grad / scale
     if g.shape[0]:
@@ -42,6 +47,12 @@ def solve_qp(
     status = solver.solve()
     x = np.array(solver.result.x, dtype=float).reshape(n)
     ok = status == piqp.PIQP_SOLVED and bool(np.all(np.isfinite(x)))
+    if status == piqp.PIQP_MAX_ITER_REACHED and bool(np.all(np.isfinite(x))) and g.shape[0]:
+        # Degenerate instances (rows active at the boundary states, say) can stall the duality gap
+        # at ~1e-9 with a feasible iterate: it is the answer (optimality only shapes the smoothness;
+        # the caller checks the exact limits).
+        gx = gg @ x
+        ok = bool(np.all(gx >= lo / nrm - FEASIBILITY_TOL) and np.all(gx <= hi / nrm + FEASIBILITY_TOL))
     return ok, x, str(status).split(".")[-1]
 
 

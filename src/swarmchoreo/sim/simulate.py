@@ -38,6 +38,7 @@ from swarmchoreo.core.errors import ChoreoError, SimulationError
 from swarmchoreo.core.types import FloatArray, IntArray
 from swarmchoreo.sim import _deps
 from swarmchoreo.sim.controller import ATTITUDE_RATE_HZ, POSITION_RATE_HZ, FastMellinger, PackageMellinger, _clip
+from swarmchoreo.sim.kernel import fly_euler
 from swarmchoreo.sim.plant import (
     FastPlant,
     PlantParams,
@@ -286,7 +287,7 @@ def run_simulation(
     seed: int | np.random.Generator = 0,
     integrator: Literal["euler", "rk4"] = "euler",
     substeps: int = 1,
-    backend: Literal["fast", "package"] = "fast",
+    backend: Literal["compiled", "fast", "package"] = "compiled",
     parameter_scale: FloatArray | None = None,
     thrust_capping: bool = True,
 ) -> SimResult:
@@ -294,7 +295,9 @@ def run_simulation(
 
     ``integrator``: ``"euler"`` (semi-implicit Euler, default) or ``"rk4"`` (Lie-group RK4);
     ``substeps``: physics steps per 2 ms attitude step (physics rate ``500 * substeps`` Hz);
-    ``backend``: ``"fast"`` (NumPy re-implementation) or ``"package"`` (calls ``drone_models`` and
+    ``backend``: ``"compiled"`` (the NumPy re-implementation's arithmetic compiled per drone,
+    :mod:`swarmchoreo.sim.kernel`; with ``"rk4"`` it is ``"fast"``), ``"fast"`` (the NumPy
+    re-implementation, the compiled loop's reference) or ``"package"`` (calls ``drone_models`` and
     ``drone_controllers`` every step; slow, the reference the fast path is tested against);
     ``parameter_scale`` (N, 3): the drones' factors on mass, thrust curve and drag, given instead of
     drawn (then ``variation`` is not used); ``thrust_capping`` (fast backend): the firmware's thrust
@@ -326,8 +329,10 @@ def run_simulation(
         raise SimulationError(f"unknown integrator {integrator!r}; use 'euler' or 'rk4'")
     if not isinstance(substeps, int) or isinstance(substeps, bool) or substeps < 1:
         raise SimulationError(f"substeps must be a positive integer, got {substeps!r}")
-    if backend not in ("fast", "package"):
-        raise SimulationError(f"unknown backend {backend!r}; use 'fast' or 'package'")
+    if backend not in ("compiled", "fast", "package"):
+        raise SimulationError(f"unknown backend {backend!r}; use 'compiled', 'fast' or 'package'")
+    if backend == "compiled" and integrator != "euler":
+        backend = "fast"
     if not callable(getattr(reference, "evaluate", None)):
         raise SimulationError(f"reference must have an evaluate(t, derivative) method, got {type(reference).__name__}")
     if not isinstance(seed, np.random.Generator) and not isinstance(seed, (int, np.integer)):
@@ -348,10 +353,14 @@ def run_simulation(
     if lags.ndim == 1 and lags.shape != (n,):
         raise SimulationError(f"delay has {lags.size} values but the reference has {n} drones")
     delay_steps = np.rint(lags / COMMAND_PERIOD).astype(np.intp)
-    out = _loop(
-        _FastBackend(params, thrust_capping) if backend == "fast" else _PackageBackend(params),
-        params, setpoint, delay_steps, integrator, substeps,
-    )
+    if backend == "compiled":
+        fast = _FastBackend(params, thrust_capping)
+        out = fly_euler(fast.plant, fast.ctrl, params, setpoint, delay_steps, substeps)
+    else:
+        out = _loop(
+            _FastBackend(params, thrust_capping) if backend == "fast" else _PackageBackend(params),
+            params, setpoint, delay_steps, integrator, substeps,
+        )
     integ = (
         "semi-implicit Euler (velocity, body rate, rotor speed, then position; attitude q <- q ⊗ exp(ω dt/2))"
         if integrator == "euler" else

@@ -45,6 +45,8 @@ COMMAND_BOX_TOLERANCE = 1e-3
 micrometres around drones at rest on the floor, which is not a flight outside the space."""
 SPLINE_DEGREE = 7
 REFERENCE_MEMORY_BUDGET = 4 * 2**30
+EVALUATE_VALUES = 2**22
+"""Values (8 bytes each) of one block of the whole reference evaluated for its figures (32 MiB)."""
 GRID_TABLE_VALUES = 2**24
 """Values (8 bytes each) a :class:`ReferenceWindow` may hold per derivative for its grid table:
 every drone on its suggested grid (128 MiB; a 1000-drone window on the 4096-sample cap needs 94 MiB)."""
@@ -544,8 +546,8 @@ def compensate_reference(
     references defined at all times) or held at its end values (``pad_mode="hold"``, e.g. hovering
     before and after the show); a ``blend`` s C-infinity segment closes the signal periodically for
     the FFT. ``rate_hz`` is the sample rate (and the spline knot rate); ``chunk`` drones are
-    transformed at a time. With ``limits``, the compensated samples in ``[t_start, t_end]`` must stay
-    in the box and within ``max_velocity`` / ``max_acceleration`` (and ``max_tilt_deg`` /
+    transformed (and their spline fitted) at a time. With ``limits``, the compensated samples in
+    ``[t_start, t_end]`` must stay in the box and within ``max_velocity`` / ``max_acceleration`` (and ``max_tilt_deg`` /
     ``max_thrust`` when set, from ``a + g e_z``); otherwise
     :class:`CompensationError` names the earliest offending time, the drone and the limit
     (attributes ``time``, ``drone``, ``limit``). With ``floor`` (m, the height of the floor) the
@@ -670,33 +672,48 @@ def compensate_reference(
         raise CompensationError("the compensated reference is not finite (model response too small in band?)")
     if model is None and responses.offsets:  # each drone's steady offset, countered
         y -= np.array([responses.offset(name) for name in drone_names(n_drones)])[None, :, :]
-    if floor is not None:
+    if floor is not None:  # y <- x + weight (y - x), in place
         low, high = FLOOR_FADE
-        weight = _smooth_step((x[..., 2] - float(floor) - low) / (high - low))[..., None]
-        y = x + weight * (y - x)
+        y -= x
+        y *= _smooth_step((x[..., 2] - float(floor) - low) / (high - low))[..., None]
+        y += x
+    del x
 
+    # The spline, fitted in blocks of drones (the same knots for all): its solver's work arrays are
+    # those of a block, not of the swarm.
     grid = ts[:n_keep]
-    spline = make_interp_spline(grid, y[:n_keep], k=SPLINE_DEGREE, axis=0)
+    block = max(1, int(chunk))
+    first = make_interp_spline(grid, y[:n_keep, :block], k=SPLINE_DEGREE, axis=0)
+    coef = np.empty((first.c.shape[0], n_drones, 3))
+    coef[:, :block] = first.c
+    for lo in range(block, n_drones, block):
+        coef[:, lo:lo + block] = make_interp_spline(grid, y[:n_keep, lo:lo + block], k=SPLINE_DEGREE, axis=0).c
+    del y
+    spline = BSpline(first.t, coef, SPLINE_DEGREE, axis=0)
     inside = (grid >= t_start - 1e-9) & (grid <= t_end + 1e-9)
     tg = grid[inside]
     if tg.size == 0 or tg[-1] < t_end - 1e-9:
         tg = np.append(tg, t_end)
-    pos = np.asarray(spline(tg))
-    vel = np.asarray(spline(tg, nu=1))
-    acc = np.asarray(spline(tg, nu=2))
-    orig = _evaluate(reference, tg)
-    speed = np.linalg.norm(vel, axis=-1)  # (T, N)
-    accel = np.linalg.norm(acc, axis=-1)
-    result = CompensatedReference(
+    # The figures over the samples, in blocks of time (earliest first, so a violation found is the earliest).
+    peak_speed, peak_acc, correction = np.zeros(n_drones), np.zeros(n_drones), np.zeros(n_drones)
+    step = max(1, EVALUATE_VALUES // (3 * n_drones))
+    for lo in range(0, tg.size, step):
+        tb = tg[lo:lo + step]
+        pos = np.asarray(spline(tb))
+        acc = np.asarray(spline(tb, nu=2))
+        speed = np.linalg.norm(np.asarray(spline(tb, nu=1)), axis=-1)  # (T, N)
+        accel = np.linalg.norm(acc, axis=-1)
+        np.maximum(peak_speed, speed.max(axis=0), out=peak_speed)
+        np.maximum(peak_acc, accel.max(axis=0), out=peak_acc)
+        np.maximum(correction, np.linalg.norm(pos - _evaluate(reference, tb), axis=-1).max(axis=0), out=correction)
+        if limits is not None:
+            _check_samples(tb, pos, speed, accel, acc, limits)
+    return CompensatedReference(
         spline=spline, t_start=t_start, t_end=t_end, span=(float(grid[0]), float(grid[-1])), rate_hz=rate_hz,
         bandwidth_hz=bw, rolloff_hz=rolloff_hz, model=models[0], axes=ax, n_drones=n_drones,
-        peak_speed=speed.max(axis=0), peak_acceleration=accel.max(axis=0),
-        max_correction=np.linalg.norm(pos - orig, axis=-1).max(axis=0),
+        peak_speed=peak_speed, peak_acceleration=peak_acc, max_correction=correction,
         responses=responses if model is None else None,
     )
-    if limits is not None:
-        _check_samples(tg, pos, speed, accel, acc, limits)
-    return result
 
 
 def _evaluate(reference: Reference, t: FloatArray) -> FloatArray:
