@@ -7,6 +7,7 @@ the min-snap cost-matrix timing. See bench/README.md for the full runs.
 
     .venv/bin/python bench/transitions.py                       # quick: 50 pairs per radii set
     .venv/bin/python bench/transitions.py --pairs 1800 --workers 2 --radii sim --json bench/out/sim.json
+    .venv/bin/python bench/transitions.py --pairs 20 --drones 100 --scheduler local:2   # on a Dask cluster
 """
 
 from __future__ import annotations
@@ -35,6 +36,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--pairs", type=int, default=50, help="primitive pairs per radii set (default 50)")
     parser.add_argument("--drones", type=int, default=25, help="drones per primitive (default 25)")
     parser.add_argument("--workers", type=int, default=1, help="worker processes, one core each (default 1)")
+    parser.add_argument("--scheduler", default=None,
+                        help="plan on a Dask cluster at ADDRESS, or local:K for a LocalCluster of K workers")
     parser.add_argument("--radii", choices=("sim", "exp", "both"), default="both",
                         help="collision radii: sim (0.14, 0.14, 0.35) m, exp (0.28, 0.28, 0.85) m, or both")
     parser.add_argument("--backend", type=_names(BACKENDS), default="auto",
@@ -51,10 +54,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    from swarmchoreo.workflows.plan import planning_executor
+
     try:
-        main_cli(args.pairs, args.drones, args.workers, radii=args.radii, backend=args.backend,
-                 assignment=args.assignment, seed=args.seed, json_path=args.json,
-                 cost_matrix=not args.no_cost_matrix, cost_matrix_sizes=tuple(args.cost_matrix_sizes))
+        with planning_executor(scheduler=args.scheduler) as executor:
+            main_cli(args.pairs, args.drones, args.workers, radii=args.radii, backend=args.backend,
+                     assignment=args.assignment, seed=args.seed, json_path=args.json,
+                     cost_matrix=not args.no_cost_matrix, cost_matrix_sizes=tuple(args.cost_matrix_sizes),
+                     executor=executor)
     except ChoreoError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -53,3 +53,18 @@ def test_a_malformed_local_scheduler_is_a_planning_error() -> None:
     for bad in ("local:0", "local:two", "local:-1"):
         with pytest.raises(PlanningError, match="local:K"), planning_executor(scheduler=bad):
             pass
+
+
+def test_the_transition_benchmark_on_a_local_dask_cluster_has_the_rows_of_one_process() -> None:
+    from swarmchoreo.benchmarks import transitions as bt
+
+    kwargs = dict(pairs=2, drones=25, radii="sim", backends=("scp",), assignments=("min-snap",), seed=3)
+    here = bt.run_benchmark(workers=1, **kwargs)  # type: ignore[arg-type]
+    with planning_executor(scheduler="local:2") as executor:
+        there = bt.run_benchmark(executor=executor, **kwargs)  # type: ignore[arg-type]
+
+    def rows(result: bt.BenchResult) -> list[tuple[object, ...]]:
+        return [(r.case, r.success, r.kinds, r.min_separation) for r in result.rows]
+
+    assert rows(there) == rows(here) and len(here.rows) == 2
+    assert there.generation["sim"].n_accepted == here.generation["sim"].n_accepted == 4

@@ -63,7 +63,7 @@ import sys
 import time
 from collections import Counter
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -1053,6 +1053,19 @@ def _names(value: str | Sequence[str], allowed: Sequence[str], what: str, expand
     return tuple(out)
 
 
+def _collect_all(executor: Executor, tasks: list[_Task],
+                 collect: Callable[[list[BenchRow], GeneratorStats, str], None]) -> None:
+    """Plan every task on ``executor``, collecting each as it finishes."""
+    pending: dict[Future[tuple[list[BenchRow], GeneratorStats]], _Task] = {
+        executor.submit(_plan_case, task): task for task in tasks
+    }
+    while pending:
+        finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+        for fut in finished:
+            task = pending.pop(fut)
+            collect(*fut.result(), task.radii_label)
+
+
 def run_benchmark(
     *,
     pairs: int,
@@ -1065,6 +1078,7 @@ def run_benchmark(
     progress: ProgressCallback | None = None,
     first: int = 0,
     plan_options: Mapping[str, Any] | None = None,
+    executor: Executor | None = None,
 ) -> BenchResult:
     """Plan cases ``first .. first + pairs - 1`` of every radii set with every (backend, assignment).
 
@@ -1073,7 +1087,10 @@ def run_benchmark(
     expands to every one). Each case is drawn in the worker that plans it (:func:`case` with ``seed``).
     ``workers > 1`` uses a ``ProcessPoolExecutor`` whose processes are spawned with one BLAS/OpenMP thread
     each (a calling script needs the ``if __name__ == "__main__":`` guard); ``workers = 1`` plans in this
-    process. Only ``plan_transition`` is timed (``time.perf_counter``).
+    process; ``executor`` (a ``concurrent.futures`` executor, such as a Dask client's
+    ``get_executor()``) plans the cases on it instead, whatever ``workers`` says. The rows do not
+    depend on where a case is planned (each is drawn from its own seed), only their timings.
+    Only ``plan_transition`` is timed (``time.perf_counter``).
     ``plan_options`` are passed on to ``plan_transition`` (e.g. ``degree``, ``samples``).
     ``progress(done, total)`` is called here after each case, in plans.
     """
@@ -1109,7 +1126,9 @@ def run_benchmark(
 
     if progress is not None:
         progress(0, total)
-    if n_workers == 1:
+    if executor is not None:
+        _collect_all(executor, tasks, collect)
+    elif n_workers == 1:
         for task in tasks:
             collect(*_plan_case(task), task.radii_label)
     else:
@@ -1118,14 +1137,7 @@ def run_benchmark(
         context = multiprocessing.get_context("spawn")
         with _thread_limited_environment(), ProcessPoolExecutor(max_workers=n_workers, mp_context=context,
                                                                initializer=_single_thread_env) as pool:
-            pending: dict[Future[tuple[list[BenchRow], GeneratorStats]], _Task] = {
-                pool.submit(_plan_case, task): task for task in tasks
-            }
-            while pending:
-                finished, _ = wait(pending, return_when=FIRST_COMPLETED)
-                for fut in finished:
-                    task = pending.pop(fut)
-                    collect(*fut.result(), task.radii_label)
+            _collect_all(pool, tasks, collect)
     order = {label: k for k, (label, _) in enumerate(sets)}
     bk = {b: k for k, b in enumerate(backend_names)}
     ak = {a: k for k, a in enumerate(assignment_names)}
@@ -1238,6 +1250,7 @@ def main_cli(
     cost_matrix_sizes: tuple[int, int] = (1000, 100),
     progress: ProgressCallback | None = None,
     console: Any = None,
+    executor: Executor | None = None,
 ) -> BenchResult:
     """Run the benchmark, print its tables on ``console`` (a ``rich.console.Console``; default stdout) and
     write the JSON of :meth:`BenchResult.to_dict` to ``json_path`` if given (overwriting it).
@@ -1245,13 +1258,14 @@ def main_cli(
     ``radii``: ``sim``/``exp``/``both``; ``backend``: ``scp``/``ipopt``/``auto``/``all`` (scp and ipopt)
     or a list of those; ``assignment``: ``min-snap``/``euclidean``/``all`` or a list. Without a ``progress``
     callback a rich progress bar is shown on stderr. ``cost_matrix`` adds the cost-matrix benchmark at
-    ``cost_matrix_sizes`` (large N, small N for the per-pair comparison)."""
+    ``cost_matrix_sizes`` (large N, small N for the per-pair comparison); ``executor`` as in
+    :func:`run_benchmark`."""
     from rich.console import Console
 
     out = console if console is not None else Console(width=None if sys.stdout.isatty() else 200)
     if progress is not None:
         result = run_benchmark(pairs=pairs, drones=drones, radii=radii, backends=backend, assignments=assignment,
-                               workers=workers, seed=seed, progress=progress)
+                               workers=workers, seed=seed, progress=progress, executor=executor)
     else:
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -1263,7 +1277,8 @@ def main_cli(
                 bar.update(task_id, completed=done, total=total)
 
             result = run_benchmark(pairs=pairs, drones=drones, radii=radii, backends=backend,
-                                   assignments=assignment, workers=workers, seed=seed, progress=update)
+                                   assignments=assignment, workers=workers, seed=seed, progress=update,
+                                   executor=executor)
     if cost_matrix:
         large, small = cost_matrix_sizes
         result = BenchResult(rows=result.rows, generation=result.generation, config=result.config,
