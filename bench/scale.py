@@ -16,7 +16,8 @@ peak separately):
 2. ``plan (1 worker)`` / ``plan (2 workers)``: ``plan_show`` on a process pool of 1 and of 2
    workers (the same plans: asserted byte for byte), and the speed-up;
 3. ``prove``: the whole-show proof of the desired motion and the command (``verify``);
-4. ``fly``: the flown verification (``--flown`` runs, default 4, plus the baseline);
+4. ``fly``: the flown verification (``--flown`` runs, default 4, plus the baseline), on 2 local
+   worker processes (or the ``--scheduler`` cluster);
 5. ``export``: the plan directory written and exported (``--export``, default ``skyc,crazyswarm``;
    ``setpoints`` writes the 100 Hz stream, about 150 bytes of CSV per drone and tick).
 
@@ -216,7 +217,7 @@ def main(argv: list[str] | None = None) -> int:
                               f"command safe {r.command.safe if r.command else None}")
     if args.flown:
         def fly() -> Any:
-            with planning_executor(scheduler=args.scheduler) as ex:
+            with planning_executor(scheduler=args.scheduler, workers=None if args.scheduler else 2) as ex:
                 return fly_verification(choreo, runs=args.flown, executor=ex)
 
         flown = st.run(f"fly ({args.flown} runs + baseline)", fly,

@@ -450,10 +450,12 @@ def test_paired_samples_equal_the_spline_at_every_derivative_on_and_off_the_grid
     for k in range(7):
         # scipy's derivative spline as the oracle (its in-place evaluate(nu=k) is less exact at high k)
         spline = comp._spline.derivative(k) if k else comp._spline
+        # differencing k times loses about k digits: the tolerance scales with the derivative's size
         want = spline(t)[np.arange(t.size), drones]
-        np.testing.assert_allclose(comp.sample(t, drones, k), want, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(comp.sample(t, drones, k), want, rtol=0, atol=1e-12 * 10**k * np.abs(want).max())
         want = spline(mixed)[np.arange(mixed.size), mixed_drones]
-        np.testing.assert_allclose(window.sample(mixed, mixed_drones, k), want, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(window.sample(mixed, mixed_drones, k), want, rtol=0,
+                                   atol=1e-12 * 10**k * np.abs(want).max(), err_msg=f"derivative {k}")
     with pytest.raises(CompensationError, match="outside the compensated span"):
         comp.sample([hi + 1.0], [0])
 

@@ -70,10 +70,14 @@ WINDOW_SAMPLES = 25
 EVALUATE_SAMPLES = 500
 """Samples per block in which the desired motion is evaluated to measure a run."""
 
+EVALUATE_VALUES = 3 * 1 << 20
+"""Values per block in which a batch's drones are sampled from the show (24 MiB)."""
+
 
 class _Subset:
-    """The drones ``drones`` of ``reference`` (a show's command): evaluate -> (T, len(drones), 3),
-    the full reference evaluated in time blocks of bounded size and sliced."""
+    """The drones ``drones`` of ``reference`` (a show's command or desired motion): evaluate ->
+    (T, len(drones), 3), those drones alone sampled (``reference.sample``, paired times and drones)
+    in time blocks of bounded size: the cost of the batch's drones, not of the swarm's."""
 
     def __init__(self, reference: Any, drones: IntArray, n_drones: int) -> None:
         self.reference, self.drones, self.n_drones = reference, drones, n_drones
@@ -82,10 +86,13 @@ class _Subset:
         tt = np.atleast_1d(np.asarray(t, dtype=float))
         if self.drones.size == self.n_drones:
             return np.asarray(self.reference.evaluate(tt, derivative))
-        out = np.empty((tt.size, self.drones.size, 3))
-        step = max(1, 4_000_000 // (3 * self.n_drones))
+        d = self.drones.size
+        out = np.empty((tt.size, d, 3))
+        step = max(1, EVALUATE_VALUES // (3 * d))
         for lo in range(0, tt.size, step):
-            out[lo:lo + step] = np.asarray(self.reference.evaluate(tt[lo:lo + step], derivative))[:, self.drones]
+            tb = tt[lo:lo + step]
+            values = self.reference.sample(np.repeat(tb, d), np.tile(self.drones, tb.size), derivative)
+            out[lo:lo + step] = np.asarray(values).reshape(tb.size, d, 3)
         return out
 
 

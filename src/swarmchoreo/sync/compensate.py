@@ -27,6 +27,7 @@ from collections.abc import Sequence
 from typing import Any, Protocol
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 from scipy.fft import irfft, next_fast_len, rfft, rfftfreq
 from scipy.interpolate import BSpline, make_interp_spline
@@ -328,21 +329,18 @@ class CompensatedReference:
         return paired_values(self._spline, tt, np.asarray(drones, dtype=np.intp), self.span, int(derivative))
 
 
-def _basis(knots: FloatArray, last: NDArray[np.intp], x: FloatArray, degree: int) -> FloatArray:
-    """The degree-``degree`` B-spline basis functions ``B_{last-degree..last}`` at ``x`` in the knot
-    interval ``[knots[last], knots[last + 1]]`` (non-empty), (K, degree + 1): Cox-de Boor's triangle,
-    vectorized over K."""
-    out = [np.ones(x.size)]
-    left = [x - knots[last + 1 - r] for r in range(degree + 1)]
-    right = [knots[last + r] - x for r in range(degree + 1)]
-    for r in range(1, degree + 1):
-        saved = np.zeros(x.size)
-        for m in range(r):
-            temp = out[m] / (right[m + 1] + left[r - m])
-            out[m] = saved + right[m + 1] * temp
-            saved = left[r - m] * temp
-        out.append(saved)
-    return np.stack(out, axis=1)
+def _differentiated(spline: BSpline) -> BSpline:
+    """The derivative of ``spline`` (coefficients (M, ...)): degree k - 1 on the inner knots, with
+    coefficients ``k (c_{i+1} - c_i) / (t_{i+k+1} - t_{i+1})`` (de Boor), vectorized over the
+    trailing axes (scipy's ``derivative`` loops in Python over them)."""
+    t, k = spline.t, spline.k
+    n_coef = t.size - k - 1
+    c = np.asarray(spline.c)[:n_coef]
+    gap = t[k + 1 : n_coef + k] - t[1:n_coef]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        scale = np.where(gap > 0, k / np.where(gap > 0, gap, 1.0), 0.0)
+    dc = (c[1:] - c[:-1]) * scale.reshape(-1, *([1] * (c.ndim - 1)))
+    return BSpline(t[1:-1], dc, k - 1, extrapolate=spline.extrapolate)
 
 
 def paired_values(
@@ -352,23 +350,72 @@ def paired_values(
     at ``t[k]`` (clipped to ``span``), (K, 3), from the k + 1 coefficients of that drone active
     there: O(K) work and memory, where evaluating every drone at every time would be O(K N).
 
-    The derivative's coefficients are the active ones differenced on the spot (de Boor,
-    ``c_i <- (k - r + 1) (c_i - c_{i-1}) / (t_{i+k-r+1} - t_i)``) and weighted by the degree k - d basis
-    on the same knots, so no derivative spline of every drone is ever built."""
-    knots, k = spline.t, spline.k
+    Compiled (:func:`_paired`): per sample, the knot interval by bisection, the degree k - d basis by
+    Cox-de Boor's triangle and the active coefficients differenced on the spot for the derivative
+    (de Boor, ``c_i <- (k - r + 1) (c_i - c_{i-1}) / (t_{i+k-r+1} - t_i)``), so no derivative spline of
+    every drone is ever built."""
+    tt = np.ascontiguousarray(t, dtype=float).reshape(-1)
+    out = np.empty((tt.size, 3))
+    if tt.size:
+        knots = np.ascontiguousarray(spline.t, dtype=float)
+        coef = np.asarray(spline.c)
+        if coef.ndim != 3 or coef.shape[2] != 3:
+            raise CompensationError(f"paired values need (M, N, 3) coefficients, got {coef.shape}")
+        _paired(knots, np.ascontiguousarray(coef, dtype=float), int(spline.k), tt,
+                np.ascontiguousarray(drones, dtype=np.int64).reshape(-1), float(span[0]), float(span[1]),
+                int(derivative), out)
+    return out
+
+
+@njit(cache=True)
+def _paired(knots: Any, coef: Any, k: int, t: Any, drones: Any, lo: float, hi: float, derivative: int,
+            out: Any) -> None:
     n_coef = knots.size - k - 1
-    if t.size == 0:
-        return np.zeros((0, 3))
-    x = np.clip(t, max(span[0], knots[k]), min(span[1], knots[n_coef]))
-    last = np.clip(np.searchsorted(knots, x, side="right") - 1, k, n_coef - 1)  # x in [t_last, t_last+1]
-    weights = _basis(knots, last, x, k - derivative)
-    rows = last[:, None] - k + np.arange(k + 1)
-    c = np.asarray(spline.c)[rows, drones[:, None]]  # (K, k + 1, 3)
-    for r in range(1, derivative + 1):
-        i = rows[:, r:]
-        gap = knots[i + k - r + 1] - knots[i]
-        c = (k - r + 1) * (c[:, 1:] - c[:, :-1]) / gap[..., None]
-    return np.asarray(np.einsum("kj,kjd->kd", weights, c))
+    p = k - derivative
+    basis = np.empty(k + 1)
+    left = np.empty(k + 1)
+    right = np.empty(k + 1)
+    c = np.empty((k + 1, 3))
+    x_lo = max(lo, knots[k])
+    x_hi = min(hi, knots[n_coef])
+    for s in range(t.size):
+        x = min(max(t[s], x_lo), x_hi)
+        # the knot interval [knots[j], knots[j + 1]] holding x, k <= j <= n_coef - 1
+        a, b = k, n_coef - 1
+        while a < b:
+            mid = (a + b + 1) // 2
+            if knots[mid] <= x:
+                a = mid
+            else:
+                b = mid - 1
+        j = a
+        # the active coefficients of this drone, differenced ``derivative`` times
+        d = drones[s]
+        for m in range(k + 1):
+            for ax in range(3):
+                c[m, ax] = coef[j - k + m, d, ax]
+        for r in range(1, derivative + 1):
+            for m in range(k, r - 1, -1):
+                i = j - k + m
+                gap = knots[i + k - r + 1] - knots[i]
+                for ax in range(3):
+                    c[m, ax] = (k - r + 1) * (c[m, ax] - c[m - 1, ax]) / gap
+        # the degree-p basis B_{j-p..j} at x (Cox-de Boor)
+        basis[0] = 1.0
+        for r in range(1, p + 1):
+            left[r] = x - knots[j + 1 - r]
+            right[r] = knots[j + r] - x
+            saved = 0.0
+            for m in range(r):
+                temp = basis[m] / (right[m + 1] + left[r - m])
+                basis[m] = saved + right[m + 1] * temp
+                saved = left[r - m] * temp
+            basis[r] = saved
+        for ax in range(3):
+            acc = 0.0
+            for m in range(p + 1):
+                acc += basis[m] * c[derivative + m, ax]
+            out[s, ax] = acc
 
 
 class ReferenceWindow:
@@ -391,6 +438,7 @@ class ReferenceWindow:
         self._coef: dict[int, FloatArray] = {}
         self._splines: dict[int, BSpline] = {}
         self._grid: dict[int, FloatArray] = {}
+        self._norms: dict[tuple[float, ...], FloatArray] = {}
         self._grid_times: FloatArray | None = None
         self._knots = 0
 
@@ -408,8 +456,9 @@ class ReferenceWindow:
                 first = int(np.clip(np.searchsorted(t, self.start, side="right") - 1, k, n_coef - 1))
                 last = int(np.clip(np.searchsorted(t, self.end, side="left") - 1, k, n_coef - 1))
                 self._splines[0] = BSpline(t[first - k : last + k + 2], spline.c[first - k : last + 1], k)
-            if derivative:
-                self._splines[derivative] = self._splines[0].derivative(derivative)
+            for d in range(1, derivative + 1):
+                if d not in self._splines:
+                    self._splines[d] = _differentiated(self._splines[d - 1])
         return self._splines[derivative]
 
     def coefficients(self, derivative: int) -> FloatArray:
@@ -485,11 +534,14 @@ class ReferenceWindow:
     def norm_bound(
         self, derivative: int, drones: ArrayLike | None = None, scale: ArrayLike | None = None
     ) -> FloatArray:
-        c = self.coefficients(derivative) if derivative < SPLINE_DEGREE else np.zeros((1, self.n_drones, 3))
-        if drones is not None:
-            c = c[:, np.asarray(drones, dtype=np.intp)]
         s = np.ones(3) if scale is None else np.asarray(scale, dtype=float)
-        return np.asarray(np.linalg.norm(c * s, axis=-1).max(axis=0))
+        key = (int(derivative), *s.tolist())
+        full = self._norms.get(key)
+        if full is None:  # every drone's, computed once per derivative and scale
+            c = self.coefficients(derivative) if derivative < SPLINE_DEGREE else np.zeros((1, self.n_drones, 3))
+            cs = c * s
+            full = self._norms[key] = np.sqrt(np.einsum("mnd,mnd->mn", cs, cs).max(axis=0))
+        return full.copy() if drones is None else full[np.asarray(drones, dtype=np.intp)]
 
     def relative_norm_bound(
         self, derivative: int, i: ArrayLike, j: ArrayLike, scale: ArrayLike | None = None
