@@ -269,3 +269,21 @@ def test_tilt_limit_holds_for_all_t() -> None:
     tight = sc.plan_transition(still, moved, start=1.0, end=3.0, limits=capped, collision=ell, assignment=[0, 1])
     assert tight.success, tight.report.reason
     assert peak_tilt(tight) <= 20.0 + 1e-9
+
+
+def test_a_pair_carried_below_the_sample_margin_by_its_boundary_motion_is_left_to_the_proof() -> None:
+    # Benchmark case 57 (seed 0, experiment radii): drones 23 and 24 of a spinning cone close in as the
+    # transition starts (1.043 apart, then 1.01 along the cone); the samples cannot reach their target
+    # there, yet the plan is safe, and the certified check is what says so.
+    from swarmchoreo.benchmarks import transitions as bt
+
+    b = bt.case(57, seed=0, n_drones=25, collision=sc.Ellipsoid(bt.RADII["exp"]))
+    limits = b.limits if b.limits is not None else bt.generation_limits(n_drones=25)
+    plan = plan_transition(b.mp1, b.mp2, start=b.start, end=b.end, limits=limits, collision=b.collision, seed=0,
+                           repair=False)
+    assert plan.success and plan.report.check is not None and plan.report.check.safe
+    assert 1.0 <= plan.report.check.min_separation < 1.05  # proven, and below the samples' target
+    t = np.linspace(b.start, b.end, 2001)
+    x = plan.trajectory.evaluate(t)
+    radii = np.asarray(bt.RADII["exp"])
+    assert np.linalg.norm((x[:, 23] - x[:, 24]) / radii, axis=1).min() >= 1.0

@@ -46,9 +46,11 @@ def min_snap_cost_matrix(
     e = _tau_derivs(end_derivs, duration)
     eye3 = np.eye(3)
     b11, b12, b22 = np.kron(eye3, q11), np.kron(eye3, q12), np.kron(eye3, q22)
-    a = np.einsum("ni,ij,nj->n", s, b11, s)
-    b = np.einsum("ni,ij,nj->n", e, b22, e)
-    cross = (s @ b12) @ e.T
-    c = a[:, None] + b[None, :] + 2.0 * cross
+    scale = 1.0 / duration**7
+    a = np.sum((s @ b11) * s, axis=1) * scale
+    b = np.sum((e @ b22) * e, axis=1) * scale
+    c = (s @ (b12 * (2.0 * scale))) @ e.T  # one (N, N) array, updated in place
+    c += a[:, None]
+    c += b[None, :]
     # The cost is a PSD quadratic form; cancellation may leave tiny negatives.
-    return np.asarray(np.maximum(c, 0.0) / duration**7)
+    return np.asarray(np.maximum(c, 0.0, out=c))

@@ -381,6 +381,18 @@ def _attempt(
         report.samples = k
         traj = BernsteinTrajectory(control_points_from(prob.d, prob.z, degree), start=ts, end=te)
         if not clear:
+            # The samples' target is SAMPLE_MARGIN, above the requirement; a pair that its boundary
+            # motion carries below that target (two drones closing in as the transition starts) can
+            # be unresolvable at the samples and still safe: the proof decides.
+            t2 = time.perf_counter()
+            ver = verify_transition(traj, start_derivs=s_der, end_derivs=e_der, limits=limits,
+                                    collision=opt.collision)
+            times["verify"] = times.get("verify", 0.0) + time.perf_counter() - t2
+            if ver.safe:
+                report.failure = None
+                report.reason = None
+                report.drones = ()
+                break
             report.failure = FailureReason.COLLISION_UNRESOLVED
             report.reason = (
                 f"collision resolution did not converge at K={k} samples ({len(pairs)} colliding pairs left)"
