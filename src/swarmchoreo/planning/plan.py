@@ -380,32 +380,23 @@ def _attempt(
         report.resolved_drones += stats.drone_solves
         report.samples = k
         traj = BernsteinTrajectory(control_points_from(prob.d, prob.z, degree), start=ts, end=te)
+        t2 = time.perf_counter()
+        ver = verify_transition(traj, start_derivs=s_der, end_derivs=e_der, limits=limits, collision=opt.collision)
+        times["verify"] = times.get("verify", 0.0) + time.perf_counter() - t2
+        # Proven even when the resolution did not clear every sample: their target is SAMPLE_MARGIN,
+        # above the requirement, and a pair that its boundary motion carries below it (two drones
+        # closing in as the transition starts) can be unresolvable there and still safe.
+        if ver.safe:
+            report.failure = None
+            report.reason = None
+            report.drones = ()
+            break
         if not clear:
-            # The samples' target is SAMPLE_MARGIN, above the requirement; a pair that its boundary
-            # motion carries below that target (two drones closing in as the transition starts) can
-            # be unresolvable at the samples and still safe: the proof decides.
-            t2 = time.perf_counter()
-            ver = verify_transition(traj, start_derivs=s_der, end_derivs=e_der, limits=limits,
-                                    collision=opt.collision)
-            times["verify"] = times.get("verify", 0.0) + time.perf_counter() - t2
-            if ver.safe:
-                report.failure = None
-                report.reason = None
-                report.drones = ()
-                break
             report.failure = FailureReason.COLLISION_UNRESOLVED
             report.reason = (
                 f"collision resolution did not converge at K={k} samples ({len(pairs)} colliding pairs left)"
             )
             report.drones = tuple(sorted({int(v) for v in pairs.ravel()}))
-            break
-        t2 = time.perf_counter()
-        ver = verify_transition(traj, start_derivs=s_der, end_derivs=e_der, limits=limits, collision=opt.collision)
-        times["verify"] = times.get("verify", 0.0) + time.perf_counter() - t2
-        if ver.safe:
-            report.failure = None
-            report.reason = None
-            report.drones = ()
             break
         if ver.failed() == {ViolationKind.SEPARATION} and k * 2 <= MAX_SAMPLES:
             k *= 2  # the paper's K doubling: a collision hides between samples

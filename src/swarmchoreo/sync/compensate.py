@@ -508,11 +508,11 @@ class ReferenceWindow:
             out = np.empty((tt.size, 3))
             out[hit] = table[idx[hit], dd[hit]]
             miss = ~hit
-            out[miss] = self._basis_paired(tt[miss], dd[miss], derivative)
+            out[miss] = self._spline_paired(tt[miss], dd[miss], derivative)
             return out
-        return self._basis_paired(tt, dd, derivative)
+        return self._spline_paired(tt, dd, derivative)
 
-    def _basis_paired(self, tt: FloatArray, dd: NDArray[np.intp], derivative: int) -> FloatArray:
+    def _spline_paired(self, tt: FloatArray, dd: NDArray[np.intp], derivative: int) -> FloatArray:
         return paired_values(self._local(0), tt, dd, self.reference.span, derivative)
 
     def sample(self, t: ArrayLike, drones: ArrayLike, derivative: int = 0) -> FloatArray:
