@@ -260,8 +260,8 @@ def simulate(
     thrust curve and drag (one draw per drone from ``seed``, an int or a ``numpy.random.Generator``);
     the controller keeps nominal values (configured with the drone's nominal mass). Yaw is held at 0.
 
-    Cost: about 0.1 ms of one core per 2 ms physics step for up to ~25 drones (roughly 20x real time),
-    growing slowly with N; the recorded result takes ``T * N * 21 * 8`` bytes (60 s of 1000 drones:
+    Cost: about 0.55 us of one core per drone and 2 ms physics step (the compiled loop: 1000 drones
+    fly at about 3.6x real time on one core); the recorded result takes ``T * N * 21 * 8`` bytes (60 s of 1000 drones:
     about 1 GB).
 
     Raises :class:`~swarmchoreo.core.errors.SimulationError` for an unknown drone (the message lists the
@@ -300,7 +300,7 @@ def run_simulation(
     re-implementation, the compiled loop's reference) or ``"package"`` (calls ``drone_models`` and
     ``drone_controllers`` every step; slow, the reference the fast path is tested against);
     ``parameter_scale`` (N, 3): the drones' factors on mass, thrust curve and drag, given instead of
-    drawn (then ``variation`` is not used); ``thrust_capping`` (fast backend): the firmware's thrust
+    drawn (then ``variation`` is not used); ``thrust_capping`` (compiled and fast backends): the firmware's thrust
     capping when a motor saturates (:mod:`swarmchoreo.sim.controller`); the package backend clips
     each motor alone, as ``thrust_capping=False`` does.
     """

@@ -440,7 +440,6 @@ class ReferenceWindow:
         self._grid: dict[int, FloatArray] = {}
         self._norms: dict[tuple[float, ...], FloatArray] = {}
         self._grid_times: FloatArray | None = None
-        self._knots = 0
 
     def __repr__(self) -> str:
         return f"ReferenceWindow({self.reference!r}, {self.start:g}-{self.end:g} s)"
@@ -467,7 +466,6 @@ class ReferenceWindow:
             spline = self._local(derivative)
             n_coef = spline.t.size - spline.k - 1
             self._coef[derivative] = np.asarray(spline.c[:n_coef])
-            self._knots = max(self._knots, self._local(0).t.size - 2 * spline.k - 1)
         return self._coef[derivative]
 
     def over(self, start: float, end: float) -> ReferenceWindow:
