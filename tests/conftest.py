@@ -2,7 +2,18 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable
+from pathlib import Path
+
+# Numba caches compiled functions (librosa's beat tracker, the flight kernel) beside their sources.
+# Processes that compile different signatures of one function at the same time can leave its cache
+# index pointing at another signature's code (a segmentation fault on the next load), so each test
+# worker keeps a cache of its own. Set before anything imports numba.
+if os.environ.get("PYTEST_XDIST_WORKER") and "NUMBA_CACHE_DIR" not in os.environ:
+    os.environ["NUMBA_CACHE_DIR"] = str(
+        Path(__file__).resolve().parents[1] / ".pytest_cache" / "numba" / os.environ["PYTEST_XDIST_WORKER"]
+    )
 
 import pytest
 from typer.testing import CliRunner
