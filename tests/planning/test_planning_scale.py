@@ -168,3 +168,63 @@ def test_formerly_slow_experiment_radii_case_plans_and_verifies() -> None:
     for k in range(5):
         np.testing.assert_allclose(plan.evaluate(np.array([plan.end]), k)[0],
                                    bench.mp2.evaluate(np.array([plan.end]), k)[0][plan.assignment], atol=1e-8)
+
+
+def _viterbi_reference(inside: np.ndarray, node: np.ndarray, to_zero: np.ndarray, t_axis: np.ndarray) -> np.ndarray:
+    """Min-plus dynamic programming with the full (L, L) transition matrix, one run at a time."""
+    m = t_axis.shape[1]
+    p = np.stack(np.meshgrid(*(np.arange(m),) * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+    trans = sum(t_axis[a][p[:, a][:, None], p[:, a][None, :]] for a in range(3))  # (L, L)
+    choice = np.full(inside.size, -1)
+    runs = np.flatnonzero(np.diff(np.r_[0, inside.astype(int), 0]))
+    slot = 0
+    for a, b in zip(runs[::2], runs[1::2], strict=True):
+        cost, back = to_zero + node[slot], []
+        for k in range(a + 1, b):
+            total = cost[:, None] + trans
+            back.append(np.argmin(total, axis=0))
+            cost = total.min(axis=0) + node[slot + k - a]
+        idx = int(np.argmin(cost + to_zero))
+        for k in range(b - 1, a - 1, -1):
+            choice[k] = idx
+            if k > a:
+                idx = int(back[k - a - 1][idx])
+        slot += b - a
+    return choice
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_compiled_viterbi_targets_are_the_full_dynamic_programme(seed: int) -> None:
+    from swarmchoreo.planning.resolve import _STEPS, _viterbi
+
+    rng = np.random.default_rng(seed)
+    inside = rng.random(60) < 0.7
+    slot = np.full(inside.size, -1, dtype=np.intp)
+    slot[inside] = np.arange(int(inside.sum()))
+    m = _STEPS.size
+    node = rng.random((int(inside.sum()), m**3)) * 5.0
+    to_zero = rng.random(m**3)
+    w = rng.random(3) + 0.1
+    t_axis = np.stack([2.0 * w[a] * (_STEPS[:, None] - _STEPS[None, :]) ** 2 for a in range(3)])
+    got = _viterbi(inside, slot, node, to_zero, t_axis)
+    np.testing.assert_array_equal(got, _viterbi_reference(inside, node, to_zero, t_axis))
+    assert np.all(got[~inside] == -1) and np.all(got[inside] >= 0)
+
+
+def test_a_drone_solve_repeated_from_the_same_state_is_not_solved_again() -> None:
+    from swarmchoreo.planning.resolve import DroneSolver, ResolveStats
+
+    prob = _two_cluster_problem()
+    grid = sample_grid(14, 10)
+    pos = prob.positions(grid)
+    solver = DroneSolver(prob, grid, "scp")
+    others_idx = np.delete(np.arange(prob.d.shape[0]), 1)
+    first, again = ResolveStats(), ResolveStats()
+    x = solver.solve(1, pos[others_idx], others_idx, first)
+    assert x is not None and first.qp_solves > 0
+    np.testing.assert_array_equal(solver.solve(1, pos[others_idx], others_idx, again), x)
+    assert again.qp_solves == 0
+    moved = pos[others_idx].copy()
+    moved[0] += 0.01  # another state of the others: solved anew
+    solver.solve(1, moved, others_idx, again)
+    assert again.qp_solves > 0

@@ -40,12 +40,14 @@ the result is checked against all drones and any new violation is added.
 
 from __future__ import annotations
 
+import hashlib
 import time
 from concurrent.futures import Executor
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from swarmchoreo.core.certify import overlapping_pairs
@@ -182,12 +184,100 @@ _DEFAULT_BIAS = np.array([0.31, 0.17, 0.93])
 _STEPS = np.array([-2.4, -1.6, -0.8, 0.0, 0.8, 1.6, 2.4])
 _LATTICE = np.stack(np.meshgrid(_STEPS, _STEPS, _STEPS, indexing="ij"), axis=-1).reshape(-1, 3)
 """Candidate target displacements in ellipsoid-scaled units (343 points)."""
+_M = _STEPS.size
 _OFFSETS = np.stack(np.meshgrid(*(np.arange(3),) * 3, indexing="ij"), axis=-1).reshape(-1, 3)
 
 
 def move_sq(lat: FloatArray, w: FloatArray) -> FloatArray:
     """W-weighted squared length of each lattice displacement (L,)."""
     return np.asarray(np.einsum("la,a->l", lat**2, w))
+
+
+@njit(cache=True)
+def _viterbi(
+    inside: NDArray[np.bool_], slot: NDArray[np.intp], node: FloatArray, to_zero: FloatArray, t_axis: FloatArray
+) -> NDArray[np.intp]:
+    """Per run of ``inside`` samples, the lattice points (index per sample, -1 outside every run) of least
+    total cost: ``to_zero`` into the run's first point and out of its last, ``node[slot[k]]`` at each
+    sample k, and between consecutive samples the separable transition cost ``sum_a t_axis[a, p_a, q_a]``
+    of the lattice's per-axis steps (m = 7 each, L = m^3 points in row-major (axis 0, 1, 2) order).
+
+    The min-plus product with the full (L, L) transition matrix is done one axis at a time (exact,
+    3 m^4 instead of m^6 per sample). Ties go to the smallest index, as ``np.argmin``."""
+    f = inside.shape[0]
+    m = _M
+    n_lat = m * m * m
+    choice = np.full(f, -1, dtype=np.intp)
+    k = 0
+    while k < f:
+        if not inside[k]:
+            k += 1
+            continue
+        a = k
+        while k < f and inside[k]:
+            k += 1
+        b = k  # run [a, b)
+        n_steps = b - a - 1
+        back0 = np.empty((max(n_steps, 1), m, m, m), dtype=np.int8)
+        back1 = np.empty((max(n_steps, 1), m, m, m), dtype=np.int8)
+        back2 = np.empty((max(n_steps, 1), m, m, m), dtype=np.int8)
+        cost = to_zero + node[slot[a]]
+        c0 = np.empty((m, m, m))
+        c1 = np.empty((m, m, m))
+        c2 = np.empty((m, m, m))
+        for s in range(n_steps):
+            c = cost.reshape((m, m, m))
+            b0, b1, b2 = back0[s], back1[s], back2[s]
+            for q0 in range(m):  # c0[q0, x1, x2] = min_p c[p, x1, x2] + t0[p, q0]; ties: smallest p
+                for x1 in range(m):
+                    for x2 in range(m):
+                        best = c[0, x1, x2] + t_axis[0, 0, q0]
+                        arg = 0
+                        for p in range(1, m):
+                            v = c[p, x1, x2] + t_axis[0, p, q0]
+                            if v < best:
+                                best = v
+                                arg = p
+                        c0[q0, x1, x2] = best
+                        b0[q0, x1, x2] = arg
+            for q0 in range(m):  # c1[q0, q1, x2] = min_p c0[q0, p, x2] + t1[p, q1]
+                for q1 in range(m):
+                    for x2 in range(m):
+                        best = c0[q0, 0, x2] + t_axis[1, 0, q1]
+                        arg = 0
+                        for p in range(1, m):
+                            v = c0[q0, p, x2] + t_axis[1, p, q1]
+                            if v < best:
+                                best = v
+                                arg = p
+                        c1[q0, q1, x2] = best
+                        b1[q0, q1, x2] = arg
+            for q0 in range(m):  # c2[q0, q1, q2] = min_p c1[q0, q1, p] + t2[p, q2]
+                for q1 in range(m):
+                    for q2 in range(m):
+                        best = c1[q0, q1, 0] + t_axis[2, 0, q2]
+                        arg = 0
+                        for p in range(1, m):
+                            v = c1[q0, q1, p] + t_axis[2, p, q2]
+                            if v < best:
+                                best = v
+                                arg = p
+                        c2[q0, q1, q2] = best
+                        b2[q0, q1, q2] = arg
+            cost = c2.reshape(n_lat) + node[slot[a + s + 1]]
+        cost = cost + to_zero
+        idx = int(np.argmin(cost))
+        for i in range(b - 1, a - 1, -1):
+            choice[i] = idx
+            if i == a:
+                break
+            s = i - a - 1
+            q0, q1, q2 = idx // (m * m), (idx // m) % m, idx % m
+            p2 = back2[s, q0, q1, q2]
+            p1 = back1[s, q0, q1, p2]
+            p0 = back0[s, q0, p1, p2]
+            idx = (p0 * m + p1) * m + p2
+    return choice
 
 
 class DroneSolver:
@@ -212,6 +302,7 @@ class DroneSolver:
         self._viol = np.zeros(0)
         self._others_idx: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
         self.last_iterate: tuple[int, FloatArray] | None = None  # last exact-penalty iterate (least violation)
+        self._memo: dict[bytes, tuple[FloatArray | None, tuple[int, FloatArray] | None]] = {}
 
     def cost(self, x: FloatArray, xc: FloatArray) -> float:
         dx = x - xc
@@ -286,56 +377,23 @@ class DroneSolver:
         gap = np.where(valid, np.maximum(mr[:, None] - sep, 0.0), 0.0)
         flat = (idx[..., 0] * m + idx[..., 1]) * m + idx[..., 2]
         cell = slot[k_i[rows]][:, None] * lat.shape[0] + flat
-        short = np.bincount(cell.ravel(), weights=gap.ravel(), minlength=samples.size * lat.shape[0])
+        short = np.bincount(cell.ravel(), weights=gap.ravel(), minlength=samples.size * lat.shape[0]).astype(float)
         short = short.reshape(samples.size, lat.shape[0])
-        # Targets outside the flight box are penalized the same way (in scaled units).
+        # Targets outside the flight box are penalized the same way (in scaled units), computed per axis
+        # (the lattice is a product of per-axis steps) as (S, 3, m) shortfalls and summed over the axes.
         lim = self.prob.limits
-        q = pn[samples, None, :] + lat[None, :, :] * self.prob.radii  # (S, L, 3) metres
-        out_box = np.maximum(lim.lower - q, 0.0) + np.maximum(q - lim.upper, 0.0)
-        short += np.sum(out_box * self.inv, axis=-1)
+        q = pn[samples, :, None] + (_STEPS[None, :] * self.prob.radii[:, None])[None]  # (S, 3, m) metres
+        box = (np.maximum(lim.lower[:, None] - q, 0.0) + np.maximum(q - lim.upper[:, None], 0.0)) * self.inv[:, None]
+        short += (box[:, 0, :, None, None] + box[:, 1, None, :, None] + box[:, 2, None, None, :]).reshape(
+            samples.size, -1)
         big = 1e3 * float(np.max(w))
         node = move[None, :] + big * short
         # Moves from / to the zero displacement (just outside a run), and the separable per-axis
-        # transition costs 2 w_a (s_p - s_q)^2 of the lattice's 7 steps: the min-plus product with the full
-        # (L, L) transition matrix is done one axis at a time (exact, 3 x 7^4 instead of 7^6 per sample).
+        # transition costs 2 w_a (s_p - s_q)^2 of the lattice's 7 steps (see :func:`_viterbi`).
         to_zero = 2.0 * move_sq(lat, w)
-        t_axis = [2.0 * w[a] * (_STEPS[:, None] - _STEPS[None, :]) ** 2 for a in range(3)]
-        k = 0
-        while k < f:
-            if not inside_k[k]:
-                k += 1
-                continue
-            a = k
-            while k < f and inside_k[k]:
-                k += 1
-            b = k  # run [a, b)
-            cost = to_zero + node[slot[a]]
-            back: list[tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.intp]]] = []
-            for i in range(a + 1, b):
-                c = cost.reshape(m, m, m)
-                t0 = c[:, None, :, :] + t_axis[0][:, :, None, None]  # (p0, q0, x1, x2)
-                a0 = np.argmin(t0, axis=0)
-                c = t0.min(axis=0)
-                t1 = c[:, :, None, :] + t_axis[1][None, :, :, None]  # (q0, p1, q1, x2)
-                a1 = np.argmin(t1, axis=1)
-                c = t1.min(axis=1)
-                t2 = c[:, :, :, None] + t_axis[2][None, None, :, :]  # (q0, q1, p2, q2)
-                a2 = np.argmin(t2, axis=2)
-                c = t2.min(axis=2)
-                back.append((a0, a1, a2))
-                cost = c.reshape(-1) + node[slot[i]]
-            cost = cost + to_zero
-            c_idx = int(np.argmin(cost))
-            for i in range(b - 1, a - 1, -1):
-                out[i] = lat[c_idx]
-                if i == a:
-                    break
-                a0, a1, a2 = back[i - a - 1]
-                q0, q1, q2 = c_idx // (m * m), (c_idx // m) % m, c_idx % m
-                p2 = int(a2[q0, q1, q2])
-                p1 = int(a1[q0, q1, p2])
-                p0 = int(a0[q0, p1, p2])
-                c_idx = (p0 * m + p1) * m + p2
+        t_axis = np.stack([2.0 * w[a] * (_STEPS[:, None] - _STEPS[None, :]) ** 2 for a in range(3)])
+        choice = _viterbi(inside_k, slot, node, to_zero, t_axis)
+        out[inside_k] = lat[choice[inside_k]]
         return out
 
     def _near(self, pn: FloatArray, others: FloatArray, radius: float | FloatArray) -> FloatArray:
@@ -356,7 +414,31 @@ class DroneSolver:
         start: FloatArray | None = None,
     ) -> FloatArray | None:
         """New free points (3 nf,) for drone n collision-free at the samples against ``others``
-        (M, F-1, 3) (the current sample positions of the drones ``others_idx`` (M,)), or None."""
+        (M, F-1, 3) (the current sample positions of the drones ``others_idx`` (M,)), or None.
+
+        Memoized on everything the answer depends on (drone, its current iterate, the others' samples, the
+        IPOPT start): a drone retried in a later pass while nothing around it changed gets the answer of
+        its earlier solve (typically the same failure) without solving again."""
+        key = hashlib.blake2b(digest_size=16)
+        for part in (np.array([n, max_scp]), self.prob.z[n], others, others_idx,
+                     np.zeros(0) if start is None else start):
+            key.update(np.ascontiguousarray(part).tobytes())
+        digest = key.digest()
+        if digest in self._memo:
+            x, last = self._memo[digest]
+            if last is not None:
+                self.last_iterate = last
+            return None if x is None else x.copy()
+        before = self.last_iterate
+        x = self._solve(n, others, others_idx, stats, max_scp, start)
+        last = self.last_iterate if self.last_iterate is not before else None
+        self._memo[digest] = (None if x is None else x.copy(), last)
+        return x
+
+    def _solve(
+        self, n: int, others: FloatArray, others_idx: NDArray[np.intp], stats: ResolveStats, max_scp: int,
+        start: FloatArray | None,
+    ) -> FloatArray | None:
         prob = self.prob
         self._box = None
         self._margin = prob.margins(n, others_idx)  # (M,) target separation per other drone
@@ -414,13 +496,16 @@ class DroneSolver:
         stats: ResolveStats, rounds: int = 12,
     ) -> FloatArray | None:
         """l-infinity exact-penalty SCP: one slack s >= 0 relaxes every collision row (cost rho s), so each QP is
-        feasible whenever the limits are; relinearize at each iterate until no sampled collision is left."""
+        feasible whenever the limits are; relinearize at each iterate until no sampled collision is left. Gives
+        up (None) after ``rounds``, or as soon as the slack has settled above zero (three rounds within 1 %
+        of each other): relinearizing at a fixed point does not move it."""
         nx = x.size
         top = float(np.max(np.diag(self.hess)))
         hess = np.zeros((nx + 1, nx + 1))
         hess[:nx, :nx] = self.hess
         hess[nx, nx] = 1e-6 * top
         g_aug = np.concatenate([grad, [1e3 * top]])
+        slack: list[float] = []
         for _ in range(rounds):
             g, lo, hi = self._rows(n, x, cset, others)
             ga = np.hstack([g, np.ones((g.shape[0], 1))])
@@ -436,6 +521,9 @@ class DroneSolver:
             viol = self._near(self._pn(n, x), others, self._viol)
             if viol.shape[0] == 0:
                 return x
+            slack.append(float(out.x[nx]))
+            if len(slack) >= 3 and max(slack[-3:]) - min(slack[-3:]) <= 0.01 * slack[-1]:
+                return None  # the slack has settled above zero: a fixed point that stays infeasible
             cset = np.unique(np.concatenate([cset, viol, self._near(self._pn(n, x), others, NEAR)]), axis=0)
         return None
 
