@@ -278,21 +278,56 @@ def test_a_limits_qp_whose_duality_gap_stalls_is_accepted_when_its_iterate_is_fe
 
     from scipy.optimize import LinearConstraint, minimize
 
-    from swarmchoreo.planning.qp import solve_qp
+    from swarmchoreo.planning.qp import _solve_piqp, solve_qp
 
     data = np.load(Path(__file__).parents[1] / "data" / "qp_stalled_gap.npz")
     hess, grad, g, lo, hi = (data[k] for k in ("hess", "grad", "g", "lo", "hi"))
-    ok, x, status = solve_qp(hess, grad, g, lo, hi)
-    assert ok and status == "PIQP_MAX_ITER_REACHED"
-    scale = np.linalg.norm(g, axis=1)
-    assert np.all(g @ x >= lo - 1e-8 * scale) and np.all(g @ x <= hi + 1e-8 * scale)
-    # as good as an independent solver's optimum
-    h, c = hess / np.abs(hess).max(), grad / np.abs(hess).max()
-    ref = minimize(lambda z: 0.5 * z @ h @ z + c @ z, x, jac=lambda z: h @ z + c, hess=lambda z: h,
-                   method="trust-constr", constraints=[LinearConstraint(g, lo, hi)],
-                   options={"maxiter": 2000, "gtol": 1e-12, "xtol": 1e-14})
-    cost = 0.5 * x @ h @ x + c @ x
-    assert cost <= ref.fun + 1e-7 * abs(ref.fun), (cost, ref.fun)
+    h, c = hess / np.abs(np.diag(hess)).max(), grad / np.abs(np.diag(hess)).max()
+    nrm = np.linalg.norm(g, axis=1)
+    ref = None
+    # the interior point alone (the fallback) and the solver the planner calls (DAQP first)
+    for ok, x, status in (_solve_piqp(h, c, g / nrm[:, None], lo / nrm, hi / nrm), solve_qp(hess, grad, g, lo, hi)):
+        assert ok and status in ("PIQP_MAX_ITER_REACHED", "DAQP_SOLVED")
+        assert np.all(g @ x >= lo - 1e-8 * nrm) and np.all(g @ x <= hi + 1e-8 * nrm)
+        # as good as an independent solver's optimum
+        if ref is None:
+            assert status == "PIQP_MAX_ITER_REACHED"
+            ref = minimize(lambda z: 0.5 * z @ h @ z + c @ z, x, jac=lambda z: h @ z + c, hess=lambda z: h,
+                           method="trust-constr", constraints=[LinearConstraint(g, lo, hi)],
+                           options={"maxiter": 2000, "gtol": 1e-12, "xtol": 1e-14})
+        cost = 0.5 * x @ h @ x + c @ x
+        assert cost <= ref.fun + 1e-7 * abs(ref.fun), (status, cost, ref.fun)
     empty = lo.copy()
     empty[0] = hi[0] + 1.0  # a row no point satisfies: nothing may be accepted
     assert not solve_qp(hess, grad, g, empty, hi)[0]
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_qp_answers_agree_with_the_interior_point(seed: int) -> None:
+    # Random strictly convex QPs shaped like the planner's (16 variables, hundreds of one- and two-sided
+    # rows): the active-set answer equals piqp's; an infeasible pair of rows is refused.
+    from swarmchoreo.planning.qp import _solve_piqp, solve_qp
+
+    rng = np.random.default_rng(seed)
+    a = rng.normal(size=(16, 16))
+    hess, grad = a @ a.T + 0.1 * np.eye(16), rng.normal(size=16)
+    g = rng.normal(size=(300, 16))
+    lo = np.where(rng.random(300) < 0.5, -np.inf, -rng.random(300))
+    hi = np.where(np.isinf(lo), rng.random(300), np.inf)
+    hi[:20] = np.where(np.isfinite(lo[:20]), lo[:20] + 1.5, hi[:20])  # two-sided rows (x = 0 is feasible)
+    ok, x, status = solve_qp(hess, grad, g, lo, hi)
+    assert ok and status == "DAQP_SOLVED"
+    s = float(np.abs(np.diag(hess)).max())
+    nrm = np.linalg.norm(g, axis=1)
+    ok_ref, x_ref, _ = _solve_piqp(hess / s, grad / s, g / nrm[:, None], lo / nrm, hi / nrm)
+    assert ok_ref
+    assert np.all(g @ x >= lo - 1e-9 * nrm) and np.all(g @ x <= hi + 1e-9 * nrm)
+
+    def cost(z: np.ndarray) -> float:
+        return float(0.5 * z @ hess @ z + grad @ z)
+
+    assert cost(x) <= cost(x_ref) + 1e-9 * abs(cost(x_ref))  # piqp stops at its tolerance; no worse than it
+    np.testing.assert_allclose(x, x_ref, atol=1e-4)
+    bad_g = np.vstack([g, g[:1], -g[:1]])
+    bad_lo, bad_hi = np.r_[lo, 1.0, 1.0], np.r_[hi, np.inf, np.inf]  # g0 x >= 1 and -g0 x >= 1
+    assert not solve_qp(hess, grad, bad_g, bad_lo, bad_hi)[0]

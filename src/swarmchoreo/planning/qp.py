@@ -1,9 +1,10 @@
-"""Small dense QPs with piqp, and the lazy cutting-plane loop for the limits."""
+"""Small dense QPs (DAQP, piqp where it cannot decide), and the lazy cutting-plane loop for the limits."""
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+import daqp
 import numpy as np
 import piqp
 
@@ -13,7 +14,8 @@ from swarmchoreo.planning.bounds import LinearBounds
 MAX_ITER = 250
 """Interior-point iterations of a first attempt (a well-posed limits QP takes 10-30)."""
 FEASIBILITY_TOL = 1e-9
-"""Largest violation of a normalized row for which an iterate that ran out of iterations is accepted."""
+"""Largest violation of a normalized row for which a solution is accepted (DAQP's, or piqp's iterate that
+ran out of iterations)."""
 
 
 @dataclass
@@ -27,23 +29,51 @@ class QPResult:
 def solve_qp(
     hess: FloatArray, grad: FloatArray, g: FloatArray, lo: FloatArray, hi: FloatArray
 ) -> tuple[bool, FloatArray, str]:
-    """``min 0.5 x^T hess x + grad^T x`` s.t. ``lo <= g x <= hi`` with piqp (dense)."""
+    """``min 0.5 x^T hess x + grad^T x`` s.t. ``lo <= g x <= hi`` (``hess`` positive definite).
+
+    DAQP first: a dual active-set method, the fit for these QPs (tens of variables, hundreds of rows, few
+    of them active), several times faster here than an interior point. Its answer is taken when it reports
+    an optimum that satisfies every normalized row within ``FEASIBILITY_TOL``; anything else (infeasible,
+    cycling, iteration limit) is decided by piqp (dense interior point)."""
     n = hess.shape[0]
     scale = max(float(np.max(np.abs(np.diag(hess)))), 1e-300)
+    p = hess / scale
+    c = grad / scale
+    if not g.shape[0]:
+        return _solve_piqp(p, c, g, lo, hi)
+    # Normalize rows: better conditioned, same feasible set.
+    nrm = np.maximum(np.linalg.norm(g, axis=1), 1e-300)
+    gg, lo_n, hi_n = g / nrm[:, None], lo / nrm, hi / nrm
+    x, _fval, flag, _info = daqp.solve(
+        np.ascontiguousarray(p), np.ascontiguousarray(c), np.ascontiguousarray(gg),
+        np.minimum(hi_n, _DAQP_INF), np.maximum(lo_n, -_DAQP_INF), primal_tol=FEASIBILITY_TOL * 1e-1,
+    )
+    x = np.asarray(x, dtype=float).reshape(n)
+    if flag == 1 and bool(np.all(np.isfinite(x))):
+        gx = gg @ x
+        if bool(np.all(gx >= lo_n - FEASIBILITY_TOL) and np.all(gx <= hi_n + FEASIBILITY_TOL)):
+            return True, x, "DAQP_SOLVED"
+    return _solve_piqp(p, c, gg, lo_n, hi_n)
+
+
+_DAQP_INF = 1e30
+"""DAQP's infinite bound."""
+
+
+def _solve_piqp(
+    p: FloatArray, c: FloatArray, g: FloatArray, lo: FloatArray, hi: FloatArray
+) -> tuple[bool, FloatArray, str]:
+    """piqp (dense) on a scaled problem with normalized rows."""
+    n = p.shape[0]
     solver = piqp.DenseSolver()
     solver.settings.verbose = False
     solver.settings.eps_abs = 1e-9
     solver.settings.eps_rel = 1e-10
     solver.settings.max_iter = MAX_ITER
-    p = np.asfortranarray(hess / scale)
-    c = grad / scale
     if g.shape[0]:
-        # Normalize rows: better conditioned, same feasible set.
-        nrm = np.maximum(np.linalg.norm(g, axis=1), 1e-300)
-        gg = np.asfortranarray(g / nrm[:, None])
-        solver.setup(p, c, None, None, gg, lo / nrm, hi / nrm)
+        solver.setup(np.asfortranarray(p), c, None, None, np.asfortranarray(g), lo, hi)
     else:
-        solver.setup(p, c)
+        solver.setup(np.asfortranarray(p), c)
     status = solver.solve()
     x = np.array(solver.result.x, dtype=float).reshape(n)
     ok = status == piqp.PIQP_SOLVED and bool(np.all(np.isfinite(x)))
@@ -51,8 +81,8 @@ def solve_qp(
         # Degenerate instances (rows active at the boundary states, say) can stall the duality gap
         # at ~1e-9 with a feasible iterate: it is the answer (optimality only shapes the smoothness;
         # the caller checks the exact limits).
-        gx = gg @ x
-        ok = bool(np.all(gx >= lo / nrm - FEASIBILITY_TOL) and np.all(gx <= hi / nrm + FEASIBILITY_TOL))
+        gx = g @ x
+        ok = bool(np.all(gx >= lo - FEASIBILITY_TOL) and np.all(gx <= hi + FEASIBILITY_TOL))
     return ok, x, str(status).split(".")[-1]
 
 
