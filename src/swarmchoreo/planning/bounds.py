@@ -177,6 +177,7 @@ class LinearBounds:
         self.facets: list[dict[int, set[int]]] = [{}, {}, {}]
         self.normals, self.offsets = ball_polytope(3)
         self.tilt: dict[int, set[int]] = {}  # acceleration bound point -> pyramid facets cut so far
+        self._rows: tuple[FloatArray, FloatArray, FloatArray] | None = None  # rows() until update() adds one
 
     def points(self, x: FloatArray) -> list[FloatArray]:
         z = x.reshape(3, self.nf)
@@ -234,6 +235,8 @@ class LinearBounds:
                 if new:
                     have.update(new)
                     added = True
+        if added:
+            self._rows = None
         return added
 
     def satisfied(self, x: FloatArray) -> bool:
@@ -250,7 +253,13 @@ class LinearBounds:
 
     def rows(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Active constraint rows ``(G, lo, hi)`` with ``lo <= G x <= hi``: box rows (bound point, then
-        axis), then velocity and acceleration facets (bound point, then facet), then tilt facets."""
+        axis), then velocity and acceleration facets (bound point, then facet), then tilt facets. Built
+        again only after :meth:`update` added a row."""
+        if self._rows is None:
+            self._rows = self._build_rows()
+        return self._rows
+
+    def _build_rows(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         nf = self.nf
         lim = self.limits
         g_parts: list[FloatArray] = []
