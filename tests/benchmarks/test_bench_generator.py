@@ -320,3 +320,14 @@ def test_windows_at_1000_drones_meet_the_straight_line_bound() -> None:
         assert bad[rows, cols].sum() == 0
     # At 1000 drones the 2-8 s draw is often too short: the lengthenings are tallied as window rejections.
     assert sum(v for (kind, _), v in stats.rejected.items() if kind == "window") > 0
+
+
+def test_main_cli_piped_prints_a_progress_line_per_step(capsys) -> None:  # type: ignore[no-untyped-def]
+    from io import StringIO
+
+    from rich.console import Console
+
+    bt.main_cli(2, 25, 1, radii="sim", backend="scp", seed=3, cost_matrix=False,
+                console=Console(file=StringIO(), width=200))
+    lines = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("planning:")]
+    assert [ln.split(" plans")[0] for ln in lines] == ["planning: 0/2", "planning: 1/2", "planning: 2/2"]

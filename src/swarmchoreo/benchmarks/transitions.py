@@ -1266,6 +1266,16 @@ def main_cli(
     if progress is not None:
         result = run_benchmark(pairs=pairs, drones=drones, radii=radii, backends=backend, assignments=assignment,
                                workers=workers, seed=seed, progress=progress, executor=executor)
+    elif not Console(stderr=True).is_terminal:  # piped to a log: a line per 5 % of the plans
+        started = time.perf_counter()
+
+        def line(done: int, total: int) -> None:
+            if done == total or done % max(1, total // 20) == 0:
+                print(f"planning: {done}/{total} plans ({time.perf_counter() - started:.0f} s)", file=sys.stderr,
+                      flush=True)
+
+        result = run_benchmark(pairs=pairs, drones=drones, radii=radii, backends=backend, assignments=assignment,
+                               workers=workers, seed=seed, progress=line, executor=executor)
     else:
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
