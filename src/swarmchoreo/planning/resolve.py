@@ -194,6 +194,27 @@ def move_sq(lat: FloatArray, w: FloatArray) -> FloatArray:
 
 
 @njit(cache=True)
+def _min_plus_first_axis(c: FloatArray, t: FloatArray, out: FloatArray, back: NDArray[np.int8]) -> None:
+    """``out[a, b, q] = min_p c[p, a, b] + t[p, q]`` and its ``back[a, b, q] = argmin_p`` (smallest p of a
+    tie, as ``np.argmin``), for (m, m, m) ``c`` and (m, m) ``t``: the reduced axis leaves, the new one comes
+    last, so three calls reduce the three axes in turn and restore their order. m is the lattice's
+    :data:`_M` (a compile-time constant: the loops unroll)."""
+    m = _M
+    for a in range(m):
+        for b in range(m):
+            for q in range(m):
+                best = c[0, a, b] + t[0, q]
+                arg = 0
+                for p in range(1, m):
+                    v = c[p, a, b] + t[p, q]
+                    if v < best:
+                        best = v
+                        arg = p
+                out[a, b, q] = best
+                back[a, b, q] = arg
+
+
+@njit(cache=True)
 def _viterbi(
     inside: NDArray[np.bool_], slot: NDArray[np.intp], node: FloatArray, to_zero: FloatArray, t_axis: FloatArray
 ) -> NDArray[np.intp]:
@@ -206,7 +227,6 @@ def _viterbi(
     3 m^4 instead of m^6 per sample). Ties go to the smallest index, as ``np.argmin``."""
     f = inside.shape[0]
     m = _M
-    n_lat = m * m * m
     choice = np.full(f, -1, dtype=np.intp)
     k = 0
     while k < f:
@@ -218,53 +238,18 @@ def _viterbi(
             k += 1
         b = k  # run [a, b)
         n_steps = b - a - 1
-        back0 = np.empty((max(n_steps, 1), m, m, m), dtype=np.int8)
-        back1 = np.empty((max(n_steps, 1), m, m, m), dtype=np.int8)
-        back2 = np.empty((max(n_steps, 1), m, m, m), dtype=np.int8)
+        # back[s, 0][x1, x2, q0], back[s, 1][x2, q0, q1], back[s, 2][q0, q1, q2]: the minimizing step of
+        # each axis for step s (into sample a + s + 1)
+        back = np.empty((max(n_steps, 1), 3, m, m, m), dtype=np.int8)
         cost = to_zero + node[slot[a]]
         c0 = np.empty((m, m, m))
         c1 = np.empty((m, m, m))
         c2 = np.empty((m, m, m))
         for s in range(n_steps):
-            c = cost.reshape((m, m, m))
-            b0, b1, b2 = back0[s], back1[s], back2[s]
-            for q0 in range(m):  # c0[q0, x1, x2] = min_p c[p, x1, x2] + t0[p, q0]; ties: smallest p
-                for x1 in range(m):
-                    for x2 in range(m):
-                        best = c[0, x1, x2] + t_axis[0, 0, q0]
-                        arg = 0
-                        for p in range(1, m):
-                            v = c[p, x1, x2] + t_axis[0, p, q0]
-                            if v < best:
-                                best = v
-                                arg = p
-                        c0[q0, x1, x2] = best
-                        b0[q0, x1, x2] = arg
-            for q0 in range(m):  # c1[q0, q1, x2] = min_p c0[q0, p, x2] + t1[p, q1]
-                for q1 in range(m):
-                    for x2 in range(m):
-                        best = c0[q0, 0, x2] + t_axis[1, 0, q1]
-                        arg = 0
-                        for p in range(1, m):
-                            v = c0[q0, p, x2] + t_axis[1, p, q1]
-                            if v < best:
-                                best = v
-                                arg = p
-                        c1[q0, q1, x2] = best
-                        b1[q0, q1, x2] = arg
-            for q0 in range(m):  # c2[q0, q1, q2] = min_p c1[q0, q1, p] + t2[p, q2]
-                for q1 in range(m):
-                    for q2 in range(m):
-                        best = c1[q0, q1, 0] + t_axis[2, 0, q2]
-                        arg = 0
-                        for p in range(1, m):
-                            v = c1[q0, q1, p] + t_axis[2, p, q2]
-                            if v < best:
-                                best = v
-                                arg = p
-                        c2[q0, q1, q2] = best
-                        b2[q0, q1, q2] = arg
-            cost = c2.reshape(n_lat) + node[slot[a + s + 1]]
+            _min_plus_first_axis(cost.reshape((m, m, m)), t_axis[0], c0, back[s, 0])
+            _min_plus_first_axis(c0, t_axis[1], c1, back[s, 1])
+            _min_plus_first_axis(c1, t_axis[2], c2, back[s, 2])
+            cost = c2.reshape(m * m * m) + node[slot[a + s + 1]]
         cost = cost + to_zero
         idx = int(np.argmin(cost))
         for i in range(b - 1, a - 1, -1):
@@ -273,9 +258,9 @@ def _viterbi(
                 break
             s = i - a - 1
             q0, q1, q2 = idx // (m * m), (idx // m) % m, idx % m
-            p2 = back2[s, q0, q1, q2]
-            p1 = back1[s, q0, q1, p2]
-            p0 = back0[s, q0, p1, p2]
+            p2 = back[s, 2, q0, q1, q2]
+            p1 = back[s, 1, p2, q0, q1]
+            p0 = back[s, 0, p1, p2, q0]
             idx = (p0 * m + p1) * m + p2
     return choice
 
