@@ -64,7 +64,7 @@ import time
 from collections import Counter
 from collections.abc import Callable, Iterator, Mapping, Sequence
 from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -1236,6 +1236,31 @@ def cost_matrix_benchmark(*, n_large: int = 1000, n_small: int = 100, seed: int 
 # --------------------------------------------------------------------------------------------------
 # Command-line entry
 # --------------------------------------------------------------------------------------------------
+def _default_progress(stack: ExitStack) -> ProgressCallback:
+    """The benchmark's own progress display, kept open on ``stack``: a bar on a terminal (stderr), a line
+    per 5 % of the plans when stderr is piped to a log."""
+    from rich.console import Console
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    if not Console(stderr=True).is_terminal:
+        started = time.perf_counter()
+
+        def line(done: int, total: int) -> None:
+            if done == total or done % max(1, total // 20) == 0:
+                print(f"planning: {done}/{total} plans ({time.perf_counter() - started:.0f} s)", file=sys.stderr,
+                      flush=True)
+
+        return line
+    bar = stack.enter_context(Progress(TextColumn("planning"), BarColumn(), MofNCompleteColumn(),
+                                       TimeElapsedColumn(), console=Console(stderr=True), transient=True))
+    task_id = bar.add_task("plans", total=None)
+
+    def update(done: int, total: int) -> None:
+        bar.update(task_id, completed=done, total=total)
+
+    return update
+
+
 def main_cli(
     pairs: int = 50,
     drones: int = 25,
@@ -1257,38 +1282,16 @@ def main_cli(
 
     ``radii``: ``sim``/``exp``/``both``; ``backend``: ``scp``/``ipopt``/``auto``/``all`` (scp and ipopt)
     or a list of those; ``assignment``: ``min-snap``/``euclidean``/``all`` or a list. Without a ``progress``
-    callback a rich progress bar is shown on stderr. ``cost_matrix`` adds the cost-matrix benchmark at
-    ``cost_matrix_sizes`` (large N, small N for the per-pair comparison); ``executor`` as in
-    :func:`run_benchmark`."""
+    callback a bar is shown on stderr, or a line per 5 % of the plans when stderr is not a terminal.
+    ``cost_matrix`` adds the cost-matrix benchmark at ``cost_matrix_sizes`` (large N, small N for the
+    per-pair comparison); ``executor`` as in :func:`run_benchmark`."""
     from rich.console import Console
 
     out = console if console is not None else Console(width=None if sys.stdout.isatty() else 200)
-    if progress is not None:
+    with ExitStack() as stack:
         result = run_benchmark(pairs=pairs, drones=drones, radii=radii, backends=backend, assignments=assignment,
-                               workers=workers, seed=seed, progress=progress, executor=executor)
-    elif not Console(stderr=True).is_terminal:  # piped to a log: a line per 5 % of the plans
-        started = time.perf_counter()
-
-        def line(done: int, total: int) -> None:
-            if done == total or done % max(1, total // 20) == 0:
-                print(f"planning: {done}/{total} plans ({time.perf_counter() - started:.0f} s)", file=sys.stderr,
-                      flush=True)
-
-        result = run_benchmark(pairs=pairs, drones=drones, radii=radii, backends=backend, assignments=assignment,
-                               workers=workers, seed=seed, progress=line, executor=executor)
-    else:
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-        with Progress(TextColumn("planning"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-                      console=Console(stderr=True), transient=True) as bar:
-            task_id = bar.add_task("plans", total=None)
-
-            def update(done: int, total: int) -> None:
-                bar.update(task_id, completed=done, total=total)
-
-            result = run_benchmark(pairs=pairs, drones=drones, radii=radii, backends=backend,
-                                   assignments=assignment, workers=workers, seed=seed, progress=update,
-                                   executor=executor)
+                               workers=workers, seed=seed, progress=progress or _default_progress(stack),
+                               executor=executor)
     if cost_matrix:
         large, small = cost_matrix_sizes
         result = BenchResult(rows=result.rows, generation=result.generation, config=result.config,

@@ -16,6 +16,8 @@ MAX_ITER = 250
 FEASIBILITY_TOL = 1e-9
 """Largest violation of a normalized row for which a solution is accepted (DAQP's, or piqp's iterate that
 ran out of iterations)."""
+_DAQP_INF = 1e30
+"""DAQP's infinite bound."""
 
 
 @dataclass
@@ -54,10 +56,6 @@ def solve_qp(
         if bool(np.all(gx >= lo_n - FEASIBILITY_TOL) and np.all(gx <= hi_n + FEASIBILITY_TOL)):
             return True, x, "DAQP_SOLVED"
     return _solve_piqp(p, c, gg, lo_n, hi_n)
-
-
-_DAQP_INF = 1e30
-"""DAQP's infinite bound."""
 
 
 def _solve_piqp(
