@@ -56,6 +56,10 @@ SEPARATION_TOLERANCE = 1e-4
 TILT_TOLERANCE_DEG = 0.05
 """Accuracy of the certified peak tilt: the bound is at most about this far above the true peak."""
 
+MIN_THRUST = 0.05 * GRAVITY
+"""Thrust per kg (m/s^2) below which the thrust direction, hence the tilt, cannot be bounded: a
+trajectory whose ``a_z + g`` may fall this low fails the tilt check, with or without a tilt limit."""
+
 BOX_TOLERANCE = 1e-6
 """Metres a proven box margin may fall below zero and still pass: a drone resting exactly on the
 floor of the box (a home position at z = box_min) touches the wall, which bisection can only prove
@@ -449,7 +453,7 @@ def tilt_figure(traj: BoundedTrajectory, limits: Limits, peak_acceleration: floa
         )
         floor_n = np.maximum(vertical.item_lower_bound, prior)
     floor = float(floor_n.min())
-    if floor <= 0.05 * GRAVITY:
+    if floor <= MIN_THRUST:
         t = np.linspace(traj.start, traj.end, 20 * traj.suggested_samples())
         w = traj.sample(np.repeat(t, n), np.tile(drones, t.size), 2).reshape(t.size, n, 3) + _GVEC
         tilts = np.arctan2(np.hypot(w[..., 0], w[..., 1]), w[..., 2])
@@ -899,6 +903,7 @@ __all__ = [
     "BOX_TOLERANCE",
     "CONTINUITY_TOLERANCE",
     "LIMIT_RTOL",
+    "MIN_THRUST",
     "SEPARATION_REPORT_CAP",
     "BoundedTrajectory",
     "PairSeparations",

@@ -8,6 +8,10 @@ convex hulls of the control points of sub-curves (de Casteljau, breakpoints ``BO
 * speed: every velocity bound point with norm <= v_max  =>  ||v(t)|| <= v_max for all t (the norm is
   convex, its maximum over a hull is at a vertex); likewise for acceleration.
 
+* thrust floor: the thrust per kg ``g + a_z`` stays at least :data:`THRUST_FLOOR` at every acceleration bound
+  point (a half-space: linear), so the thrust never nears zero, where its direction, the tilt, cannot
+  be bounded and the proof refuses the trajectory (:data:`~swarmchoreo.core.proof.MIN_THRUST`); only an
+  ``max_acceleration`` above ``g - THRUST_FLOOR`` can reach it;
 * tilt: the thrust direction ``a + g e_z`` of a quadrotor is within ``max_tilt_deg`` of vertical iff
   ``||a_xy|| <= tan(theta) (g + a_z)``, a convex cone in the acceleration: every acceleration bound
   point inside it  =>  the tilt stays within the limit for all t.
@@ -32,6 +36,7 @@ import numpy as np
 from scipy.spatial import ConvexHull
 
 from swarmchoreo.core.limits import GRAVITY, Limits
+from swarmchoreo.core.proof import MIN_THRUST
 from swarmchoreo.core.types import FloatArray
 from swarmchoreo.planning.basis import _frozen, basis_data, derivative_matrix, subdivision_matrices
 
@@ -45,6 +50,9 @@ the speed limit, would otherwise look infeasible), longer ones inside."""
 _TOL = 1e-9
 TILT_FACETS = 64
 """Sides of the inscribed pyramid that stands for the tilt cone in the QPs (apothem cos(pi/64) = 0.9988)."""
+THRUST_FLOOR = 2.0 * MIN_THRUST
+"""The planner keeps ``g + a_z`` (m/s^2) at least this at every acceleration bound point: twice the
+proof's :data:`~swarmchoreo.core.proof.MIN_THRUST`, so the proof's certified minimum clears it."""
 _MARGIN = 1e-7  # QP rows are tightened by this much so solver tolerances never break the exact checks
 
 
@@ -113,6 +121,11 @@ def tilt_excess(acc: FloatArray, limits: Limits) -> FloatArray:
     return np.asarray(np.hypot(acc[..., 0], acc[..., 1]) - t * (GRAVITY + acc[..., 2]))
 
 
+def thrust_deficit(acc: FloatArray) -> FloatArray:
+    """``THRUST_FLOOR - (g + a_z)`` of acceleration points (..., 3), m/s^2 (> 0: below the thrust floor)."""
+    return np.asarray(THRUST_FLOOR - GRAVITY - acc[..., 2])
+
+
 @lru_cache(maxsize=4)
 def tilt_pyramid(max_tilt_deg: float) -> tuple[FloatArray, float]:
     """Rows ``(F, 3)`` and offset ``h`` of the inscribed pyramid ``R a <= h``: ``u_f . a_xy - c t a_z <= c t g``
@@ -155,6 +168,7 @@ def violations(
     bad |= hb.speed > limits.max_velocity * (1 + _TOL)
     bad |= hb.acceleration > limits.max_acceleration * (1 + _TOL)
     bad |= np.any(tilt_excess(hb.acceleration_points, limits) > _TOL, axis=1)
+    bad |= np.any(thrust_deficit(hb.acceleration_points) > _TOL, axis=1)
     return np.asarray(bad)
 
 
@@ -177,6 +191,7 @@ class LinearBounds:
         self.facets: list[dict[int, set[int]]] = [{}, {}, {}]
         self.normals, self.offsets = ball_polytope(3)
         self.tilt: dict[int, set[int]] = {}  # acceleration bound point -> pyramid facets cut so far
+        self.floor: set[int] = set()  # acceleration bound points held above the thrust floor
         self._rows: tuple[FloatArray, FloatArray, FloatArray] | None = None  # rows() until update() adds one
 
     def points(self, x: FloatArray) -> list[FloatArray]:
@@ -198,6 +213,8 @@ class LinearBounds:
             return "boundary acceleration bound exceeds max_acceleration"
         if a.size and np.max(tilt_excess(a, lim)) > _TOL:
             return "boundary acceleration needs more tilt than max_tilt_deg"
+        if a.size and np.max(thrust_deficit(a)) > _TOL:
+            return f"boundary acceleration nears free fall (thrust below {THRUST_FLOOR:.2f} m/s^2 per kg)"
         return None
 
     def update(self, x: FloatArray) -> bool:
@@ -235,6 +252,10 @@ class LinearBounds:
                 if new:
                     have.update(new)
                     added = True
+        for r in np.flatnonzero(thrust_deficit(pts[2]) > _TOL).tolist():
+            if np.abs(self.lin[2][r]).max() >= 1e-12 and r not in self.floor:
+                self.floor.add(r)
+                added = True
         if added:
             self._rows = None
         return added
@@ -249,11 +270,13 @@ class LinearBounds:
             and np.linalg.norm(pts[1], axis=1).max() <= lim.max_velocity * (1 + _TOL)
             and np.linalg.norm(pts[2], axis=1).max() <= lim.max_acceleration * (1 + _TOL)
             and np.max(tilt_excess(pts[2], lim)) <= _TOL
+            and np.max(thrust_deficit(pts[2])) <= _TOL
         )
 
     def rows(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Active constraint rows ``(G, lo, hi)`` with ``lo <= G x <= hi``: box rows (bound point, then
-        axis), then velocity and acceleration facets (bound point, then facet), then tilt facets. Built
+        axis), then velocity and acceleration facets (bound point, then facet), then tilt facets, then
+        thrust-floor rows (``a_z >= THRUST_FLOOR - g``, bound point order). Built
         again only after :meth:`update` added a row."""
         if self._rows is None:
             self._rows = self._build_rows()
@@ -290,6 +313,11 @@ class LinearBounds:
         if lim.max_tilt_deg is not None:
             rows, h = tilt_pyramid(lim.max_tilt_deg)
             facet_rows(2, self.tilt, rows, np.full(rows.shape[0], h * (1 - _MARGIN)))
+        floor = np.array(sorted(self.floor), dtype=np.intp)
+        if floor.size:
+            g_parts.append(np.concatenate([np.zeros((floor.size, 2 * nf)), self.lin[2][floor]], axis=1))
+            lo_parts.append(THRUST_FLOOR - GRAVITY + _MARGIN - self.base[2][floor, 2])
+            hi_parts.append(np.full(floor.size, np.inf))
         if not g_parts:
             return np.zeros((0, 3 * nf)), np.zeros(0), np.zeros(0)
         return np.concatenate(g_parts), np.concatenate(lo_parts), np.concatenate(hi_parts)
