@@ -247,6 +247,30 @@ def test_degree_repair_rescues_a_tight_limits_case() -> None:
     _dense_check(plan, mp1, mp2)
 
 
+def test_limits_aware_reassignment_is_repeated_until_the_candidates_keep_the_limits() -> None:
+    # Benchmark case 101 (seed 0, 25 drones) squeezed to 30 % of its window: the min-snap assignment's
+    # fastest pairings break the limits; excluding them once leaves others just below that speed that
+    # break them too, and the second exclusion keeps the limits.
+    from swarmchoreo.benchmarks import transitions as bt
+
+    b = bt.case(101, seed=0, n_drones=25, collision="sim")
+    end = b.start + 0.3 * (b.end - b.start)
+    kwargs = dict(start=b.start, end=end, limits=b.limits, collision=b.collision, seed=0)
+    plain = plan_transition(b.mp1, b.mp2, repair=False, **kwargs)  # type: ignore[arg-type]
+    assert plain.report.failure is FailureReason.LIMITS_INFEASIBLE
+    plan = plan_transition(b.mp1, b.mp2, **kwargs)  # type: ignore[arg-type]
+    assert plan.success, plan.report.reason
+    assert [r.split(":")[0] for r in plan.report.repairs] == ["limits-aware assignment"] * 2
+    assert plan.report.repairs[0].startswith("limits-aware assignment: failed")
+    p, q = b.mp1.evaluate(np.array([b.start]))[0], b.mp2.evaluate(np.array([end]))[0]
+
+    def speed(a: np.ndarray) -> np.ndarray:
+        return np.asarray(np.linalg.norm(p - q[a], axis=1) / (end - b.start))
+
+    # every pairing as fast as the slowest failing one of the first attempt is excluded
+    assert speed(plan.assignment).max() < speed(plain.assignment)[list(plain.report.drones)].min()
+
+
 def test_tilt_limit_holds_for_all_t() -> None:
     """With max_tilt_deg the planner keeps a + g e_z inside the tilt cone everywhere (convex hull of the
     acceleration control points), and verification checks it."""
@@ -269,6 +293,26 @@ def test_tilt_limit_holds_for_all_t() -> None:
     tight = sc.plan_transition(still, moved, start=1.0, end=3.0, limits=capped, collision=ell, assignment=[0, 1])
     assert tight.success, tight.report.reason
     assert peak_tilt(tight) <= 20.0 + 1e-9
+
+
+def test_a_fast_descent_keeps_the_thrust_above_its_floor() -> None:
+    """max_acceleration above g lets a min-snap descent demand negative thrust, whose direction (the tilt)
+    the proof cannot bound; the planner holds g + a_z above THRUST_FLOOR for all t instead."""
+    import swarmchoreo as sc
+    from swarmchoreo.planning.bounds import THRUST_FLOOR
+
+    high = np.array([[0.0, 0.0, 2.8]])
+    low = np.array([[0.0, 0.0, 0.2]])
+    none = np.zeros((0, 1, 3))
+    mp1 = sc.MotionPrimitive(high, center=high, sin_amplitudes=none, cos_amplitudes=none, frequencies=[],
+                             start=0.0, end=1.0)
+    mp2 = mp1.replace(points=low, center=low, start=2.2, end=3.0)
+    limits = sc.Limits((-3, -3, 0), (3, 3, 3), 5.0, 20.0)
+    plan = sc.plan_transition(mp1, mp2, start=1.0, end=2.2, limits=limits, collision=sc.Ellipsoid((0.2, 0.2, 0.4)))
+    assert plan.success, plan.report.reason
+    thrust = plan.evaluate(np.linspace(1.0, 2.2, 4001), 2)[..., 2] + 9.81
+    assert thrust.min() >= THRUST_FLOOR - 1e-9
+    assert thrust.min() < 0.5 * 9.81  # the floor is what held it: the descent uses most of the fall
 
 
 def test_a_pair_carried_below_the_sample_margin_by_its_boundary_motion_is_left_to_the_proof() -> None:

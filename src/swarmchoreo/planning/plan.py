@@ -25,6 +25,8 @@ from swarmchoreo.primitives.motion import MotionPrimitive
 
 MAX_SAMPLES = 160
 """Upper limit of the paper's K doubling."""
+LIMITS_REASSIGNMENTS = 4
+"""Rounds of the limits-aware re-assignment repair (each excludes the pairings as fast as the slowest failing one)."""
 
 
 @dataclass
@@ -201,10 +203,12 @@ def plan_transition(
     ``backend``: ``"scp"``, ``"ipopt"`` or ``"auto"``. ``assignment``: ``"min-snap"``, ``"euclidean"`` or
     an (N,) permutation. ``seed`` drives the only random choice (drone-order shuffles in repairs).
     ``repair``: when the first attempt fails, try in turn a collision-aware re-assignment (the failing
-    drones' pairings are penalized), degree + 4, and another drone order; for a limits failure, a
-    limits-aware re-assignment (pairings at least as fast, on a straight line, as the slowest failing one
-    are excluded) and degree + 4. The first verified plan is returned and ``report.repairs`` logs the
-    attempts. A repaired plan may therefore have a different degree or assignment than asked.
+    drones' pairings are penalized), degree + 4, and another drone order; for a limits failure, up to
+    ``LIMITS_REASSIGNMENTS`` limits-aware re-assignments (each excludes the pairings at least as fast, on a
+    straight line, as the slowest failing one), then degree + 4 from the last of them (and, when it kept the
+    limits but not the separation, the collision repairs too). The first verified plan is returned and
+    ``report.repairs`` logs the attempts. A repaired plan may therefore have a different degree or
+    assignment than asked.
     ``executor`` (a ``concurrent.futures.Executor``, e.g. a process pool or ``dask`` client's executor):
     independent groups of colliding drones are resolved on it in parallel; the plan does not depend on it. Before any
     of this, pairings whose straight line alone needs more than ``max_velocity`` are excluded from a
@@ -266,39 +270,54 @@ def plan_transition(
         first.report.times["total"] = time.perf_counter() - t0
         return first
     # Repairs: each result is verified like any plan, so every guarantee is kept. A limits failure can
-    # only be helped by more freedom (higher degree: the hull bounds get tighter too); collision failures
-    # also try other drone orders and a collision-aware re-assignment.
+    # only be helped by more freedom (higher degree: the hull bounds get tighter too) or by other pairings;
+    # collision failures also try other drone orders and a collision-aware re-assignment.
+    log: list[str] = list(pre_repairs)
+
+    def tried(label: str, plan: TransitionPlan, t_r: float) -> TransitionPlan:
+        log.append(f"{label}: {'ok' if plan.success else 'failed'} ({time.perf_counter() - t_r:.2f} s)")
+        plan.report.repairs = log
+        plan.report.times["total"] = time.perf_counter() - t0
+        return plan
+
+    base, last = assign, first
+    if limits_failure and isinstance(assignment, str):
+        # Limits-aware re-assignment, repeated: the failing pairings set a speed threshold (the slowest
+        # failing straight-line average speed); every pairing at least that fast is excluded and the
+        # assignment solved again, until the candidates keep the limits or no assignment is below it.
+        speed = np.linalg.norm(s_der[0][:, None, :] - e_all[0][None, :, :], axis=-1) / duration
+        for _ in range(LIMITS_REASSIGNMENTS):
+            if last.report.failure is None or not last.report.failure.is_limits or not last.report.drones:
+                break
+            failing = np.asarray(last.report.drones, dtype=np.intp)
+            threshold = 0.98 * float(speed[failing, last.assignment[failing]].min())
+            a2 = solve_assignment(cmat + (speed >= threshold) * (float(np.max(cmat)) * n + 1.0))
+            if float(speed[np.arange(n), a2].max()) >= threshold:
+                break
+            t_r = time.perf_counter()
+            last = tried("limits-aware assignment", run(a2, degree, None), t_r)
+            if last.success:
+                return last
+        base = last.assignment  # the slowest pairings tried: the degree repair starts from them
+        if last.report.failure is not None and not last.report.failure.is_limits:
+            limits_failure = False  # the limits now hold: repair its collisions
     repairs: list[tuple[str, IntArray, int, int | None]] = []
-    if limits_failure and isinstance(assignment, str) and first.report.drones:
-        # Limits-aware re-assignment: the failing pairings set a speed threshold (the slowest failing
-        # straight-line average speed); exclude every pairing at least that fast and re-solve.
-        failing = np.asarray(first.report.drones, dtype=np.intp)
-        dist = np.linalg.norm(s_der[0][:, None, :] - e_all[0][None, :, :], axis=-1) / duration
-        threshold = 0.98 * float(dist[failing, assign[failing]].min())
-        penal = cmat + (dist >= threshold) * (float(np.max(cmat)) * n + 1.0)
-        a2 = solve_assignment(penal)
-        if not np.array_equal(a2, assign) and float(dist[np.arange(n), a2].max()) < threshold:
-            repairs.append(("limits-aware assignment", a2, degree, None))
     if not limits_failure:
-        involved = list(first.report.drones)
+        involved = list(last.report.drones)
         if involved and isinstance(assignment, str):
             penal = cmat.copy()
-            penal[involved, assign[involved]] += float(np.max(cmat)) + 1.0
+            penal[involved, base[involved]] += float(np.max(cmat)) + 1.0
             a2 = solve_assignment(penal)
-            if not np.array_equal(a2, assign):
+            if not np.array_equal(a2, base):
                 repairs.append(("collision-aware assignment", a2, degree, None))
-    repairs.append((f"degree {degree + 4}", assign, degree + 4, None))
+    repairs.append((f"degree {degree + 4}", base, degree + 4, None))
     if not limits_failure:
         rng = np.random.default_rng(seed)
-        repairs.append(("drone order", assign, degree, int(rng.integers(1 << 31))))
-    log: list[str] = list(pre_repairs)
+        repairs.append(("drone order", base, degree, int(rng.integers(1 << 31))))
     for label, a, deg, order_seed in repairs:
         t_r = time.perf_counter()
-        plan = run(a, deg, order_seed)
-        log.append(f"{label}: {'ok' if plan.success else 'failed'} ({time.perf_counter() - t_r:.2f} s)")
+        plan = tried(label, run(a, deg, order_seed), t_r)
         if plan.success:
-            plan.report.repairs = log
-            plan.report.times["total"] = time.perf_counter() - t0
             return plan
     first.report.repairs = log
     first.report.times["total"] = time.perf_counter() - t0
