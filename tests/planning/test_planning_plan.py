@@ -331,3 +331,21 @@ def test_a_pair_carried_below_the_sample_margin_by_its_boundary_motion_is_left_t
     x = plan.trajectory.evaluate(t)
     radii = np.asarray(bt.RADII["exp"])
     assert np.linalg.norm((x[:, 23] - x[:, 24]) / radii, axis=1).min() >= 1.0
+
+
+def test_a_collision_hidden_between_samples_is_resolved_while_a_pinned_pair_stays_below_its_target() -> None:
+    # Benchmark case 322 (seed 0, simulation radii): drones 1 and 12 pass 1.001 apart just before the end,
+    # where the end state pins them (their samples cannot reach SAMPLE_MARGIN), while drones 5 and 23
+    # collide between the K = 10 samples. The grid is refined for the hidden pair all the same.
+    from swarmchoreo.benchmarks import transitions as bt
+
+    b = bt.case(322, seed=0, n_drones=25, collision="sim")
+    plan = plan_transition(b.mp1, b.mp2, start=b.start, end=b.end, limits=b.limits, collision=b.collision, seed=0,
+                           repair=False)
+    assert plan.success, plan.report.reason
+    assert plan.report.samples > 10
+    x = plan.trajectory.evaluate(np.linspace(b.start, b.end, 4001))
+    i, j = np.triu_indices(25, 1)
+    sep = np.linalg.norm((x[:, i] - x[:, j]) / np.asarray(bt.RADII["sim"]), axis=-1).min(axis=0)
+    assert sep.min() >= 1.0
+    assert sep[(i == 1) & (j == 12)][0] < 1.01 and sep[(i == 5) & (j == 23)][0] >= 1.0

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from swarmchoreo.core.errors import PlanningError
 from swarmchoreo.core.limits import Ellipsoid, Limits
@@ -324,6 +324,15 @@ def plan_transition(
     return first
 
 
+def _pairs_not_in(pairs: IntArray, known: NDArray[Any]) -> IntArray:
+    """The rows of ``pairs`` (P, 2) that are not rows of ``known`` (K, 2), in either order."""
+    if not pairs.size or not known.size:
+        return pairs
+    key = {(min(int(a), int(b)), max(int(a), int(b))) for a, b in known.tolist()}
+    keep = [(min(int(a), int(b)), max(int(a), int(b))) not in key for a, b in pairs.tolist()]
+    return pairs[np.asarray(keep, dtype=bool)]
+
+
 def _failed(
     ts: float, te: float, degree: int, s_der: FloatArray, e_all: FloatArray, assign: IntArray,
     report: TransitionReport, times: dict[str, float], failure: FailureReason, reason: str, drones: list[int]
@@ -410,7 +419,11 @@ def _attempt(
             report.reason = None
             report.drones = ()
             break
-        if not clear:
+        unproven = ver.pair_separations.unproven
+        # Pairs the proof refutes that the samples did not show (they collide between samples) are worth
+        # a finer grid even when some sampled pair is stuck below its target (above 1, near a pinned end).
+        hidden = _pairs_not_in(unproven, pairs)
+        if not clear and not (hidden.size and ver.failed() == {ViolationKind.SEPARATION} and k * 2 <= MAX_SAMPLES):
             report.failure = FailureReason.COLLISION_UNRESOLVED
             report.reason = (
                 f"collision resolution did not converge at K={k} samples ({len(pairs)} colliding pairs left)"
@@ -420,7 +433,6 @@ def _attempt(
         if ver.failed() == {ViolationKind.SEPARATION} and k * 2 <= MAX_SAMPLES:
             k *= 2  # the paper's K doubling: a collision hides between samples
             # Only the unproven pairs' drones are re-solved on the finer grid (the proof checks all).
-            unproven = ver.pair_separations.unproven
             focus = np.unique(unproven.ravel()).astype(np.intp) if unproven.size else None
             continue
         report.failure = FailureReason.VERIFICATION_FAILED
