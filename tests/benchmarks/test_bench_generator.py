@@ -74,7 +74,10 @@ def test_generated_primitives_are_valid_at_their_radii(radii: str) -> None:
     limits = bt.generation_limits()
     for bench in batch:
         assert bench.collision.radii == bt.RADII[radii]
-        for mp in (bench.mp1, bench.mp2):
+        # Each primitive is valid over its window and the lead beyond it on the transition's side.
+        led = (bench.mp1.over(bench.mp1.start, bench.start + bt.BOUNDARY_LEAD),
+               bench.mp2.over(bench.end - bt.BOUNDARY_LEAD, bench.mp2.end))
+        for mp in led:
             assert mp.n_drones == 25
             assert check_primitive(mp, limits=limits, collision=bench.collision).safe
             dense = dense_figures(mp, bt.RADII[radii])
@@ -176,9 +179,20 @@ def test_rejections_are_counted() -> None:
     assert stats.n_rejected == sum(c.rejections for c in batch)
     assert stats.n_rejected > 0  # the large experiment radii do reject draws
     allowed = {"separation", "speed", "acceleration", "box", "free-fall", "tilt", "thrust", "layout", "box-fit",
-               "other"}
+               "boundary-approach", "other"}
     assert set(stats.by_reason()) <= allowed
     assert 0.0 < stats.rejection_rate < 1.0
+
+
+def test_a_primitive_failing_only_just_beyond_its_window_is_a_boundary_approach() -> None:
+    # Case 6 of seed 0 (experiment radii) redraws a primitive whose only violation lies in the lead.
+    stats = bt.GeneratorStats()
+    bench = bt.case(6, seed=0, collision="exp", stats=stats)
+    assert stats.by_reason().get("boundary-approach", 0) >= 1
+    limits = bt.generation_limits()
+    for mp in (bench.mp1.over(bench.mp1.start, bench.start + bt.BOUNDARY_LEAD),
+               bench.mp2.over(bench.end - bt.BOUNDARY_LEAD, bench.mp2.end)):
+        assert check_primitive(mp, limits=limits, collision=bench.collision).safe
 
 
 def test_impossible_space_raises_a_primitive_error() -> None:

@@ -29,7 +29,9 @@ volume (85 % success with radii (0.14, 0.14, 0.35) m). This module re-creates th
   drones in 31.6 m x 31.6 m it is the rule, so the benchmark measures the planner, not infeasible draws);
 * every primitive is valid by rejection: it must pass
   :func:`swarmchoreo.primitives.checks.check_primitive` (certified separation >= 1 under the radii
-  it is generated for, inside the box, within the limits). The kind is drawn first and kept; its
+  it is generated for, inside the box, within the limits) over its window and the
+  :data:`BOUNDARY_LEAD` (0.1 s) beyond it on the transition's side, whose motion a C^4 transition
+  inherits at its ends (a pair closing in there dooms any transition). The kind is drawn first and kept; its
   parameters are redrawn until the check passes (at most ``max_attempts`` times). Rejections are
   counted by reason in :class:`GeneratorStats` and in every :class:`BenchCase`.
 
@@ -120,6 +122,12 @@ WINDOW_DURATION = (4.0, 8.0)
 BOUNDARY_TIME = (10.0, 40.0)
 """``t_s`` is drawn uniformly in this range of show time, s (random phases at the boundary)."""
 
+BOUNDARY_LEAD = 0.1
+"""Seconds beyond its window, on the transition's side, over which a primitive is checked too: a
+transition meets it with derivatives 0..4 equal, so its last instants follow the primitive's own
+motion, and a pair that the primitive brings within the ellipsoid just before its window (drones
+1.01 apart at ``t_e`` and 0.99 a tenth of a second earlier) dooms every transition into it."""
+
 MAX_ATTEMPTS = 200
 """Draws of one primitive's parameters before the generator gives up on it."""
 
@@ -144,10 +152,12 @@ ProgressCallback = Callable[[int, int], None]
 class GeneratorStats:
     """Counts of the rejection sampling: accepted primitives per kind and rejected draws per
     ``(kind, reason)``. Reasons are short tags: ``separation``, ``speed``, ``acceleration``, ``box``,
-    ``free-fall``, ``tilt``, ``thrust`` (from the primitive check), ``layout`` (static spacing too small
-    before any motion) and ``box-fit`` (the swept envelope cannot be placed inside the space). Transition
-    windows too short for the straight-line bound (:func:`required_duration`) are counted under kind
-    ``"window"`` with reason ``window-speed`` or ``window-acceleration`` (the binding one)."""
+    ``free-fall``, ``tilt``, ``thrust`` (from the primitive check), ``boundary-approach`` (the check
+    fails only in the :data:`BOUNDARY_LEAD` beyond the window, on the transition's side), ``layout``
+    (static spacing too small before any motion) and ``box-fit`` (the swept envelope cannot be placed
+    inside the space). Transition windows too short for the straight-line bound
+    (:func:`required_duration`) are counted under kind ``"window"`` with reason ``window-speed`` or
+    ``window-acceleration`` (the binding one)."""
 
     accepted: Counter[str] = field(default_factory=Counter)
     rejected: Counter[tuple[str, str]] = field(default_factory=Counter)
@@ -510,9 +520,12 @@ def _rotation(rng: np.random.Generator, ctx: _Context, kind: str) -> MotionPrimi
                           start=ctx.start, end=ctx.end, name=name)
 
 
-def _violation_reason(v: Violation) -> str:
+def _violation_reason(v: Violation, window: tuple[float, float]) -> str:
     """The rejection tag of a primitive's first violation: its kind (``tilt`` not bounded because the
-    thrust may vanish counts as ``free-fall``)."""
+    thrust may vanish counts as ``free-fall``), or ``boundary-approach`` when it lies outside ``window``
+    (in the checked lead beyond it)."""
+    if v.time is not None and not window[0] <= v.time <= window[1]:
+        return "boundary-approach"
     if v.kind is ViolationKind.TILT and not v.measured and v.value >= 90.0:
         return "free-fall"
     return str(v.kind)
@@ -542,9 +555,11 @@ def random_primitive(
     max_attempts: int = MAX_ATTEMPTS,
     stats: GeneratorStats | None = None,
     check: bool = True,
+    lead: tuple[float, float] = (0.0, 0.0),
 ) -> MotionPrimitive:
     """A random valid primitive for ``n_drones`` in the box ``[space_min, space_max]`` (m) over the window
-    ``[start, end]`` (s).
+    ``[start, end]`` (s), checked over ``[start - lead[0], end + lead[1]]`` (a violation outside the
+    window is counted as ``boundary-approach``).
 
     The kind is drawn uniformly from ``kinds`` (the grid wave is skipped when ``n_drones`` is prime);
     its parameters are redrawn until :func:`~swarmchoreo.primitives.checks.check_primitive` passes under
@@ -572,11 +587,12 @@ def random_primitive(
         except _Reject as rej:
             reason = rej.reason
         else:
-            result = check_primitive(mp, limits=limits, collision=collision) if check else None
+            checked = mp.over(start - lead[0], end + lead[1]) if any(lead) else mp
+            result = check_primitive(checked, limits=limits, collision=collision) if check else None
             if result is None or result.safe:
                 tally.accepted[kind] += 1
                 return mp
-            reason = _violation_reason(result.violations[0])
+            reason = _violation_reason(result.violations[0], (start, end))
         tally.rejected[(kind, reason)] += 1
         reasons[reason] += 1
     raise PrimitiveError(
@@ -622,8 +638,9 @@ def random_pair(
     w1, w2 = (float(v) for v in rng.uniform(*WINDOW_DURATION, size=2))
     common = dict(n_drones=n, space_min=lo, space_max=hi, limits=lim, collision=ell, kinds=kinds,
                   max_attempts=max_attempts, stats=tally, check=check)
-    mp1 = random_primitive(rng, start=t_s - w1, end=t_s, **common)  # type: ignore[arg-type]
-    mp2 = random_primitive(rng, start=t_e, end=t_e + w2, **common)  # type: ignore[arg-type]
+    after, before = (0.0, BOUNDARY_LEAD), (BOUNDARY_LEAD, 0.0)  # the lead is on the transition's side
+    mp1 = random_primitive(rng, start=t_s - w1, end=t_s, lead=after, **common)  # type: ignore[arg-type]
+    mp2 = random_primitive(rng, start=t_e, end=t_e + w2, lead=before, **common)  # type: ignore[arg-type]
     p1 = mp1.evaluate(np.array([t_s]))[0]
     for _ in range(MAX_WINDOW_STRETCHES + 1):
         need, binding = required_duration(p1, mp2.evaluate(np.array([t_e]))[0], lim)
@@ -636,10 +653,11 @@ def random_pair(
         t_e = t_s + WINDOW_STRETCH * need
         shifted = mp2.over(t_e, t_e + w2)
         covered = mp2.period is not None and mp2.period <= mp2.duration
-        if covered or not check or check_primitive(shifted, limits=lim, collision=ell).safe:
+        if covered or not check or check_primitive(mp2.over(t_e - BOUNDARY_LEAD, t_e + w2), limits=lim,
+                                                   collision=ell).safe:
             mp2 = shifted
         else:
-            mp2 = random_primitive(rng, start=t_e, end=t_e + w2, **common)  # type: ignore[arg-type]
+            mp2 = random_primitive(rng, start=t_e, end=t_e + w2, lead=before, **common)  # type: ignore[arg-type]
     else:
         raise PrimitiveError(f"no transition window within {MAX_WINDOW_STRETCHES} lengthenings meets the "
                              f"straight-line bound (last needed {need:.2f} s)")
