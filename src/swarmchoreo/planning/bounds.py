@@ -10,7 +10,7 @@ convex hulls of the control points of sub-curves (de Casteljau, breakpoints ``BO
 
 * thrust floor: the thrust per kg ``g + a_z`` stays at least :data:`THRUST_FLOOR` at every acceleration bound
   point (a half-space: linear), so the thrust never nears zero, where its direction, the tilt, cannot
-  be bounded and the proof refuses the trajectory (:data:`~swarmchoreo.core.proof.MIN_THRUST`); only an
+  be bounded and the proof refuses the trajectory (:data:`~swarmchoreo.core.proof.MIN_THRUST`); only a
   ``max_acceleration`` above ``g - THRUST_FLOOR`` can reach it;
 * tilt: the thrust direction ``a + g e_z`` of a quadrotor is within ``max_tilt_deg`` of vertical iff
   ``||a_xy|| <= tan(theta) (g + a_z)``, a convex cone in the acceleration: every acceleration bound

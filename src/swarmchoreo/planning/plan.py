@@ -324,13 +324,12 @@ def plan_transition(
     return first
 
 
-def _pairs_not_in(pairs: IntArray, known: NDArray[Any]) -> IntArray:
-    """The rows of ``pairs`` (P, 2) that are not rows of ``known`` (K, 2), in either order."""
-    if not pairs.size or not known.size:
-        return pairs
-    key = {(min(int(a), int(b)), max(int(a), int(b))) for a, b in known.tolist()}
-    keep = [(min(int(a), int(b)), max(int(a), int(b))) not in key for a, b in pairs.tolist()]
-    return pairs[np.asarray(keep, dtype=bool)]
+def _shares_a_pair(a: NDArray[Any], b: NDArray[Any]) -> bool:
+    """True when some drone pair (a row, in either order) is in both ``a`` (P, 2) and ``b`` (Q, 2)."""
+    def rows(x: NDArray[Any]) -> set[tuple[int, int]]:
+        return {(min(int(i), int(j)), max(int(i), int(j))) for i, j in x.reshape(-1, 2).tolist()}
+
+    return bool(rows(a) & rows(b))
 
 
 def _failed(
@@ -420,17 +419,18 @@ def _attempt(
             report.drones = ()
             break
         unproven = ver.pair_separations.unproven
-        # Pairs the proof refutes that the samples did not show (they collide between samples) are worth
-        # a finer grid even when some sampled pair is stuck below its target (above 1, near a pinned end).
-        hidden = _pairs_not_in(unproven, pairs)
-        if not clear and not (hidden.size and ver.failed() == {ViolationKind.SEPARATION} and k * 2 <= MAX_SAMPLES):
+        refine = ver.failed() == {ViolationKind.SEPARATION} and k * 2 <= MAX_SAMPLES
+        # Sampled pairs left below their target are a failure when one of them really collides. When
+        # none does (a pair pinned near an end, just above 1), the pairs the proof refutes collide
+        # between samples, and a finer grid is worth trying.
+        if not clear and not (refine and not _shares_a_pair(pairs, ver.pair_separations.colliding)):
             report.failure = FailureReason.COLLISION_UNRESOLVED
             report.reason = (
                 f"collision resolution did not converge at K={k} samples ({len(pairs)} colliding pairs left)"
             )
             report.drones = tuple(sorted({int(v) for v in pairs.ravel()}))
             break
-        if ver.failed() == {ViolationKind.SEPARATION} and k * 2 <= MAX_SAMPLES:
+        if refine:
             k *= 2  # the paper's K doubling: a collision hides between samples
             # Only the unproven pairs' drones are re-solved on the finer grid (the proof checks all).
             focus = np.unique(unproven.ravel()).astype(np.intp) if unproven.size else None
