@@ -437,7 +437,7 @@ def _attempt(
             continue
         report.failure = FailureReason.VERIFICATION_FAILED
         report.reason = f"verification failed at K={k}: " + "; ".join(v.message for v in ver.violations)
-        bad = ver.pair_separations.unproven.ravel().tolist() + [
+        bad = unproven.ravel().tolist() + [
             d for v in ver.violations if v.kind is ViolationKind.BOX for d in v.drones
         ]
         report.drones = tuple(sorted(set(int(b) for b in bad)))
