@@ -218,13 +218,22 @@ def test_a_drone_solve_repeated_from_the_same_state_is_not_solved_again() -> Non
     grid = sample_grid(14, 10)
     pos = prob.positions(grid)
     solver = DroneSolver(prob, grid, "scp")
-    others_idx = np.delete(np.arange(prob.d.shape[0]), 1)
     first, again = ResolveStats(), ResolveStats()
-    x = solver.solve(1, pos[others_idx], others_idx, first)
+    x = solver.solve(1, pos, first)
     assert x is not None and first.qp_solves > 0
-    np.testing.assert_array_equal(solver.solve(1, pos[others_idx], others_idx, again), x)
+    np.testing.assert_array_equal(solver.solve(1, pos, again), x)
     assert again.qp_solves == 0
-    moved = pos[others_idx].copy()
+    moved = pos.copy()
     moved[0] += 0.01  # another state of the others: solved anew
-    solver.solve(1, moved, others_idx, again)
+    solver.solve(1, moved, again)
+    assert again.qp_solves > 0
+    # With the caller's change counters standing for the samples: the same answers.
+    stamp = np.zeros(pos.shape[0], dtype=np.int64)
+    stamped = DroneSolver(prob, grid, "scp")
+    np.testing.assert_array_equal(stamped.solve(1, pos, ResolveStats(), stamp=stamp), x)
+    again = ResolveStats()
+    stamped.solve(1, pos, again, stamp=stamp)
+    assert again.qp_solves == 0
+    stamp[0] += 1  # drone 0 changed: solved anew
+    stamped.solve(1, moved, again, stamp=stamp)
     assert again.qp_solves > 0

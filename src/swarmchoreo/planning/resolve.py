@@ -180,6 +180,56 @@ def sample_collisions(
     return pairs, sep[bad]
 
 
+@dataclass
+class SampleBoxes:
+    """Boxes of each drone's sample positions ``pos`` (N, F, 3): per chunk of :data:`SAMPLE_CHUNK`
+    consecutive samples (``lo``, ``hi``: (N, ceil(F / SAMPLE_CHUNK), 3)) and over all samples (``lo_all``,
+    ``hi_all``: (N, 3)). Kept with the positions (:meth:`update` after a drone's samples change)."""
+
+    lo: FloatArray
+    hi: FloatArray
+    lo_all: FloatArray
+    hi_all: FloatArray
+
+    @classmethod
+    def of(cls, pos: FloatArray) -> SampleBoxes:
+        starts = np.arange(0, pos.shape[1], SAMPLE_CHUNK)
+        lo, hi = np.minimum.reduceat(pos, starts, axis=1), np.maximum.reduceat(pos, starts, axis=1)
+        return cls(lo, hi, lo.min(axis=1), hi.max(axis=1))
+
+    def update(self, n: int, pos_n: FloatArray) -> None:
+        one = SampleBoxes.of(pos_n[None])
+        self.lo[n], self.hi[n], self.lo_all[n], self.hi_all[n] = one.lo[0], one.hi[0], one.lo_all[0], one.hi_all[0]
+
+
+def near_samples(
+    pn: FloatArray, others: FloatArray, boxes: SampleBoxes, radius: float | FloatArray, radii: FloatArray,
+    exclude: int = -1,
+) -> FloatArray:
+    """(m, k) index pairs, in increasing (m, k) order, where a drone at sample positions ``pn`` (F, 3) comes
+    within ``radius`` (ellipsoid units: a scalar, or one per drone (N,)) of drone m at sample k; ``others``
+    (N, F, 3) with its ``boxes``; drone ``exclude`` is left out. Only the drones whose boxes come that close,
+    and of them the chunks of samples whose boxes do, are measured (exact: a pair farther apart than that on
+    one axis is farther apart in the norm), so the cost is that of the close drones at the times they are close."""
+    n_all, f = others.shape[0], pn.shape[0]
+    rad = np.broadcast_to(np.asarray(radius, dtype=float), (n_all,))
+    reach = float(rad.max()) * radii
+    mine = SampleBoxes.of(pn[None])
+    close = np.all((boxes.lo_all <= mine.hi_all + reach) & (boxes.hi_all >= mine.lo_all - reach), axis=1)
+    if 0 <= exclude < n_all:
+        close[exclude] = False
+    cand = np.flatnonzero(close)
+    hit = np.all((boxes.lo[cand] <= mine.hi + reach) & (boxes.hi[cand] >= mine.lo - reach), axis=2)  # (C, chunks)
+    c_idx, chunk = np.nonzero(hit)
+    m = cand[c_idx]
+    k = chunk[:, None] * SAMPLE_CHUNK + np.arange(SAMPLE_CHUNK)[None]  # (P, SAMPLE_CHUNK)
+    valid = k < f
+    k = np.minimum(k, f - 1)
+    sep = np.linalg.norm((pn[k] - others[m[:, None], k]) * (1.0 / radii), axis=-1)
+    p, c = np.nonzero((sep < rad[m][:, None]) & valid)
+    return np.stack([m[p], k[p, c]], axis=1)
+
+
 _DEFAULT_BIAS = np.array([0.31, 0.17, 0.93])
 _STEPS = np.array([-2.4, -1.6, -0.8, 0.0, 0.8, 1.6, 2.4])
 _LATTICE = np.stack(np.meshgrid(_STEPS, _STEPS, _STEPS, indexing="ij"), axis=-1).reshape(-1, 3)
@@ -282,10 +332,10 @@ class DroneSolver:
         self.hess = 2.0 * np.kron(np.diag(w), btb) + 2.0 * reg * float(np.min(w)) * np.kron(np.eye(3), hz)
         self.inv = 1.0 / prob.radii
         self.cost_scale = w * prob.radii**2
-        self._box: tuple[FloatArray, FloatArray] | None = None
+        self._box = SampleBoxes.of(np.zeros((0, 1, 3)))
+        self._self = -1  # the drone being solved: never its own obstacle
         self._margin = np.zeros(0)
         self._viol = np.zeros(0)
-        self._others_idx: NDArray[np.intp] = np.zeros(0, dtype=np.intp)
         self.last_iterate: tuple[int, FloatArray] | None = None  # last exact-penalty iterate (least violation)
         self._memo: dict[bytes, tuple[FloatArray | None, tuple[int, FloatArray] | None]] = {}
 
@@ -382,30 +432,26 @@ class DroneSolver:
         return out
 
     def _near(self, pn: FloatArray, others: FloatArray, radius: float | FloatArray) -> FloatArray:
-        """(m, k) index pairs where drone n at ``pn`` (F-1, 3) is within ``radius`` (scalar or per other
-        drone (M,)) of ``others[m]`` at sample k."""
-        rad = np.broadcast_to(np.asarray(radius, dtype=float), (others.shape[0],))
-        reach = float(rad.max()) * self.prob.radii
-        lo, hi = pn.min(axis=0) - reach, pn.max(axis=0) + reach
-        if self._box is None or self._box[0].shape[0] != others.shape[0]:
-            self._box = (others.min(axis=1), others.max(axis=1))
-        cand = np.flatnonzero(np.all((self._box[0] <= hi) & (self._box[1] >= lo), axis=1))
-        sep = np.linalg.norm((pn[None] - others[cand]) * self.inv, axis=-1)  # (C, F-1)
-        m, k = np.nonzero(sep < rad[cand][:, None])
-        return np.stack([cand[m], k], axis=1)
+        """(m, k) index pairs where drone n at ``pn`` (F-1, 3) is within ``radius`` (scalar or per drone
+        (N,)) of drone m (``others[m]``, m != n) at sample k (:func:`near_samples`)."""
+        return near_samples(pn, others, self._box, radius, self.prob.radii, self._self)
 
     def solve(
-        self, n: int, others: FloatArray, others_idx: NDArray[np.intp], stats: ResolveStats, max_scp: int = 4,
-        start: FloatArray | None = None,
+        self, n: int, others: FloatArray, stats: ResolveStats, *, boxes: SampleBoxes | None = None,
+        stamp: NDArray[np.int64] | None = None, max_scp: int = 4, start: FloatArray | None = None,
     ) -> FloatArray | None:
-        """New free points (3 nf,) for drone n collision-free at the samples against ``others``
-        (M, F-1, 3) (the current sample positions of the drones ``others_idx`` (M,)), or None.
+        """New free points (3 nf,) for drone n collision-free at the samples against every other drone, or None.
 
+        ``others`` (N, F-1, 3): the current sample positions of all drones (row n, drone n's own, is not an
+        obstacle). ``boxes``: their :class:`SampleBoxes`, when the caller keeps them.
         Memoized on everything the answer depends on (drone, its current iterate, the others' samples, the
         IPOPT start): a drone retried in a later pass while nothing around it changed gets the answer of
-        its earlier solve (typically the same failure) without solving again."""
+        its earlier solve (typically the same failure) without solving again. ``stamp`` (N,), a counter per
+        drone that the caller bumps whenever it changes that drone's samples, stands for the samples in the
+        memo's key (hashing them costs as much as a solve on large swarms)."""
         key = hashlib.blake2b(digest_size=16)
-        for part in (np.array([n, max_scp]), self.prob.z[n], others, others_idx,
+        state = others if stamp is None else np.delete(stamp, n)
+        for part in (np.array([n, max_scp, stamp is None]), self.prob.z[n], state,
                      np.zeros(0) if start is None else start):
             key.update(np.ascontiguousarray(part).tobytes())
         digest = key.digest()
@@ -415,19 +461,18 @@ class DroneSolver:
                 self.last_iterate = last
             return None if x is None else x.copy()
         before = self.last_iterate
-        x = self._solve(n, others, others_idx, stats, max_scp, start)
+        self._box = SampleBoxes.of(others) if boxes is None else boxes
+        x = self._solve(n, others, stats, max_scp, start)
         last = self.last_iterate if self.last_iterate is not before else None
         self._memo[digest] = (None if x is None else x.copy(), last)
         return x
 
     def _solve(
-        self, n: int, others: FloatArray, others_idx: NDArray[np.intp], stats: ResolveStats, max_scp: int,
-        start: FloatArray | None,
+        self, n: int, others: FloatArray, stats: ResolveStats, max_scp: int, start: FloatArray | None,
     ) -> FloatArray | None:
         prob = self.prob
-        self._box = None
-        self._margin = prob.margins(n, others_idx)  # (M,) target separation per other drone
-        self._others_idx = others_idx
+        self._self = n
+        self._margin = prob.margins(n, np.arange(others.shape[0]))  # (N,) target separation per other drone
         self._viol = self._margin * (1 - 1e-7)
         xc = prob.z_cand[n].reshape(-1)
         x = prob.z[n].reshape(-1).copy()
@@ -766,6 +811,8 @@ def _resolve_local(
     pairs = collisions(pos)
     if pairs.shape[0] == 0:
         return True, pairs, stats
+    boxes = SampleBoxes.of(pos)  # kept with pos
+    stamp = np.zeros(pos.shape[0], dtype=np.int64)  # bumped with each change of a drone's samples
     solvers: dict[str, DroneSolver] = {}
 
     def solver_for(name: str) -> DroneSolver:
@@ -797,24 +844,22 @@ def _resolve_local(
         progress = False
         for n in order.tolist():
             pn = prob.positions(grid, [n])[0]
-            others_idx = np.delete(np.arange(n_all), n)
-            others = pos[others_idx]
-            sep = np.linalg.norm((pn[None] - others) / prob.radii, axis=-1).min(axis=1)
-            if np.all(sep >= prob.margins(n, others_idx) * (1 - 1e-6)):
+            margin = prob.margins(n, np.arange(n_all)) * (1 - 1e-6)
+            if near_samples(pn, pos, boxes, margin, prob.radii, n).shape[0] == 0:
                 continue
             if failures.get(n, 0) >= MAX_FAILURES:
                 continue  # its partners get the edge instead (see the flip below)
             stats.drone_solves += 1
             x: FloatArray | None = None
             if backend != "ipopt" and not (ipopt_phase and n in scp_stuck):
-                x = solver_for("scp").solve(n, others, others_idx, stats)
+                x = solver_for("scp").solve(n, pos, stats, boxes=boxes, stamp=stamp)
             if x is None and (backend == "ipopt" or ipopt_phase) and ipopt_tries.get(n, 0) < MAX_IPOPT_TRIES:
                 ipopt_tries[n] = ipopt_tries.get(n, 0) + 1
                 # Start IPOPT where the exact-penalty SCP got to (closest to feasible), else the current iterate.
                 scp = solvers.get("scp")
                 last = scp.last_iterate if scp is not None else None
                 warm = last[1] if last is not None and last[0] == n else None
-                x = solver_for("ipopt").solve(n, others, others_idx, stats, start=warm)
+                x = solver_for("ipopt").solve(n, pos, stats, boxes=boxes, stamp=stamp, start=warm)
             if x is None:
                 stats.skipped += 1
                 failures[n] = failures.get(n, 0) + 1
@@ -823,6 +868,8 @@ def _resolve_local(
                 continue
             prob.z[n] = x.reshape(3, -1)
             pos[n] = prob.positions(grid, [n])[0]
+            boxes.update(n, pos[n])
+            stamp[n] += 1
             progress = True
         pairs = collisions(pos)
         if not progress:
