@@ -16,7 +16,9 @@ from swarmchoreo.planning.resolve import (
     NEIGHBOUR_REACH,
     SAMPLE_MARGIN,
     ResolveProblem,
+    SampleBoxes,
     collision_groups,
+    near_samples,
     resolve,
     sample_collisions,
     sample_grid,
@@ -68,6 +70,35 @@ def test_sampled_collisions_are_the_brute_force_pairs(seed: int) -> None:
     assert {(int(a), int(b)) for a, b in pairs} == set(expect)
     for (a, b), s in zip(pairs.tolist(), sep.tolist(), strict=True):
         assert s == pytest.approx(expect[(a, b)], rel=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_near_samples_are_the_brute_force_samples(seed: int) -> None:
+    # A drone's close (drone, sample) pairs, found through the drones' chunk boxes, against measuring every
+    # drone at every sample; with long crossing moves, one radius per drone, and a drone left out.
+    rng = np.random.default_rng(seed)
+    n, f = 120, 75  # 75 samples: the last chunk is short
+    start = rng.uniform([-2.5, -2.5, 0.2], [2.5, 2.5, 1.8], size=(n, 3))
+    end = start + rng.normal(scale=2.0 if seed % 2 else 0.4, size=(n, 3))
+    pos = start[:, None] + np.linspace(0, 1, f)[None, :, None] * (end - start)[:, None]
+    me, other = (int(v) for v in rng.choice(n, size=2, replace=False))
+    pos[me] = pos[other] + np.linspace(-1.0, 1.0, f)[:, None] * np.array([1.0, 0.5, 0.2])  # passes through
+    boxes = SampleBoxes.of(pos)
+    radius = rng.uniform(1.0, 1.6, size=n) if seed >= 2 else 1.6
+    got = near_samples(pos[me], pos, boxes, radius, RADII, me)
+    rad = np.broadcast_to(radius, (n,))
+    expect = [(m, k) for m in range(n) if m != me for k in range(f)
+              if np.linalg.norm((pos[me, k] - pos[m, k]) / RADII) < rad[m]]
+    assert len(expect) > 0
+    assert [tuple(map(int, r)) for r in got] == expect  # the same pairs, in (drone, sample) order
+    # A drone moved: its boxes follow, and so do the pairs found.
+    pos[me] = pos[(me + 1) % n] + 0.01
+    boxes.update(me, pos[me])
+    got = near_samples(pos[me], pos, boxes, 1.0, RADII, me)
+    assert any(int(m) == (me + 1) % n for m, _ in got)
+    expect = [(m, k) for m in range(n) if m != me for k in range(f)
+              if np.linalg.norm((pos[me, k] - pos[m, k]) / RADII) < 1.0]
+    assert [tuple(map(int, r)) for r in got] == expect
 
 
 def test_collision_groups_are_components_with_their_neighbours() -> None:
