@@ -61,6 +61,10 @@ SAMPLE_MARGIN = 1.05
 NEAR = 1.6
 MAX_IPOPT_TRIES = 2
 """IPOPT solves per drone and resolution call (each costs 0.1-1 s; later passes rarely change the outcome)."""
+IPOPT_MAX_ITER = 50
+"""IPOPT iterations per solve. Over half of the avoidance NLPs handed to IPOPT stall far from feasible and
+ran to the former limit of 150 (over 2 s each at 25 drones), while the resolution then cleared the pair
+another way (the partner avoids); at 50 such a stall costs a third of that (see bench/README.md)."""
 MAX_FAILURES = 3
 """Failed solves after which a drone stops being the avoider in a resolution call."""
 _REG = 1e-6
@@ -575,7 +579,9 @@ class DroneSolver:
         # ellipsoid constraint has no lateral component.
         x = x0 + 1e-3 * np.random.default_rng(n).standard_normal(x0.shape)
         for _round in range(4):
-            xs = ca.SX.sym("x", 3 * nf)
+            # MX (matrix expressions), not SX: building IPOPT's derivatives of SX scalar graphs of these
+            # ~1000 rows took 0.6-1.1 s per solve, more than the solve; the iterates are the same.
+            xs = ca.MX.sym("x", 3 * nf)
             dx = xs - xc
             f = 0.5 * ca.dot(dx, ca.mtimes(ca.DM(self.hess), dx))
             zs = ca.reshape(xs, nf, 3)  # column a = axis a (column-major reshape of axis-major stacking)
@@ -604,7 +610,8 @@ class DroneSolver:
                 ubg += [np.inf] * cset.shape[0]
             g = ca.vertcat(*cons)
             opts: dict[str, Any] = {
-                "ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes", "ipopt.max_iter": 150, "ipopt.tol": 1e-8
+                "ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes", "ipopt.max_iter": IPOPT_MAX_ITER,
+                "ipopt.tol": 1e-8,
             }
             try:
                 solver = ca.nlpsol("s", "ipopt", {"x": xs, "f": f, "g": g}, opts)
