@@ -12,6 +12,7 @@ from swarmchoreo.benchmarks.transitions import case
 from swarmchoreo.core.certify import overlapping_pairs
 from swarmchoreo.planning.basis import boundary_vector
 from swarmchoreo.planning.candidates import candidates
+from swarmchoreo.planning.outcome import FailureReason
 from swarmchoreo.planning.resolve import (
     NEIGHBOUR_REACH,
     SAMPLE_MARGIN,
@@ -199,6 +200,22 @@ def test_formerly_slow_experiment_radii_case_plans_and_verifies() -> None:
     for k in range(5):
         np.testing.assert_allclose(plan.evaluate(np.array([plan.end]), k)[0],
                                    bench.mp2.evaluate(np.array([plan.end]), k)[0][plan.assignment], atol=1e-8)
+
+
+# Case 581 at the experiment radii: its first attempt leaves 3 sampled pairs unresolved; degree + 4 clears
+# them in well under a second, where the collision-aware re-assignment, formerly tried first, failed after 5 s.
+def test_a_collision_failure_tries_degree_plus_four_first() -> None:
+    bench = case(581, seed=0, n_drones=25, collision="exp")
+    args = dict(start=bench.start, end=bench.end, limits=bench.limits, collision=bench.collision, seed=0)
+    first = sc.plan_transition(bench.mp1, bench.mp2, repair=False, **args)  # type: ignore[arg-type]
+    assert not first.success and first.report.failure is FailureReason.COLLISION_UNRESOLVED
+    plan = sc.plan_transition(bench.mp1, bench.mp2, **args)  # type: ignore[arg-type]
+    assert plan.success and plan.degree == 18
+    assert [r.split(":")[0] for r in plan.report.repairs] == ["degree 18"]
+    t = np.linspace(plan.start, plan.end, 2001)
+    x = plan.evaluate(t)
+    i, j = np.triu_indices(plan.n_drones, 1)
+    assert np.linalg.norm((x[:, i] - x[:, j]) / np.asarray(bench.collision.radii), axis=-1).min() >= 1.0
 
 
 def _viterbi_reference(inside: np.ndarray, node: np.ndarray, to_zero: np.ndarray, t_axis: np.ndarray) -> np.ndarray:

@@ -202,8 +202,8 @@ def plan_transition(
     single piece per axis; ``samples``: initial K (doubled when a collision hides between samples).
     ``backend``: ``"scp"``, ``"ipopt"`` or ``"auto"``. ``assignment``: ``"min-snap"``, ``"euclidean"`` or
     an (N,) permutation. ``seed`` drives the only random choice (drone-order shuffles in repairs).
-    ``repair``: when the first attempt fails, try in turn a collision-aware re-assignment (the failing
-    drones' pairings are penalized), degree + 4, and another drone order; for a limits failure, up to
+    ``repair``: when the first attempt fails, try in turn degree + 4, a collision-aware re-assignment (the
+    failing drones' pairings are penalized) and another drone order; for a limits failure, up to
     ``LIMITS_REASSIGNMENTS`` limits-aware re-assignments (each excludes the pairings at least as fast, on a
     straight line, as the slowest failing one), then degree + 4 from the last of them (and, when it kept the
     limits but not the separation, the collision repairs too). The first verified plan is returned and
@@ -301,7 +301,9 @@ def plan_transition(
         base = last.assignment  # the slowest pairings tried: the degree repair starts from them
         if last.report.failure is not None and not last.report.failure.is_limits:
             limits_failure = False  # the limits now hold: repair its collisions
-    repairs: list[tuple[str, IntArray, int, int | None]] = []
+    # Degree + 4 first: on the experiment-radii benchmark it clears most collision failures, in 0.4-5 s,
+    # where the collision-aware re-assignment failed first in most of them, after 3-27 s.
+    repairs: list[tuple[str, IntArray, int, int | None]] = [(f"degree {degree + 4}", base, degree + 4, None)]
     if not limits_failure:
         involved = list(last.report.drones)
         if involved and isinstance(assignment, str):
@@ -310,7 +312,6 @@ def plan_transition(
             a2 = solve_assignment(penal)
             if not np.array_equal(a2, base):
                 repairs.append(("collision-aware assignment", a2, degree, None))
-    repairs.append((f"degree {degree + 4}", base, degree + 4, None))
     if not limits_failure:
         rng = np.random.default_rng(seed)
         repairs.append(("drone order", base, degree, int(rng.integers(1 << 31))))
