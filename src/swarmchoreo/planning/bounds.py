@@ -193,6 +193,7 @@ class LinearBounds:
         self.tilt: dict[int, set[int]] = {}  # acceleration bound point -> pyramid facets cut so far
         self.floor: set[int] = set()  # acceleration bound points held above the thrust floor
         self._rows: tuple[FloatArray, FloatArray, FloatArray] | None = None  # rows() until update() adds one
+        self.movable = [np.abs(self.lin[k]).max(axis=1) >= 1e-12 for k in range(3)]  # bound points x can move
 
     def points(self, x: FloatArray) -> list[FloatArray]:
         z = x.reshape(3, self.nf)
@@ -201,7 +202,7 @@ class LinearBounds:
     def fixed_violation(self) -> str | None:
         """A limit violated by bound points that no free variable can move (the boundary states), else None."""
         lim = self.limits
-        fixed = [np.abs(self.lin[k]).max(axis=1) < 1e-12 for k in range(3)]
+        fixed = [~m for m in self.movable]
         p = self.base[0][fixed[0]]
         if p.size and (np.any(p < lim.lower - 1e-9) or np.any(p > lim.upper + 1e-9)):
             return "boundary position outside the flight box"
@@ -218,44 +219,47 @@ class LinearBounds:
         return None
 
     def update(self, x: FloatArray) -> bool:
-        """Activate rows for every bound point violated at ``x``; True if any new row was added."""
+        """Activate rows for every bound point violated at ``x``; True if any new row was added. Bound points
+        pinned by the boundary states are checked exactly by the caller: nothing to constrain there."""
         lim = self.limits
         pts = self.points(x)
         added = False
-        box_bad = np.flatnonzero(np.any(pts[0] < lim.lower - 1e-9, axis=1) | np.any(pts[0] > lim.upper + 1e-9, axis=1))
-        v_bad = np.flatnonzero(np.linalg.norm(pts[1], axis=1) > lim.max_velocity * (1 + _TOL))
-        a_bad = np.flatnonzero(np.linalg.norm(pts[2], axis=1) > lim.max_acceleration * (1 + _TOL))
-        for k, bad in enumerate((box_bad, v_bad, a_bad)):
-            for r in bad.tolist():
-                if np.abs(self.lin[k][r]).max() < 1e-12:
-                    continue  # pinned by the boundary states: checked exactly, nothing to constrain
+        box_bad = np.any(pts[0] < lim.lower - 1e-9, axis=1) | np.any(pts[0] > lim.upper + 1e-9, axis=1)
+        for r in np.flatnonzero(box_bad & self.movable[0]).tolist():
+            if r not in self.active[0]:
+                self.active[0].add(r)
+                added = True
+        for k, vmax in ((1, lim.max_velocity), (2, lim.max_acceleration)):
+            bad = np.flatnonzero((np.linalg.norm(pts[k], axis=1) > vmax * (1 + _TOL)) & self.movable[k])
+            if not bad.size:
+                continue
+            excess = pts[k][bad] @ self.normals.T - self.offsets * vmax * (1 - _MARGIN)  # (B, facets)
+            worst = np.argsort(excess, axis=1)[:, ::-1][:, :6]
+            for i, r in enumerate(bad.tolist()):
                 if r not in self.active[k]:
                     self.active[k].add(r)
                     added = True
-                if k:
-                    vmax = lim.max_velocity if k == 1 else lim.max_acceleration
-                    excess = self.normals @ pts[k][r] - self.offsets * vmax * (1 - _MARGIN)
-                    worst = np.argsort(excess)[::-1][:6]
-                    have = self.facets[k].setdefault(r, set())
-                    new = {int(f) for f in worst if excess[f] > 0 and int(f) not in have}
-                    if new:
-                        have.update(new)
-                        added = True
-        if lim.max_tilt_deg is not None:
-            rows, h = tilt_pyramid(lim.max_tilt_deg)
-            for r in np.flatnonzero(tilt_excess(pts[2], lim) > _TOL).tolist():
-                if np.abs(self.lin[2][r]).max() < 1e-12:
-                    continue
-                excess = rows @ pts[2][r] - h * (1 - _MARGIN)
-                have = self.tilt.setdefault(r, set())
-                new = {int(f) for f in np.argsort(excess)[::-1][:4] if excess[f] > 0 and int(f) not in have}
+                have = self.facets[k].setdefault(r, set())
+                new = {int(f) for f in worst[i] if excess[i, f] > 0 and int(f) not in have}
                 if new:
                     have.update(new)
                     added = True
-        for r in np.flatnonzero(thrust_deficit(pts[2]) > _TOL).tolist():
-            if np.abs(self.lin[2][r]).max() >= 1e-12 and r not in self.floor:
-                self.floor.add(r)
-                added = True
+        if lim.max_tilt_deg is not None:
+            rows, h = tilt_pyramid(lim.max_tilt_deg)
+            bad = np.flatnonzero((tilt_excess(pts[2], lim) > _TOL) & self.movable[2])
+            if bad.size:
+                excess = pts[2][bad] @ rows.T - h * (1 - _MARGIN)
+                worst = np.argsort(excess, axis=1)[:, ::-1][:, :4]
+                for i, r in enumerate(bad.tolist()):
+                    have = self.tilt.setdefault(r, set())
+                    new = {int(f) for f in worst[i] if excess[i, f] > 0 and int(f) not in have}
+                    if new:
+                        have.update(new)
+                        added = True
+        low = set(np.flatnonzero((thrust_deficit(pts[2]) > _TOL) & self.movable[2]).tolist()) - self.floor
+        if low:
+            self.floor |= low
+            added = True
         if added:
             self._rows = None
         return added
