@@ -234,6 +234,17 @@ def near_samples(
     return np.stack([m[p], k[p, c]], axis=1)
 
 
+def _union(*sets: FloatArray) -> FloatArray:
+    """The distinct (m, k) rows of the (C, 2) integer index arrays ``sets``, in increasing (m, k) order (as
+    ``np.unique(..., axis=0)``, which sorts rows as records and costs several times more)."""
+    both = np.concatenate(sets)
+    if both.shape[0] == 0:
+        return both.reshape(0, 2)
+    span = int(both[:, 1].max()) + 1
+    code = np.unique(both[:, 0].astype(np.int64) * span + both[:, 1])
+    return np.stack([code // span, code % span], axis=1).astype(both.dtype)
+
+
 _DEFAULT_BIAS = np.array([0.31, 0.17, 0.93])
 _STEPS = np.array([-2.4, -1.6, -0.8, 0.0, 0.8, 1.6, 2.4])
 _LATTICE = np.stack(np.meshgrid(_STEPS, _STEPS, _STEPS, indexing="ij"), axis=-1).reshape(-1, 3)
@@ -504,7 +515,7 @@ class DroneSolver:
                     if start is None:
                         return None
                     x = start
-                    cset = np.unique(np.concatenate([cset, self._near(self._pn(n, x), others, NEAR)]), axis=0)
+                    cset = _union(cset, self._near(self._pn(n, x), others, NEAR))
                     continue
                 if not out.ok:
                     return best
@@ -512,7 +523,7 @@ class DroneSolver:
                 viol = self._near(pn_new, others, self._viol)
                 if viol.shape[0] == 0:
                     break
-                cset = np.unique(np.concatenate([cset, viol]), axis=0)
+                cset = _union(cset, viol)
             else:
                 return best
             x = out.x
@@ -522,7 +533,7 @@ class DroneSolver:
                 best, best_cost = x.copy(), c
             if not improved:
                 break
-            cset = np.unique(np.concatenate([cset, self._near(self._pn(n, x), others, NEAR)]), axis=0)
+            cset = _union(cset, self._near(self._pn(n, x), others, NEAR))
         return best
 
     def _penalty_phase(
@@ -558,7 +569,7 @@ class DroneSolver:
             slack.append(float(out.x[nx]))
             if len(slack) >= 3 and max(slack[-3:]) - min(slack[-3:]) <= 0.01 * slack[-1]:
                 return None  # the slack has settled above zero: a fixed point that stays infeasible
-            cset = np.unique(np.concatenate([cset, viol, self._near(self._pn(n, x), others, NEAR)]), axis=0)
+            cset = _union(cset, viol, self._near(self._pn(n, x), others, NEAR))
         return None
 
     def _pn(self, n: int, x: FloatArray) -> FloatArray:
@@ -625,7 +636,7 @@ class DroneSolver:
             viol = self._near(self._pn(n, x), others, self._viol)
             if viol.shape[0] == 0:
                 return x if bounds.satisfied(x) else None
-            cset = np.unique(np.concatenate([cset, viol]), axis=0)
+            cset = _union(cset, viol)
         return None
 
 
