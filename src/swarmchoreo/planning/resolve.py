@@ -62,9 +62,10 @@ NEAR = 1.6
 MAX_IPOPT_TRIES = 2
 """IPOPT solves per drone and resolution call (each costs 0.1-1 s; later passes rarely change the outcome)."""
 IPOPT_MAX_ITER = 50
-"""IPOPT iterations per solve. Over half of the avoidance NLPs handed to IPOPT stall far from feasible and
-ran to the former limit of 150 (over 2 s each at 25 drones), while the resolution then cleared the pair
-another way (the partner avoids); at 50 such a stall costs a third of that (see bench/README.md)."""
+"""IPOPT iterations per solve. In the experiment-radii benchmark (cases 0-149), 12 of IPOPT's 27 avoidance
+solves ran out at the former limit of 150 (over 2 s each at 25 drones) and 4 were infeasible, and the
+resolution cleared each of those pairs another way (the partner avoids); at 50 such a stall costs a third
+(bench/README.md)."""
 MAX_FAILURES = 3
 """Failed solves after which a drone stops being the avoider in a resolution call."""
 _REG = 1e-6
