@@ -301,8 +301,8 @@ def plan_transition(
         base = last.assignment  # the slowest pairings tried: the degree repair starts from them
         if last.report.failure is not None and not last.report.failure.is_limits:
             limits_failure = False  # the limits now hold: repair its collisions
-    # Degree + 4 first: on the experiment-radii benchmark it clears most collision failures, in 0.4-5 s,
-    # where the collision-aware re-assignment failed first in most of them, after 3-27 s.
+    # Degree + 4 first: on the experiment-radii benchmark it cleared 21 of 23 collision failures, where the
+    # collision-aware re-assignment, tried first, had failed in 13 after 3-27 s each (bench/README.md).
     repairs: list[tuple[str, IntArray, int, int | None]] = [(f"degree {degree + 4}", base, degree + 4, None)]
     if not limits_failure:
         involved = list(last.report.drones)
