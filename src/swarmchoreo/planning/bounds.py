@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from numpy.typing import NDArray
 from scipy.spatial import ConvexHull
 
 from swarmchoreo.core.limits import GRAVITY, Limits
@@ -187,11 +188,18 @@ class LinearBounds:
         self.scale = [duration**-k for k in range(3)]
         self.base = [self.scale[k] * (self.maps.B[k] @ d.T) for k in range(3)]  # (R_k, 3)
         self.lin = [self.scale[k] * self.maps.A[k] for k in range(3)]  # (R_k, nf)
-        self.active: list[set[int]] = [set(), set(), set()]
-        self.facets: list[dict[int, set[int]]] = [{}, {}, {}]
         self.normals, self.offsets = ball_polytope(3)
-        self.tilt: dict[int, set[int]] = {}  # acceleration bound point -> pyramid facets cut so far
-        self.floor: set[int] = set()  # acceleration bound points held above the thrust floor
+        n_pts = [self.base[k].shape[0] for k in range(3)]
+        # Active rows as masks: box rows per bound point, norm-ball facets and tilt-pyramid facets per
+        # (bound point, facet) with the points that have any (``*_points``), thrust-floor rows per
+        # acceleration bound point. A row is never dropped.
+        self.box = np.zeros(n_pts[0], dtype=bool)
+        self.facets = [np.zeros((0, 0), dtype=bool)] + [
+            np.zeros((n_pts[k], self.normals.shape[0]), dtype=bool) for k in (1, 2)]
+        self.facet_points = [np.zeros(n_pts[k], dtype=bool) for k in range(3)]
+        self.tilt = np.zeros((n_pts[2], TILT_FACETS), dtype=bool)
+        self.tilt_points = np.zeros(n_pts[2], dtype=bool)
+        self.floor = np.zeros(n_pts[2], dtype=bool)
         self._rows: tuple[FloatArray, FloatArray, FloatArray] | None = None  # rows() until update() adds one
         self.movable = [np.abs(self.lin[k]).max(axis=1) >= 1e-12 for k in range(3)]  # bound points x can move
 
@@ -220,46 +228,27 @@ class LinearBounds:
 
     def update(self, x: FloatArray) -> bool:
         """Activate rows for every bound point violated at ``x``; True if any new row was added. Bound points
-        pinned by the boundary states are checked exactly by the caller: nothing to constrain there."""
+        pinned by the boundary states are checked exactly by the caller: nothing to constrain there.
+        A norm or tilt violation activates the (up to 6, resp. 4) facets that the point violates most."""
         lim = self.limits
         pts = self.points(x)
-        added = False
         box_bad = np.any(pts[0] < lim.lower - 1e-9, axis=1) | np.any(pts[0] > lim.upper + 1e-9, axis=1)
-        for r in np.flatnonzero(box_bad & self.movable[0]).tolist():
-            if r not in self.active[0]:
-                self.active[0].add(r)
-                added = True
+        box_bad &= self.movable[0]
+        added = bool(np.any(box_bad & ~self.box))
+        self.box |= box_bad
         for k, vmax in ((1, lim.max_velocity), (2, lim.max_acceleration)):
             bad = np.flatnonzero((np.linalg.norm(pts[k], axis=1) > vmax * (1 + _TOL)) & self.movable[k])
-            if not bad.size:
-                continue
-            excess = pts[k][bad] @ self.normals.T - self.offsets * vmax * (1 - _MARGIN)  # (B, facets)
-            worst = np.argsort(excess, axis=1)[:, ::-1][:, :6]
-            for i, r in enumerate(bad.tolist()):
-                if r not in self.active[k]:
-                    self.active[k].add(r)
-                    added = True
-                have = self.facets[k].setdefault(r, set())
-                new = {int(f) for f in worst[i] if excess[i, f] > 0 and int(f) not in have}
-                if new:
-                    have.update(new)
-                    added = True
+            if bad.size:
+                excess = pts[k][bad] @ self.normals.T - self.offsets * vmax * (1 - _MARGIN)  # (B, facets)
+                added |= _activate(self.facets[k], self.facet_points[k], bad, excess, 6)
         if lim.max_tilt_deg is not None:
             rows, h = tilt_pyramid(lim.max_tilt_deg)
             bad = np.flatnonzero((tilt_excess(pts[2], lim) > _TOL) & self.movable[2])
             if bad.size:
-                excess = pts[2][bad] @ rows.T - h * (1 - _MARGIN)
-                worst = np.argsort(excess, axis=1)[:, ::-1][:, :4]
-                for i, r in enumerate(bad.tolist()):
-                    have = self.tilt.setdefault(r, set())
-                    new = {int(f) for f in worst[i] if excess[i, f] > 0 and int(f) not in have}
-                    if new:
-                        have.update(new)
-                        added = True
-        low = set(np.flatnonzero((thrust_deficit(pts[2]) > _TOL) & self.movable[2]).tolist()) - self.floor
-        if low:
-            self.floor |= low
-            added = True
+                added |= _activate(self.tilt, self.tilt_points, bad, pts[2][bad] @ rows.T - h * (1 - _MARGIN), 4)
+        low = (thrust_deficit(pts[2]) > _TOL) & self.movable[2]
+        added |= bool(np.any(low & ~self.floor))
+        self.floor |= low
         if added:
             self._rows = None
         return added
@@ -292,32 +281,30 @@ class LinearBounds:
         g_parts: list[FloatArray] = []
         lo_parts: list[FloatArray] = []
         hi_parts: list[FloatArray] = []
-        box = np.array(sorted(self.active[0]), dtype=np.intp)
+        box = np.flatnonzero(self.box)
         if box.size:
             eye = np.eye(3)
             g_parts.append(np.einsum("ab,rf->rabf", eye, self.lin[0][box]).reshape(-1, 3 * nf))
             lo_parts.append((lim.lower[None, :] + _MARGIN - self.base[0][box]).reshape(-1))
             hi_parts.append((lim.upper[None, :] - _MARGIN - self.base[0][box]).reshape(-1))
 
-        def facet_rows(k: int, facets: dict[int, set[int]], normals: FloatArray, h: FloatArray) -> None:
-            pairs = [(r, f) for r in sorted(facets) for f in sorted(facets[r])]
-            if not pairs:
+        def facet_rows(k: int, on: NDArray[np.bool_], points: NDArray[np.bool_], normals: FloatArray,
+                       h: FloatArray) -> None:
+            have = np.flatnonzero(points)
+            if not have.size:
                 return
-            r_idx, f_idx = (np.array(v, dtype=np.intp) for v in zip(*pairs, strict=True))
+            r_sub, f_idx = np.nonzero(on[have])  # bound point, then facet
+            r_idx = have[r_sub]
             g_parts.append(np.einsum("ca,cf->caf", normals[f_idx], self.lin[k][r_idx]).reshape(-1, 3 * nf))
-            per_point = [np.array(sorted(facets[r]), dtype=np.intp) for r in sorted(facets) if facets[r]]
-            ids = [r for r in sorted(facets) if facets[r]]
-            hi_parts.append(np.concatenate([h[fs] - normals[fs] @ self.base[k][r] for r, fs in zip(ids, per_point,
-                                                                                                 strict=True)]))
+            hi_parts.append(h[f_idx] - np.einsum("ca,ca->c", normals[f_idx], self.base[k][r_idx]))
             lo_parts.append(np.full(r_idx.size, -np.inf))
 
         for k, vmax in ((1, lim.max_velocity), (2, lim.max_acceleration)):
-            active = {r: self.facets[k].get(r, set()) for r in self.active[k]}
-            facet_rows(k, active, self.normals, self.offsets * vmax * (1 - _MARGIN))
+            facet_rows(k, self.facets[k], self.facet_points[k], self.normals, self.offsets * vmax * (1 - _MARGIN))
         if lim.max_tilt_deg is not None:
             rows, h = tilt_pyramid(lim.max_tilt_deg)
-            facet_rows(2, self.tilt, rows, np.full(rows.shape[0], h * (1 - _MARGIN)))
-        floor = np.array(sorted(self.floor), dtype=np.intp)
+            facet_rows(2, self.tilt, self.tilt_points, rows, np.full(rows.shape[0], h * (1 - _MARGIN)))
+        floor = np.flatnonzero(self.floor)
         if floor.size:
             g_parts.append(np.concatenate([np.zeros((floor.size, 2 * nf)), self.lin[2][floor]], axis=1))
             lo_parts.append(THRUST_FLOOR - GRAVITY + _MARGIN - self.base[2][floor, 2])
@@ -325,3 +312,17 @@ class LinearBounds:
         if not g_parts:
             return np.zeros((0, 3 * nf)), np.zeros(0), np.zeros(0)
         return np.concatenate(g_parts), np.concatenate(lo_parts), np.concatenate(hi_parts)
+
+
+def _activate(
+    on: NDArray[np.bool_], points: NDArray[np.bool_], bad: NDArray[np.intp], excess: FloatArray, most: int
+) -> bool:
+    """Mark in ``on`` (points, facets) the ``most`` facets of largest positive ``excess`` (B, facets) of each
+    violated point ``bad`` (B,), and those points in ``points``; True if a facet was new."""
+    worst = np.argpartition(-excess, most - 1, axis=1)[:, :most]
+    pick = excess[np.arange(bad.size)[:, None], worst] > 0
+    r, f = np.broadcast_to(bad[:, None], worst.shape)[pick], worst[pick]
+    new = bool(not np.all(on[r, f]))
+    on[r, f] = True
+    points[r] = True
+    return new
