@@ -353,6 +353,14 @@ class DroneSolver:
         self._margin = np.zeros(0)
         self._viol = np.zeros(0)
         self.last_iterate: tuple[int, FloatArray] | None = None  # last exact-penalty iterate (least violation)
+        # The lattice's costs for _targets: W-weighted move (with a tiny bias that breaks ties), the moves
+        # from / to the zero displacement, and the separable per-axis transition costs 2 w_a (s_p - s_q)^2.
+        w = self.cost_scale
+        bias = _DEFAULT_BIAS / np.linalg.norm(_DEFAULT_BIAS)
+        self._move = move_sq(_LATTICE, w) - 1e-3 * float(np.max(w)) * (_LATTICE @ bias)
+        self._to_zero = 2.0 * move_sq(_LATTICE, w)
+        self._t_axis = np.stack([2.0 * w[a] * (_STEPS[:, None] - _STEPS[None, :]) ** 2 for a in range(3)])
+        self._last_targets: tuple[bytes, FloatArray] | None = None  # (drone n's samples, their targets)
         self._memo: dict[bytes, tuple[FloatArray | None, tuple[int, FloatArray] | None]] = {}
 
     def cost(self, x: FloatArray, xc: FloatArray) -> float:
@@ -391,7 +399,16 @@ class DroneSolver:
         some ellipsoid, one smooth sequence of targets ``q_k = p_n(t_k) + E g_k`` outside all of them is
         chosen, minimizing the W-weighted move plus a smoothness term, with ``g = 0`` just before and after
         the run; the tangent planes are then taken at the projections of ``q_k``, so at every sample the
-        target satisfies all of them together."""
+        target satisfies all of them together. Within one solve (the others fixed) the answer for the last
+        iterate is kept: its rows are built again when more constraint samples are activated."""
+        key = pn.tobytes()
+        if self._last_targets is not None and self._last_targets[0] == key:
+            return self._last_targets[1]
+        out = self._targets_of(pn, others)
+        self._last_targets = (key, out)
+        return out
+
+    def _targets_of(self, pn: FloatArray, others: FloatArray) -> FloatArray:
         near = self._near(pn, others, 4.0)  # (m, k): others that a displacement of <= 2.4 radii may reach
         f = pn.shape[0]
         out = np.zeros((f, 3))
@@ -406,9 +423,6 @@ class DroneSolver:
             return out
         lat = _LATTICE  # (L, 3)
         w = self.cost_scale
-        move = np.einsum("la,a->l", lat**2, w)
-        bias = _DEFAULT_BIAS / np.linalg.norm(_DEFAULT_BIAS)
-        move = move - 1e-3 * float(np.max(w)) * (lat @ bias)
         # Node costs are needed at the samples inside some ellipsoid only (the runs): the feasibility
         # penalty per (sample, lattice point) is the total shortfall below the margin.
         rows = np.flatnonzero(inside_k[k_i])
@@ -438,12 +452,8 @@ class DroneSolver:
         short += (box[:, 0, :, None, None] + box[:, 1, None, :, None] + box[:, 2, None, None, :]).reshape(
             samples.size, -1)
         big = 1e3 * float(np.max(w))
-        node = move[None, :] + big * short
-        # Moves from / to the zero displacement (just outside a run), and the separable per-axis
-        # transition costs 2 w_a (s_p - s_q)^2 of the lattice's 7 steps (see :func:`_viterbi`).
-        to_zero = 2.0 * move_sq(lat, w)
-        t_axis = np.stack([2.0 * w[a] * (_STEPS[:, None] - _STEPS[None, :]) ** 2 for a in range(3)])
-        choice = _viterbi(inside_k, slot, node, to_zero, t_axis)
+        node = self._move[None, :] + big * short
+        choice = _viterbi(inside_k, slot, node, self._to_zero, self._t_axis)
         out[inside_k] = lat[choice[inside_k]]
         return out
 
@@ -488,6 +498,7 @@ class DroneSolver:
     ) -> FloatArray | None:
         prob = self.prob
         self._self = n
+        self._last_targets = None
         self._margin = prob.margins(n, np.arange(others.shape[0]))  # (N,) target separation per other drone
         self._viol = self._margin * (1 - 1e-7)
         xc = prob.z_cand[n].reshape(-1)
