@@ -14,6 +14,7 @@ from swarmchoreo.planning.assignment import check_assignment, cost_matrix, solve
 from swarmchoreo.planning.basis import (
     basis_data,
     bernstein_matrix,
+    boundary_vector,
     evaluate_tau,
     subdivision_matrices,
 )
@@ -232,6 +233,47 @@ def test_hull_bounds_contain_dense_samples() -> None:
     # Subdivision makes the bounds tighter than the raw control polygon.
     raw = hull_bounds(cp, duration, 1)
     assert np.all(hb.speed <= raw.speed + 1e-12) and np.any(hb.speed < raw.speed - 1e-6)
+
+
+def test_degree_elevation_keeps_the_curve() -> None:
+    from swarmchoreo.planning.basis import elevate
+
+    # By hand: the line 0 -> 1 at degree 2 is (0, 1/2, 1); the parabola (0, 1, 0) at degree 3 is (0, 2/3, 2/3, 0).
+    np.testing.assert_allclose(elevate(np.array([[0.0], [1.0]]), 2)[:, 0], [0, 0.5, 1], atol=1e-15)
+    np.testing.assert_allclose(elevate(np.array([[0.0], [1.0], [0.0]]), 3)[:, 0], [0, 2 / 3, 2 / 3, 0], atol=1e-15)
+    cp = np.random.default_rng(3).normal(size=(2, 15, 3))
+    up = elevate(cp, 18)
+    assert up.shape == (2, 19, 3)
+    tau = np.linspace(0, 1, 41)
+    for k in range(5):
+        np.testing.assert_allclose(evaluate_tau(up, tau, k), evaluate_tau(cp, tau, k), atol=1e-9 * 10**k)
+
+
+def test_limit_rows_cut_off_a_violating_iterate_and_keep_a_well_feasible_one() -> None:
+    from swarmchoreo.planning.bounds import LinearBounds
+    from swarmchoreo.planning.candidates import unconstrained_free
+
+    lim = sc.Limits(box_min=(-3, -3, 0), box_max=(3, 3, 3), max_velocity=2.0, max_acceleration=8.0, max_tilt_deg=35)
+    start = np.zeros((5, 1, 3))
+    end = np.zeros((5, 1, 3))
+    start[0, 0] = (0.0, 0.0, 1.0)
+    end[0, 0] = (1.0, 0.5, 1.5)
+    duration = 4.0
+    d = boundary_vector(start, end, duration)
+    calm = unconstrained_free(d, 14)[0].reshape(-1)  # min snap: slow, well inside every limit
+    bounds = LinearBounds(d[0], duration, lim, 14)
+    assert bounds.satisfied(calm) and not bounds.update(calm) and bounds.rows()[0].shape[0] == 0
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        wild = calm + rng.normal(scale=3.0, size=calm.size)  # fast, high and tilted
+        assert not bounds.satisfied(wild)
+        n_rows = bounds.rows()[0].shape[0]
+        assert bounds.update(wild)
+        g, lo, hi = bounds.rows()
+        assert g.shape[0] > n_rows  # rows are only ever added
+        assert np.any((g @ wild < lo - 1e-9) | (g @ wild > hi + 1e-9))  # the new rows cut it off
+        assert np.all((g @ calm >= lo) & (g @ calm <= hi))  # and keep the well-feasible point
+        assert not bounds.update(wild)  # nothing left to add for it
 
 
 def test_subdivision_with_breakpoints_reproduces_curve() -> None:

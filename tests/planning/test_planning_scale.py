@@ -218,6 +218,36 @@ def test_a_collision_failure_tries_degree_plus_four_first() -> None:
     assert np.linalg.norm((x[:, i] - x[:, j]) / np.asarray(bench.collision.radii), axis=-1).min() >= 1.0
 
 
+def test_a_degree_repair_starts_from_the_failed_attempts_resolved_curves() -> None:
+    """Raised to degree 18, the first attempt's resolved curves are where the repair starts: a drone that
+    the first resolution moved off its candidate, and that the repair leaves alone, keeps that curve."""
+    bench = case(167, seed=0, n_drones=25, collision="exp")
+    args = dict(start=bench.start, end=bench.end, limits=bench.limits, collision=bench.collision, seed=0)
+    first = sc.plan_transition(bench.mp1, bench.mp2, repair=False, backend="scp", **args)  # type: ignore[arg-type]
+    assert not first.success and first.report.failure is FailureReason.COLLISION_UNRESOLVED
+    plan = sc.plan_transition(bench.mp1, bench.mp2, **args)  # type: ignore[arg-type]
+    assert plan.success and plan.degree == 18
+    assert [r.split(":")[0] for r in plan.report.repairs] == ["degree 18"]
+    t = np.linspace(plan.start, plan.end, 301)
+    resolved = np.abs(first.evaluate(t) - first.candidate.evaluate(t)).max(axis=(0, 2)) > 1e-3  # type: ignore[union-attr]
+    kept = np.abs(plan.evaluate(t) - first.evaluate(t)).max(axis=(0, 2)) < 1e-9
+    assert np.any(resolved & kept)
+    # From the candidates instead, as an attempt at degree 18 alone, no drone keeps the first attempt's curve.
+    cold = sc.plan_transition(bench.mp1, bench.mp2, degree=18, repair=False, backend="scp", **args)  # type: ignore[arg-type]
+    assert not np.any(resolved & (np.abs(cold.evaluate(t) - first.evaluate(t)).max(axis=(0, 2)) < 1e-9))
+
+
+def test_backend_auto_keeps_ipopt_for_the_last_repair() -> None:
+    """Case 57: without repairs, auto falls back to IPOPT once scp is stuck; with them, its first attempt runs
+    scp alone (which plans it) and IPOPT is never started."""
+    bench = case(57, seed=0, n_drones=25, collision="exp")
+    args = dict(start=bench.start, end=bench.end, limits=bench.limits, collision=bench.collision, seed=0)
+    alone = sc.plan_transition(bench.mp1, bench.mp2, repair=False, **args)  # type: ignore[arg-type]
+    assert alone.report.ipopt_solves >= 1
+    plan = sc.plan_transition(bench.mp1, bench.mp2, **args)  # type: ignore[arg-type]
+    assert plan.success and plan.report.ipopt_solves == 0 and plan.report.backend == "auto"
+
+
 def _viterbi_reference(inside: np.ndarray, node: np.ndarray, to_zero: np.ndarray, t_axis: np.ndarray) -> np.ndarray:
     """Min-plus dynamic programming with the full (L, L) transition matrix, one run at a time."""
     m = t_axis.shape[1]

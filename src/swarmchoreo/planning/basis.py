@@ -196,6 +196,17 @@ def boundary_vector(start_derivs: FloatArray, end_derivs: FloatArray, duration: 
     return np.asarray(np.concatenate([s, e], axis=-1))
 
 
+def elevate(control_points: FloatArray, degree: int) -> FloatArray:
+    """The same curves as control points (..., P+1, 3) of degree ``degree >= P`` (degree elevation: each
+    step's points are convex combinations of the previous ones, so the hull bounds never get looser)."""
+    c = np.asarray(control_points, dtype=float)
+    for p in range(c.shape[-2] - 1, degree):
+        a = (np.arange(1, p + 1) / (p + 1))[:, None]
+        inner = a * c[..., :-1, :] + (1 - a) * c[..., 1:, :]
+        c = np.concatenate([c[..., :1, :], inner, c[..., -1:, :]], axis=-2)
+    return c
+
+
 def control_points_from(d: FloatArray, z: FloatArray, degree: int) -> FloatArray:
     """Control points (N, P+1, 3) from boundary vectors d (N, 3, 10) and free points z (N, 3, P-9)."""
     bd = basis_data(degree)

@@ -15,7 +15,7 @@ from swarmchoreo.core.limits import Ellipsoid, Limits
 from swarmchoreo.core.proof import TrajectoryCheck, ViolationKind
 from swarmchoreo.core.types import FloatArray, IntArray
 from swarmchoreo.planning.assignment import check_assignment, cost_matrix, solve_assignment
-from swarmchoreo.planning.basis import basis_data, boundary_vector, control_points_from
+from swarmchoreo.planning.basis import N_BOUNDARY, basis_data, boundary_vector, control_points_from, elevate
 from swarmchoreo.planning.candidates import candidates, unconstrained_free
 from swarmchoreo.planning.outcome import FailureReason
 from swarmchoreo.planning.resolve import SAMPLE_MARGIN, ResolveProblem, resolve, sample_collisions
@@ -203,7 +203,8 @@ def plan_transition(
     ``backend``: ``"scp"``, ``"ipopt"`` or ``"auto"``. ``assignment``: ``"min-snap"``, ``"euclidean"`` or
     an (N,) permutation. ``seed`` drives the only random choice (drone-order shuffles in repairs).
     ``repair``: when the first attempt fails, try in turn degree + 4, a collision-aware re-assignment (the
-    failing drones' pairings are penalized) and another drone order; for a limits failure, up to
+    failing drones' pairings are penalized), another drone order and (backend ``"auto"``, whose other
+    attempts use scp alone) degree + 4 with IPOPT for the drones scp could not fix; for a limits failure, up to
     ``LIMITS_REASSIGNMENTS`` limits-aware re-assignments (each excludes the pairings at least as fast, on a
     straight line, as the slowest failing one), then degree + 4 from the last of them (and, when it kept the
     limits but not the separation, the collision repairs too). The first verified plan is returned and
@@ -254,12 +255,21 @@ def plan_transition(
             return _failed(ts, te, degree, s_der, e_all, assign, report, times, FailureReason.BOUNDARY_COLLISION,
                            f"drones collide at the {label} of the transition (primitives overlap)", bad)
 
-    def run(a: IntArray, deg: int, order_seed: int | None) -> TransitionPlan:
+    # Backend auto with repairs: scp in every attempt, and IPOPT (for the drones scp could not fix) only in
+    # the last repair. Where scp is stuck IPOPT rarely succeeds: in 14 experiment-radii plans that used it,
+    # 2 of its 17 avoidance solves did, and 15 ran out of iterations after 0.3-0.9 s each (bench/README.md).
+    attempt_backend = "scp" if backend == "auto" and repair else backend
+
+    def run(a: IntArray, deg: int, order_seed: int | None, be: str = attempt_backend,
+            warm: TransitionPlan | None = None) -> TransitionPlan:
         rep = TransitionReport(success=False, backend=backend, assignment_cost=float(cmat[np.arange(n), a].sum()))
         rep.times.update(times)
         options = _Attempt(start=ts, end=te, limits=limits, collision=collision, weights=w, degree=deg,
-                           samples=samples, backend=backend, order_seed=order_seed, executor=executor)
-        return _attempt(s_der, e_all, a, options, rep)
+                           samples=samples, backend=be, order_seed=order_seed, executor=executor)
+        start_free = None
+        if warm is not None:
+            start_free = np.moveaxis(elevate(warm.control_points, deg)[:, N_BOUNDARY : deg + 1 - N_BOUNDARY], 1, 2)
+        return _attempt(s_der, e_all, a, options, rep, start_free)
 
     first = run(assign, degree, None)
     first.report.repairs = list(pre_repairs)
@@ -303,7 +313,12 @@ def plan_transition(
             limits_failure = False  # the limits now hold: repair its collisions
     # Degree + 4 first: on the experiment-radii benchmark it cleared 21 of 23 collision failures, where the
     # collision-aware re-assignment, tried first, had failed in 13 after 3-27 s each (bench/README.md).
-    repairs: list[tuple[str, IntArray, int, int | None]] = [(f"degree {degree + 4}", base, degree + 4, None)]
+    # It starts from the last attempt's resolved trajectories (raised to the higher degree: the same curves,
+    # within the limits) when that attempt got as far as the resolution with these pairings.
+    resolved = last.report.samples > 0 and np.array_equal(last.assignment, base)
+    warm = last if resolved else None
+    repairs: list[tuple[str, IntArray, int, int | None, str, TransitionPlan | None]] = [
+        (f"degree {degree + 4}", base, degree + 4, None, attempt_backend, warm)]
     if not limits_failure:
         involved = list(last.report.drones)
         if involved and isinstance(assignment, str):
@@ -311,13 +326,15 @@ def plan_transition(
             penal[involved, base[involved]] += float(np.max(cmat)) + 1.0
             a2 = solve_assignment(penal)
             if not np.array_equal(a2, base):
-                repairs.append(("collision-aware assignment", a2, degree, None))
+                repairs.append(("collision-aware assignment", a2, degree, None, attempt_backend, None))
     if not limits_failure:
         rng = np.random.default_rng(seed)
-        repairs.append(("drone order", base, degree, int(rng.integers(1 << 31))))
-    for label, a, deg, order_seed in repairs:
+        repairs.append(("drone order", base, degree, int(rng.integers(1 << 31)), attempt_backend, None))
+        if backend == "auto":
+            repairs.append((f"degree {degree + 4} with ipopt", base, degree + 4, None, "auto", warm))
+    for label, a, deg, order_seed, be, warm_plan in repairs:
         t_r = time.perf_counter()
-        plan = tried(label, run(a, deg, order_seed), t_r)
+        plan = tried(label, run(a, deg, order_seed, be, warm_plan), t_r)
         if plan.success:
             return plan
     first.report.repairs = log
@@ -365,9 +382,12 @@ class _Attempt:
 
 
 def _attempt(
-    s_der: FloatArray, e_all: FloatArray, assign: IntArray, opt: _Attempt, report: TransitionReport
+    s_der: FloatArray, e_all: FloatArray, assign: IntArray, opt: _Attempt, report: TransitionReport,
+    start_free: FloatArray | None = None,
 ) -> TransitionPlan:
-    """Candidates, collision resolution with the paper's K doubling, and the certified verification."""
+    """Candidates, collision resolution with the paper's K doubling, and the certified verification.
+    ``start_free`` (N, 3, nf): where the resolution starts (default: the candidates, which stay the cost's
+    reference either way)."""
     times = report.times
     ts, te, limits, degree = opt.start, opt.end, opt.limits, opt.degree
     duration = te - ts
@@ -390,7 +410,8 @@ def _attempt(
         report.drones = tuple(sorted(cand.failed))
         return TransitionPlan(cand_traj, assignment=assign, success=False, report=report, candidate=cand_traj)
     prob = ResolveProblem(
-        d=d, z_cand=cand.free.copy(), z=cand.free.copy(), duration=duration, limits=limits,
+        d=d, z_cand=cand.free.copy(), z=(cand.free if start_free is None else start_free).copy(), duration=duration,
+        limits=limits,
         radii=np.asarray(opt.collision.radii), weights=opt.weights, degree=degree,
     )
     k = opt.samples
