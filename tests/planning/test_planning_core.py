@@ -372,4 +372,7 @@ def test_qp_answers_agree_with_the_interior_point(seed: int) -> None:
     np.testing.assert_allclose(x, x_ref, atol=1e-4)
     bad_g = np.vstack([g, g[:1], -g[:1]])
     bad_lo, bad_hi = np.r_[lo, 1.0, 1.0], np.r_[hi, np.inf, np.inf]  # g0 x >= 1 and -g0 x >= 1
-    assert not solve_qp(hess, grad, bad_g, bad_lo, bad_hi)[0]
+    ok, _, status = solve_qp(hess, grad, bad_g, bad_lo, bad_hi)
+    assert not ok and status.startswith("PIQP")  # DAQP's verdict, confirmed by piqp
+    ok, _, status = solve_qp(hess, grad, bad_g, bad_lo, bad_hi, confirm_infeasible=False)
+    assert not ok and status == "DAQP_INFEASIBLE"  # taken as it is

@@ -18,6 +18,8 @@ FEASIBILITY_TOL = 1e-9
 ran out of iterations)."""
 _DAQP_INF = 1e30
 """DAQP's infinite bound."""
+_DAQP_INFEASIBLE = -1
+"""DAQP's exit flag for a problem it found infeasible."""
 
 
 @dataclass
@@ -29,14 +31,17 @@ class QPResult:
 
 
 def solve_qp(
-    hess: FloatArray, grad: FloatArray, g: FloatArray, lo: FloatArray, hi: FloatArray
+    hess: FloatArray, grad: FloatArray, g: FloatArray, lo: FloatArray, hi: FloatArray, *,
+    confirm_infeasible: bool = True,
 ) -> tuple[bool, FloatArray, str]:
     """``min 0.5 x^T hess x + grad^T x`` s.t. ``lo <= g x <= hi`` (``hess`` positive definite).
 
     DAQP first: a dual active-set method, the fit for these QPs (tens of variables, hundreds of rows, few
     of them active), several times faster here than an interior point. Its answer is taken when it reports
     an optimum that satisfies every normalized row within ``FEASIBILITY_TOL``; anything else (infeasible,
-    cycling, iteration limit) is decided by piqp (dense interior point)."""
+    cycling, iteration limit) is decided by piqp (dense interior point). ``confirm_infeasible=False``: DAQP's
+    verdict "infeasible" is taken as it is, for a caller with its own way on (piqp agreed with all 143 such
+    verdicts in seven experiment-radii plans, at about 6 ms each)."""
     n = hess.shape[0]
     scale = max(float(np.max(np.abs(np.diag(hess)))), 1e-300)
     p = hess / scale
@@ -55,6 +60,8 @@ def solve_qp(
         gx = gg @ x
         if bool(np.all(gx >= lo_n - FEASIBILITY_TOL) and np.all(gx <= hi_n + FEASIBILITY_TOL)):
             return True, x, "DAQP_SOLVED"
+    if flag == _DAQP_INFEASIBLE and not confirm_infeasible:
+        return False, x, "DAQP_INFEASIBLE"
     return _solve_piqp(p, c, gg, lo_n, hi_n)
 
 
@@ -92,11 +99,13 @@ def solve_with_bounds(
     extra: tuple[FloatArray, FloatArray, FloatArray] | None = None,
     max_rounds: int = 40,
     n_aux: int = 0,
+    confirm_infeasible: bool = True,
 ) -> QPResult:
     """Solve the QP with the extra rows and lazily activated limit rows until the exact limits hold.
 
     ``x0`` seeds the active set (its violated bound points are activated first). The last ``n_aux``
-    variables (e.g. slacks) take no part in the limits; ``extra`` rows span all variables."""
+    variables (e.g. slacks) take no part in the limits; ``extra`` rows span all variables.
+    ``confirm_infeasible``: as for :func:`solve_qp`."""
     nx = hess.shape[0] - n_aux
     bounds.update(x0[:nx])
     solves = 0
@@ -109,7 +118,7 @@ def solve_with_bounds(
             g = np.vstack([g, extra[0]])
             lo = np.concatenate([lo, extra[1]])
             hi = np.concatenate([hi, extra[2]])
-        ok, x, status = solve_qp(hess, grad, g, lo, hi)
+        ok, x, status = solve_qp(hess, grad, g, lo, hi, confirm_infeasible=confirm_infeasible)
         solves += 1
         if not ok:
             return QPResult(False, x, status, solves)

@@ -517,7 +517,8 @@ class DroneSolver:
         for _ in range(max_scp):
             for _extra in range(6):
                 rows = self._rows(n, x, cset, others)
-                out = solve_with_bounds(self.hess, grad, bounds, x, extra=rows)
+                # An infeasible QP here has its own way on (the exact-penalty phase, or the best iterate so far).
+                out = solve_with_bounds(self.hess, grad, bounds, x, extra=rows, confirm_infeasible=False)
                 stats.qp_solves += out.solves
                 if not out.ok and best is None and not penalized:
                     # The tangent planes chosen around a colliding iterate can be jointly infeasible:
