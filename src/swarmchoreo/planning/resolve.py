@@ -210,32 +210,62 @@ class SampleBoxes:
 def near_samples(
     pn: FloatArray, others: FloatArray, boxes: SampleBoxes, radius: float | FloatArray, radii: FloatArray,
     exclude: int = -1,
-) -> FloatArray:
+) -> NDArray[np.intp]:
     """(m, k) index pairs, in increasing (m, k) order, where a drone at sample positions ``pn`` (F, 3) comes
     within ``radius`` (ellipsoid units: a scalar, or one per drone (N,)) of drone m at sample k; ``others``
     (N, F, 3) with its ``boxes``; drone ``exclude`` is left out. Only the drones whose boxes come that close,
     and of them the chunks of samples whose boxes do, are measured (exact: a pair farther apart than that on
     one axis is farther apart in the norm), so the cost is that of the close drones at the times they are close."""
-    n_all, f = others.shape[0], pn.shape[0]
-    rad = np.broadcast_to(np.asarray(radius, dtype=float), (n_all,))
+    n_all = others.shape[0]
+    rad = np.ascontiguousarray(np.broadcast_to(np.asarray(radius, dtype=float), (n_all,)))
     reach = float(rad.max()) * radii
     mine = SampleBoxes.of(pn[None])
-    close = np.all((boxes.lo_all <= mine.hi_all + reach) & (boxes.hi_all >= mine.lo_all - reach), axis=1)
-    if 0 <= exclude < n_all:
-        close[exclude] = False
-    cand = np.flatnonzero(close)
-    hit = np.all((boxes.lo[cand] <= mine.hi + reach) & (boxes.hi[cand] >= mine.lo - reach), axis=2)  # (C, chunks)
-    c_idx, chunk = np.nonzero(hit)
-    m = cand[c_idx]
-    k = chunk[:, None] * SAMPLE_CHUNK + np.arange(SAMPLE_CHUNK)[None]  # (P, SAMPLE_CHUNK)
-    valid = k < f
-    k = np.minimum(k, f - 1)
-    sep = np.linalg.norm((pn[k] - others[m[:, None], k]) * (1.0 / radii), axis=-1)
-    p, c = np.nonzero((sep < rad[m][:, None]) & valid)
-    return np.stack([m[p], k[p, c]], axis=1)
+    return _close_samples(np.ascontiguousarray(pn), others, boxes.lo, boxes.hi, boxes.lo_all, boxes.hi_all,
+                          mine.lo[0], mine.hi[0], mine.lo_all[0], mine.hi_all[0], reach, rad, 1.0 / radii, exclude)
 
 
-def _union(*sets: FloatArray) -> FloatArray:
+@njit(cache=True)
+def _close_samples(
+    pn: FloatArray, others: FloatArray, lo: FloatArray, hi: FloatArray, lo_all: FloatArray, hi_all: FloatArray,
+    my_lo: FloatArray, my_hi: FloatArray, my_lo_all: FloatArray, my_hi_all: FloatArray, reach: FloatArray,
+    rad: FloatArray, inv: FloatArray, exclude: int,
+) -> NDArray[np.intp]:
+    """The loop of :func:`near_samples`: drones, then chunks of samples, then samples in increasing order."""
+    n_all, f = others.shape[0], pn.shape[0]
+    out = np.empty((256, 2), dtype=np.intp)
+    count = 0
+    for m in range(n_all):
+        if m == exclude:
+            continue
+        near = True
+        for a in range(3):
+            if lo_all[m, a] > my_hi_all[a] + reach[a] or hi_all[m, a] < my_lo_all[a] - reach[a]:
+                near = False
+        if not near:
+            continue
+        for c in range(lo.shape[1]):
+            hit = True
+            for a in range(3):
+                if lo[m, c, a] > my_hi[c, a] + reach[a] or hi[m, c, a] < my_lo[c, a] - reach[a]:
+                    hit = False
+            if not hit:
+                continue
+            for k in range(c * SAMPLE_CHUNK, min((c + 1) * SAMPLE_CHUNK, f)):
+                d0 = (pn[k, 0] - others[m, k, 0]) * inv[0]
+                d1 = (pn[k, 1] - others[m, k, 1]) * inv[1]
+                d2 = (pn[k, 2] - others[m, k, 2]) * inv[2]
+                if np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) < rad[m]:
+                    if count == out.shape[0]:
+                        grown = np.empty((2 * count, 2), dtype=np.intp)
+                        grown[:count] = out
+                        out = grown
+                    out[count, 0] = m
+                    out[count, 1] = k
+                    count += 1
+    return out[:count].copy()
+
+
+def _union(*sets: NDArray[np.intp]) -> NDArray[np.intp]:
     """The distinct (m, k) rows of the (C, 2) integer index arrays ``sets``, in increasing (m, k) order (as
     ``np.unique(..., axis=0)``, which sorts rows as records and costs several times more)."""
     both = np.concatenate(sets)
@@ -368,7 +398,7 @@ class DroneSolver:
         return float(0.5 * dx @ self.hess @ dx)
 
     def _rows(
-        self, n: int, x: FloatArray, pairs: FloatArray, others: FloatArray
+        self, n: int, x: FloatArray, pairs: NDArray[np.intp], others: FloatArray
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Half-space rows for the constraint set ``pairs`` = (m_index_into_others, k) (C, 2)."""
         nf = self.nf
@@ -457,7 +487,7 @@ class DroneSolver:
         out[inside_k] = lat[choice[inside_k]]
         return out
 
-    def _near(self, pn: FloatArray, others: FloatArray, radius: float | FloatArray) -> FloatArray:
+    def _near(self, pn: FloatArray, others: FloatArray, radius: float | FloatArray) -> NDArray[np.intp]:
         """(m, k) index pairs where drone n at ``pn`` (F-1, 3) is within ``radius`` (scalar or per drone
         (N,)) of drone m (``others[m]``, m != n) at sample k (:func:`near_samples`)."""
         return near_samples(pn, others, self._box, radius, self.prob.radii, self._self)
@@ -550,7 +580,7 @@ class DroneSolver:
         return best
 
     def _penalty_phase(
-        self, n: int, x: FloatArray, grad: FloatArray, others: FloatArray, bounds: LinearBounds, cset: FloatArray,
+        self, n: int, x: FloatArray, grad: FloatArray, others: FloatArray, bounds: LinearBounds, cset: NDArray[np.intp],
         stats: ResolveStats, rounds: int = 12,
     ) -> FloatArray | None:
         """l-infinity exact-penalty SCP: one slack s >= 0 relaxes every collision row (cost rho s), so each QP is
