@@ -221,48 +221,51 @@ def near_samples(
     reach = float(rad.max()) * radii
     mine = SampleBoxes.of(pn[None])
     return _close_samples(np.ascontiguousarray(pn), others, boxes.lo, boxes.hi, boxes.lo_all, boxes.hi_all,
-                          mine.lo[0], mine.hi[0], mine.lo_all[0], mine.hi_all[0], reach, rad, 1.0 / radii, exclude)
+                          mine.lo[0], mine.hi[0], mine.lo_all[0], mine.hi_all[0], reach, rad, 1.0 / radii, exclude,
+                          SAMPLE_CHUNK)
 
 
 @njit(cache=True)
 def _close_samples(
     pn: FloatArray, others: FloatArray, lo: FloatArray, hi: FloatArray, lo_all: FloatArray, hi_all: FloatArray,
     my_lo: FloatArray, my_hi: FloatArray, my_lo_all: FloatArray, my_hi_all: FloatArray, reach: FloatArray,
-    rad: FloatArray, inv: FloatArray, exclude: int,
+    rad: FloatArray, inv: FloatArray, exclude: int, chunk: int,
 ) -> NDArray[np.intp]:
-    """The loop of :func:`near_samples`: drones, then chunks of samples, then samples in increasing order."""
+    """The loop of :func:`near_samples`: drones, then chunks of ``chunk`` samples, then samples, in increasing
+    order; run twice, to count and then to fill."""
     n_all, f = others.shape[0], pn.shape[0]
-    out = np.empty((256, 2), dtype=np.intp)
+    out = np.empty((0, 2), dtype=np.intp)
     count = 0
-    for m in range(n_all):
-        if m == exclude:
-            continue
-        near = True
-        for a in range(3):
-            if lo_all[m, a] > my_hi_all[a] + reach[a] or hi_all[m, a] < my_lo_all[a] - reach[a]:
-                near = False
-        if not near:
-            continue
-        for c in range(lo.shape[1]):
-            hit = True
-            for a in range(3):
-                if lo[m, c, a] > my_hi[c, a] + reach[a] or hi[m, c, a] < my_lo[c, a] - reach[a]:
-                    hit = False
-            if not hit:
+    for fill in (False, True):
+        if fill:
+            out = np.empty((count, 2), dtype=np.intp)
+        count = 0
+        for m in range(n_all):
+            if m == exclude:
                 continue
-            for k in range(c * SAMPLE_CHUNK, min((c + 1) * SAMPLE_CHUNK, f)):
-                d0 = (pn[k, 0] - others[m, k, 0]) * inv[0]
-                d1 = (pn[k, 1] - others[m, k, 1]) * inv[1]
-                d2 = (pn[k, 2] - others[m, k, 2]) * inv[2]
-                if np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) < rad[m]:
-                    if count == out.shape[0]:
-                        grown = np.empty((2 * count, 2), dtype=np.intp)
-                        grown[:count] = out
-                        out = grown
-                    out[count, 0] = m
-                    out[count, 1] = k
-                    count += 1
-    return out[:count].copy()
+            near = True
+            for a in range(3):
+                if lo_all[m, a] > my_hi_all[a] + reach[a] or hi_all[m, a] < my_lo_all[a] - reach[a]:
+                    near = False
+            if not near:
+                continue
+            for c in range(lo.shape[1]):
+                hit = True
+                for a in range(3):
+                    if lo[m, c, a] > my_hi[c, a] + reach[a] or hi[m, c, a] < my_lo[c, a] - reach[a]:
+                        hit = False
+                if not hit:
+                    continue
+                for k in range(c * chunk, min((c + 1) * chunk, f)):
+                    d0 = (pn[k, 0] - others[m, k, 0]) * inv[0]
+                    d1 = (pn[k, 1] - others[m, k, 1]) * inv[1]
+                    d2 = (pn[k, 2] - others[m, k, 2]) * inv[2]
+                    if np.sqrt(d0 * d0 + d1 * d1 + d2 * d2) < rad[m]:
+                        if fill:
+                            out[count, 0] = m
+                            out[count, 1] = k
+                        count += 1
+    return out
 
 
 def _union(*sets: NDArray[np.intp]) -> NDArray[np.intp]:
@@ -308,6 +311,52 @@ def _min_plus_first_axis(c: FloatArray, t: FloatArray, out: FloatArray, back: ND
                         arg = p
                 out[a, b, q] = best
                 back[a, b, q] = arg
+
+
+@njit(cache=True)
+def _node_costs(
+    y: FloatArray, marg: FloatArray, row_slot: NDArray[np.intp], pos: FloatArray, lower: FloatArray,
+    upper: FloatArray, radii: FloatArray, inv: FloatArray, move: FloatArray, big: float, steps: FloatArray,
+) -> FloatArray:
+    """Viterbi node costs (S, L) of :meth:`DroneSolver._targets`: ``move + big * shortfall`` per run sample
+    and lattice point. Row r (a sample inside the ellipsoid of one other drone: scaled offset ``y[r]``,
+    margin ``marg[r]``, at run sample ``row_slot[r]``) falls short by ``max(marg - ||y + g||, 0)`` at
+    lattice point g; only the points within the margin of ``-y`` on every axis can (with the lattice step
+    0.8 and margins <= SAMPLE_MARGIN, at most 3 steps per axis: 27 of the 343). A target outside the
+    flight box falls short by its distance to the box per axis (scaled), at run sample s at ``pos[s]`` (m).
+    ``steps``: the lattice's per-axis steps (:data:`_STEPS`). Sums in the order of the bincount it replaced."""
+    m = steps.shape[0]
+    s0 = steps[0]
+    step = steps[1] - steps[0]
+    n_s = pos.shape[0]
+    short = np.zeros((n_s, m * m * m))
+    for r in range(y.shape[0]):
+        f0 = int(np.ceil((-y[r, 0] - marg[r] - s0) / step - 1e-9))
+        f1 = int(np.ceil((-y[r, 1] - marg[r] - s0) / step - 1e-9))
+        f2 = int(np.ceil((-y[r, 2] - marg[r] - s0) / step - 1e-9))
+        for i0 in range(f0, f0 + 3):
+            for i1 in range(f1, f1 + 3):
+                for i2 in range(f2, f2 + 3):
+                    if i0 < 0 or i0 >= m or i1 < 0 or i1 >= m or i2 < 0 or i2 >= m:
+                        continue
+                    d0 = y[r, 0] + steps[i0]
+                    d1 = y[r, 1] + steps[i1]
+                    d2 = y[r, 2] + steps[i2]
+                    gap = max(marg[r] - np.sqrt(d0 * d0 + d1 * d1 + d2 * d2), 0.0)
+                    short[row_slot[r], (i0 * m + i1) * m + i2] += gap
+    box = np.empty((3, m))
+    node = np.empty((n_s, m * m * m))
+    for s in range(n_s):
+        for a in range(3):
+            for j in range(m):
+                q = pos[s, a] + steps[j] * radii[a]
+                box[a, j] = (max(lower[a] - q, 0.0) + max(q - upper[a], 0.0)) * inv[a]
+        for p0 in range(m):
+            for p1 in range(m):
+                for p2 in range(m):
+                    flat = (p0 * m + p1) * m + p2
+                    node[s, flat] = move[flat] + big * (short[s, flat] + ((box[0, p0] + box[1, p1]) + box[2, p2]))
+    return node
 
 
 @njit(cache=True)
@@ -451,40 +500,18 @@ class DroneSolver:
         inside_k[k_i[np.linalg.norm(y, axis=1) < marg]] = True
         if not np.any(inside_k):
             return out
-        lat = _LATTICE  # (L, 3)
-        w = self.cost_scale
         # Node costs are needed at the samples inside some ellipsoid only (the runs): the feasibility
-        # penalty per (sample, lattice point) is the total shortfall below the margin.
-        rows = np.flatnonzero(inside_k[k_i])
+        # penalty per (sample, lattice point) is the total shortfall below the margin, plus the same for
+        # targets outside the flight box.
         samples = np.flatnonzero(inside_k)
         slot = np.full(f, -1, dtype=np.intp)
         slot[samples] = np.arange(samples.size)
-        # Only lattice points within the margin of -y on every axis can fall short: with the lattice step
-        # 0.8 and margins <= SAMPLE_MARGIN that is at most 3 steps per axis (27 of the 343 points per row).
-        step = float(_STEPS[1] - _STEPS[0])
-        m = _STEPS.size
-        yr, mr = y[rows], marg[rows]
-        first = np.ceil((-yr - mr[:, None] - _STEPS[0]) / step - 1e-9).astype(np.intp)  # (R, 3)
-        idx = first[:, None, :] + _OFFSETS[None]  # (R, 27, 3)
-        valid = np.all((idx >= 0) & (idx < m), axis=-1)
-        idx = np.clip(idx, 0, m - 1)
-        sep = np.linalg.norm(yr[:, None, :] + _STEPS[idx], axis=-1)
-        gap = np.where(valid, np.maximum(mr[:, None] - sep, 0.0), 0.0)
-        flat = (idx[..., 0] * m + idx[..., 1]) * m + idx[..., 2]
-        cell = slot[k_i[rows]][:, None] * lat.shape[0] + flat
-        short = np.bincount(cell.ravel(), weights=gap.ravel(), minlength=samples.size * lat.shape[0]).astype(float)
-        short = short.reshape(samples.size, lat.shape[0])
-        # Targets outside the flight box are penalized the same way (in scaled units), computed per axis
-        # (the lattice is a product of per-axis steps) as (S, 3, m) shortfalls and summed over the axes.
+        rows = np.flatnonzero(inside_k[k_i])
         lim = self.prob.limits
-        q = pn[samples, :, None] + (_STEPS[None, :] * self.prob.radii[:, None])[None]  # (S, 3, m) metres
-        box = (np.maximum(lim.lower[:, None] - q, 0.0) + np.maximum(q - lim.upper[:, None], 0.0)) * self.inv[:, None]
-        short += (box[:, 0, :, None, None] + box[:, 1, None, :, None] + box[:, 2, None, None, :]).reshape(
-            samples.size, -1)
-        big = 1e3 * float(np.max(w))
-        node = self._move[None, :] + big * short
+        node = _node_costs(y[rows], marg[rows], slot[k_i[rows]], pn[samples], lim.lower, lim.upper, self.prob.radii,
+                           self.inv, self._move, 1e3 * float(np.max(self.cost_scale)), _STEPS)
         choice = _viterbi(inside_k, slot, node, self._to_zero, self._t_axis)
-        out[inside_k] = lat[choice[inside_k]]
+        out[inside_k] = _LATTICE[choice[inside_k]]
         return out
 
     def _near(self, pn: FloatArray, others: FloatArray, radius: float | FloatArray) -> NDArray[np.intp]:
