@@ -201,11 +201,18 @@ class LinearBounds:
         self.tilt_points = np.zeros(n_pts[2], dtype=bool)
         self.floor = np.zeros(n_pts[2], dtype=bool)
         self._rows: tuple[FloatArray, FloatArray, FloatArray] | None = None  # rows() until update() adds one
+        # The rows per kind (box, velocity facets, acceleration facets, tilt, floor), each built again only
+        # after update() added one of its kind; and the bound points of the last x.
+        self._blocks: dict[str, tuple[FloatArray, FloatArray, FloatArray] | None] = dict.fromkeys(_KINDS)
+        self._points: tuple[bytes, list[FloatArray]] | None = None
         self.movable = [np.abs(self.lin[k]).max(axis=1) >= 1e-12 for k in range(3)]  # bound points x can move
 
     def points(self, x: FloatArray) -> list[FloatArray]:
-        z = x.reshape(3, self.nf)
-        return [self.base[k] + self.lin[k] @ z.T for k in range(3)]
+        key = np.ascontiguousarray(x).tobytes()
+        if self._points is None or self._points[0] != key:
+            z = x.reshape(3, self.nf)
+            self._points = (key, [self.base[k] + self.lin[k] @ z.T for k in range(3)])
+        return self._points[1]
 
     def fixed_violation(self) -> str | None:
         """A limit violated by bound points that no free variable can move (the boundary states), else None."""
@@ -234,24 +241,26 @@ class LinearBounds:
         pts = self.points(x)
         box_bad = np.any(pts[0] < lim.lower - 1e-9, axis=1) | np.any(pts[0] > lim.upper + 1e-9, axis=1)
         box_bad &= self.movable[0]
-        added = bool(np.any(box_bad & ~self.box))
+        new = {"box": bool(np.any(box_bad & ~self.box))}
         self.box |= box_bad
-        for k, vmax in ((1, lim.max_velocity), (2, lim.max_acceleration)):
+        for k, vmax, kind in ((1, lim.max_velocity, "velocity"), (2, lim.max_acceleration, "acceleration")):
             bad = np.flatnonzero((np.linalg.norm(pts[k], axis=1) > vmax * (1 + _TOL)) & self.movable[k])
             if bad.size:
                 excess = pts[k][bad] @ self.normals.T - self.offsets * vmax * (1 - _MARGIN)  # (B, facets)
-                added |= _activate(self.facets[k], self.facet_points[k], bad, excess, 6)
+                new[kind] = _activate(self.facets[k], self.facet_points[k], bad, excess, 6)
         if lim.max_tilt_deg is not None:
             rows, h = tilt_pyramid(lim.max_tilt_deg)
             bad = np.flatnonzero((tilt_excess(pts[2], lim) > _TOL) & self.movable[2])
             if bad.size:
-                added |= _activate(self.tilt, self.tilt_points, bad, pts[2][bad] @ rows.T - h * (1 - _MARGIN), 4)
+                new["tilt"] = _activate(self.tilt, self.tilt_points, bad, pts[2][bad] @ rows.T - h * (1 - _MARGIN), 4)
         low = (thrust_deficit(pts[2]) > _TOL) & self.movable[2]
-        added |= bool(np.any(low & ~self.floor))
+        new["floor"] = bool(np.any(low & ~self.floor))
         self.floor |= low
-        if added:
-            self._rows = None
-        return added
+        for kind, changed in new.items():
+            if changed:
+                self._blocks[kind] = None
+                self._rows = None
+        return any(new.values())
 
     def satisfied(self, x: FloatArray) -> bool:
         lim = self.limits
@@ -276,42 +285,56 @@ class LinearBounds:
         return self._rows
 
     def _build_rows(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        parts = []
+        for kind in _KINDS:
+            block = self._blocks[kind]
+            if block is None:
+                block = self._blocks[kind] = self._build_block(kind)
+            parts.append(block)
+        return (np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts]),
+                np.concatenate([p[2] for p in parts]))
+
+    def _build_block(self, kind: str) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The active rows of one kind of :data:`_KINDS`, in the order :meth:`rows` gives."""
         nf = self.nf
         lim = self.limits
-        g_parts: list[FloatArray] = []
-        lo_parts: list[FloatArray] = []
-        hi_parts: list[FloatArray] = []
-        box = np.flatnonzero(self.box)
-        if box.size:
+        empty = (np.zeros((0, 3 * nf)), np.zeros(0), np.zeros(0))
+        if kind == "box":
+            box = np.flatnonzero(self.box)
+            if not box.size:
+                return empty
             eye = np.eye(3)
-            g_parts.append(np.einsum("ab,rf->rabf", eye, self.lin[0][box]).reshape(-1, 3 * nf))
-            lo_parts.append((lim.lower[None, :] + _MARGIN - self.base[0][box]).reshape(-1))
-            hi_parts.append((lim.upper[None, :] - _MARGIN - self.base[0][box]).reshape(-1))
+            return (np.einsum("ab,rf->rabf", eye, self.lin[0][box]).reshape(-1, 3 * nf),
+                    (lim.lower[None, :] + _MARGIN - self.base[0][box]).reshape(-1),
+                    (lim.upper[None, :] - _MARGIN - self.base[0][box]).reshape(-1))
+        if kind == "floor":
+            floor = np.flatnonzero(self.floor)
+            if not floor.size:
+                return empty
+            return (np.concatenate([np.zeros((floor.size, 2 * nf)), self.lin[2][floor]], axis=1),
+                    THRUST_FLOOR - GRAVITY + _MARGIN - self.base[2][floor, 2], np.full(floor.size, np.inf))
+        if kind == "tilt":
+            if lim.max_tilt_deg is None:
+                return empty
+            k, on, points = 2, self.tilt, self.tilt_points
+            normals, h0 = tilt_pyramid(lim.max_tilt_deg)
+            h = np.full(normals.shape[0], h0 * (1 - _MARGIN))
+        else:
+            k = 1 if kind == "velocity" else 2
+            on, points, normals = self.facets[k], self.facet_points[k], self.normals
+            h = self.offsets * (lim.max_velocity if k == 1 else lim.max_acceleration) * (1 - _MARGIN)
+        have = np.flatnonzero(points)
+        if not have.size:
+            return empty
+        r_sub, f_idx = np.nonzero(on[have])  # bound point, then facet
+        r_idx = have[r_sub]
+        return (np.einsum("ca,cf->caf", normals[f_idx], self.lin[k][r_idx]).reshape(-1, 3 * nf),
+                np.full(r_idx.size, -np.inf),
+                h[f_idx] - np.einsum("ca,ca->c", normals[f_idx], self.base[k][r_idx]))
 
-        def facet_rows(k: int, on: NDArray[np.bool_], points: NDArray[np.bool_], normals: FloatArray,
-                       h: FloatArray) -> None:
-            have = np.flatnonzero(points)
-            if not have.size:
-                return
-            r_sub, f_idx = np.nonzero(on[have])  # bound point, then facet
-            r_idx = have[r_sub]
-            g_parts.append(np.einsum("ca,cf->caf", normals[f_idx], self.lin[k][r_idx]).reshape(-1, 3 * nf))
-            hi_parts.append(h[f_idx] - np.einsum("ca,ca->c", normals[f_idx], self.base[k][r_idx]))
-            lo_parts.append(np.full(r_idx.size, -np.inf))
 
-        for k, vmax in ((1, lim.max_velocity), (2, lim.max_acceleration)):
-            facet_rows(k, self.facets[k], self.facet_points[k], self.normals, self.offsets * vmax * (1 - _MARGIN))
-        if lim.max_tilt_deg is not None:
-            rows, h = tilt_pyramid(lim.max_tilt_deg)
-            facet_rows(2, self.tilt, self.tilt_points, rows, np.full(rows.shape[0], h * (1 - _MARGIN)))
-        floor = np.flatnonzero(self.floor)
-        if floor.size:
-            g_parts.append(np.concatenate([np.zeros((floor.size, 2 * nf)), self.lin[2][floor]], axis=1))
-            lo_parts.append(THRUST_FLOOR - GRAVITY + _MARGIN - self.base[2][floor, 2])
-            hi_parts.append(np.full(floor.size, np.inf))
-        if not g_parts:
-            return np.zeros((0, 3 * nf)), np.zeros(0), np.zeros(0)
-        return np.concatenate(g_parts), np.concatenate(lo_parts), np.concatenate(hi_parts)
+_KINDS = ("box", "velocity", "acceleration", "tilt", "floor")
+"""The kinds of limit rows, in the order of :meth:`LinearBounds.rows`."""
 
 
 def _activate(
