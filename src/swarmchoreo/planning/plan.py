@@ -202,9 +202,10 @@ def plan_transition(
     single piece per axis; ``samples``: initial K (doubled when a collision hides between samples).
     ``backend``: ``"scp"``, ``"ipopt"`` or ``"auto"``. ``assignment``: ``"min-snap"``, ``"euclidean"`` or
     an (N,) permutation. ``seed`` drives the only random choice (drone-order shuffles in repairs).
-    ``repair``: when the first attempt fails, try in turn degree + 4, a collision-aware re-assignment (the
-    failing drones' pairings are penalized), another drone order and (backend ``"auto"``, whose other
-    attempts use scp alone) degree + 4 with IPOPT for the drones scp could not fix; for a limits failure, up to
+    ``repair``: when the first attempt fails, try in turn degree + 4 (starting from the first attempt's
+    resolved curves, raised to that degree), a collision-aware re-assignment (the failing drones' pairings
+    are penalized), another drone order and (backend ``"auto"``, whose other attempts use scp alone)
+    degree + 4 with IPOPT for the drones scp could not fix; for a limits failure, up to
     ``LIMITS_REASSIGNMENTS`` limits-aware re-assignments (each excludes the pairings at least as fast, on a
     straight line, as the slowest failing one), then degree + 4 from the last of them (and, when it kept the
     limits but not the separation, the collision repairs too). The first verified plan is returned and
@@ -314,8 +315,10 @@ def plan_transition(
     # Degree + 4 first: on the experiment-radii benchmark it cleared 21 of 23 collision failures, where the
     # collision-aware re-assignment, tried first, had failed in 13 after 3-27 s each (bench/README.md).
     # It starts from the last attempt's resolved trajectories (raised to the higher degree: the same curves,
-    # within the limits) when that attempt got as far as the resolution with these pairings.
-    resolved = last.report.samples > 0 and np.array_equal(last.assignment, base)
+    # within the limits) when that attempt, with these pairings, failed only for collisions left: curves
+    # that the verification refuted otherwise (a thrust bound that the QPs do not hold, say) would keep
+    # their fault where the resolution does not touch them.
+    resolved = last.report.failure is FailureReason.COLLISION_UNRESOLVED and np.array_equal(last.assignment, base)
     warm = last if resolved else None
     repairs: list[tuple[str, IntArray, int, int | None, str, TransitionPlan | None]] = [
         (f"degree {degree + 4}", base, degree + 4, None, attempt_backend, warm)]
