@@ -284,7 +284,6 @@ _STEPS = np.array([-2.4, -1.6, -0.8, 0.0, 0.8, 1.6, 2.4])
 _LATTICE = np.stack(np.meshgrid(_STEPS, _STEPS, _STEPS, indexing="ij"), axis=-1).reshape(-1, 3)
 """Candidate target displacements in ellipsoid-scaled units (343 points)."""
 _M = _STEPS.size
-_OFFSETS = np.stack(np.meshgrid(*(np.arange(3),) * 3, indexing="ij"), axis=-1).reshape(-1, 3)
 
 
 def move_sq(lat: FloatArray, w: FloatArray) -> FloatArray:
