@@ -276,6 +276,31 @@ def test_limit_rows_cut_off_a_violating_iterate_and_keep_a_well_feasible_one() -
         assert not bounds.update(wild)  # nothing left to add for it
 
 
+def test_compiled_limit_checks_are_the_exact_limits() -> None:
+    """The bound points that ``LinearBounds.update`` finds violated are those the exact formulas say."""
+    from swarmchoreo.planning.bounds import _TOL, _violated, thrust_deficit, tilt_excess
+
+    lim = sc.Limits(box_min=(-3, -3, 0), box_max=(3, 3, 3), max_velocity=2.0, max_acceleration=12.0, max_tilt_deg=30)
+    rng = np.random.default_rng(5)
+    pos, vel = rng.uniform(-4, 4, (200, 3)), rng.normal(scale=1.3, size=(200, 3))
+    acc = rng.normal(scale=6, size=(200, 3))
+    vel[:20] *= 2.0 / np.linalg.norm(vel[:20], axis=1, keepdims=True)  # on the sphere, within rounding
+    acc[:20, 2] = -9.81 + 2 * 0.05 * 9.81  # at the thrust floor
+    movable = [rng.random(200) < 0.9 for _ in range(3)]
+    tan = float(np.tan(np.radians(30)))
+    box, v, a, tilt, low = _violated(pos, vel, acc, lim.lower, lim.upper, 2.0 * (1 + _TOL), 12.0 * (1 + _TOL), tan,
+                                     *movable)
+    outside = np.any(pos < lim.lower - 1e-9, axis=1) | np.any(pos > lim.upper + 1e-9, axis=1)
+    np.testing.assert_array_equal(box, outside & movable[0])
+    np.testing.assert_array_equal(v, (np.linalg.norm(vel, axis=1) > 2.0 * (1 + _TOL)) & movable[1])
+    np.testing.assert_array_equal(a, (np.linalg.norm(acc, axis=1) > 12.0 * (1 + _TOL)) & movable[2])
+    np.testing.assert_array_equal(tilt, (tilt_excess(acc, lim) > _TOL) & movable[2])
+    np.testing.assert_array_equal(low, (thrust_deficit(acc) > _TOL) & movable[2])
+    assert box.any() and v.any() and a.any() and tilt.any() and low.any()
+    no_tilt = _violated(pos, vel, acc, lim.lower, lim.upper, 2.0, 12.0, -1.0, *movable)[3]
+    assert not no_tilt.any()  # no tilt limit: nothing to constrain
+
+
 def test_subdivision_with_breakpoints_reproduces_curve() -> None:
     rng = np.random.default_rng(3)
     c = rng.normal(size=15)

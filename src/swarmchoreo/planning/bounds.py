@@ -33,6 +33,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 from scipy.spatial import ConvexHull
 
@@ -201,6 +202,7 @@ class LinearBounds:
         self.tilt_points = np.zeros(n_pts[2], dtype=bool)
         self.floor = np.zeros(n_pts[2], dtype=bool)
         self._rows: tuple[FloatArray, FloatArray, FloatArray] | None = None  # rows() until update() adds one
+        self._unit: tuple[int, tuple[FloatArray, FloatArray, FloatArray]] | None = None  # unit_rows(), likewise
         # The rows per kind (box, velocity facets, acceleration facets, tilt, floor), each built again only
         # after update() added one of its kind; and the bound points of the last x.
         self._blocks: dict[str, tuple[FloatArray, FloatArray, FloatArray] | None] = dict.fromkeys(_KINDS)
@@ -239,27 +241,30 @@ class LinearBounds:
         A norm or tilt violation activates the (up to 6, resp. 4) facets that the point violates most."""
         lim = self.limits
         pts = self.points(x)
-        box_bad = np.any(pts[0] < lim.lower - 1e-9, axis=1) | np.any(pts[0] > lim.upper + 1e-9, axis=1)
-        box_bad &= self.movable[0]
+        tilt = -1.0 if lim.max_tilt_deg is None else float(np.tan(np.radians(lim.max_tilt_deg)))
+        box_bad, v_bad, a_bad, tilt_bad, low = _violated(
+            pts[0], pts[1], pts[2], lim.lower, lim.upper, lim.max_velocity * (1 + _TOL),
+            lim.max_acceleration * (1 + _TOL), tilt, self.movable[0], self.movable[1], self.movable[2])
         new = {"box": bool(np.any(box_bad & ~self.box))}
         self.box |= box_bad
-        for k, vmax, kind in ((1, lim.max_velocity, "velocity"), (2, lim.max_acceleration, "acceleration")):
-            bad = np.flatnonzero((np.linalg.norm(pts[k], axis=1) > vmax * (1 + _TOL)) & self.movable[k])
+        for k, vmax, kind, mask in ((1, lim.max_velocity, "velocity", v_bad),
+                                    (2, lim.max_acceleration, "acceleration", a_bad)):
+            bad = np.flatnonzero(mask)
             if bad.size:
                 excess = pts[k][bad] @ self.normals.T - self.offsets * vmax * (1 - _MARGIN)  # (B, facets)
                 new[kind] = _activate(self.facets[k], self.facet_points[k], bad, excess, 6)
         if lim.max_tilt_deg is not None:
             rows, h = tilt_pyramid(lim.max_tilt_deg)
-            bad = np.flatnonzero((tilt_excess(pts[2], lim) > _TOL) & self.movable[2])
+            bad = np.flatnonzero(tilt_bad)
             if bad.size:
                 new["tilt"] = _activate(self.tilt, self.tilt_points, bad, pts[2][bad] @ rows.T - h * (1 - _MARGIN), 4)
-        low = (thrust_deficit(pts[2]) > _TOL) & self.movable[2]
         new["floor"] = bool(np.any(low & ~self.floor))
         self.floor |= low
         for kind, changed in new.items():
             if changed:
                 self._blocks[kind] = None
                 self._rows = None
+                self._unit = None
         return any(new.values())
 
     def satisfied(self, x: FloatArray) -> bool:
@@ -283,6 +288,16 @@ class LinearBounds:
         if self._rows is None:
             self._rows = self._build_rows()
         return self._rows
+
+    def unit_rows(self, n_aux: int = 0) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """:meth:`rows` as the QPs take them: ``n_aux`` zero columns appended, each row scaled to unit norm
+        (:func:`unit_rows`). Built again only after :meth:`update` added a row."""
+        if self._unit is None or self._unit[0] != n_aux:
+            g, lo, hi = self.rows()
+            if n_aux:
+                g = np.hstack([g, np.zeros((g.shape[0], n_aux))])
+            self._unit = (n_aux, unit_rows(g, lo, hi))
+        return self._unit[1]
 
     def _build_rows(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         parts = []
@@ -333,8 +348,47 @@ class LinearBounds:
                 h[f_idx] - np.einsum("ca,ca->c", normals[f_idx], self.base[k][r_idx]))
 
 
+def unit_rows(g: FloatArray, lo: FloatArray, hi: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Rows ``lo <= g x <= hi`` scaled to unit norm: better conditioned, the same feasible set (row by
+    row, so rows scaled apart and stacked are the rows of the stack scaled)."""
+    nrm = np.maximum(np.linalg.norm(g, axis=1), 1e-300)
+    return g / nrm[:, None], lo / nrm, hi / nrm
+
+
 _KINDS = ("box", "velocity", "acceleration", "tilt", "floor")
 """The kinds of limit rows, in the order of :meth:`LinearBounds.rows`."""
+
+
+@njit(cache=True)
+def _violated(
+    pos: FloatArray, vel: FloatArray, acc: FloatArray, lower: FloatArray, upper: FloatArray, vmax: float,
+    amax: float, tilt: float, mov_p: NDArray[np.bool_], mov_v: NDArray[np.bool_], mov_a: NDArray[np.bool_],
+) -> tuple[NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_], NDArray[np.bool_]]:
+    """The movable bound points that :meth:`LinearBounds.update` constrains: outside the box (position),
+    above ``vmax`` / ``amax`` in norm (already widened by the tolerance), beyond the tilt (``tilt`` =
+    tan(max tilt), negative without a limit: no point) and below the thrust floor (acceleration), as
+    masks; the same tests, in the same floating-point order, as :func:`tilt_excess` etc."""
+    box = np.zeros(pos.shape[0], dtype=np.bool_)
+    for r in range(pos.shape[0]):
+        if mov_p[r]:
+            for a in range(3):
+                if pos[r, a] < lower[a] - 1e-9 or pos[r, a] > upper[a] + 1e-9:
+                    box[r] = True
+    v_bad = np.zeros(vel.shape[0], dtype=np.bool_)
+    for r in range(vel.shape[0]):
+        v_bad[r] = mov_v[r] and np.sqrt(vel[r, 0] * vel[r, 0] + vel[r, 1] * vel[r, 1] + vel[r, 2] * vel[r, 2]) > vmax
+    n_a = acc.shape[0]
+    a_bad = np.zeros(n_a, dtype=np.bool_)
+    tilt_bad = np.zeros(n_a, dtype=np.bool_)
+    low = np.zeros(n_a, dtype=np.bool_)
+    for r in range(n_a):
+        if not mov_a[r]:
+            continue
+        a_bad[r] = np.sqrt(acc[r, 0] * acc[r, 0] + acc[r, 1] * acc[r, 1] + acc[r, 2] * acc[r, 2]) > amax
+        if tilt >= 0.0:
+            tilt_bad[r] = np.hypot(acc[r, 0], acc[r, 1]) - tilt * (GRAVITY + acc[r, 2]) > _TOL
+        low[r] = THRUST_FLOOR - GRAVITY - acc[r, 2] > _TOL
+    return box, v_bad, a_bad, tilt_bad, low
 
 
 def _activate(

@@ -9,7 +9,7 @@ import numpy as np
 import piqp
 
 from swarmchoreo.core.types import FloatArray
-from swarmchoreo.planning.bounds import LinearBounds
+from swarmchoreo.planning.bounds import LinearBounds, unit_rows
 
 MAX_ITER = 250
 """Interior-point iterations of a first attempt (a well-posed limits QP takes 10-30)."""
@@ -42,15 +42,23 @@ def solve_qp(
     cycling, iteration limit) is decided by piqp (dense interior point). ``confirm_infeasible=False``: DAQP's
     verdict "infeasible" is taken as it is, for a caller with its own way on (piqp agreed with all 143 such
     verdicts in seven experiment-radii plans, at about 6 ms each)."""
-    n = hess.shape[0]
-    scale = max(float(np.max(np.abs(np.diag(hess)))), 1e-300)
-    p = hess / scale
-    c = grad / scale
+    p, c = _scaled(hess, grad)
     if not g.shape[0]:
         return _solve_piqp(p, c, g, lo, hi)
-    # Normalize rows: better conditioned, same feasible set.
-    nrm = np.maximum(np.linalg.norm(g, axis=1), 1e-300)
-    gg, lo_n, hi_n = g / nrm[:, None], lo / nrm, hi / nrm
+    return _solve_unit(p, c, *unit_rows(g, lo, hi), confirm_infeasible=confirm_infeasible)
+
+
+def _scaled(hess: FloatArray, grad: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """The objective divided by the largest diagonal entry of ``hess``."""
+    scale = max(float(np.max(np.abs(np.diag(hess)))), 1e-300)
+    return hess / scale, grad / scale
+
+
+def _solve_unit(
+    p: FloatArray, c: FloatArray, gg: FloatArray, lo_n: FloatArray, hi_n: FloatArray, *, confirm_infeasible: bool
+) -> tuple[bool, FloatArray, str]:
+    """:func:`solve_qp` of a scaled objective and unit rows (at least one)."""
+    n = p.shape[0]
     x, _fval, flag, _info = daqp.solve(
         np.ascontiguousarray(p), np.ascontiguousarray(c), np.ascontiguousarray(gg),
         np.minimum(hi_n, _DAQP_INF), np.maximum(lo_n, -_DAQP_INF), primal_tol=FEASIBILITY_TOL * 1e-1,
@@ -110,15 +118,19 @@ def solve_with_bounds(
     bounds.update(x0[:nx])
     solves = 0
     x = x0
+    p, c = _scaled(hess, grad)
+    # The extra rows once, the limit rows as often as they change, scaled to unit norm (as solve_qp would).
+    more = unit_rows(*extra) if extra is not None and extra[0].shape[0] else None
     for _ in range(max_rounds):
-        g, lo, hi = bounds.rows()
-        if n_aux:
-            g = np.hstack([g, np.zeros((g.shape[0], n_aux))])
-        if extra is not None and extra[0].shape[0]:
-            g = np.vstack([g, extra[0]])
-            lo = np.concatenate([lo, extra[1]])
-            hi = np.concatenate([hi, extra[2]])
-        ok, x, status = solve_qp(hess, grad, g, lo, hi, confirm_infeasible=confirm_infeasible)
+        g, lo, hi = bounds.unit_rows(n_aux)
+        if more is not None:
+            g = np.vstack([g, more[0]])
+            lo = np.concatenate([lo, more[1]])
+            hi = np.concatenate([hi, more[2]])
+        if g.shape[0]:
+            ok, x, status = _solve_unit(p, c, g, lo, hi, confirm_infeasible=confirm_infeasible)
+        else:
+            ok, x, status = _solve_piqp(p, c, g, lo, hi)
         solves += 1
         if not ok:
             return QPResult(False, x, status, solves)
