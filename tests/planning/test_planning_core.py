@@ -249,6 +249,19 @@ def test_degree_elevation_keeps_the_curve() -> None:
         np.testing.assert_allclose(evaluate_tau(up, tau, k), evaluate_tau(cp, tau, k), atol=1e-9 * 10**k)
 
 
+def test_free_points_raised_are_the_same_curves_with_the_same_boundary_states() -> None:
+    from swarmchoreo.planning.basis import control_points_from, elevate_free
+
+    rng = np.random.default_rng(4)
+    d, z = rng.normal(size=(3, 3, 10)), rng.normal(size=(3, 3, 5))  # degree 14: 5 free points per axis
+    up = elevate_free(d, z, 14, 18)
+    assert up.shape == (3, 3, 9)
+    tau = np.linspace(0, 1, 41)
+    for k in range(5):  # the degree-18 curve with the same boundary vector is the same curve
+        np.testing.assert_allclose(evaluate_tau(control_points_from(d, up, 18), tau, k),
+                                   evaluate_tau(control_points_from(d, z, 14), tau, k), atol=1e-9 * 10**k)
+
+
 def test_limit_rows_cut_off_a_violating_iterate_and_keep_a_well_feasible_one() -> None:
     from swarmchoreo.planning.bounds import LinearBounds
     from swarmchoreo.planning.candidates import unconstrained_free
@@ -395,6 +408,13 @@ def test_qp_answers_agree_with_the_interior_point(seed: int) -> None:
 
     assert cost(x) <= cost(x_ref) + 1e-9 * abs(cost(x_ref))  # piqp stops at its tolerance; no worse than it
     np.testing.assert_allclose(x, x_ref, atol=1e-4)
+    from swarmchoreo.planning.bounds import unit_rows
+    from swarmchoreo.planning.qp import _solve_unit
+
+    for start in (x, np.zeros(16), rng.normal(size=16)):  # a warm start changes the path, not the optimum
+        ok, x_warm, _ = _solve_unit(hess / s, grad / s, *unit_rows(g, lo, hi), confirm_infeasible=True, start=start)
+        assert ok
+        np.testing.assert_allclose(x_warm, x, atol=1e-8)
     bad_g = np.vstack([g, g[:1], -g[:1]])
     bad_lo, bad_hi = np.r_[lo, 1.0, 1.0], np.r_[hi, np.inf, np.inf]  # g0 x >= 1 and -g0 x >= 1
     ok, _, status = solve_qp(hess, grad, bad_g, bad_lo, bad_hi)

@@ -202,16 +202,16 @@ def test_formerly_slow_experiment_radii_case_plans_and_verifies() -> None:
                                    bench.mp2.evaluate(np.array([plan.end]), k)[0][plan.assignment], atol=1e-8)
 
 
-# Case 581 at the experiment radii: its first attempt leaves 3 sampled pairs unresolved; degree + 4 clears
-# them in well under a second, where the collision-aware re-assignment, formerly tried first, failed after 5 s.
+# Case 5 at the experiment radii: its first attempt raises 8 stuck drones to degree 18 and still leaves a
+# sampled pair; the degree + 4 repair, started from that attempt's curves, clears it in well under a second
+# (the collision-aware re-assignment, once tried first, failed in 13 of 23 such plans after 3-27 s each).
 def test_a_collision_failure_tries_degree_plus_four_first() -> None:
-    bench = case(581, seed=0, n_drones=25, collision="exp")
+    bench = case(5, seed=0, n_drones=25, collision="exp")
     args = dict(start=bench.start, end=bench.end, limits=bench.limits, collision=bench.collision, seed=0)
-    first = sc.plan_transition(bench.mp1, bench.mp2, repair=False, **args)  # type: ignore[arg-type]
-    assert not first.success and first.report.failure is FailureReason.COLLISION_UNRESOLVED
     plan = sc.plan_transition(bench.mp1, bench.mp2, **args)  # type: ignore[arg-type]
     assert plan.success and plan.degree == 18
-    assert [r.split(":")[0] for r in plan.report.repairs] == ["degree 18"]
+    assert plan.report.repairs[0].startswith("degree 18 for")
+    assert [r.split(":")[0] for r in plan.report.repairs[1:]] == ["degree 18"]
     t = np.linspace(plan.start, plan.end, 2001)
     x = plan.evaluate(t)
     i, j = np.triu_indices(plan.n_drones, 1)
@@ -227,7 +227,9 @@ def test_a_degree_repair_starts_from_the_failed_attempts_resolved_curves() -> No
     assert not first.success and first.report.failure is FailureReason.COLLISION_UNRESOLVED
     plan = sc.plan_transition(bench.mp1, bench.mp2, **args)  # type: ignore[arg-type]
     assert plan.success and plan.degree == 18
-    assert [r.split(":")[0] for r in plan.report.repairs] == ["degree 18"]
+    # The first attempt raised its stuck drones and still failed; the repair starts from its curves.
+    assert plan.report.repairs[0].startswith("degree 18 for")
+    assert [r.split(":")[0] for r in plan.report.repairs[1:]] == ["degree 18"]
     t = np.linspace(plan.start, plan.end, 301)
     resolved = np.abs(first.evaluate(t) - first.candidate.evaluate(t)).max(axis=(0, 2)) > 1e-3  # type: ignore[union-attr]
     kept = np.abs(plan.evaluate(t) - first.evaluate(t)).max(axis=(0, 2)) < 1e-9
@@ -315,3 +317,62 @@ def test_a_drone_solve_repeated_from_the_same_state_is_not_solved_again() -> Non
     stamp[0] += 1  # drone 0 changed: solved anew
     stamped.solve(1, moved, again, stamp=stamp)
     assert again.qp_solves > 0
+
+
+@pytest.mark.parametrize(("slacks", "rounds"), [
+    ([0.5, 0.4, 0.45, 0.42, 0.41, 0.43, 0.2, 0.1], 6),  # 4 rounds without a new least slack after round 2
+    ([0.5, 0.6, 0.7, 0.45, 0.5, 0.55, 0.4, 0.47, 0.52, 0.38, 0.6, 0.36], 12),  # a new least one every 3 rounds
+])
+def test_the_exact_penalty_phase_gives_up_when_its_slack_stops_improving(
+    monkeypatch: pytest.MonkeyPatch, slacks: list[float], rounds: int
+) -> None:
+    from swarmchoreo.planning import resolve as rs
+    from swarmchoreo.planning.qp import QPResult
+
+    prob = _two_cluster_problem()
+    grid = sample_grid(14, 10)
+    pos = prob.positions(grid)
+    solver = rs.DroneSolver(prob, grid, "scp")
+    solver._self, solver._margin = 1, prob.margins(1, np.arange(pos.shape[0]))
+    solver._viol = solver._margin * (1 - 1e-7)
+    x = prob.z[1].reshape(-1).copy()
+    calls: list[int] = []
+
+    def scripted(hess, grad, bounds, x0, **_kw):  # type: ignore[no-untyped-def]
+        calls.append(1)
+        return QPResult(True, np.r_[x0[:-1], slacks[len(calls) - 1]], "solved", 1)
+
+    monkeypatch.setattr(rs, "solve_with_bounds", scripted)
+    monkeypatch.setattr(rs.DroneSolver, "_near", lambda self, pn, others, radius: np.array([[0, 3]]))  # never clear
+    bounds = rs.LinearBounds(prob.d[1], prob.duration, prob.limits, prob.degree)
+    assert solver._penalty_phase(1, x, -solver.hess @ x, pos, bounds, np.zeros((0, 2), dtype=np.intp),
+                                 rs.ResolveStats()) is None
+    assert len(calls) == rounds
+
+
+def test_a_drone_stuck_at_degree_14_goes_on_at_degree_18_alone() -> None:
+    """Case 382 at the experiment radii: at degree 14 (5 free control points per axis) one drone cannot get
+    clear, and the attempt fails. With repairs that drone is solved again at degree 18 at once, in the same
+    attempt, which then succeeds; the other drones' curves stay degree-14 curves."""
+    from swarmchoreo.planning.basis import elevate
+
+    bench = case(382, seed=0, n_drones=25, collision="exp")
+    args = dict(start=bench.start, end=bench.end, limits=bench.limits, collision=bench.collision, seed=0)
+    plain = sc.plan_transition(bench.mp1, bench.mp2, repair=False, **args)  # type: ignore[arg-type]
+    assert not plain.success and plain.report.failure is FailureReason.COLLISION_UNRESOLVED
+    assert plain.degree == 14 and plain.report.raised_drones == 0
+    plan = sc.plan_transition(bench.mp1, bench.mp2, **args)  # type: ignore[arg-type]
+    assert plan.success and plan.degree == 18
+    assert 1 <= plan.report.raised_drones <= 3
+    assert plan.report.repairs == [f"degree 18 for {plan.report.raised_drones} drone(s) stuck at degree 14"]
+    # A degree-18 curve is a degree-14 one iff its control points are in the span of the elevation.
+    lift = np.stack([elevate(np.eye(15)[j][:, None], 18)[:, 0] for j in range(15)], axis=1)  # (19, 15)
+    cp = plan.control_points
+    low = np.einsum("pq,nqa->npa", lift @ np.linalg.pinv(lift), cp)
+    residual = np.abs(cp - low).max(axis=(1, 2))
+    assert int(np.sum(residual > 1e-6)) == plan.report.raised_drones
+    assert residual.min() < 1e-9
+    t = np.linspace(plan.start, plan.end, 2001)
+    x = plan.evaluate(t)
+    i, j = np.triu_indices(plan.n_drones, 1)
+    assert np.linalg.norm((x[:, i] - x[:, j]) / np.asarray(bench.collision.radii), axis=-1).min() >= 1.0

@@ -207,6 +207,19 @@ def elevate(control_points: FloatArray, degree: int) -> FloatArray:
     return c
 
 
+def free_points(control_points: FloatArray) -> FloatArray:
+    """The free (interior) points z (N, 3, P-9) of control points (N, P+1, 3): the inverse of
+    :func:`control_points_from` for the boundary vectors the curves match."""
+    p = control_points.shape[-2] - 1
+    return np.ascontiguousarray(np.moveaxis(control_points[:, N_BOUNDARY : p + 1 - N_BOUNDARY], 1, 2))
+
+
+def elevate_free(d: FloatArray, z: FloatArray, degree: int, new_degree: int) -> FloatArray:
+    """Free points (N, 3, new_degree - 9) of the curves with boundary vectors d (N, 3, 10) and free points
+    z (N, 3, degree - 9), raised to ``new_degree >= degree``: the same curves (:func:`elevate`)."""
+    return free_points(elevate(control_points_from(d, z, degree), new_degree))
+
+
 def control_points_from(d: FloatArray, z: FloatArray, degree: int) -> FloatArray:
     """Control points (N, P+1, 3) from boundary vectors d (N, 3, 10) and free points z (N, 3, P-9)."""
     bd = basis_data(degree)

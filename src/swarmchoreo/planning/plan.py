@@ -15,7 +15,7 @@ from swarmchoreo.core.limits import Ellipsoid, Limits
 from swarmchoreo.core.proof import TrajectoryCheck, ViolationKind
 from swarmchoreo.core.types import FloatArray, IntArray
 from swarmchoreo.planning.assignment import check_assignment, cost_matrix, solve_assignment
-from swarmchoreo.planning.basis import N_BOUNDARY, basis_data, boundary_vector, control_points_from, elevate
+from swarmchoreo.planning.basis import basis_data, boundary_vector, control_points_from, elevate, free_points
 from swarmchoreo.planning.candidates import candidates, unconstrained_free
 from swarmchoreo.planning.outcome import FailureReason
 from swarmchoreo.planning.resolve import SAMPLE_MARGIN, ResolveProblem, resolve, sample_collisions
@@ -38,8 +38,9 @@ class TransitionReport:
     (mp1 order, 0-based). ``check``: the certified check of the returned trajectory (the one record of a
     trajectory's figures, :class:`~swarmchoreo.core.proof.TrajectoryCheck`), when verification ran;
     the properties ``min_separation`` etc. read it (nan without a check). ``iterations``: resolution
-    passes in total; ``samples``: K used at the end; ``times``: seconds per stage; ``repairs``: the
-    repairs tried, in order, with their outcomes."""
+    passes in total; ``samples``: K used at the end; ``times``: seconds per stage; ``raised_drones``: the
+    drones of the returned attempt that its resolution raised to degree + 4 (see ``plan_transition``);
+    ``repairs``: the repairs tried, in order, with their outcomes (and the raise, when there was one)."""
 
     success: bool
     failure: FailureReason | None = None
@@ -51,6 +52,7 @@ class TransitionReport:
     assignment_cost: float = float("nan")
     candidate_qp_drones: int = 0
     resolved_drones: int = 0
+    raised_drones: int = 0
     qp_solves: int = 0
     ipopt_solves: int = 0
     backend: str = ""
@@ -202,9 +204,11 @@ def plan_transition(
     single piece per axis; ``samples``: initial K (doubled when a collision hides between samples).
     ``backend``: ``"scp"``, ``"ipopt"`` or ``"auto"``. ``assignment``: ``"min-snap"``, ``"euclidean"`` or
     an (N,) permutation. ``seed`` drives the only random choice (drone-order shuffles in repairs).
-    ``repair``: when the first attempt fails, try in turn degree + 4 (starting from the first attempt's
-    resolved curves, raised to that degree), a collision-aware re-assignment (the failing drones' pairings
-    are penalized), another drone order and (backend ``"auto"``, whose other attempts use scp alone)
+    ``repair``: a drone whose avoidance problem gets stuck at ``degree`` (no collision-free solution) goes on
+    at degree + 4 from there (its curve raised exactly: 9 free control points per axis instead of 5), and
+    the plan then has that degree; when the first attempt fails, try in turn degree + 4 (starting from the
+    first attempt's resolved curves, raised to that degree), a collision-aware re-assignment (the failing
+    drones' pairings are penalized), another drone order and (backend ``"auto"``, whose other attempts use scp alone)
     degree + 4 with IPOPT for the drones scp could not fix; for a limits failure, up to
     ``LIMITS_REASSIGNMENTS`` limits-aware re-assignments (each excludes the pairings at least as fast, on a
     straight line, as the slowest failing one), then degree + 4 from the last of them (and, when it kept the
@@ -266,14 +270,15 @@ def plan_transition(
         rep = TransitionReport(success=False, backend=backend, assignment_cost=float(cmat[np.arange(n), a].sum()))
         rep.times.update(times)
         options = _Attempt(start=ts, end=te, limits=limits, collision=collision, weights=w, degree=deg,
-                           samples=samples, backend=be, order_seed=order_seed, executor=executor)
+                           samples=samples, backend=be, order_seed=order_seed, executor=executor,
+                           raise_to=deg + 4 if repair and deg == degree else None)
         start_free = None
         if warm is not None:
-            start_free = np.moveaxis(elevate(warm.control_points, deg)[:, N_BOUNDARY : deg + 1 - N_BOUNDARY], 1, 2)
+            start_free = free_points(elevate(warm.control_points, deg))
         return _attempt(s_der, e_all, a, options, rep, start_free)
 
     first = run(assign, degree, None)
-    first.report.repairs = list(pre_repairs)
+    first.report.repairs = pre_repairs + first.report.repairs
     failure = first.report.failure
     hopeless = failure in (FailureReason.BOUNDARY_COLLISION, FailureReason.AVERAGE_SPEED)
     limits_failure = failure is not None and failure.is_limits
@@ -283,10 +288,11 @@ def plan_transition(
     # Repairs: each result is verified like any plan, so every guarantee is kept. A limits failure can
     # only be helped by more freedom (higher degree: the hull bounds get tighter too) or by other pairings;
     # collision failures also try other drone orders and a collision-aware re-assignment.
-    log: list[str] = list(pre_repairs)
+    log: list[str] = list(first.report.repairs)
 
     def tried(label: str, plan: TransitionPlan, t_r: float) -> TransitionPlan:
         log.append(f"{label}: {'ok' if plan.success else 'failed'} ({time.perf_counter() - t_r:.2f} s)")
+        log.extend(plan.report.repairs)  # what the attempt itself did (a raised degree)
         plan.report.repairs = log
         plan.report.times["total"] = time.perf_counter() - t0
         return plan
@@ -382,6 +388,7 @@ class _Attempt:
     backend: str
     order_seed: int | None
     executor: Executor | None = None
+    raise_to: int | None = None  # the degree a drone stuck in the resolution goes on at (resolve's raise_to)
 
 
 def _attempt(
@@ -424,14 +431,15 @@ def _attempt(
     while True:
         t1 = time.perf_counter()
         clear, pairs, stats = resolve(prob, samples=k, backend=opt.backend, order_seed=opt.order_seed,
-                                        executor=opt.executor, focus=focus)
+                                        executor=opt.executor, focus=focus, raise_to=opt.raise_to)
         times["resolve"] = times.get("resolve", 0.0) + time.perf_counter() - t1
         report.iterations += stats.iterations
         report.qp_solves += stats.qp_solves
         report.ipopt_solves += stats.ipopt_solves
         report.resolved_drones += stats.drone_solves
         report.samples = k
-        traj = BernsteinTrajectory(control_points_from(prob.d, prob.z, degree), start=ts, end=te)
+        report.raised_drones += stats.raised
+        traj = BernsteinTrajectory(control_points_from(prob.d, prob.z, prob.degree), start=ts, end=te)
         t2 = time.perf_counter()
         ver = verify_transition(traj, start_derivs=s_der, end_derivs=e_der, limits=limits, collision=opt.collision)
         times["verify"] = times.get("verify", 0.0) + time.perf_counter() - t2
@@ -467,6 +475,8 @@ def _attempt(
         ]
         report.drones = tuple(sorted(set(int(b) for b in bad)))
         break
+    if report.raised_drones:
+        report.repairs.append(f"degree {prob.degree} for {report.raised_drones} drone(s) stuck at degree {degree}")
     report.check = ver
     success = ver is not None and ver.safe
     report.success = success

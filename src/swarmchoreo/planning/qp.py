@@ -55,13 +55,17 @@ def _scaled(hess: FloatArray, grad: FloatArray) -> tuple[FloatArray, FloatArray]
 
 
 def _solve_unit(
-    p: FloatArray, c: FloatArray, gg: FloatArray, lo_n: FloatArray, hi_n: FloatArray, *, confirm_infeasible: bool
+    p: FloatArray, c: FloatArray, gg: FloatArray, lo_n: FloatArray, hi_n: FloatArray, *, confirm_infeasible: bool,
+    start: FloatArray | None = None,
 ) -> tuple[bool, FloatArray, str]:
-    """:func:`solve_qp` of a scaled objective and unit rows (at least one)."""
+    """:func:`solve_qp` of a scaled objective and unit rows (at least one). ``start``: a point whose nearly
+    active rows seed DAQP's active set (a warm start: the same optimum, in fewer iterations when the
+    problem is close to one solved before)."""
     n = p.shape[0]
+    warm = {} if start is None else {"primal_start": np.ascontiguousarray(start, dtype=float)}
     x, _fval, flag, _info = daqp.solve(
         np.ascontiguousarray(p), np.ascontiguousarray(c), np.ascontiguousarray(gg),
-        np.minimum(hi_n, _DAQP_INF), np.maximum(lo_n, -_DAQP_INF), primal_tol=FEASIBILITY_TOL * 1e-1,
+        np.minimum(hi_n, _DAQP_INF), np.maximum(lo_n, -_DAQP_INF), primal_tol=FEASIBILITY_TOL * 1e-1, **warm,
     )
     x = np.asarray(x, dtype=float).reshape(n)
     if flag == 1 and bool(np.all(np.isfinite(x))):
@@ -111,7 +115,8 @@ def solve_with_bounds(
 ) -> QPResult:
     """Solve the QP with the extra rows and lazily activated limit rows until the exact limits hold.
 
-    ``x0`` seeds the active set (its violated bound points are activated first). The last ``n_aux``
+    ``x0`` seeds the active set (its violated bound points are activated first, and its nearly active
+    rows start DAQP's active set; each round after it starts from the last solution). The last ``n_aux``
     variables (e.g. slacks) take no part in the limits; ``extra`` rows span all variables.
     ``confirm_infeasible``: as for :func:`solve_qp`."""
     nx = hess.shape[0] - n_aux
@@ -128,7 +133,7 @@ def solve_with_bounds(
             lo = np.concatenate([lo, more[1]])
             hi = np.concatenate([hi, more[2]])
         if g.shape[0]:
-            ok, x, status = _solve_unit(p, c, g, lo, hi, confirm_infeasible=confirm_infeasible)
+            ok, x, status = _solve_unit(p, c, g, lo, hi, confirm_infeasible=confirm_infeasible, start=x)
         else:
             ok, x, status = _solve_piqp(p, c, g, lo, hi)
         solves += 1

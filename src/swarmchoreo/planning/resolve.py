@@ -33,9 +33,10 @@ the paper's K doubling.
 * ``auto``: scp, then ipopt for the drones scp could not fix.
 
 A drone whose problem is infeasible is skipped and retried in the next pass; when a pass makes no
-progress, the edges of stuck drones are flipped (their partner avoids instead). Only pairs that can matter
-get constraints: the neighbours within ``NEAR`` ellipsoid units of the current iterate; after each solve
-the result is checked against all drones and any new violation is added.
+progress, the edges of stuck drones are flipped (their partner avoids instead). With ``raise_to`` (the
+planner's repairs), a stuck drone is first solved again at a higher degree, which it keeps. Only pairs
+that can matter get constraints: the neighbours within ``NEAR`` ellipsoid units of the current iterate;
+after each solve the result is checked against all drones and any new violation is added.
 """
 
 from __future__ import annotations
@@ -53,7 +54,7 @@ from numpy.typing import NDArray
 from swarmchoreo.core.certify import overlapping_pairs
 from swarmchoreo.core.limits import Limits
 from swarmchoreo.core.types import FloatArray
-from swarmchoreo.planning.basis import basis_data, evaluation_matrix
+from swarmchoreo.planning.basis import basis_data, elevate_free, evaluation_matrix
 from swarmchoreo.planning.bounds import LinearBounds
 from swarmchoreo.planning.qp import solve_with_bounds
 
@@ -68,6 +69,10 @@ resolution cleared each of those pairs another way (the partner avoids); at 50 s
 (bench/README.md)."""
 MAX_FAILURES = 3
 """Failed solves after which a drone stops being the avoider in a resolution call."""
+PENALTY_STALL = 4
+"""Rounds without a new least slack after which the exact-penalty phase gives up. In the experiment-radii
+benchmark, 314 of its 504 failures ran all 12 rounds, their slack wandering; of its 1229 successes, 23
+had gone 4 rounds without a new least slack first (bench/README.md)."""
 _REG = 1e-6
 
 
@@ -109,6 +114,7 @@ class ResolveStats:
     skipped: int = 0
     scp_failed: set[int] = field(default_factory=set)
     seconds: float = 0.0
+    raised: int = 0  # drones raised to ``raise_to`` where they got stuck
 
 
 @dataclass
@@ -131,6 +137,13 @@ class ResolveProblem:
         s0 = np.linalg.norm((self.d[n, :, 0] - self.d[m, :, 0]) * inv, axis=-1)
         s1 = np.linalg.norm((self.d[n, :, 5] - self.d[m, :, 5]) * inv, axis=-1)
         return np.asarray(np.clip(np.minimum(s0, s1), 1.0, SAMPLE_MARGIN))
+
+    def raise_degree(self, degree: int) -> None:
+        """The same curves (current and candidate) at ``degree`` (degree elevation: exact, every hull bound
+        still holds), in place."""
+        self.z = elevate_free(self.d, self.z, self.degree, degree)
+        self.z_cand = elevate_free(self.d, self.z_cand, self.degree, degree)
+        self.degree = degree
 
     def positions(self, grid: SampleGrid, drones: Any = slice(None)) -> FloatArray:
         """Sample positions (n, K-1, 3) of the current trajectories."""
@@ -611,8 +624,9 @@ class DroneSolver:
     ) -> FloatArray | None:
         """l-infinity exact-penalty SCP: one slack s >= 0 relaxes every collision row (cost rho s), so each QP is
         feasible whenever the limits are; relinearize at each iterate until no sampled collision is left. Gives
-        up (None) after ``rounds``, or as soon as the slack has settled above zero (three rounds within 1 %
-        of each other): relinearizing at a fixed point does not move it."""
+        up (None) after ``rounds``, as soon as the slack has settled above zero (three rounds within 1 %
+        of each other: relinearizing at a fixed point does not move it), or when :data:`PENALTY_STALL`
+        rounds in a row did not improve on its least slack so far."""
         nx = x.size
         top = float(np.max(np.diag(self.hess)))
         hess = np.zeros((nx + 1, nx + 1))
@@ -638,6 +652,8 @@ class DroneSolver:
             slack.append(float(out.x[nx]))
             if len(slack) >= 3 and max(slack[-3:]) - min(slack[-3:]) <= 0.01 * slack[-1]:
                 return None  # the slack has settled above zero: a fixed point that stays infeasible
+            if len(slack) > PENALTY_STALL and min(slack[-PENALTY_STALL:]) >= min(slack[:-PENALTY_STALL]):
+                return None  # no round has improved on the least slack for PENALTY_STALL rounds
             cset = _union(cset, viol, self._near(self._pn(n, x), others, NEAR))
         return None
 
@@ -778,21 +794,24 @@ class _GroupTask:
     backend: str
     max_iterations: int
     order_seed: int | None
+    raise_to: int | None
 
 
-def _solve_group(task: _GroupTask) -> tuple[bool, FloatArray, FloatArray, ResolveStats]:
+def _solve_group(task: _GroupTask) -> tuple[bool, FloatArray, FloatArray, ResolveStats, int]:
     """Executor body: resolve one group; returns (clear, new free points of the group, pairs left (local
-    indices), stats)."""
+    indices), stats, the degree of those free points)."""
     prob = task.prob
     grid = sample_grid(prob.degree, task.samples)
     clear, pairs, stats = _resolve_local(prob, grid, task.movable, backend=task.backend,
-                                         max_iterations=task.max_iterations, order_seed=task.order_seed)
-    return clear, prob.z, pairs, stats
+                                         max_iterations=task.max_iterations, order_seed=task.order_seed,
+                                         raise_to=task.raise_to)
+    return clear, prob.z, pairs, stats, prob.degree
 
 
 def resolve(
     prob: ResolveProblem, *, samples: int, backend: str, max_iterations: int = 20, order_seed: int | None = None,
     executor: Executor | None = None, split: bool = True, focus: NDArray[np.intp] | None = None,
+    raise_to: int | None = None,
 ) -> tuple[bool, FloatArray, ResolveStats]:
     """Resolve sampled collisions in place (``prob.z``); returns (no sampled collisions left, remaining pairs, stats).
 
@@ -815,7 +834,16 @@ def resolve(
     pairs its verification could not prove after a K doubling: on the finer grid, every pair that the
     coarser solve held exactly at ``SAMPLE_MARGIN`` dips slightly below it between the old samples, and
     re-solving all of those costs minutes on large swarms while proving nothing more (the verification
-    still checks every pair)."""
+    still checks every pair).
+
+    ``raise_to`` (a degree above ``prob.degree``): a drone whose solve fails is solved again at that
+    degree, and from then on (its curve raised exactly: :meth:`ResolveProblem.raise_degree`); the other
+    drones keep their degree while they are solved. Degree 14 leaves 5 free control points per axis, 18
+    leaves 9: a drone stuck at the lower degree usually gets clear at the higher one at once, where
+    retrying it and its partners at the lower degree took most of a slow plan's time (bench/README.md).
+    A group with a raised drone returns all its curves at the higher degree, and ``prob`` then takes it
+    too (every curve raised; ``stats.raised`` counts the raised drones): later rounds solve all their
+    drones at it."""
     t0 = time.perf_counter()
     stats = ResolveStats()
     grid = sample_grid(prob.degree, samples)
@@ -824,7 +852,8 @@ def resolve(
     n_all = prob.d.shape[0]
     if not split:
         clear, pairs, stats = _resolve_local(prob, grid, np.ones(n_all, dtype=bool), backend=backend,
-                                             max_iterations=max_iterations, order_seed=order_seed)
+                                             max_iterations=max_iterations, order_seed=order_seed,
+                                             raise_to=raise_to)
         stats.seconds = time.perf_counter() - t0
         return clear, pairs, stats
     stuck = np.zeros(n_all, dtype=bool)  # drones of groups that could not be cleared: not retried
@@ -855,7 +884,7 @@ def resolve(
                                                        .generate_state(1)[0])
             may_move = ~shared[drones] if in_focus is None else np.isin(drones, members)
             tasks.append((drones, _GroupTask(_subproblem(prob, drones), may_move, samples,
-                                             backend, max_iterations, seed)))
+                                             backend, max_iterations, seed, raise_to)))
         if not tasks:
             break
         if executor is not None and len(tasks) > 1:
@@ -863,8 +892,14 @@ def resolve(
         else:
             results = [_solve_group(t) for _, t in tasks]
         passes = 0
-        for (drones, task), (clear, z, _left, st) in zip(tasks, results, strict=True):
+        top = max(r[4] for r in results)
+        if top > prob.degree:
+            prob.raise_degree(top)
+            grid = sample_grid(top, samples)
+        for (drones, task), (clear, z, _left, st, deg) in zip(tasks, results, strict=True):
             movable = drones[task.movable]
+            if deg < prob.degree:
+                z = elevate_free(task.prob.d, z, deg, prob.degree)
             prob.z[movable] = z[task.movable]
             if not clear:
                 stuck[drones] = True
@@ -873,6 +908,7 @@ def resolve(
             stats.qp_solves += st.qp_solves
             stats.ipopt_solves += st.ipopt_solves
             stats.skipped += st.skipped
+            stats.raised += st.raised
             stats.scp_failed |= {int(drones[k]) for k in st.scp_failed}
         stats.iterations += passes
         pos = prob.positions(grid)
@@ -883,11 +919,12 @@ def resolve(
 
 def _resolve_local(
     prob: ResolveProblem, grid: SampleGrid, movable: NDArray[np.bool_], *, backend: str, max_iterations: int,
-    order_seed: int | None,
+    order_seed: int | None, raise_to: int | None = None,
 ) -> tuple[bool, FloatArray, ResolveStats]:
     """The paper's pass loop over the drones of ``prob`` (in place); only ``movable`` drones avoid (the
-    others are fixed obstacles). Returns (no sampled collision involving a movable drone left, those pairs,
-    stats)."""
+    others are fixed obstacles). ``raise_to``: a drone's first failed solve is tried again at that degree,
+    which the drone keeps (:func:`resolve`); ``prob`` is then returned at it. Returns (no sampled collision
+    involving a movable drone left, those pairs, stats)."""
     stats = ResolveStats()
 
     def collisions(pos: FloatArray) -> FloatArray:
@@ -900,12 +937,26 @@ def _resolve_local(
         return True, pairs, stats
     boxes = SampleBoxes.of(pos)  # kept with pos
     stamp = np.zeros(pos.shape[0], dtype=np.int64)  # bumped with each change of a drone's samples
-    solvers: dict[str, DroneSolver] = {}
+    n_all = prob.d.shape[0]
+    # Raised drones (raise_to): once one is, ``high`` holds every curve at the higher degree (exactly
+    # raised) and solves the raised drones; ``prob`` goes on solving the others at its own degree.
+    high: ResolveProblem | None = None
+    raised = np.zeros(n_all, dtype=bool)
+    grids = {prob.degree: grid}
+    solvers: dict[tuple[str, int], DroneSolver] = {}
 
-    def solver_for(name: str) -> DroneSolver:
-        if name not in solvers:
-            solvers[name] = DroneSolver(prob, grid, name)
-        return solvers[name]
+    def owner(n: int) -> ResolveProblem:
+        return high if high is not None and raised[n] else prob
+
+    def solver_for(name: str, n: int) -> DroneSolver:
+        p = owner(n)
+        if (name, p.degree) not in solvers:
+            solvers[(name, p.degree)] = DroneSolver(p, grids[p.degree], name)
+        return solvers[(name, p.degree)]
+
+    def position(n: int) -> FloatArray:
+        p = owner(n)
+        return p.positions(grids[p.degree], [n])[0]
 
     rng = np.random.default_rng(order_seed) if order_seed is not None else None
     failures: dict[int, int] = {}
@@ -913,7 +964,20 @@ def _resolve_local(
     flipped: set[tuple[int, int]] = set()
     scp_stuck: set[int] = set()
     ipopt_phase = False  # auto: IPOPT only once scp (with flipped edges) makes no progress
-    n_all = prob.d.shape[0]
+
+    def solve(n: int) -> FloatArray | None:
+        x: FloatArray | None = None
+        if backend != "ipopt" and not (ipopt_phase and n in scp_stuck):
+            x = solver_for("scp", n).solve(n, pos, stats, boxes=boxes, stamp=stamp)
+        if x is None and (backend == "ipopt" or ipopt_phase) and ipopt_tries.get(n, 0) < MAX_IPOPT_TRIES:
+            ipopt_tries[n] = ipopt_tries.get(n, 0) + 1
+            # Start IPOPT where the exact-penalty SCP got to (closest to feasible), else the current iterate.
+            scp = solvers.get(("scp", owner(n).degree))
+            last = scp.last_iterate if scp is not None else None
+            warm = last[1] if last is not None and last[0] == n else None
+            x = solver_for("ipopt", n).solve(n, pos, stats, boxes=boxes, stamp=stamp, start=warm)
+        return x
+
     for it in range(max_iterations):
         stats.iterations = it + 1
         if pairs.shape[0] == 0:
@@ -930,31 +994,33 @@ def _resolve_local(
         order = drones[np.argsort(key, kind="stable")]
         progress = False
         for n in order.tolist():
-            pn = prob.positions(grid, [n])[0]
+            pn = position(n)
             margin = prob.margins(n, np.arange(n_all)) * (1 - 1e-6)
             if near_samples(pn, pos, boxes, margin, prob.radii, n).shape[0] == 0:
                 continue
             if failures.get(n, 0) >= MAX_FAILURES:
                 continue  # its partners get the edge instead (see the flip below)
             stats.drone_solves += 1
-            x: FloatArray | None = None
-            if backend != "ipopt" and not (ipopt_phase and n in scp_stuck):
-                x = solver_for("scp").solve(n, pos, stats, boxes=boxes, stamp=stamp)
-            if x is None and (backend == "ipopt" or ipopt_phase) and ipopt_tries.get(n, 0) < MAX_IPOPT_TRIES:
-                ipopt_tries[n] = ipopt_tries.get(n, 0) + 1
-                # Start IPOPT where the exact-penalty SCP got to (closest to feasible), else the current iterate.
-                scp = solvers.get("scp")
-                last = scp.last_iterate if scp is not None else None
-                warm = last[1] if last is not None and last[0] == n else None
-                x = solver_for("ipopt").solve(n, pos, stats, boxes=boxes, stamp=stamp, start=warm)
+            x = solve(n)
+            if x is None and raise_to is not None and prob.degree < raise_to and not raised[n]:
+                # Stuck at this degree: this drone goes on at the higher one (its curve, raised) from here.
+                if high is None:
+                    high = _subproblem(prob, np.arange(n_all))
+                    high.raise_degree(raise_to)
+                    grids[raise_to] = sample_grid(raise_to, grid.samples)
+                raised[n] = True
+                stats.raised += 1
+                x = solve(n)
             if x is None:
                 stats.skipped += 1
                 failures[n] = failures.get(n, 0) + 1
                 scp_stuck.add(n)
                 stats.scp_failed.add(n)
                 continue
-            prob.z[n] = x.reshape(3, -1)
-            pos[n] = prob.positions(grid, [n])[0]
+            owner(n).z[n] = x.reshape(3, -1)
+            if high is not None and not raised[n]:
+                high.z[n] = elevate_free(prob.d[n : n + 1], prob.z[n : n + 1], prob.degree, high.degree)[0]
+            pos[n] = position(n)
             boxes.update(n, pos[n])
             stamp[n] += 1
             progress = True
@@ -976,4 +1042,6 @@ def _resolve_local(
                 failures.clear()
                 continue
             break
+    if high is not None:  # the group's curves, all at the higher degree
+        prob.z, prob.z_cand, prob.degree = high.z, high.z_cand, high.degree
     return pairs.shape[0] == 0, pairs, stats
