@@ -190,6 +190,7 @@ class LinearBounds:
         self.base = [self.scale[k] * (self.maps.B[k] @ d.T) for k in range(3)]  # (R_k, 3)
         self.lin = [self.scale[k] * self.maps.A[k] for k in range(3)]  # (R_k, nf)
         self.normals, self.offsets = ball_polytope(3)
+        self._tan_tilt = -1.0 if limits.max_tilt_deg is None else float(np.tan(np.radians(limits.max_tilt_deg)))
         n_pts = [self.base[k].shape[0] for k in range(3)]
         # Active rows as masks: box rows per bound point, norm-ball facets and tilt-pyramid facets per
         # (bound point, facet) with the points that have any (``*_points``), thrust-floor rows per
@@ -241,10 +242,9 @@ class LinearBounds:
         A norm or tilt violation activates the (up to 6, resp. 4) facets that the point violates most."""
         lim = self.limits
         pts = self.points(x)
-        tilt = -1.0 if lim.max_tilt_deg is None else float(np.tan(np.radians(lim.max_tilt_deg)))
         box_bad, v_bad, a_bad, tilt_bad, low = _violated(
             pts[0], pts[1], pts[2], lim.lower, lim.upper, lim.max_velocity * (1 + _TOL),
-            lim.max_acceleration * (1 + _TOL), tilt, self.movable[0], self.movable[1], self.movable[2])
+            lim.max_acceleration * (1 + _TOL), self._tan_tilt, self.movable[0], self.movable[1], self.movable[2])
         new = {"box": bool(np.any(box_bad & ~self.box))}
         self.box |= box_bad
         for k, vmax, kind, mask in ((1, lim.max_velocity, "velocity", v_bad),

@@ -205,7 +205,7 @@ def plan_transition(
     ``backend``: ``"scp"``, ``"ipopt"`` or ``"auto"``. ``assignment``: ``"min-snap"``, ``"euclidean"`` or
     an (N,) permutation. ``seed`` drives the only random choice (drone-order shuffles in repairs).
     ``repair``: a drone whose avoidance problem gets stuck at ``degree`` (no collision-free solution) goes on
-    at degree + 4 from there (its curve raised exactly: 9 free control points per axis instead of 5), and
+    at degree + 4 from there (its curve raised exactly: four more free control points per axis), and
     the plan then has that degree; when the first attempt fails, try in turn degree + 4 (starting from the
     first attempt's resolved curves, raised to that degree), a collision-aware re-assignment (the failing
     drones' pairings are penalized), another drone order and (backend ``"auto"``, whose other attempts use scp alone)
