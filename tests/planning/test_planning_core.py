@@ -15,6 +15,7 @@ from swarmchoreo.planning.basis import (
     basis_data,
     bernstein_matrix,
     boundary_vector,
+    control_points_from,
     evaluate_tau,
     subdivision_matrices,
 )
@@ -260,6 +261,71 @@ def test_free_points_raised_are_the_same_curves_with_the_same_boundary_states() 
     for k in range(5):  # the degree-18 curve with the same boundary vector is the same curve
         np.testing.assert_allclose(evaluate_tau(control_points_from(d, up, 18), tau, k),
                                    evaluate_tau(control_points_from(d, z, 14), tau, k), atol=1e-9 * 10**k)
+
+
+def test_acceleration_energy_of_a_cubic_is_its_integral() -> None:
+    from math import comb
+
+    from swarmchoreo.planning.basis import acceleration_hessian
+
+    for degree in (9, 14, 18):
+        c = np.array([comb(i, 3) / comb(degree, 3) for i in range(degree + 1)])  # tau^3 in Bernstein form
+        assert c @ acceleration_hessian(degree) @ c == pytest.approx(12.0, rel=1e-10)  # int (6 tau)^2 dtau
+
+
+def test_tethered_closed_form_is_the_least_cost_curve() -> None:
+    """``-K d`` of ``basis_data(P, w)`` minimizes snap + w * acceleration energy over the free points."""
+    from swarmchoreo.planning.basis import acceleration_hessian, snap_hessian
+
+    rng = np.random.default_rng(8)
+    d = rng.normal(size=10)
+    for w in (0.0, 1e2, 1e5):
+        bd = basis_data(14, w)
+        h = snap_hessian(14) + w * acceleration_hessian(14)
+
+        def cost(z: np.ndarray, bd: object = bd, h: np.ndarray = h) -> float:
+            c = bd.M @ d + bd.Nz @ z
+            return float(c @ h @ c)
+
+        best = -bd.K @ d
+        for _ in range(20):
+            assert cost(best) < cost(best + rng.normal(scale=1e-3, size=best.size))
+        assert cost(best) == pytest.approx(float(d @ bd.Q @ d), rel=1e-8)
+    assert not np.allclose(-basis_data(14, 1e3).K @ d, -basis_data(14).K @ d)  # the weight changes the curve
+
+
+def test_candidates_that_would_leave_the_box_get_one_tether_for_the_whole_swarm() -> None:
+    from swarmchoreo.planning.candidates import TETHER_WEIGHTS, candidates, unconstrained_free
+
+    lim = sc.Limits(box_min=(-2.5, -2.5, 0), box_max=(2.5, 2.5, 2), max_velocity=3.0, max_acceleration=12.0)
+    start, end = np.zeros((5, 2, 3)), np.zeros((5, 2, 3))
+    start[0] = end[0] = ((0.0, 0.0, 1.0), (0.0, 1.5, 1.0))
+    end[0, 1] = (1.0, 1.5, 1.0)
+    start[3, 0] = (8.0, 0.0, 0.0)  # drone 0 leaves with a fast wave's jerk (m/s^3); drone 1 moves calmly
+    duration = 7.0
+    d = boundary_vector(start, end, duration)
+    tau = np.linspace(0, 1, 401)
+
+    def path(free: np.ndarray, drones: np.ndarray = d) -> np.ndarray:
+        return evaluate_tau(control_points_from(drones, free, 14), tau)  # (T, N, 3)
+
+    def inside(p: np.ndarray) -> bool:
+        return bool(np.all(p >= lim.lower - 1e-9) and np.all(p <= lim.upper + 1e-9))
+
+    wild = path(unconstrained_free(d, 14))
+    assert wild[:, 0, 0].max() > 4.0  # min snap carries drone 0 over 1.5 m out of the box
+    assert inside(wild[:, 1])  # drone 1's min-snap curve keeps it
+    cand = candidates(d, duration=duration, limits=lim, degree=14)
+    assert not cand.failed and cand.tether in TETHER_WEIGHTS and cand.qp_drones == 0
+    assert inside(path(cand.free))  # no drone is left for the limits QP to clip against a wall
+    # the smallest weight that keeps the box, the same for every drone: drone 1 takes it too
+    assert all(not inside(path(unconstrained_free(d, 14, w))) for w in TETHER_WEIGHTS if w < cand.tether)
+    np.testing.assert_allclose(cand.free, unconstrained_free(d, 14, cand.tether), atol=1e-12)
+    assert not np.allclose(cand.free[1], unconstrained_free(d, 14)[1])
+    # alone, drone 1 keeps its min-snap curve
+    calm = candidates(d[1:], duration=duration, limits=lim, degree=14)
+    assert calm.tether == 0.0
+    np.testing.assert_allclose(calm.free, unconstrained_free(d[1:], 14), atol=1e-12)
 
 
 def test_limit_rows_cut_off_a_violating_iterate_and_keep_a_well_feasible_one() -> None:

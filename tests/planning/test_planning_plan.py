@@ -336,13 +336,15 @@ def test_a_pair_carried_below_the_sample_margin_by_its_boundary_motion_is_left_t
 def test_a_collision_hidden_between_samples_is_resolved_while_a_pinned_pair_stays_below_its_target() -> None:
     # Benchmark case 322 (seed 0, simulation radii): drones 1 and 12 pass 1.001 apart just before the end,
     # where the end state pins them (their samples cannot reach SAMPLE_MARGIN), while drones 5 and 23
-    # collide between the K = 10 samples. The grid is refined for the hidden pair all the same.
+    # collide between the K = 10 samples. The grid is refined for the hidden pair all the same. On the
+    # tethered candidates the pinned pair meets before the end; the min-snap candidates' repair plans it.
     from swarmchoreo.benchmarks import transitions as bt
 
     b = bt.case(322, seed=0, n_drones=25, collision="sim")
-    plan = plan_transition(b.mp1, b.mp2, start=b.start, end=b.end, limits=b.limits, collision=b.collision, seed=0,
-                           repair=False)
+    plan = plan_transition(b.mp1, b.mp2, start=b.start, end=b.end, limits=b.limits, collision=b.collision, seed=0)
     assert plan.success, plan.report.reason
+    assert "min-snap candidates: ok" in [r.split(" (")[0] for r in plan.report.repairs]
+    assert plan.report.candidate_tether == 0.0
     assert plan.report.samples > 10
     x = plan.trajectory.evaluate(np.linspace(b.start, b.end, 4001))
     i, j = np.triu_indices(25, 1)

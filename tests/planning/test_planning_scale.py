@@ -202,11 +202,28 @@ def test_formerly_slow_experiment_radii_case_plans_and_verifies() -> None:
                                    bench.mp2.evaluate(np.array([plan.end]), k)[0][plan.assignment], atol=1e-8)
 
 
-# Case 5 at the experiment radii: its first attempt raises 8 stuck drones to degree 18 and still leaves a
+# Case 630 at the experiment radii: a radial wave leaves with a jerk of 8-10 m/s^3, and its min-snap
+# curves reach 7.5 m beyond the box. Clipped drone by drone they pressed the swarm against the wall, and
+# every repair failed there; tethered (one weight for the swarm), the first attempt plans it.
+def test_a_wave_whose_min_snap_curves_leave_the_box_plans_with_tethered_candidates() -> None:
+    bench = case(630, seed=0, n_drones=25, collision="exp")
+    args = dict(start=bench.start, end=bench.end, limits=bench.limits, collision=bench.collision, seed=0)
+    plan = sc.plan_transition(bench.mp1, bench.mp2, **args)  # type: ignore[arg-type]
+    assert plan.success and plan.report.candidate_tether > 0
+    assert not any(r.split(":")[0] in ("degree 18", "collision-aware assignment", "drone order")
+                   for r in plan.report.repairs)
+    t = np.linspace(plan.start, plan.end, 2001)
+    x = plan.evaluate(t)
+    assert np.all(x >= bench.limits.lower - 1e-9) and np.all(x <= bench.limits.upper + 1e-9)
+    i, j = np.triu_indices(plan.n_drones, 1)
+    assert np.linalg.norm((x[:, i] - x[:, j]) / np.asarray(bench.collision.radii), axis=-1).min() >= 1.0
+
+
+# Case 451 at the experiment radii: its first attempt raises 2 stuck drones to degree 18 and still leaves a
 # sampled pair; the degree + 4 repair, started from that attempt's curves, clears it in well under a second
 # (the collision-aware re-assignment, once tried first, failed in 13 of 23 such plans after 3-27 s each).
 def test_a_collision_failure_tries_degree_plus_four_first() -> None:
-    bench = case(5, seed=0, n_drones=25, collision="exp")
+    bench = case(451, seed=0, n_drones=25, collision="exp")
     args = dict(start=bench.start, end=bench.end, limits=bench.limits, collision=bench.collision, seed=0)
     plan = sc.plan_transition(bench.mp1, bench.mp2, **args)  # type: ignore[arg-type]
     assert plan.success and plan.degree == 18
@@ -220,16 +237,22 @@ def test_a_collision_failure_tries_degree_plus_four_first() -> None:
 
 def test_a_degree_repair_starts_from_the_failed_attempts_resolved_curves() -> None:
     """Raised to degree 18, the first attempt's resolved curves are where the repair starts: a drone that
-    the first resolution moved off its candidate, and that the repair leaves alone, keeps that curve."""
-    bench = case(167, seed=0, n_drones=25, collision="exp")
+    the first resolution moved off its candidate, and that the repair leaves alone, keeps that curve.
+    Case 451 at the experiment radii: the first attempt (its 2 stuck drones raised) fails, degree 18 plans."""
+    from swarmchoreo.planning.plan import TransitionReport, _Attempt, _attempt
+
+    bench = case(451, seed=0, n_drones=25, collision="exp")
     args = dict(start=bench.start, end=bench.end, limits=bench.limits, collision=bench.collision, seed=0)
-    first = sc.plan_transition(bench.mp1, bench.mp2, repair=False, backend="scp", **args)  # type: ignore[arg-type]
-    assert not first.success and first.report.failure is FailureReason.COLLISION_UNRESOLVED
     plan = sc.plan_transition(bench.mp1, bench.mp2, **args)  # type: ignore[arg-type]
     assert plan.success and plan.degree == 18
-    # The first attempt raised its stuck drones and still failed; the repair starts from its curves.
     assert plan.report.repairs[0].startswith("degree 18 for")
     assert [r.split(":")[0] for r in plan.report.repairs[1:]] == ["degree 18"]
+    # The first attempt, as plan_transition ran it: scp, its stuck drones raised to degree 18.
+    options = _Attempt(start=bench.start, end=bench.end, limits=bench.limits, collision=bench.collision,
+                       weights=np.ones(3), degree=14, samples=10, backend="scp", order_seed=None, raise_to=18)
+    s_der, e_all = boundary_derivatives(bench.mp1, bench.start), boundary_derivatives(bench.mp2, bench.end)
+    first = _attempt(s_der, e_all, plan.assignment, options, TransitionReport(success=False))
+    assert not first.success and first.report.failure is FailureReason.COLLISION_UNRESOLVED
     t = np.linspace(plan.start, plan.end, 301)
     resolved = np.abs(first.evaluate(t) - first.candidate.evaluate(t)).max(axis=(0, 2)) > 1e-3  # type: ignore[union-attr]
     kept = np.abs(plan.evaluate(t) - first.evaluate(t)).max(axis=(0, 2)) < 1e-9
@@ -351,12 +374,12 @@ def test_the_exact_penalty_phase_gives_up_when_its_slack_stops_improving(
 
 
 def test_a_drone_stuck_at_degree_14_goes_on_at_degree_18_alone() -> None:
-    """Case 382 at the experiment radii: at degree 14 (5 free control points per axis) one drone cannot get
+    """Case 294 at the experiment radii: at degree 14 (5 free control points per axis) one drone cannot get
     clear, and the attempt fails. With repairs that drone is solved again at degree 18 at once, in the same
     attempt, which then succeeds; the other drones' curves stay degree-14 curves."""
     from swarmchoreo.planning.basis import elevate
 
-    bench = case(382, seed=0, n_drones=25, collision="exp")
+    bench = case(294, seed=0, n_drones=25, collision="exp")
     args = dict(start=bench.start, end=bench.end, limits=bench.limits, collision=bench.collision, seed=0)
     plain = sc.plan_transition(bench.mp1, bench.mp2, repair=False, **args)  # type: ignore[arg-type]
     assert not plain.success and plain.report.failure is FailureReason.COLLISION_UNRESOLVED

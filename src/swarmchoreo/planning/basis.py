@@ -101,6 +101,13 @@ def snap_hessian(degree: int) -> FloatArray:
     return _frozen(d4.T @ gram_matrix(degree - 4) @ d4)
 
 
+@lru_cache(maxsize=64)
+def acceleration_hessian(degree: int) -> FloatArray:
+    """``A`` with ``int_0^1 (d^2 x / dtau^2)^2 dtau = c^T A c`` for control points c, (P+1, P+1)."""
+    d2 = derivative_matrix(degree, 2)
+    return _frozen(d2.T @ gram_matrix(degree - 2) @ d2)
+
+
 @lru_cache(maxsize=32)
 def subdivision_matrices(degree: int, pieces: int | tuple[float, ...]) -> FloatArray:
     """Control points of sub-curves (de Casteljau), (S, P+1, P+1).
@@ -141,9 +148,10 @@ class BasisData:
 
     Per axis, ``d = [s; e]`` (10,) holds the ``tau``-derivatives 0..4 at ``tau = 0`` (``s``) and
     ``tau = 1`` (``e``); then every curve that matches them is ``c = M d + Nz z`` with free interior
-    control points ``z`` (P-9,). ``H`` is the snap Hessian in control points; ``Q`` (10, 10) is the
-    reduced Hessian (Schur complement) so that ``min_z c^T H c = d^T Q d`` and ``K`` (P-9, 10) gives the
-    minimizer ``z* = -K d``.
+    control points ``z`` (P-9,). ``H`` is the cost Hessian in control points: snap, plus ``tether``
+    times the acceleration energy (:func:`acceleration_hessian`; 0 for the plain min-snap cost);
+    ``Q`` (10, 10) is the reduced Hessian (Schur complement) so that ``min_z c^T H c = d^T Q d`` and
+    ``K`` (P-9, 10) gives the minimizer ``z* = -K d``.
     """
 
     degree: int
@@ -153,15 +161,17 @@ class BasisData:
     Hz: FloatArray
     K: FloatArray
     Q: FloatArray
+    tether: float = 0.0
 
     @property
     def n_free(self) -> int:
         return self.degree + 1 - 2 * N_BOUNDARY
 
 
-@lru_cache(maxsize=16)
-def basis_data(degree: int) -> BasisData:
-    """Cached :class:`BasisData` for ``degree >= 9``."""
+@lru_cache(maxsize=64)
+def basis_data(degree: int, tether: float = 0.0) -> BasisData:
+    """Cached :class:`BasisData` for ``degree >= 9``, of the snap cost plus ``tether`` (>= 0) times the
+    acceleration energy, both over normalized time."""
     p = degree
     nb = N_BOUNDARY
     # Derivative k at tau=0: P!/(P-k)! sum_j (-1)^(k-j) C(k,j) c_j.  At tau=1: P!/(P-k)! sum_j (-1)^j C(k,j) c_{P-j}.
@@ -177,14 +187,14 @@ def basis_data(degree: int) -> BasisData:
     m[p + 1 - nb :, nb:] = np.linalg.inv(hi)
     nz = np.zeros((p + 1, p + 1 - 2 * nb))
     nz[nb : p + 1 - nb] = np.eye(p + 1 - 2 * nb)
-    h = snap_hessian(p)
+    h = snap_hessian(p) if tether == 0.0 else _frozen(snap_hessian(p) + tether * acceleration_hessian(p))
     hz = nz.T @ h @ nz
     kmat = np.linalg.solve(hz, nz.T @ h @ m)
     q = m.T @ h @ m - (m.T @ h @ nz) @ kmat
     q = 0.5 * (q + q.T)
     return BasisData(
         degree=p, M=_frozen(m), Nz=_frozen(nz), H=h, Hz=_frozen(hz), K=_frozen(kmat),
-        Q=_frozen(np.asarray(q, dtype=float)),
+        Q=_frozen(np.asarray(q, dtype=float)), tether=float(tether),
     )
 
 

@@ -38,7 +38,9 @@ class TransitionReport:
     (mp1 order, 0-based). ``check``: the certified check of the returned trajectory (the one record of a
     trajectory's figures, :class:`~swarmchoreo.core.proof.TrajectoryCheck`), when verification ran;
     the properties ``min_separation`` etc. read it (nan without a check). ``iterations``: resolution
-    passes in total; ``samples``: K used at the end; ``times``: seconds per stage; ``raised_drones``: the
+    passes in total; ``samples``: K used at the end; ``times``: seconds per stage; ``candidate_tether``:
+    the weight of the acceleration energy in the returned attempt's candidates (0: min snap, see
+    :mod:`~swarmchoreo.planning.candidates`); ``raised_drones``: the
     drones of the returned attempt that its resolution raised to degree + 4 (see ``plan_transition``);
     ``repairs``: the repairs tried, in order, with their outcomes (and the raise, when there was one)."""
 
@@ -51,6 +53,7 @@ class TransitionReport:
     times: dict[str, float] = field(default_factory=dict)
     assignment_cost: float = float("nan")
     candidate_qp_drones: int = 0
+    candidate_tether: float = 0.0
     resolved_drones: int = 0
     raised_drones: int = 0
     qp_solves: int = 0
@@ -207,12 +210,14 @@ def plan_transition(
     ``repair``: a drone whose avoidance problem gets stuck at ``degree`` (no collision-free solution) goes on
     at degree + 4 from there (its curve raised exactly: four more free control points per axis), and
     the plan then has that degree; when the first attempt fails, try in turn degree + 4 (starting from the
-    first attempt's resolved curves, raised to that degree), a collision-aware re-assignment (the failing
-    drones' pairings are penalized), another drone order and (backend ``"auto"``, whose other attempts use scp alone)
-    degree + 4 with IPOPT for the drones scp could not fix; for a limits failure, up to
-    ``LIMITS_REASSIGNMENTS`` limits-aware re-assignments (each excludes the pairings at least as fast, on a
-    straight line, as the slowest failing one), then degree + 4 from the last of them (and, when it kept the
-    limits but not the separation, the collision repairs too). The first verified plan is returned and
+    first attempt's resolved curves, raised to that degree), the plain min-snap candidates when the
+    attempt's were tethered (:mod:`~swarmchoreo.planning.candidates`), a collision-aware re-assignment (the
+    failing drones' pairings are penalized), another drone order and (backend ``"auto"``, whose other
+    attempts use scp alone) degree + 4 with IPOPT for the drones scp could not fix; for a limits failure,
+    up to ``LIMITS_REASSIGNMENTS`` limits-aware re-assignments (each excludes the pairings at least as
+    fast, on a straight line, as the slowest failing one), then degree + 4 from the last of them and the
+    min-snap candidates (and, when it kept the limits but not the separation, the collision repairs too).
+    The first verified plan is returned and
     ``report.repairs`` logs the attempts. A repaired plan may therefore have a different degree or
     assignment than asked.
     ``executor`` (a ``concurrent.futures.Executor``, e.g. a process pool or ``dask`` client's executor):
@@ -266,12 +271,12 @@ def plan_transition(
     attempt_backend = "scp" if backend == "auto" and repair else backend
 
     def run(a: IntArray, deg: int, order_seed: int | None, be: str = attempt_backend,
-            warm: TransitionPlan | None = None) -> TransitionPlan:
+            warm: TransitionPlan | None = None, tether: bool = True) -> TransitionPlan:
         rep = TransitionReport(success=False, backend=backend, assignment_cost=float(cmat[np.arange(n), a].sum()))
         rep.times.update(times)
         options = _Attempt(start=ts, end=te, limits=limits, collision=collision, weights=w, degree=deg,
                            samples=samples, backend=be, order_seed=order_seed, executor=executor,
-                           raise_to=deg + 4 if repair and deg == degree else None)
+                           raise_to=deg + 4 if repair and deg == degree else None, tether=tether)
         start_free = None
         if warm is not None:
             start_free = free_points(elevate(warm.control_points, deg))
@@ -326,8 +331,12 @@ def plan_transition(
     # their fault where the resolution does not touch them.
     resolved = last.report.failure is FailureReason.COLLISION_UNRESOLVED and np.array_equal(last.assignment, base)
     warm = last if resolved else None
-    repairs: list[tuple[str, IntArray, int, int | None, str, TransitionPlan | None]] = [
-        (f"degree {degree + 4}", base, degree + 4, None, attempt_backend, warm)]
+    repairs: list[tuple[str, IntArray, int, int | None, str, TransitionPlan | None, bool]] = [
+        (f"degree {degree + 4}", base, degree + 4, None, attempt_backend, warm, True)]
+    if last.report.candidate_tether > 0:
+        # Tethered candidates settle into the end states faster than min snap: a pair that the end state
+        # holds close can meet just before it on the tethered curves and not on the min-snap ones.
+        repairs.append(("min-snap candidates", base, degree, None, attempt_backend, None, False))
     if not limits_failure:
         involved = list(last.report.drones)
         if involved and isinstance(assignment, str):
@@ -335,15 +344,15 @@ def plan_transition(
             penal[involved, base[involved]] += float(np.max(cmat)) + 1.0
             a2 = solve_assignment(penal)
             if not np.array_equal(a2, base):
-                repairs.append(("collision-aware assignment", a2, degree, None, attempt_backend, None))
+                repairs.append(("collision-aware assignment", a2, degree, None, attempt_backend, None, True))
     if not limits_failure:
         rng = np.random.default_rng(seed)
-        repairs.append(("drone order", base, degree, int(rng.integers(1 << 31)), attempt_backend, None))
+        repairs.append(("drone order", base, degree, int(rng.integers(1 << 31)), attempt_backend, None, True))
         if backend == "auto":
-            repairs.append((f"degree {degree + 4} with ipopt", base, degree + 4, None, "auto", warm))
-    for label, a, deg, order_seed, be, warm_plan in repairs:
+            repairs.append((f"degree {degree + 4} with ipopt", base, degree + 4, None, "auto", warm, True))
+    for label, a, deg, order_seed, be, warm_plan, tether in repairs:
         t_r = time.perf_counter()
-        plan = tried(label, run(a, deg, order_seed, be, warm_plan), t_r)
+        plan = tried(label, run(a, deg, order_seed, be, warm_plan, tether), t_r)
         if plan.success:
             return plan
     first.report.repairs = log
@@ -389,6 +398,7 @@ class _Attempt:
     order_seed: int | None
     executor: Executor | None = None
     raise_to: int | None = None  # the degree a drone stuck in the resolution goes on at (resolve's raise_to)
+    tether: bool = True  # candidates tethered where min snap leaves the box (planning.candidates)
 
 
 def _attempt(
@@ -404,9 +414,10 @@ def _attempt(
     e_der = e_all[:, assign]
     d = boundary_vector(s_der, e_der, duration)
     t0 = time.perf_counter()
-    cand = candidates(d, duration=duration, limits=limits, degree=degree)
+    cand = candidates(d, duration=duration, limits=limits, degree=degree, tether=opt.tether)
     times["candidates"] = times.get("candidates", 0.0) + time.perf_counter() - t0
     report.candidate_qp_drones += cand.qp_drones
+    report.candidate_tether = cand.tether
     cand_traj = BernsteinTrajectory(cand.control_points, start=ts, end=te)
     if cand.failed:
         kinds = {f for f, _ in cand.failed.values()}
