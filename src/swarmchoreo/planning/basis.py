@@ -148,8 +148,8 @@ class BasisData:
 
     Per axis, ``d = [s; e]`` (10,) holds the ``tau``-derivatives 0..4 at ``tau = 0`` (``s``) and
     ``tau = 1`` (``e``); then every curve that matches them is ``c = M d + Nz z`` with free interior
-    control points ``z`` (P-9,). ``H`` is the cost Hessian in control points: snap, plus ``tether``
-    times the acceleration energy (:func:`acceleration_hessian`; 0 for the plain min-snap cost);
+    control points ``z`` (P-9,). ``H`` is the cost Hessian in control points: snap, plus
+    :func:`basis_data`'s ``tether`` times the acceleration energy (:func:`acceleration_hessian`);
     ``Q`` (10, 10) is the reduced Hessian (Schur complement) so that ``min_z c^T H c = d^T Q d`` and
     ``K`` (P-9, 10) gives the minimizer ``z* = -K d``.
     """
@@ -161,7 +161,6 @@ class BasisData:
     Hz: FloatArray
     K: FloatArray
     Q: FloatArray
-    tether: float = 0.0
 
     @property
     def n_free(self) -> int:
@@ -194,7 +193,7 @@ def basis_data(degree: int, tether: float = 0.0) -> BasisData:
     q = 0.5 * (q + q.T)
     return BasisData(
         degree=p, M=_frozen(m), Nz=_frozen(nz), H=h, Hz=_frozen(hz), K=_frozen(kmat),
-        Q=_frozen(np.asarray(q, dtype=float)), tether=float(tether),
+        Q=_frozen(np.asarray(q, dtype=float)),
     )
 
 
