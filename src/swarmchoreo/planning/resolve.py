@@ -865,7 +865,8 @@ def resolve(
     def focused(found: FloatArray) -> FloatArray:
         if in_focus is None or found.shape[0] == 0:
             return found
-        return found[in_focus[found[:, 0]] | in_focus[found[:, 1]]]
+        i, j = found[:, 0].astype(np.intp), found[:, 1].astype(np.intp)  # pair indices (typed as the pairs are)
+        return found[in_focus[i] | in_focus[j]]
 
     pairs = focused(pairs)
     for _round in range(MAX_ROUNDS):
@@ -929,7 +930,9 @@ def _resolve_local(
 
     def collisions(pos: FloatArray) -> FloatArray:
         found, _ = sample_collisions(pos, prob.radii, SAMPLE_MARGIN, prob)
-        return found[movable[found[:, 0]] | movable[found[:, 1]]] if found.shape[0] else found
+        if not found.shape[0]:
+            return found
+        return found[movable[found[:, 0].astype(np.intp)] | movable[found[:, 1].astype(np.intp)]]
 
     pos = prob.positions(grid)
     pairs = collisions(pos)

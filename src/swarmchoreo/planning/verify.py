@@ -18,7 +18,7 @@ import numpy as np
 
 from swarmchoreo.core.limits import Ellipsoid, Limits
 from swarmchoreo.core.proof import TrajectoryCheck, check_trajectory, continuity_check, merge_checks
-from swarmchoreo.core.types import FloatArray
+from swarmchoreo.core.types import FloatArray, IntArray
 from swarmchoreo.planning.bounds import BOUND_PIECES
 from swarmchoreo.planning.trajectory import BernsteinTrajectory
 from swarmchoreo.primitives.motion import MotionPrimitive
@@ -52,7 +52,7 @@ def check_polynomial(
     return merge_checks(parts)
 
 
-def boundary_derivatives(mp: MotionPrimitive, t: float, order: FloatArray | None = None) -> FloatArray:
+def boundary_derivatives(mp: MotionPrimitive, t: float, order: IntArray | None = None) -> FloatArray:
     """Derivatives 0..4 of a primitive at time t, (5, N, 3), optionally reordered by ``order``."""
     out = np.stack([mp.evaluate(np.array([t]), derivative=k)[0] for k in range(5)])
     return out if order is None else out[:, order]
