@@ -119,38 +119,50 @@ def test_a_command_outside_the_envelope_is_not_proven_and_names_the_segment() ->
 def test_the_flown_runs_decide_and_the_tracking_margin_keeps_the_flown_separation(tmp_path: Path) -> None:
     from swarmchoreo.io.planfile import write_plan
     from swarmchoreo.sync import default_response
-    from swarmchoreo.workflows import export
+    from swarmchoreo.workflows import FlownEvidence, export
 
     with resources.as_file(builtin_show_path()) as path:
         show = load_show(path)
         source = tmp_path / "show.yaml"
         source.write_bytes(path.read_bytes())
-    # Without a tracking margin the proof holds but two of the first drones fly closer than 1 (measured
-    # 0.86 in run 2 on this machine's simulator): not safe, naming drones, time and run.
+    # Without a tracking margin the desired motion is proven, but the command (compensated: it leads and
+    # overshoots) brings two drones closer than 1 (proven 0.80 on this show), and so do the flown runs
+    # (measured 0.86 in run 2 on this machine's simulator): the command's own proof catches it.
     bare = sc.plan_show(show, tracking_margin=0.0)
     report = bare.verify()
-    assert report.proven and report.min_separation >= 1.0
+    assert not report.violations and report.min_separation >= 1.0
+    assert report.command is not None and report.command.min_separation < 1.0 and not report.proven
+    close = [v for v in report.command.violations if v.kind is ViolationKind.SEPARATION]
+    assert close and close[0].context.startswith("command, ") and "cf" in close[0].message
+    assert "minimum separation, command" in report.to_markdown()
     flown = fly_verification(bare, runs=2, seed=0)
     assert not flown.safe and flown.min_separation < 1.0
-    judged = report.with_flown(flown)
-    assert not judged.safe and judged.verdict().startswith("NOT SAFE (proven, but flown separation")
-    assert "run 2 of 2" in judged.verdict() and "cf" in judged.verdict()
-    accepted = report.with_flown(flown, accepted=True)
-    assert accepted.safe and accepted.flown_accepted and "accepted by the user" in accepted.to_markdown()
-    doc = json.loads(judged.to_json())
-    assert doc["flown"]["safe"] is False and doc["proven"] is True and len(doc["flown"]["runs"]) == 2
-    # a plan whose recorded flown runs fell short is not exported (unless accepted when it was planned)
-    for name, rep_ in (("short", judged), ("accepted", accepted)):
-        write_plan(bare, tmp_path / name, report=rep_, show_source=source, response=default_response())
-    assert export(tmp_path / "short", "setpoints").refused
-    done = export(tmp_path / "accepted", "setpoints")
-    assert not done.refused and not done.unverified
-    # With the default margin the same drones keep their separation.
+    # With the default margin the command keeps its separation, proven, and so do the drones.
     margined = sc.plan_show(show)
     assert all(s.margin > 0 for s in margined.segments if s.plan is not None)
+    proven = margined.verify()
+    assert proven.proven and proven.command is not None and proven.command.min_separation >= 1.0
     kept = fly_verification(margined, runs=2, seed=0)
     assert kept.safe and kept.min_separation >= 1.0
     assert kept.rms < 0.05 and kept.baseline_rms is not None and kept.baseline_rms > kept.rms
+    # The flown runs decide: a proven show whose runs fall short (here the bare plan's runs) is not safe.
+    judged = proven.with_flown(flown)
+    assert not judged.safe and judged.verdict().startswith("NOT SAFE (proven, but flown separation")
+    assert "run 2 of 2" in judged.verdict() and "cf" in judged.verdict()
+    accepted = proven.with_flown(flown, accepted=True)
+    assert accepted.safe and accepted.flown_accepted and "accepted by the user" in accepted.to_markdown()
+    assert not accepted.verified and proven.with_flown(kept).verified
+    doc = json.loads(judged.to_json())
+    assert doc["flown"]["safe"] is False and doc["proven"] is True and len(doc["flown"]["runs"]) == 2
+    # a plan whose recorded flown runs fell short is not exported; one accepted when it was planned is
+    # exported stamped UNVERIFIED, never as verified
+    for name, rep_ in (("short", judged), ("accepted", accepted), ("kept", proven.with_flown(kept))):
+        write_plan(margined, tmp_path / name, report=rep_, show_source=source, response=default_response())
+    assert export(tmp_path / "short", "setpoints").refused
+    done = export(tmp_path / "accepted", "setpoints")
+    assert not done.refused and done.unverified and done.flown is FlownEvidence.ACCEPTED
+    good = export(tmp_path / "kept", "setpoints")
+    assert not good.unverified and good.flown is FlownEvidence.FLOWN
 
 
 def test_flown_runs_are_reproducible_and_measure_each_run_on_its_own(full: Choreography) -> None:

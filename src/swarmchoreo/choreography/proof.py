@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from collections.abc import Iterator
 from dataclasses import asdict, dataclass
 from typing import TYPE_CHECKING, Any
@@ -38,7 +39,8 @@ from swarmchoreo.core.proof import (
     check_trajectory,
     continuity_check,
 )
-from swarmchoreo.core.types import FloatArray, drone_name
+from swarmchoreo.core.text import markdown_text
+from swarmchoreo.core.types import FloatArray, SyncMode, drone_name
 from swarmchoreo.planning.trajectory import BernsteinTrajectory
 from swarmchoreo.planning.verify import check_polynomial
 from swarmchoreo.primitives.motion import MotionPrimitive
@@ -117,11 +119,15 @@ class DroneSafety:
 
 @dataclass(frozen=True)
 class CommandSafety:
-    """Certified figures of the COMMAND (what the drones are given) against the command envelope
-    ``limits`` (:meth:`~swarmchoreo.Limits.command_envelope`), segment by segment over the whole show:
-    proven upper bounds of speed, acceleration, tilt and thrust and a proven lower bound of the
-    margin to the envelope's box (m). ``sync`` and ``setpoints`` say how the command was made and for
-    which closed loop; ``violations`` name the segment in their context."""
+    """Certified figures of the COMMAND (what the drones are given), segment by segment over the whole
+    show, proven as fully as the desired motion: a proven lower bound of the pairwise separation
+    (``min_separation``, ellipsoid units of the show's collision radii, capped at
+    ``SEPARATION_REPORT_CAP``; ``closest`` its drones and time, 0-based show ids), the continuity of
+    derivatives 0..4 where segments meet (``continuity_error``, the largest relative jump), and, against
+    the command envelope ``limits`` (:meth:`~swarmchoreo.Limits.command_envelope`), proven upper bounds
+    of speed, acceleration, tilt and thrust and a proven lower bound of the margin to the envelope's
+    box (m). ``sync`` and ``setpoints`` say how the command was made and for which closed loop;
+    ``violations`` name the segment in their context."""
 
     sync: str
     setpoints: str
@@ -132,23 +138,40 @@ class CommandSafety:
     box_margin: float
     limits: dict[str, Any]
     violations: tuple[Violation, ...]
+    min_separation: float = math.nan
+    closest: tuple[int, int, float] | None = None
+    continuity_error: float = 0.0
 
     @property
     def safe(self) -> bool:
         return not self.violations
 
-    def markdown(self) -> list[str]:
-        """The report's section on the command."""
+    def _verdict(self) -> str:
+        if self.safe:
+            return "separated, continuous and within the envelope"
+        kinds = {v.kind for v in self.violations}
+        named = ((ViolationKind.SEPARATION, "NOT SEPARATED"), (ViolationKind.CONTINUITY, "DISCONTINUOUS"))
+        words = [w for k, w in named if k in kinds]
+        if kinds - {ViolationKind.SEPARATION, ViolationKind.CONTINUITY}:
+            words.append("OUTSIDE the envelope")
+        return ", ".join(words)
+
+    def markdown(self, n_drones: int) -> list[str]:
+        """The report's section on the command (``n_drones`` sets the width of drone names)."""
         lim = self.limits
         lines = [
             f"## Command (sync {self.sync}, compensated for {self.setpoints} setpoints)",
             "",
-            "What the drones are given, proven within the command envelope (the box grown on the sides and "
-            "the top, never below the floor; the vehicle's speed, acceleration, tilt and thrust): proven bounds, "
-            f"**{'within the envelope' if self.safe else 'OUTSIDE the envelope'}**.",
+            "What the drones are given, proven as fully as the desired motion: separated in continuous time, "
+            "continuous in derivatives 0..4 where segments meet, and within the command envelope (the box grown on "
+            "the sides and the top, never below the floor; the vehicle's speed, acceleration, tilt and thrust): "
+            f"proven bounds, **{self._verdict()}**.",
             "",
-            "| figure | proven bound | envelope |",
+            "| figure | proven bound | required |",
             "| --- | --- | --- |",
+            f"| minimum separation (ellipsoid units) | {_fmt_sep(self.min_separation)} | >= 1 |",
+            f"| continuity of derivatives 0..4 (relative jump) | {self.continuity_error:.2e} | "
+            f"<= {CONTINUITY_TOLERANCE:g} |",
             f"| peak speed (m/s) | {self.peak_speed:.3f} | {lim['max_velocity']:g} |",
             f"| peak acceleration (m/s²) | {self.peak_acceleration:.3f} | {lim['max_acceleration']:g} |",
             f"| peak tilt (deg) | {self.peak_tilt_deg:.1f} | {_fmt_opt(lim.get('max_tilt_deg'))} |",
@@ -156,8 +179,13 @@ class CommandSafety:
             f"| envelope box margin (m) | {self.box_margin:.4f} | >= 0 |",
             "",
         ]
+        if self.closest is not None:
+            i, j, t = self.closest
+            lines += [f"Closest commanded approach: {drone_name(i, n_drones)} and {drone_name(j, n_drones)} at "
+                      f"[t = {t:.3f} s]({viewer_link(t)}).", ""]
         if self.violations:
-            lines += [f"- **{v.kind}** ({v.context}): {v.message}" for v in self.violations]
+            lines += [f"- **{v.kind}** ({markdown_text(v.context)}): {markdown_text(v.message)}"
+                      for v in self.violations]
             lines.append("")
         return lines
 
@@ -173,16 +201,52 @@ def command_segments(choreo: Choreography) -> Iterator[tuple[Any, Any]]:
             yield seg, traj
 
 
-def verify_command(choreo: Choreography) -> CommandSafety:
-    """Prove the command of ``choreo`` within its command envelope, segment by segment, with the one
-    certified engine (a whole-show compensated reference through its B-spline hull bounds)."""
+def _closest(res: TrajectoryCheck) -> tuple[int, int, float] | None:
+    if res.closest_pair is None or res.closest_time is None:
+        return None
+    return int(res.closest_pair[0]), int(res.closest_pair[1]), float(res.closest_time)
+
+
+def _joint_states(traj: Any, t: float) -> FloatArray:
+    """Derivatives 0..4 of every drone of ``traj`` at ``t``: (5, N, 3)."""
+    n = int(traj.n_drones)
+    times, drones = np.full(n, float(t)), np.arange(n)
+    return np.stack([np.asarray(traj.sample(times, drones, k)) for k in range(5)])
+
+
+def verify_command(choreo: Choreography, *, desired: TrajectoryCheck | None = None) -> CommandSafety:
+    """Prove the command of ``choreo`` as fully as its desired motion, segment by segment, with the one
+    certified engine (a whole-show compensated reference through its B-spline hull bounds): the
+    separation of every pair (the show's collision ellipsoid, continuous time), continuity of
+    derivatives 0..4 where segments meet, and the command envelope.
+
+    With sync ``none`` the command IS the desired motion, so its separation is the desired motion's:
+    ``desired`` (the desired motion's worst segment check) gives it instead of a second identical
+    proof."""
     lim = choreo.command_limits
+    same = choreo.sync is SyncMode.NONE and desired is not None
+    collision = None if same else choreo.collision
     violations: list[Violation] = []
-    checks = []
+    checks: list[TrajectoryCheck] = []
+    worst_jump = 0.0
+    previous: tuple[Any, Any] | None = None
     for seg, traj in command_segments(choreo):
-        res = check_segment(traj, limits=lim, collision=None)
+        res = check_segment(traj, limits=lim, collision=collision)
         checks.append(res)
         violations += [dataclasses.replace(v, context=f"command, {seg.name}") for v in res.violations]
+        if previous is not None:
+            before, left_traj = previous
+            jump, v = continuity_check(_joint_states(left_traj, before.end), _joint_states(traj, seg.start),
+                                       time=seg.start, context=f"command, {before.name} -> {seg.name}")
+            worst_jump = max(worst_jump, jump)
+            if v is not None:
+                violations.append(v)
+        previous = (seg, traj)
+    if same:
+        assert desired is not None
+        best = desired
+    else:
+        best = min(checks, key=lambda c: c.min_separation)
     return CommandSafety(
         sync=choreo.sync.value,
         setpoints=choreo.setpoints.value,
@@ -193,6 +257,9 @@ def verify_command(choreo: Choreography) -> CommandSafety:
         box_margin=min(c.box_margin for c in checks),
         limits=lim.to_dict(),
         violations=tuple(violations),
+        min_separation=best.min_separation,
+        closest=_closest(best),
+        continuity_error=worst_jump,
     )
 
 
@@ -236,6 +303,12 @@ class SafetyReport:
         """The desired motion and the command are proven (the flown runs aside)."""
         return not self.violations and (self.command is None or self.command.safe)
 
+    @property
+    def verified(self) -> bool:
+        """Proven, flown, and every flown run kept separation: what an export needs to go out verified
+        (a shortfall the user accepted, or a show not flown at all, is exported UNVERIFIED)."""
+        return self.proven and self.flown is not None and self.flown.safe
+
     def with_flown(self, flown: FlownCheck, *, accepted: bool = False) -> SafetyReport:
         """This report with the flown verification ``flown``: safe only when proven and every run keeps
         separation (or, with ``accepted``, when the user explicitly accepts a flown shortfall, which
@@ -267,6 +340,7 @@ class SafetyReport:
         if self.command is not None:
             doc["command"]["violations"] = [v.to_dict() for v in self.command.violations]
             doc["command"]["safe"] = self.command.safe
+            doc["command"]["closest"] = _closest_dict(self.command.closest, n)
         doc["flown"] = None if self.flown is None else self.flown.to_dict()
         doc["proven"] = self.proven
         doc["verdict"] = self.verdict()
@@ -285,18 +359,21 @@ class SafetyReport:
         verdict = self.verdict()
         lim = self.limits
         lines = [
-            f"# Safety report: {self.name}",
+            f"# Safety report: {markdown_text(self.name)}",
             "",
             f"**Verdict: {verdict}** — {self.n_drones} drones, {self.duration:.2f} s.",
             "",
             "All figures hold in continuous time over the whole show: separations and box margins are proven "
             "lower bounds, speeds, accelerations, tilts and thrusts proven upper bounds (samples plus Lipschitz "
-            "bounds with adaptive refinement).",
+            "bounds with adaptive refinement). The table is the DESIRED motion, with the COMMAND's separation "
+            "beside it; the command's other figures follow in their own section.",
             "",
             "| figure | value | limit |",
             "| --- | --- | --- |",
-            f"| minimum separation (ellipsoid units) | {_fmt_sep(self.min_separation)} | >= 1 "
+            f"| minimum separation, desired motion (ellipsoid units) | {_fmt_sep(self.min_separation)} | >= 1 "
             f"(radii {', '.join(f'{r:g}' for r in self.collision_radii)} m) |",
+            *([f"| minimum separation, command (ellipsoid units) | {_fmt_sep(self.command.min_separation)} | >= 1 |"]
+              if self.command is not None else []),
             f"| peak speed (m/s) | {self.peak_speed:.3f} | {lim['max_velocity']:g} |",
             f"| peak acceleration (m/s²) | {self.peak_acceleration:.3f} | {lim['max_acceleration']:g} |",
             f"| peak tilt (deg) | {self.peak_tilt_deg:.1f} | {_fmt_opt(lim.get('max_tilt_deg'))} |",
@@ -314,10 +391,10 @@ class SafetyReport:
                       "at that time).", ""]
         if self.violations:
             lines += ["## Violations", ""]
-            lines += [f"- **{v.kind}**: {v.message}" for v in self.violations]
+            lines += [f"- **{v.kind}**: {markdown_text(v.message)}" for v in self.violations]
             lines.append("")
         if self.command is not None:
-            lines += self.command.markdown()
+            lines += self.command.markdown(self.n_drones)
         if self.flown is not None:
             lines += self.flown.markdown(self.flown_accepted)
         lines += [
@@ -329,7 +406,7 @@ class SafetyReport:
         ]
         for s in self.per_segment:
             lines.append(
-                f"| {s.name} | {s.kind} | {s.start:.2f} | {s.end:.2f} | {_fmt_sep(s.min_separation)} | "
+                f"| {markdown_text(s.name)} | {s.kind} | {s.start:.2f} | {s.end:.2f} | {_fmt_sep(s.min_separation)} | "
                 f"{s.peak_speed:.2f} | {s.peak_acceleration:.2f} | {s.peak_tilt_deg:.1f} | {s.box_margin:.3f} | "
                 f"{'ok' if s.safe else '**unsafe**'} |"
             )
@@ -351,7 +428,7 @@ class SafetyReport:
             ]
         if figures:
             lines += ["", "## Figures", ""]
-            lines += [f"![{caption}]({path})" for caption, path in figures.items()]
+            lines += [f"![{markdown_text(caption)}]({path})" for caption, path in figures.items()]
         return "\n".join(lines) + "\n"
 
 
@@ -454,9 +531,7 @@ def verify_choreography(choreo: Choreography) -> SafetyReport:
         if span is not None:
             res = dataclasses.replace(res, violations=(*res.violations, span))
         checks.append(res)
-        closest = None
-        if res.closest_pair is not None and res.closest_time is not None:
-            closest = (int(res.closest_pair[0]), int(res.closest_pair[1]), float(res.closest_time))
+        closest = _closest(res)
         per.append(
             SegmentSafety(
                 seg.name,
@@ -484,7 +559,7 @@ def verify_choreography(choreo: Choreography) -> SafetyReport:
         if v is not None:
             violations.append(v)
 
-    command = verify_command(choreo)
+    command = verify_command(choreo, desired=min(checks, key=lambda c: c.min_separation))
     best = min(per, key=lambda s: s.min_separation)
     sampled = min(c.min_separation_sampled for c in checks)
     lim = choreo.limits
