@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from swarmchoreo.core.jsonio import jsonable
+from swarmchoreo.core.text import markdown_text
 from swarmchoreo.core.types import drone_name
 
 
@@ -152,7 +153,8 @@ class FlownCheck:
         }))
 
     def markdown(self, accepted: bool = False) -> list[str]:
-        """The report's section on the flown runs."""
+        """The report's section on the flown runs (markdown lines; segment names and the other text
+        of the records escaped with :func:`~swarmchoreo.core.text.markdown_text`)."""
         n = self.n_drones
         verdict = ("every run keeps separation >= 1" if self.safe else
                    f"**separation below 1**: {self.describe_worst()}"
@@ -160,9 +162,9 @@ class FlownCheck:
         lines = [
             f"## Flown ({len(self.runs)} simulated runs, measured)",
             "",
-            f"The command flown in closed loop through {self.setpoints} setpoints by drones whose mass, thrust and "
-            f"drag are each scaled by up to ±{100 * self.variation:g} % and whose setpoint delays are drawn from "
-            f"{1e3 * self.delay_range[0]:g}–{1e3 * self.delay_range[1]:g} ms, sampled at {self.rate_hz:g} Hz "
+            f"The command flown in closed loop through {markdown_text(self.setpoints)} setpoints by drones whose mass, "
+            f"thrust and drag are each scaled by up to ±{100 * self.variation:g} % and whose setpoint delays are drawn "
+            f"from {1e3 * self.delay_range[0]:g}–{1e3 * self.delay_range[1]:g} ms, sampled at {self.rate_hz:g} Hz "
             f"(measured values, not bounds): {verdict}.",
             "",
         ]
@@ -183,12 +185,14 @@ class FlownCheck:
         w = self.worst
         if not self.safe and w.segment_kind == "primitive":
             need = 1.0 / max(w.min_separation, 1e-9) - 1.0
-            lines += ["", f"The closest flown approach is in the primitive **{w.segment}**, whose spacing is the "
-                          f"design's (transitions are planned with a tracking margin, primitives are flown as "
-                          f"designed): space its drones about {100 * need:.0f} % farther apart, or slow it down."]
+            lines += ["", f"The closest flown approach is in the primitive **{markdown_text(w.segment)}**, whose "
+                          "spacing is the design's (transitions are planned with a tracking margin, primitives are "
+                          f"flown as designed): space its drones about {100 * need:.0f} % farther apart, or slow it "
+                          "down."]
         lines += ["", f"Tracking error per segment in run {w.run + 1} (the closest run):", "",
                   "| segment | kind | RMS (cm) | max (cm) |", "| --- | --- | --- | --- |"]
-        lines += [f"| {s.name} | {s.kind} | {100 * s.rms:.2f} | {100 * s.max:.1f} |" for s in w.segments]
+        lines += [f"| {markdown_text(s.name)} | {markdown_text(s.kind)} | {100 * s.rms:.2f} | {100 * s.max:.1f} |"
+                  for s in w.segments]
         lines.append("")
         return lines
 

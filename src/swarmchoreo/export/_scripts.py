@@ -1,9 +1,18 @@
 """Texts of the flight scripts the exporters write (fly.py for uploaded trajectories, stream.py for
-the full-state setpoint stream). ``@NAME@`` tokens are replaced by the writers; the scripts run with
-the Python that runs Crazyswarm2 (crazyflie_py) and need nothing else, and ``--dry-run`` runs them
-without it."""
+the full-state setpoint stream). ``@NAME@`` tokens are replaced by the writers (:func:`render`); the
+scripts run with the Python that runs Crazyswarm2 (crazyflie_py) and need nothing else, and
+``--dry-run`` runs them without it.
+
+Untrusted text stays data: every value a writer passes is Python source it made with ``repr`` (or
+a number or fixed text of its own), and the show's name appears once, as the module constant
+``TITLE``; no docstring or comment of the scripts holds free text.
+"""
 
 from __future__ import annotations
+
+import re
+
+from swarmchoreo.core.errors import ExportError
 
 POSE_FREQUENCY_HZ = 10
 """Rate of the firmware pose log that publishes /cfXX/pose (read by the scripts' position check), Hz."""
@@ -70,6 +79,11 @@ SHARED_CHECK = r'''def check_positions(allcfs, time_helper, backend):
 SHARED_LOG = r'''LOG_RATE_HZ = @POSE_FREQUENCY@  # samples per second in --log (the /cfXX/pose rate of crazyflies.yaml)
 
 
+def one_line(text):
+    """``text`` on one line of printable characters (others replaced by ``?``), for the log's comment."""
+    return "".join(c if c.isprintable() else "?" for c in " ".join(str(text).split()))
+
+
 class FlightLog:
     """--log: per sample and drone the show time t (s), the position the drone was commanded (x_d,
     y_d, z_d: its uploaded trajectory or streamed setpoint, m) and its measured position (x, y, z:
@@ -99,9 +113,9 @@ class FlightLog:
 
     def write(self):
         part = self.path.with_name(self.path.name + ".part")
-        with open(part, "w") as fh:
-            fh.write("# flight log of @TITLE@: t show time (s); x_d, y_d, z_d the position each drone was "
-                     "commanded (m); x, y, z its measured position (m, /cfXX/pose)"
+        with open(part, "w", encoding="utf-8") as fh:
+            fh.write("# flight log of " + one_line(TITLE) + ": t show time (s); x_d, y_d, z_d the position each "
+                     "drone was commanded (m); x, y, z its measured position (m, /cfXX/pose)"
                      + (" -- DRY RUN: measured = commanded, nothing flew" if self.dry_run else "") + "\n")
             fh.write("t,drone,x_d,y_d,z_d,x,y,z\n")
             for row in self.rows:
@@ -114,7 +128,7 @@ class FlightLog:
 '''
 
 FLY_SCRIPT = r'''#!/usr/bin/env python3
-"""Fly the choreography @TITLE@ (@N@ drones, @DURATION@ s) with Crazyswarm2's Python API.
+"""Fly the choreography named TITLE (@N@ drones, @DURATION@ s) with Crazyswarm2's Python API.
 @BANNER@
 Written by @GENERATOR@. Files: the trajectory CSVs next to this script, crazyflies.yaml, manifest.json.
 
@@ -155,6 +169,7 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+TITLE = @TITLE@  # the show's name, as its show file gives it
 UNVERIFIED = @UNVERIFIED@
 BACKENDS = ("cpp", "cflib", "sim")
 # name -> planned position at the start of the show (m)
@@ -405,7 +420,8 @@ if __name__ == "__main__":
 '''
 
 STREAM_SCRIPT = r'''#!/usr/bin/env python3
-"""Stream the full-state setpoints of @TITLE@ (@N@ drones, @DURATION@ s) with Crazyswarm2's cmdFullState.
+"""Stream the full-state setpoints of the choreography named TITLE (@N@ drones, @DURATION@ s) with
+Crazyswarm2's cmdFullState.
 
 Written by @GENERATOR@. Files: setpoints.npz next to this script, manifest.json.
 
@@ -426,7 +442,8 @@ The sequence:
     cfXX/notify_setpoints_stop(remain_valid_millisecs=100) for every drone, which hands control back
     to the high-level commander;
  3. all/land (or cfXX/land if the heights differ) to LAND_CLEARANCE above each drone's final height.
-Options: --backend cpp|cflib|sim (default cpp), --dry-run, --skip-position-check, --unverified-ok.
+Options: --backend cpp|cflib|sim (default cpp), --dry-run, --skip-position-check, --unverified-ok,
+--log LOG.csv (record each drone's streamed and measured position at LOG_RATE_HZ, for `swarmchoreo rehearse`).
 """
 
 import sys
@@ -435,6 +452,7 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
+TITLE = @TITLE@  # the show's name, as its show file gives it
 UNVERIFIED = @UNVERIFIED@
 RATE_HZ = @RATE@
 LAND_AT = @LAND_AT@  # show time (s) of the last setpoint streamed
@@ -588,11 +606,28 @@ if __name__ == "__main__":
 '''
 
 
+_TOKEN = re.compile(r"@([A-Z][A-Z0-9_]*)@")
+_SHARED = {"@SHARED_ARGS@": SHARED_ARGS, "@SHARED_CHECK@": SHARED_CHECK, "@SHARED_LOG@": SHARED_LOG}
+
+
+def _substitute(text: str, values: dict[str, str]) -> str:
+    """``text`` with every ``@NAME@`` token replaced by ``values[token]`` in ONE pass: a value is
+    never scanned again, so a value holding a token stays as it is. A token without a value raises
+    ExportError (internal: a script is never written with a placeholder left in it)."""
+
+    def value(match: re.Match[str]) -> str:
+        try:
+            return values[match.group(0)]
+        except KeyError:
+            raise ExportError(f"internal: no value for the script token {match.group(0)}") from None
+
+    return _TOKEN.sub(value, text)
+
+
 def render(template: str, values: dict[str, str]) -> str:
-    """``template`` with the shared functions inserted and every ``@NAME@`` token of ``values`` (and
-    ``@POSE_FREQUENCY@``) replaced."""
-    text = (template.replace("@SHARED_ARGS@", SHARED_ARGS).replace("@SHARED_CHECK@", SHARED_CHECK)
-            .replace("@SHARED_LOG@", SHARED_LOG))
-    for key, value in {"@POSE_FREQUENCY@": str(POSE_FREQUENCY_HZ), **values}.items():
-        text = text.replace(key, value)
-    return text
+    """``template`` with the shared functions inserted and then, in one pass, every ``@NAME@`` token
+    replaced by its entry of ``values`` (and ``@POSE_FREQUENCY@``). Each value must be Python source
+    made by the caller (``repr`` of the data, or fixed text); it is inserted as it is and never
+    substituted again."""
+    text = _TOKEN.sub(lambda m: _SHARED.get(m.group(0), m.group(0)), template)
+    return _substitute(text, {"@POSE_FREQUENCY@": str(POSE_FREQUENCY_HZ), **values})

@@ -69,6 +69,7 @@ import yaml
 
 from swarmchoreo.core.errors import ExportError
 from swarmchoreo.core.files import PRODUCER, atomic_directory, check_destination
+from swarmchoreo.core.text import comment_text
 from swarmchoreo.export._common import (
     UNVERIFIED_TEXT,
     check_choreography,
@@ -406,8 +407,10 @@ def config_document(names: Sequence[str], uris: Sequence[str], home: np.ndarray,
 
 
 def _yaml_text(names: Sequence[str], uris: Sequence[str], home: np.ndarray, robot_type: str, title: str) -> str:
+    """crazyflies.yaml: a header comment (the show's name on one line, :func:`comment_text`) and the
+    document of :func:`config_document` written by the YAML emitter."""
     header = (
-        f"# Crazyswarm2 configuration for '{title}' ({len(names)} drones), written by {generator()}.\n"
+        f"# Crazyswarm2 configuration for '{comment_text(title)}' ({len(names)} drones), written by {generator()}.\n"
         "# Launch: ros2 launch crazyflie launch.py crazyflies_yaml_file:=$PWD/crazyflies.yaml backend:=cpp\n"
         "#         (backend:=cflib or backend:=sim work with the same file).\n"
         "# initial_position: where each drone must stand before fly.py starts (metres, world frame).\n"

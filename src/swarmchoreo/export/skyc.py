@@ -46,7 +46,9 @@ does not check the larger vertical (or other) radii.
 
 Music: ``music`` (a file) is stored in the archive as ``media/<file name>`` and referenced from the
 ``media`` section as ``{"audio": {"url": "media/<file name>", "mediaType": ..., "offset": s}}``,
-``offset`` being the show time (s, relative to ``takeoffTime``) at which the music starts.
+``offset`` being the show time (s, relative to ``takeoffTime``) at which the music starts. The file
+name is the song's made safe (:func:`media_name`: its stem and suffix each a
+:func:`~swarmchoreo.core.text.slug`), so the entry stays inside ``media/`` whatever the song is called.
 
 Lights: a constant colour for the whole show (bytecode ``SET_COLOR r g b <duration>`` then
 ``END``; durations in units of 20 ms, varuint encoded) or, with ``color=None``, an empty program.
@@ -71,6 +73,7 @@ import numpy as np
 from swarmchoreo.core.errors import ExportError
 from swarmchoreo.core.files import atomic_file, check_destination
 from swarmchoreo.core.jsonio import dumps
+from swarmchoreo.core.text import slug
 from swarmchoreo.export._common import (
     UNVERIFIED_TEXT,
     check_choreography,
@@ -88,7 +91,8 @@ from swarmchoreo.export._fit import (
     tau_to_bezier,
 )
 
-__all__ = ["CONSUMER_SETPOINTS", "PLAYER_DEGREES", "SkycDrone", "SkycExport", "light_program", "write_skyc"]
+__all__ = ["CONSUMER_SETPOINTS", "PLAYER_DEGREES", "SkycDrone", "SkycExport", "light_program", "media_name",
+           "write_skyc"]
 
 _GRID = 1e-3  # keyframe time resolution, s
 MILLIMETRE = 1e-3
@@ -167,6 +171,18 @@ def light_program(color: tuple[int, int, int] | None, duration: float) -> dict[s
     ticks = max(1, math.ceil(duration * 50.0 - 1e-9))  # 20 ms units
     code = bytes([0x04, *rgb]) + _varuint(ticks) + b"\x00"
     return {"version": 1, "data": base64.b64encode(code).decode("ascii")}
+
+
+def media_name(path: str | os.PathLike[str]) -> str:
+    """The archive's name for the song at ``path`` (below ``media/``): the file name's stem and
+    suffix each as a :func:`~swarmchoreo.core.text.slug` (``"drums-120.ogg"`` stays as it is; no
+    ``/``, backslash or ``..`` survives, and a name with nothing safe in it becomes ``music``)."""
+    name = Path(path).name
+    stem, _, suffix = name.rpartition(".")
+    if not stem.strip("."):  # no dot, or only a leading one: no suffix
+        stem, suffix = name, ""
+    safe_suffix = slug(suffix, default="")
+    return slug(stem, default="music") + (f".{safe_suffix}" if safe_suffix else "")
 
 
 def _show_segments(choreo: ChoreographyLike, start: float, end: float) -> dict[str, list[float]]:
@@ -359,7 +375,7 @@ def write_skyc(
     media: dict[str, Any] = {}
     if music_path is not None:
         media_type = mimetypes.guess_type(music_path.name)[0] or "application/octet-stream"
-        media["audio"] = {"url": f"media/{music_path.name}", "mediaType": media_type,
+        media["audio"] = {"url": f"media/{media_name(music_path)}", "mediaType": media_type,
                           "offset": round(float(music_offset), 3)}
     meta: dict[str, Any] = {
         "title": choreography_name(choreo),
@@ -393,8 +409,8 @@ def write_skyc(
     with atomic_file(dest, overwrite=overwrite) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
         zf.writestr(zipfile.ZipInfo("show.json", date_time=_ZIP_TIME), text, compress_type=zipfile.ZIP_DEFLATED)
         if music_path is not None:
-            zf.writestr(zipfile.ZipInfo(f"media/{music_path.name}", date_time=_ZIP_TIME), music_path.read_bytes(),
-                        compress_type=zipfile.ZIP_STORED)
+            zf.writestr(zipfile.ZipInfo(f"media/{media_name(music_path)}", date_time=_ZIP_TIME),
+                        music_path.read_bytes(), compress_type=zipfile.ZIP_STORED)
         if unverified:
             zf.writestr(zipfile.ZipInfo("UNVERIFIED.txt", date_time=_ZIP_TIME), UNVERIFIED_TEXT,
                         compress_type=zipfile.ZIP_DEFLATED)

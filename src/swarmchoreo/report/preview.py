@@ -207,10 +207,12 @@ def _draw(mp: MotionPrimitive, limits: Limits | None, title: str | None, rest_ma
     bar = fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), cax=bar_ax)
     bar.set_label("show time t [s]")
 
+    given = title is not None
     if title is None:
         hz = ", ".join(f"{abs(w) / (2 * math.pi):.3g}" for w in mp.frequencies) or "none"
         title = f"{mp.name}: {n} drones, frequencies {hz} Hz, window {_s(mp.start)} to {_s(mp.end)} s"
-    fig.suptitle(title, fontsize=12, y=0.97)
+    # the primitive's name is free text from a show file: plain text, never mathtext ("$" in a name)
+    fig.suptitle(title, fontsize=12, y=0.97, parse_math=given)
     return fig
 
 

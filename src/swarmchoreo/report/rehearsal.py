@@ -10,6 +10,10 @@
 * ``figures/response-<drone>.png``: each drone's Bode plot (log frequency axis, gain in dB, phase in
   degrees, one colour per axis, the drone's name in the title): its learned response, the
   response it was commanded with (dashed) and the log's estimates (hollow markers).
+
+The log's path and the drone names are text from outside: the markdown escapes them
+(:func:`~swarmchoreo.core.text.markdown_text`) and ``<drone>`` in a file name is the name's
+:func:`~swarmchoreo.core.text.slug`.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from typing import Any
 
 from swarmchoreo.choreography.rehearsal import Rehearsal
 from swarmchoreo.core.jsonio import dumps
+from swarmchoreo.core.text import markdown_text, slug
 from swarmchoreo.report.plots import plot_bode
 
 BAND_HZ = (0.2, 1.2)
@@ -59,12 +64,13 @@ def rehearsal_dict(rehearsal: Rehearsal) -> dict[str, Any]:
 
 
 def rehearsal_markdown(rehearsal: Rehearsal, figures: dict[str, str]) -> str:
-    """``rehearsal.md``: the per-drone before/after table and the Bode plots."""
+    """``rehearsal.md``: the per-drone before/after table and the Bode plots (``figures``: drone name ->
+    image path relative to the report); the log's path and the drone names escaped."""
     lo, hi = BAND_HZ
     lines = [
         "# Rehearsal",
         "",
-        f"Learned from `{rehearsal.log}` (log time = show time {rehearsal.offset:+.3f} s), learning gain "
+        f"Learned from {markdown_text(rehearsal.log)} (log time = show time {rehearsal.offset:+.3f} s), learning gain "
         f"{rehearsal.step.gain:g}. Before: measured on the log against the desired motion (flown). After: what the "
         "update law predicts for the next flight (predicted, not flown); fly again and rehearse to measure it.",
         "",
@@ -76,12 +82,13 @@ def rehearsal_markdown(rehearsal: Rehearsal, figures: dict[str, str]) -> str:
         amp_b, ph_b = upd.worst(band_hz=BAND_HZ)
         amp_a, ph_a = upd.worst(band_hz=BAND_HZ, after=True)
         used = sum(1 for b in upd.bands if b.weight > 0)
-        lines.append(f"| {upd.drone} | {100 * trk.rms_error:.2f} cm | {100 * amp_b:.2f} % / {100 * amp_a:.2f} % | "
-                     f"{ph_b:.2f} deg / {ph_a:.2f} deg | {100 * upd.steady_before[2]:+.2f} cm / "
-                     f"{100 * upd.steady_after[2]:+.2f} cm | {used} | {', '.join(upd.unexcited) or '-'} |")
+        unexcited = markdown_text(", ".join(upd.unexcited)) or "-"
+        lines.append(f"| {markdown_text(upd.drone)} | {100 * trk.rms_error:.2f} cm | {100 * amp_b:.2f} % / "
+                     f"{100 * amp_a:.2f} % | {ph_b:.2f} deg / {ph_a:.2f} deg | {100 * upd.steady_before[2]:+.2f} cm / "
+                     f"{100 * upd.steady_after[2]:+.2f} cm | {used} | {unexcited} |")
     lines += ["", "## Responses", ""]
     for drone, rel in figures.items():
-        lines.append(f"![{drone}]({rel})")
+        lines.append(f"![{markdown_text(drone)}]({rel})")
     return "\n".join(lines) + "\n"
 
 
@@ -93,7 +100,7 @@ def write_rehearsal_report(rehearsal: Rehearsal, directory: str | Path) -> list[
     written: list[Path] = []
     previous = rehearsal.previous
     for est in rehearsal.identified:
-        rel = f"figures/response-{est.drone}.png"
+        rel = f"figures/response-{slug(est.drone, default='drone')}.png"
         written.append(plot_bode(rehearsal.step.responses.for_drone(est.drone), d / rel, model=False,
                                  title=f"{est.drone}: closed-loop response learned from the rehearsal",
                                  compare=previous.for_drone(est.drone), compare_label="commanded with",

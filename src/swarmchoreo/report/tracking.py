@@ -1,6 +1,10 @@
 """The tracking report of simulated flights (:class:`~swarmchoreo.sim.ShowSimulation`): Markdown
 tables, the paper's Fig. 7 style figure (desired, commanded, actual) and the error over time, and
 :func:`write_tracking_report`, which writes them (``tracking.json``, ``tracking.md``, PNGs).
+
+Names (the show's, its segments' and primitives') are free text from the show file: the markdown
+escapes them (:func:`~swarmchoreo.core.text.markdown_text`) and the figures draw them as plain text
+(no mathtext).
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from matplotlib.figure import Figure
 
 from swarmchoreo.core.errors import SimulationError
 from swarmchoreo.core.files import write_bytes_atomic, write_text_atomic
+from swarmchoreo.core.text import markdown_text
 from swarmchoreo.core.types import drone_name
 from swarmchoreo.sim.tracking import GROUPS, ShowSimulation
 
@@ -28,17 +33,25 @@ def _fmt(v: float, digits: int = 4) -> str:
     return "n/a" if not math.isfinite(v) else f"{v:.{digits}g}"
 
 
+def _md(value: Any) -> str:
+    """``value`` for the markdown: a number as it prints, anything else escaped as text."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        return str(value)
+    return markdown_text(str(value))
+
+
 def tracking_markdown(sims: Sequence[ShowSimulation]) -> str:
-    """Markdown tables for one or more :class:`ShowSimulation` of the same show (e.g. one per mode)."""
-    lines = [f"# Tracking: {sims[0].name}", ""]
+    """Markdown tables for one or more :class:`ShowSimulation` of the same show (e.g. one per mode);
+    every name and text value is escaped (:func:`~swarmchoreo.core.text.markdown_text`)."""
+    lines = [f"# Tracking: {_md(sims[0].name)}", ""]
     s0 = sims[0]
     md = s0.metadata
     n = s0.desired_choreography.n_drones
     lines += [
-        f"Drones flown: {s0.drones.size}; setpoints {md.get('setpoints')}; delay {md.get('delay')} s; parameter "
-        f"variation +/-{100 * float(md.get('variation', 0)):g} % (seed {md.get('seed')}); response: "
-        f"{md.get('response')}. Error = ||actual - desired|| (m), desired = the planned desired motion. Separation: "
-        "simulated positions sampled at 100 Hz, ellipsoid units (desired motion, same sampling: "
+        f"Drones flown: {s0.drones.size}; setpoints {_md(md.get('setpoints'))}; delay {_md(md.get('delay'))} s; "
+        f"parameter variation +/-{100 * float(md.get('variation', 0)):g} % (seed {_md(md.get('seed'))}); response: "
+        f"{_md(md.get('response'))}. Error = ||actual - desired|| (m), desired = the planned desired motion. "
+        "Separation: simulated positions sampled at 100 Hz, ellipsoid units (desired motion, same sampling: "
         f"{_fmt(float(md.get('desired_min_separation', {}).get('value', float('nan'))), 3)}).", "",
         "## RMS tracking error (m)", "",
         "| sync | primitives | primitives (settled) | transitions | whole show | max (show) | min separation |",
@@ -47,7 +60,7 @@ def tracking_markdown(sims: Sequence[ShowSimulation]) -> str:
     for s in sims:
         sep = s.min_separation
         lines.append(
-            f"| {s.sync} | {_fmt(s.rms['primitives'])} | {_fmt(s.rms['primitives_settled'])} | "
+            f"| {_md(s.sync)} | {_fmt(s.rms['primitives'])} | {_fmt(s.rms['primitives_settled'])} | "
             f"{_fmt(s.rms['transitions'])} | {_fmt(s.rms['show'])} | {_fmt(s.max['show'])} | "
             f"{_fmt(sep.value, 3)} ({drone_name(sep.drones[0], n)}-{drone_name(sep.drones[1], n)} "
             f"at {sep.time:.2f} s) |"
@@ -61,14 +74,16 @@ def tracking_markdown(sims: Sequence[ShowSimulation]) -> str:
             if s is base:
                 continue
             cells = [_fmt(base.rms[g] / s.rms[g], 3) if s.rms[g] > 0 else "n/a" for g in GROUPS]
-            lines.append(f"| {s.sync} | " + " | ".join(cells) + " |")
-    lines += ["", "## RMS per segment (m)", "", "| segment | kind | " + " | ".join(s.sync for s in sims) + " |",
+            lines.append(f"| {_md(s.sync)} | " + " | ".join(cells) + " |")
+    lines += ["", "## RMS per segment (m)", "", "| segment | kind | " + " | ".join(_md(s.sync) for s in sims) + " |",
               "| --- | --- | " + " | ".join("---" for _ in sims) + " |"]
     for k, seg in enumerate(s0.segments):
-        lines.append(f"| {seg.name} | {seg.kind} | " + " | ".join(_fmt(s.segments[k].rms) for s in sims) + " |")
+        lines.append(f"| {_md(seg.name)} | {_md(seg.kind)} | " + " | ".join(_fmt(s.segments[k].rms) for s in sims)
+                     + " |")
     lines += ["", "## Amplitude / phase error per primitive, frequency and axis", "",
               "Signed mean over drones (max |.| in brackets); amplitude error in %, phase error in degrees.", "",
-              "| primitive | f (Hz) | axis | drones | " + " | ".join(f"{s.sync} amp | {s.sync} phase" for s in sims)
+              "| primitive | f (Hz) | axis | drones | "
+              + " | ".join(f"{_md(s.sync)} amp | {_md(s.sync)} phase" for s in sims)
               + " |", "| --- | --- | --- | --- | " + " | ".join("--- | ---" for _ in sims) + " |"]
     for k, p in enumerate(s0.phasors):
         cells = []
@@ -79,7 +94,8 @@ def tracking_markdown(sims: Sequence[ShowSimulation]) -> str:
             else:
                 cells.append(f"{100 * q.amplitude_error_mean:+.1f} ({100 * q.amplitude_error_max:.1f}) | "
                              f"{q.phase_error_deg_mean:+.1f} ({q.phase_error_deg_max:.1f})")
-        lines.append(f"| {p.primitive} | {p.frequency_hz:.3g} | {p.axis} | {p.drones} | " + " | ".join(cells) + " |")
+        lines.append(f"| {_md(p.primitive)} | {p.frequency_hz:.3g} | {_md(p.axis)} | {p.drones} | "
+                     + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 
 
@@ -133,7 +149,7 @@ def figure_primitive(sim: ShowSimulation, *, baseline: ShowSimulation | None = N
         ax.grid(alpha=0.3)
     axs[0].legend(loc="upper right", fontsize=8, ncol=2)
     axs[-1].set_xlabel("show time (s)")
-    fig.suptitle(f"{sim.name}: primitive {seg.name!r}, axis {AXES[i]} (sync {sim.sync})")
+    fig.suptitle(f"{sim.name}: primitive {seg.name!r}, axis {AXES[i]} (sync {sim.sync})", parse_math=False)
     return fig
 
 
@@ -146,7 +162,7 @@ def figure_error(sims: Sequence[ShowSimulation]) -> Any:
         if seg.kind == "primitive":
             ax.axvspan(seg.start, seg.end, color="#dddddd", alpha=0.6, lw=0)
             ax.text(0.5 * (seg.start + seg.end), 1.0, seg.name, transform=ax.get_xaxis_transform(), ha="center",
-                    va="bottom", fontsize=7)
+                    va="bottom", fontsize=7, parse_math=False)
     for s in sims:
         ax.plot(s.t, np.sqrt(np.mean(s.error_norm**2, axis=1)), lw=1.2,
                 label=f"sync {s.sync} (show RMS {s.rms['show']:.3g} m)")
