@@ -40,6 +40,10 @@ if TYPE_CHECKING:
     from swarmchoreo.show import Show
     from swarmchoreo.workflows import ExportResult, ProgressEvent
 
+MAX_WORKERS = 4 * (os.cpu_count() or 1)
+"""Most local worker processes an option may ask for (the workflows' own cap, ``workflows.plan.MAX_WORKERS``:
+kept equal here so ``--help`` can name it without importing the library)."""
+
 DEBUG_ENV = "SWARMCHOREO_DEBUG"
 """Environment variable: when set (to anything but 0/false/no), errors also print their traceback."""
 
@@ -372,7 +376,7 @@ SyncOpt = Annotated[
 ]
 FlownOpt = Annotated[
     int,
-    typer.Option("--flown", metavar="K", min=0, help="Fly the proven show K times in closed-loop simulation "
+    typer.Option("--flown", metavar="K", min=0, max=1000, help="Fly the proven show K times in closed-loop simulation "
                  "(±10 % drones, 10-40 ms delays) before calling it safe; 0 skips it."),
 ]
 SchedulerOpt = Annotated[
@@ -576,7 +580,8 @@ def plan(
     scheduler: SchedulerOpt = None,
     workers: Annotated[
         int | None,
-        typer.Option("--workers", help="Local worker processes (default: one per core).", show_default=False),
+        typer.Option("--workers", min=1, max=MAX_WORKERS, help=f"Local worker processes, 1 to {MAX_WORKERS} "
+                     "(default: one per core).", show_default=False),
     ] = None,
     flown: FlownOpt = 4,
     accept_flown: AcceptFlownOpt = False,
@@ -620,15 +625,27 @@ def _do_export(
     for w in caught:
         message(f"warning: {w.message}")
     if result.refused:
-        error(
-            f"{plan_dir}: the plan is not proven safe, or its flown runs came closer than the collision ellipsoid "
-            f"(see {plan_dir / 'safety.md'}); refusing to export. "
-            "Pass --force to export it anyway, stamped as UNVERIFIED."
-        )
+        if result.report is not None and not result.report.proven:
+            error(f"{plan_dir}: the plan is not proven safe (its proof, run again now):")
+            _print_violations(result.report)
+        else:
+            error(f"{plan_dir}: its flown runs came closer than the collision ellipsoid (see "
+                  f"{plan_dir / 'safety.md'})")
+        error("refusing to export. Pass --force to export it anyway, stamped as UNVERIFIED.")
         return ExitCode.UNSAFE
     message(_export_line(result))
     if result.unverified:
-        message("warning: exported an UNVERIFIED plan (--force)")
+        from swarmchoreo.workflows import FlownEvidence
+
+        why = {
+            FlownEvidence.NOT_FLOWN: "the plan was proven but never flown in simulation (plan it with --flown K "
+                                     "to fly it)",
+            FlownEvidence.ACCEPTED: "its flown runs came closer than the collision ellipsoid, accepted at "
+                                    "planning with --accept-flown",
+        }.get(result.flown, "its flown runs came closer than the collision ellipsoid (--force)")
+        if not result.proven:
+            why = "it is not proven safe (--force)"
+        message(f"warning: exported as UNVERIFIED: {why}")
     return ExitCode.OK
 
 
@@ -642,8 +659,8 @@ def export(
     force: Annotated[bool, typer.Option("--force", help="Export even an unsafe plan, stamped as unverified.")] = False,
     overwrite: Overwrite = False,
     bezier_degree: Annotated[
-        int, typer.Option("--bezier-degree", help="skyc: Bezier degree of the curves, 3 (default) or 2; 7 only "
-                          "for players that take it (Skybrush's viewer and Live reject it).")
+        int, typer.Option("--bezier-degree", min=2, max=7, help="skyc: Bezier degree of the curves, 3 (default) "
+                          "or 2; 7 only for players that take it (Skybrush's viewer and Live reject it).")
     ] = 3,
 ) -> None:
     """Export a planned show for a flight stack: Crazyswarm2 trajectories, setpoint streams or a Skybrush show.
@@ -908,11 +925,13 @@ def simulate(
     ] = None,
     response: ResponseOpt = None,
     variation: Annotated[
-        float, typer.Option("--variation", help="Per-drone parameter variation (0.1 = +/-10%).")
+        float, typer.Option("--variation", min=0.0, max=0.49, help="Per-drone parameter variation (0.1 = +/-10%), "
+                            "0 to 0.49.")
     ] = 0.0,
-    seed: Annotated[int, typer.Option("--seed", help="Seed of the parameter draws.")] = 0,
+    seed: Annotated[int, typer.Option("--seed", min=0, help="Seed of the parameter draws (>= 0).")] = 0,
     overwrite: Overwrite = False,
-    delay: Annotated[float, typer.Option("--delay", min=0.0, help="Setpoint delay of the simulated drones, s.")] = 0.02,
+    delay: Annotated[float, typer.Option("--delay", min=0.0, max=1.0, help="Setpoint delay of the simulated drones, "
+                                         "s (0 to 1).")] = 0.02,
     log: Annotated[
         Path | None,
         typer.Option("--log", metavar="LOG.csv", help="Also write the flight of the plan's command as a flight log "
@@ -920,7 +939,8 @@ def simulate(
                      show_default=False),
     ] = None,
     noise: Annotated[
-        float, typer.Option("--noise", min=0.0, help="Measurement noise added to the log's positions, m (e.g. 0.001).")
+        float, typer.Option("--noise", min=0.0, max=1.0, help="Measurement noise added to the log's positions, m "
+                            "(e.g. 0.001; at most 1).")
     ] = 0.0,
 ) -> None:
     """Fly a planned show on the closed-loop Crazyflie simulator and report how well the drones track it.
@@ -970,7 +990,8 @@ def rehearse(
     ],
     out: OutDir,
     overwrite: Overwrite = False,
-    gain: Annotated[float, typer.Option("--gain", help="Learning gain in (0, 1]: 1 learns all the log shows.")] = 1.0,
+    gain: Annotated[float, typer.Option("--gain", min=0.0, max=1.0,
+                                        help="Learning gain in (0, 1]: 1 learns all the log shows.")] = 1.0,
     flown: FlownOpt = 4,
     accept_flown: AcceptFlownOpt = False,
 ) -> None:
@@ -1014,9 +1035,11 @@ def _do_bench_transitions(
 
 @bench_app.command("transitions")
 def bench_transitions(
-    pairs: Annotated[int, typer.Option("--pairs", help="Random primitive pairs.")] = 50,
-    drones: Annotated[int, typer.Option("--drones", help="Drones per pair (space scales with sqrt(N/25)).")] = 25,
-    workers: Annotated[int, typer.Option("--workers", help="Worker processes (one core each).")] = 1,
+    pairs: Annotated[int, typer.Option("--pairs", min=1, max=100_000, help="Random primitive pairs.")] = 50,
+    drones: Annotated[int, typer.Option("--drones", min=2, max=10_000,
+                                        help="Drones per pair (space scales with sqrt(N/25)).")] = 25,
+    workers: Annotated[int, typer.Option("--workers", min=1, max=MAX_WORKERS,
+                                         help="Worker processes (one core each).")] = 1,
     radii: Annotated[
         str, typer.Option("--radii", help="sim (0.14, 0.14, 0.35), exp (0.28, 0.28, 0.85) or both.")
     ] = "both",
@@ -1024,7 +1047,7 @@ def bench_transitions(
     assignment: Annotated[
         str, typer.Option("--assignment", help="min-snap, euclidean, all, or a comma list.")
     ] = "min-snap",
-    seed: Annotated[int, typer.Option("--seed")] = 0,
+    seed: Annotated[int, typer.Option("--seed", min=0)] = 0,
     json_path: Annotated[
         Path | None, typer.Option("--json", help="Also write the results as JSON.", show_default=False)
     ] = None,

@@ -115,7 +115,10 @@ def test_export_trusts_the_proof_not_the_manifest(planned: Path, tmp_path: Path,
     real = Choreography.verify
 
     def unsafe(self: Choreography):
-        return dataclasses.replace(real(self), safe=False)
+        from swarmchoreo.core.proof import Violation, ViolationKind
+
+        bad = Violation(ViolationKind.SEPARATION, (0, 1), 1.0, 0.5, 1.0, True, n_drones=self.n_drones)
+        return dataclasses.replace(real(self), safe=False, violations=(bad,))
 
     monkeypatch.setattr(Choreography, "verify", unsafe)
     refused = export(copy, "skyc")

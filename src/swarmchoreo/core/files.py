@@ -39,6 +39,7 @@ __all__ = [
     "PRODUCER",
     "atomic_directory",
     "atomic_file",
+    "check_apart",
     "check_destination",
     "clean_stale_temporaries",
     "describe_existing",
@@ -186,6 +187,27 @@ def check_destination(
             )
         if not overwrite and not empty_dir:
             raise OutputExistsError(f"{dest} already exists (pass overwrite=True to replace it)")
+    return dest
+
+
+def check_apart(
+    path: str | os.PathLike[str], source: str | os.PathLike[str], *, inside_ok: tuple[str, ...] = ()
+) -> Path:
+    """Refuse an output ``path`` that would overwrite its own input directory ``source``: equal to it,
+    containing it, or inside it (except under one of the entries ``inside_ok`` of ``source``, e.g.
+    ``("exports",)`` where a plan directory keeps its exports). Symlinks are resolved first. Raises
+    :class:`~swarmchoreo.core.errors.ExportError` (exit 2) naming both; returns the resolved output."""
+    dest = Path(os.path.realpath(path))
+    src = Path(os.path.realpath(source))
+    if dest == src or src.is_relative_to(dest):
+        raise ExportError(f"cannot write {dest}: it is (or contains) the input {src} it is made from; "
+                          "choose a new directory or file outside it")
+    if dest.is_relative_to(src):
+        first = dest.relative_to(src).parts[0]
+        if first not in inside_ok:
+            where = f" (only under {', '.join(f'{src / k}' for k in inside_ok)})" if inside_ok else ""
+            raise ExportError(f"cannot write {dest}: it is inside the input {src}{where}; choose an output "
+                              "outside it")
     return dest
 
 

@@ -73,6 +73,7 @@ __all__ = [
     "VERSION",
     "PlanFileError",
     "PlanMismatchError",
+    "command_sha256",
     "plan_arrays",
     "plan_music_file",
     "read_manifest",
@@ -85,6 +86,17 @@ VERSION = 2
 EVIDENCE = ("plan.npz", "show.yaml", "response.csv", "safety.json")
 """The files whose sha256 the manifest records (``response.csv`` only when present; ``safety.json``
 for its record of the flown runs, which no later command can re-derive without flying again)."""
+
+REQUIRED_EVIDENCE = ("plan.npz", "show.yaml", "safety.json")
+"""Evidence files every plan directory has: a manifest that does not record one is refused."""
+
+MAX_MAGNITUDE = 1e6
+"""Largest absolute value a stored float may have (m, rad/s, s): far beyond any flight, and small enough
+that every derivative bound of the proof stays finite. A larger one is a malformed plan (exit 2)."""
+
+MAX_CONTROL_POINTS = 64
+"""Most Bernstein control points per drone a stored transition may have (degree 63; the planner writes
+degree 14 to 22): more is a malformed plan (exit 2), not an overflow in the proof."""
 
 SPAN_TOLERANCE = 1e-9
 """Largest gap (s) accepted between consecutive segments and between a window and its span."""
@@ -212,6 +224,9 @@ class _PlanData:
             arr = arr.astype(float)
             if not np.all(np.isfinite(arr)):
                 raise self.error(f"{key}: contains non-finite values")
+            if arr.size and float(np.max(np.abs(arr))) > MAX_MAGNITUDE:
+                raise self.error(f"{key}: a value of {float(np.max(np.abs(arr))):.3g} is beyond {MAX_MAGNITUDE:g}, "
+                                 "the largest a plan holds")
         return arr
 
     def permutation(self, key: str, n: int) -> np.ndarray:
@@ -267,7 +282,11 @@ def _trajectory(data: _PlanData, entry: dict[str, Any], prefix: str, n: int | No
                 name=data.field(entry, "primitive_name", str, where),
             )
         if kind == "bernstein":
-            return BernsteinTrajectory(data.array(f"{prefix}control_points", (n, None, 3)), start=t0, end=t1)
+            points = data.array(f"{prefix}control_points", (n, None, 3))
+            if not 2 <= points.shape[1] <= MAX_CONTROL_POINTS:
+                raise data.error(f"{prefix}control_points: {points.shape[1]} control points per drone; a plan holds "
+                                 f"2 to {MAX_CONTROL_POINTS}")
+            return BernsteinTrajectory(points, start=t0, end=t1)
     except PlanFileError:
         raise
     except ChoreoError as exc:
@@ -319,11 +338,26 @@ def _segments(data: _PlanData) -> list[PlannedSegment]:
     return segments
 
 
+def command_sha256(hashes: dict[str, str]) -> str:
+    """The sha256 that binds a flown record to the command it flew: of the sha256 of ``plan.npz`` and of
+    ``response.csv`` (empty without one) as a manifest records them (``hashes``), everything the
+    command is built from (with sync full the command is the inversion of the desired motion through
+    the response, rebuilt on reading)."""
+    text = f"plan.npz {hashes.get('plan.npz', '')}\nresponse.csv {hashes.get('response.csv', '')}\n"
+    return sha256(text.encode())
+
+
 def recorded_flown(directory: str | Path) -> tuple[FlownCheck, bool] | None:
     """The flown runs recorded in a plan directory's ``safety.json`` and whether the user accepted a
     shortfall (``flown_accepted``), or ``None`` when the show was not flown. Read it after
-    :func:`read_plan`, which checks the file against the manifest's sha256."""
-    path = Path(directory) / "safety.json"
+    :func:`read_plan`, which checks the file against the manifest's sha256.
+
+    The record is evidence of the command it flew only: its ``command_sha256`` must be
+    :func:`command_sha256` of the manifest's hashes, else :class:`PlanMismatchError` (exit 3: these
+    runs flew another command). The figures of the runs themselves cannot be re-derived without
+    flying again; the exports say so in their manifests."""
+    d = Path(directory)
+    path = d / "safety.json"
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError) as exc:
@@ -335,7 +369,14 @@ def recorded_flown(directory: str | Path) -> tuple[FlownCheck, bool] | None:
         check = FlownCheck.from_dict(flown)
     except (KeyError, TypeError, ValueError, IndexError) as exc:
         raise PlanFileError(f"{path}: field 'flown' is malformed ({exc!r})") from None
-    return check, bool(doc.get("flown_accepted", False))
+    expected = command_sha256(read_manifest(d)["sha256"])
+    if flown.get("command_sha256") != expected:
+        raise PlanMismatchError(
+            f"{path}: the flown runs recorded here were not flown with this plan's command (flown.command_sha256 "
+            "does not match plan.npz and response.csv); refusing them (plan the show again with `swarmchoreo plan`)",
+            differences=("safety.json: flown.command_sha256 does not match the plan's command",),
+        )
+    return check, bool(doc.get("flown_accepted", False)) and not check.safe
 
 
 def read_manifest(directory: str | Path) -> dict[str, Any]:
@@ -425,8 +466,7 @@ def read_plan(directory: str | Path, *, response: Any = None) -> Choreography:
         blobs[f"music/{song.name}"] = _read_bytes(song, "the show's song")
     if (d / "response.csv").is_file() or "response.csv" in manifest["sha256"]:
         blobs["response.csv"] = _read_bytes(d / "response.csv", "the frequency response of the sync mode")
-    if "safety.json" in manifest["sha256"]:
-        blobs["safety.json"] = _read_bytes(d / "safety.json", "the safety report with the flown runs")
+    blobs["safety.json"] = _read_bytes(d / "safety.json", "the safety report with the flown runs")
 
     differences: list[str] = []
     for fname, blob in blobs.items():
@@ -436,6 +476,8 @@ def read_plan(directory: str | Path, *, response: Any = None) -> Choreography:
         elif recorded != sha256(blob):
             differences.append(f"{fname} differs from the file the plan was written with (sha256 mismatch)")
     differences += [f"{MANIFEST} records {f}, which is missing" for f in manifest["sha256"] if f not in blobs]
+    if sync != SyncMode.NONE and "response.csv" not in blobs:
+        differences.append(f"response.csv is missing: sync {sync} needs the frequency response it was compensated with")
     if stored_limits != show.limits:
         differences += _limit_differences(stored_limits, show.limits)
     if stored_collision != show.collision:
@@ -585,7 +627,11 @@ def write_plan(
             response.to_csv(tmp / "response.csv")
             files.append("response.csv")
         captions = figures(choreo, tmp / "figures", report) if figures is not None else {}
-        (tmp / "safety.json").write_text(report.to_json() + "\n", encoding="utf-8")
+        doc = report.to_dict()
+        if doc.get("flown") is not None:  # bound to the command it flew (recorded_flown checks it)
+            doc["flown"]["command_sha256"] = command_sha256(
+                {f: sha256((tmp / f).read_bytes()) for f in ("plan.npz", "response.csv") if (tmp / f).is_file()})
+        (tmp / "safety.json").write_text(dumps(doc, indent=2, sort_keys=True) + "\n", encoding="utf-8")
         (tmp / "safety.md").write_text(report.to_markdown(captions), encoding="utf-8")
         manifest = {
             "format": FORMAT,

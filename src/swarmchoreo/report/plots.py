@@ -313,7 +313,7 @@ def _style_3d(ax: Any, lo: FloatArray, hi: FloatArray, title: str) -> None:
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
-    ax.set_title(title, fontsize=10)
+    ax.set_title(title, fontsize=10, parse_math=False)  # names are free text, not mathtext
     ax.view_init(elev=24, azim=-58)
 
 
@@ -350,6 +350,7 @@ def _segment_bands(ax: Axes, segments: Sequence[Any], *, labels: bool, notes: Se
                 ha="center",
                 va="top",
                 fontsize=7,
+                parse_math=False,
                 color="0.25",
                 clip_on=True,
                 zorder=3,
@@ -472,7 +473,7 @@ def _draw_overview(choreo: Any, seg: Any, limits: Limits | None, dpi: float, lab
     bar = fig.colorbar(ScalarMappable(norm=norm, cmap=cmap), cax=fig.add_axes((0.9, 0.2, 0.018, 0.6)))
     bar.set_label("show time t [s]")
     name = getattr(choreo, "name", "")
-    fig.suptitle(f"{name + ': ' if name else ''}{seg.name} ({n} drones)", fontsize=12)
+    fig.suptitle(f"{name + ': ' if name else ''}{seg.name} ({n} drones)", fontsize=12, parse_math=False)
     return fig
 
 
@@ -527,7 +528,7 @@ def _draw_separation(choreo: Any, series: SeparationSeries, report: Any, dpi: fl
         f"{name + ': ' if name else ''}minimum pairwise separation, {int(choreo.n_drones)} drones, "
         f"E = diag({rx:g}, {ry:g}, {rz:g}) m"
     )
-    ax.set_title(title, fontsize=11)
+    ax.set_title(title, fontsize=11, parse_math=False)
     ax.set_xlabel("show time t [s]")
     ax.set_ylabel(r"$\min_{i<j}\ \|E^{-1}(p_i - p_j)\|$")
     ax.set_xlim(float(choreo.start), float(choreo.end))
@@ -651,7 +652,8 @@ def _draw_dynamics(choreo: Any, series: DynamicsSeries, limits: Limits | None, d
     axes[-1].set_xlabel("show time t [s]")
     axes[-1].set_xlim(float(choreo.start), float(choreo.end))
     name = getattr(choreo, "name", "")
-    axes[0].set_title(f"{name + ': ' if name else ''}dynamics of {int(choreo.n_drones)} drones", fontsize=11)
+    axes[0].set_title(f"{name + ': ' if name else ''}dynamics of {int(choreo.n_drones)} drones", fontsize=11,
+                      parse_math=False)
     return fig
 
 
@@ -822,5 +824,5 @@ def plot_bode(
     ax_phase.set_ylabel("phase (deg)")
     ax_phase.set_xlabel("frequency (Hz, log scale)")
     ax_phase.grid(alpha=0.3, which="both")
-    fig.suptitle(title)
+    fig.suptitle(title, parse_math=False)
     return _save(fig, out)

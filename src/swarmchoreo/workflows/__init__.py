@@ -11,7 +11,14 @@ progress through a callback (:class:`ProgressEvent`) and returns a typed result:
 """
 
 from swarmchoreo.workflows.demo import DemoResult, demo
-from swarmchoreo.workflows.export import ExportFormat, ExportResult, export, export_choreography, export_destination
+from swarmchoreo.workflows.export import (
+    ExportFormat,
+    ExportResult,
+    FlownEvidence,
+    export,
+    export_choreography,
+    export_destination,
+)
 from swarmchoreo.workflows.plan import (
     PlanResult,
     builtin_show_path,
@@ -28,6 +35,7 @@ __all__ = [
     "DemoResult",
     "ExportFormat",
     "ExportResult",
+    "FlownEvidence",
     "PlanResult",
     "Progress",
     "ProgressEvent",

@@ -60,7 +60,8 @@ def demo(
             for k, fmt in enumerate(formats):
                 emit(progress, Stage.EXPORT, k, len(formats), fmt.value)
                 name = fmt.default_name(choreo.name)
-                done = export_choreography(choreo, fmt, tmp / "exports" / name, unverified=False)
+                done = export_choreography(choreo, fmt, tmp / "exports" / name,
+                                           unverified=not planned.report.verified)
                 exports.append(dataclasses.replace(done, path=dest / "exports" / name))
             emit(progress, Stage.EXPORT, len(formats), len(formats))
         write_viewer(choreo, tmp / "viewer.html", report=planned.report)

@@ -2,14 +2,18 @@
 
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
 from swarmchoreo.choreography import Choreography
+from swarmchoreo.choreography.proof import SafetyReport
 from swarmchoreo.core.errors import ExportError
 from swarmchoreo.core.files import MANIFEST
+from swarmchoreo.core.text import slug
 from swarmchoreo.core.types import SyncMode, parse_enum
 from swarmchoreo.export import consumer_setpoints, write_crazyswarm, write_setpoints, write_skyc
 from swarmchoreo.io.planfile import plan_music_file, read_manifest, read_plan, recorded_flown
@@ -30,8 +34,21 @@ class ExportFormat(StrEnum):
         return parse_enum(cls, value, "format")
 
     def default_name(self, show_name: str) -> str:
-        """The file or directory name of this export inside ``exports/``."""
-        return f"{show_name}.skyc" if self is ExportFormat.SKYC else self.value
+        """The file or directory name of this export inside ``exports/``: the format's name, and for
+        ``.skyc`` the show's name as a :func:`~swarmchoreo.core.text.slug` (a show file's free-text
+        name never becomes a path: no directory, parent or absolute path survives)."""
+        return f"{slug(show_name)}.skyc" if self is ExportFormat.SKYC else self.value
+
+
+class FlownEvidence(StrEnum):
+    """What a plan's recorded flown runs say of its command: ``FLOWN`` every run kept separation;
+    ``ACCEPTED`` a run came closer than 1 and the user accepted it at planning (``--accept-flown``);
+    ``SHORTFALL`` a run came closer than 1, not accepted; ``NOT_FLOWN`` no runs were recorded."""
+
+    FLOWN = "flown"
+    ACCEPTED = "accepted"
+    SHORTFALL = "shortfall"
+    NOT_FLOWN = "not flown"
 
 
 @dataclass(frozen=True)
@@ -39,8 +56,11 @@ class ExportResult:
     """One export: its ``format``, where it was written (``path``; ``None`` when ``refused``),
     whether it is stamped ``unverified``, the drones written and, for fitted formats (crazyswarm,
     skyc), the largest fitting error against the command (``max_error`` m; ``None`` for setpoints,
-    which are sampled exactly). ``refused``: the plan is not proven safe and ``force`` was not given,
-    so nothing was written."""
+    which are sampled exactly). ``refused``: the plan is not proven safe (or its flown runs came
+    closer than 1, not accepted) and ``force`` was not given, so nothing was written. ``flown`` is
+    what the plan's flown record says (:class:`FlownEvidence`): only a proven plan whose runs all
+    kept separation is exported verified; ``proven`` whether the plan's proof held, and ``report`` that
+    proof as run again on the plan (``None`` for a choreography exported as it is)."""
 
     format: ExportFormat
     path: Path | None
@@ -48,6 +68,9 @@ class ExportResult:
     n_drones: int
     max_error: float | None
     refused: bool = False
+    flown: FlownEvidence = FlownEvidence.FLOWN
+    proven: bool = True
+    report: SafetyReport | None = None
 
 
 def export_choreography(
@@ -96,6 +119,17 @@ def export_destination(plan_dir: str | Path, fmt: ExportFormat | str, out: str |
     return Path(plan_dir) / "exports" / ExportFormat.parse(fmt).default_name(str(read_manifest(plan_dir).get("name")))
 
 
+def flown_evidence(plan_dir: str | Path) -> FlownEvidence:
+    """What the flown record of ``plan_dir`` says (:func:`~swarmchoreo.io.planfile.recorded_flown`,
+    which refuses a record that flew another command)."""
+    flown = recorded_flown(plan_dir)
+    if flown is None:
+        return FlownEvidence.NOT_FLOWN
+    if flown[0].safe:
+        return FlownEvidence.FLOWN
+    return FlownEvidence.ACCEPTED if flown[1] else FlownEvidence.SHORTFALL
+
+
 def export(
     plan_dir: str | Path,
     fmt: ExportFormat | str,
@@ -108,30 +142,48 @@ def export(
 ) -> ExportResult:
     """Export the plan in ``plan_dir`` as ``fmt`` to ``out`` (default :func:`export_destination`).
 
-    An existing destination is refused before any work (replaced only with ``overwrite``). The
-    plan is loaded as evidence (:func:`~swarmchoreo.io.planfile.read_plan`: its files must belong
-    together, and it carries its show file's limits) and proven again
-    (:meth:`~swarmchoreo.Choreography.verify`); the manifest's ``safe`` flag is never trusted. A
-    plan that is not proven safe, or whose recorded flown runs came closer than 1 (not accepted with
-    ``--accept-flown`` at planning), is refused (``refused`` True, nothing written) unless ``force``,
-    which writes it stamped UNVERIFIED."""
+    An existing destination is refused before any work (replaced only with ``overwrite``), and so is
+    one whose folder does not exist (the default ``exports/`` folder of the plan is made, and removed
+    again when the export fails) and one that is, contains or lies inside the plan directory other
+    than under its ``exports/``. The plan is loaded as evidence
+    (:func:`~swarmchoreo.io.planfile.read_plan`: its files must belong together, and it carries its
+    show file's limits) and proven again (:meth:`~swarmchoreo.Choreography.verify`: the desired
+    motion and the command); the manifest's ``safe`` flag is never trusted. A plan that is not
+    proven, or whose recorded flown runs came closer than 1 (not accepted with ``--accept-flown`` at
+    planning), is refused (``refused`` True, nothing written) unless ``force``, which writes it
+    stamped UNVERIFIED. A proven plan that was not flown, or whose shortfall was accepted, is written
+    stamped UNVERIFIED (``flown`` says why)."""
     form = ExportFormat.parse(fmt)
     d = Path(plan_dir)
+    read_manifest(d)  # a plan directory at all, before its outputs are looked at
     dest = export_destination(d, form, out)
-    if dest.parent.is_dir():  # refuse an existing output before the proof runs
+    made = dest.parent if out is None and not dest.parent.exists() else None  # the plan's exports/ folder
+    if made is None:
         claim_output(dest, overwrite=overwrite, directory=form is not ExportFormat.SKYC, marker=MANIFEST,
-                     progress=progress)
+                     progress=progress, source=d, inside_ok=("exports",))
     choreo = read_plan(d)
     emit(progress, Stage.PROVE, 0, None)
-    flown = recorded_flown(d)
-    safe = choreo.verify().safe and (flown is None or flown[0].safe or flown[1])
-    if not safe and not force:
-        return ExportResult(form, None, True, choreo.n_drones, None, refused=True)
-    dest.parent.mkdir(parents=True, exist_ok=True)
+    report = choreo.verify()
+    if not report.proven and not force:
+        return ExportResult(form, None, True, choreo.n_drones, None, refused=True, flown=FlownEvidence.NOT_FLOWN,
+                            proven=False, report=report)
+    proven = report.proven
+    evidence = flown_evidence(d)
+    if evidence is FlownEvidence.SHORTFALL and not force:
+        return ExportResult(form, None, True, choreo.n_drones, None, refused=True, flown=evidence, report=report)
+    unverified = not (proven and evidence is FlownEvidence.FLOWN)
     emit(progress, Stage.EXPORT, 0, 1, form.value)
     song = plan_music_file(d)
     music = None if song is None else load_show(d / "show.yaml", music_file=song).music
-    result = export_choreography(choreo, form, dest, unverified=not safe, overwrite=overwrite,
-                                 bezier_degree=bezier_degree, music=music)
+    try:
+        if made is not None:
+            made.mkdir()
+        result = export_choreography(choreo, form, dest, unverified=unverified, overwrite=overwrite,
+                                     bezier_degree=bezier_degree, music=music)
+    except BaseException:
+        if made is not None:
+            with contextlib.suppress(OSError):
+                made.rmdir()  # only when the failed export left it empty
+        raise
     emit(progress, Stage.EXPORT, 1, 1, form.value)
-    return result
+    return dataclasses.replace(result, flown=evidence, proven=proven, report=report)

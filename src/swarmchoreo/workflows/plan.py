@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import os
+import re
 from collections.abc import Callable, Iterator
 from concurrent.futures import Executor, ProcessPoolExecutor, ThreadPoolExecutor
 from contextlib import contextmanager
@@ -58,20 +60,43 @@ def load_response(
     return responses if responses.drones else responses.fleet
 
 
+MAX_WORKERS = 4 * (os.cpu_count() or 1)
+"""Most local worker processes a workflow starts (``workers``, ``local:K``): four per core. More only
+thrash the machine (each one plans in its own process)."""
+
+_ADDRESS = re.compile(r"^(?:(?P<scheme>[a-z][a-z0-9+.-]*)://)?(?P<host>\[[0-9A-Fa-f:.]+\]|[A-Za-z0-9_.-]+):(?P<port>\d+)$")
+_SCHEMES = ("tcp", "tls", "ws", "wss", "inproc", "ucx")
+
+
+def check_workers(workers: int) -> int:
+    """``workers`` when it is an integer from 1 to :data:`MAX_WORKERS`, else
+    :class:`~swarmchoreo.core.errors.PlanningError` naming the range."""
+    if isinstance(workers, bool) or not isinstance(workers, int) or not 1 <= workers <= MAX_WORKERS:
+        raise PlanningError(f"--workers {workers!r}: use 1 to {MAX_WORKERS} local worker processes "
+                            f"(four per core of this machine)")
+    return workers
+
+
 def _local_workers(scheduler: str) -> int | None:
     """K of ``local:K`` (a Dask LocalCluster of K worker processes; ``local`` alone: 2), None for a
-    cluster address (``localhost:8786`` is one)."""
-    if scheduler != "local" and not scheduler.startswith("local:"):
-        return None
-    _, _, count = scheduler.partition(":")
-    try:
-        workers = int(count) if count else 2
-    except ValueError:
-        workers = 0
-    if workers < 1:
-        raise PlanningError(f"--scheduler {scheduler!r}: use local:K with K >= 1 worker(s), or a cluster address "
-                            "such as tcp://host:8786")
-    return workers
+    cluster address (``host:port`` with an optional ``tcp://``, ``tls://``, ... scheme, a port from 1 to
+    65535); :class:`~swarmchoreo.core.errors.PlanningError` for anything else."""
+    if scheduler == "local" or scheduler.startswith("local:"):
+        _, _, count = scheduler.partition(":")
+        try:
+            workers = int(count) if count else 2
+        except ValueError:
+            workers = 0
+        if not 1 <= workers <= MAX_WORKERS:
+            raise PlanningError(f"--scheduler {scheduler!r}: use local:K with K from 1 to {MAX_WORKERS} worker(s), "
+                                "or a cluster address such as tcp://host:8786")
+        return workers
+    m = _ADDRESS.match(scheduler)
+    if m is None or (m.group("scheme") or "tcp") not in _SCHEMES or not 1 <= int(m.group("port")) <= 65535:
+        raise PlanningError(f"--scheduler {scheduler!r}: not a Dask scheduler address; use HOST:PORT or "
+                            f"SCHEME://HOST:PORT ({', '.join(_SCHEMES)}; port 1-65535), e.g. tcp://127.0.0.1:8786, "
+                            f"or local:K")
+    return None
 
 
 @contextmanager
@@ -80,8 +105,10 @@ def planning_executor(*, scheduler: str | None = None, workers: int | None = Non
     ``scheduler`` (an address such as ``tcp://host:8786``, or ``local:K`` for a Dask
     ``LocalCluster`` of K single-threaded worker processes started here; needs the ``cluster``
     extra), a pool of ``workers`` local processes, or ``None`` (plan_show's own pool).
-    Raises :class:`~swarmchoreo.core.errors.PlanningError` for a malformed ``local:K`` or a
-    scheduler that cannot be reached."""
+    Raises :class:`~swarmchoreo.core.errors.PlanningError` for a malformed address or ``local:K``, a
+    scheduler that cannot be reached, or ``workers`` outside 1..:data:`MAX_WORKERS`."""
+    if workers is not None:
+        check_workers(workers)
     if scheduler:
         local = _local_workers(scheduler)
         try:
@@ -96,7 +123,7 @@ def planning_executor(*, scheduler: str | None = None, workers: int | None = Non
                 client = Client(cluster)
             else:
                 client = Client(scheduler, timeout=30)
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, ValueError) as exc:
             if cluster is not None:
                 cluster.close()
             raise PlanningError(f"--scheduler {scheduler!r}: cannot reach the Dask scheduler: {exc}") from None
@@ -107,7 +134,7 @@ def planning_executor(*, scheduler: str | None = None, workers: int | None = Non
             if cluster is not None:
                 cluster.close()
     elif workers is not None:
-        pool = ProcessPoolExecutor(max_workers=max(1, int(workers)))
+        pool = ProcessPoolExecutor(max_workers=check_workers(workers))
         try:
             yield pool
         finally:

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from enum import StrEnum
 from pathlib import Path
 
-from swarmchoreo.core.files import check_destination, describe_existing
+from swarmchoreo.core.files import check_apart, check_destination, describe_existing
 
 
 class Stage(StrEnum):
@@ -52,10 +52,16 @@ def claim_output(
     directory: bool,
     marker: str | None = None,
     progress: Progress | None = None,
+    source: str | os.PathLike[str] | None = None,
+    inside_ok: tuple[str, ...] = (),
 ) -> Path:
     """Check an output before any work (:func:`~swarmchoreo.core.files.check_destination`: an
-    existing one only with ``overwrite``, a directory only if it is an earlier swarmchoreo output)
-    and, when it will replace something, say what in a :attr:`Stage.REPLACE` event."""
+    existing one only with ``overwrite``, a directory only if it is an earlier swarmchoreo output, its
+    parent folder must exist; and, with ``source``, :func:`~swarmchoreo.core.files.check_apart`: never
+    the input directory it is made from, nor inside it except under ``inside_ok``) and, when it will
+    replace something, say what in a :attr:`Stage.REPLACE` event."""
+    if source is not None:
+        check_apart(path, source, inside_ok=inside_ok)
     dest = check_destination(path, overwrite=overwrite, directory=directory, marker=marker)
     what = describe_existing(dest) if overwrite else None
     if what:

@@ -9,7 +9,6 @@ from pathlib import Path
 from swarmchoreo.choreography.proof import SafetyReport
 from swarmchoreo.choreography.rehearsal import Rehearsal
 from swarmchoreo.choreography.rehearsal import rehearse as learn_from_log
-from swarmchoreo.core.errors import OutputExistsError
 from swarmchoreo.core.files import MANIFEST
 from swarmchoreo.io.planfile import plan_music_file, read_manifest, read_plan, write_plan
 from swarmchoreo.report.figures import write_figures
@@ -59,10 +58,7 @@ def rehearse(
     learned from. An unsafe result is still written (with its safety report)."""
     source, dest = Path(plan_dir), Path(out)
     read_manifest(source)  # a plan directory, or a clear error before any work
-    if dest.resolve() == source.resolve():
-        raise OutputExistsError(f"{dest}: write the rehearsed plan to a new directory, not over the plan it "
-                                "learns from")
-    claim_output(dest, overwrite=overwrite, directory=True, marker=MANIFEST, progress=progress)
+    claim_output(dest, overwrite=overwrite, directory=True, marker=MANIFEST, progress=progress, source=source)
     choreo = read_plan(source)
     flight_log = read_flight_log(log)
     emit(progress, Stage.LEARN, 0, None, str(log))
@@ -83,8 +79,8 @@ def rehearse(
         (tmp / "exports").mkdir(exist_ok=True)
         for fmt in formats:
             emit(progress, Stage.EXPORT, len(exports), len(formats), fmt.value)
-            result = export_choreography(new, fmt, tmp / "exports" / fmt.default_name(new.name), unverified=False,
-                                         music=music)
+            result = export_choreography(new, fmt, tmp / "exports" / fmt.default_name(new.name),
+                                         unverified=not report.verified, music=music)
             exports.append(ExportResult(fmt, dest / "exports" / fmt.default_name(new.name), result.unverified,
                                         result.n_drones, result.max_error))
 

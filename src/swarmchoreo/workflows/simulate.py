@@ -93,9 +93,12 @@ def simulate(
         if plan_dir is None:
             raise ValueError("simulate needs out= for a choreography that is not a plan directory")
         out = plan_dir / "simulation"
-    claim_output(out, overwrite=overwrite, directory=True, progress=progress)  # an earlier report: before flying
+    # an earlier report: before flying; never over the plan's own files (only its simulation/ folder)
+    claim_output(out, overwrite=overwrite, directory=True, progress=progress, source=plan_dir,
+                 inside_ok=("simulation",))
     if log is not None:
-        claim_output(log, overwrite=overwrite, directory=False, progress=progress)
+        claim_output(log, overwrite=overwrite, directory=False, progress=progress, source=plan_dir,
+                     inside_ok=("simulation",))
     resp: FrequencyResponse | ResponseSet
     if isinstance(response, (FrequencyResponse, ResponseSet)):
         resp = response
