@@ -267,3 +267,16 @@ def test_negative_seeds_and_out_of_range_numbers_exit_2(cli, full_plan: Path) ->
     for args in (["--seed", "-5"], ["--variation", "0.7"], ["--noise", "-1"]):
         code, text = cli("simulate", str(full_plan), *args)
         assert code == 2 and args[0] in text, (args, text)
+
+
+def test_a_setpoint_stream_too_large_to_hold_is_refused_with_the_estimate(cli, tmp_path: Path) -> None:
+    show = tmp_path / "long.yaml"
+    show.write_text(SMALL.replace("name: small", "name: long\nsync: {mode: none}").split("  - transition")[0]
+                    .replace("duration: 4", "duration: 86400"))
+    code, text = cli("plan", str(show), "-o", str(tmp_path / "plan"), "--flown", "0")
+    assert code == 0, text
+    started = time.perf_counter()
+    code, text = cli("export", str(tmp_path / "plan"), "--format", "setpoints")
+    flat = " ".join(text.split())
+    assert code == 2 and "needs about 1.3 GiB" not in flat and "GiB of memory (budget 4 GiB)" in flat, text
+    assert time.perf_counter() - started < 30 and not (tmp_path / "plan" / "exports").exists()

@@ -13,6 +13,10 @@ from typing import TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
+MEMORY_BUDGET = 4 * 2**30
+"""Bytes one stage of the pipeline may hold for its arrays (a whole-show compensation, a setpoint
+export, a flight log): work that would need more is refused before it starts, naming the estimate."""
+
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 

@@ -137,6 +137,10 @@ def endpoint_derivatives(choreo: ChoreographyLike, t: FloatArray, drones: IntArr
     )
 
 
+BLOCK_SAMPLES = 2**20
+"""Most samples :func:`piece_errors` evaluates at once (about 200 MB of temporaries)."""
+
+
 def piece_errors(
     choreo: ChoreographyLike,
     drones: IntArray,
@@ -152,12 +156,28 @@ def piece_errors(
     Piece k is sampled at ``c_k = max(ceil(h_k / sample_step) + 1, min_samples)`` equally spaced
     times including both ends. Pieces with the same sample count share one tau grid, so the
     polynomials are evaluated as one batched matrix product per count; the choreography is
-    sampled once for all pieces."""
-    k_pieces = drones.size
-    if k_pieces == 0:
+    sampled once for all pieces of a block: pieces are taken in blocks of at most
+    ``BLOCK_SAMPLES`` samples, so memory stays bounded however long the show (a 24 h show of 25
+    drones sampled at once held about 24 GB)."""
+    if drones.size == 0:
         return np.zeros(0)
+    counts = np.maximum(np.ceil((t1 - t0) / sample_step - 1e-9).astype(np.intp) + 1, min_samples)
+    ends = np.cumsum(counts)
+    err = np.empty(drones.size)
+    lo = 0
+    while lo < drones.size:
+        hi = max(int(np.searchsorted(ends, (ends[lo - 1] if lo else 0) + BLOCK_SAMPLES, side="right")), lo + 1)
+        err[lo:hi] = _block_errors(choreo, drones[lo:hi], t0[lo:hi], t1[lo:hi], coeffs[lo:hi], counts[lo:hi])
+        lo = hi
+    return err
+
+
+def _block_errors(
+    choreo: ChoreographyLike, drones: IntArray, t0: FloatArray, t1: FloatArray, coeffs: FloatArray, counts: IntArray
+) -> FloatArray:
+    """:func:`piece_errors` of one block of pieces, ``counts`` samples each."""
+    k_pieces = drones.size
     h = t1 - t0
-    counts = np.maximum(np.ceil(h / sample_step - 1e-9).astype(np.intp) + 1, min_samples)
     order = np.argsort(counts, kind="stable")
     sorted_counts = counts[order]
     uniq, first = np.unique(sorted_counts, return_index=True)

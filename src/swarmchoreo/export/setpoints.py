@@ -53,6 +53,7 @@ import numpy as np
 from swarmchoreo.core.errors import ExportError
 from swarmchoreo.core.files import PRODUCER, atomic_directory, check_destination
 from swarmchoreo.core.jsonio import dumps
+from swarmchoreo.core.types import MEMORY_BUDGET
 from swarmchoreo.export._common import (
     UNVERIFIED_TEXT,
     check_choreography,
@@ -153,6 +154,25 @@ def _landing(choreo: ChoreographyLike, t: np.ndarray, pos: np.ndarray) -> tuple[
     return float(t[k]), heights
 
 
+SAMPLE_BYTES = 6 * 3 * 8 + 8 + 3 * 4
+"""Bytes held per tick and drone while the stream is written: position, velocity, acceleration, body
+rates, desired position and the received packet (float64 triples), yaw, and the float32 packet."""
+
+
+def check_budget(n_drones: int, start: float, end: float, rate_hz: float = 100.0) -> int:
+    """The bytes a stream of ``n_drones`` over ``[start, end]`` at ``rate_hz`` holds while it is written
+    (``SAMPLE_BYTES`` per tick and drone); :class:`~swarmchoreo.core.errors.ExportError` naming the
+    estimate when that is more than :data:`~swarmchoreo.core.types.MEMORY_BUDGET`."""
+    need = (math.floor((end - start) * rate_hz + 1e-9) + 1) * int(n_drones) * SAMPLE_BYTES
+    if need > MEMORY_BUDGET:
+        raise ExportError(
+            f"the setpoint stream of {n_drones} drones over {end - start:g} s at {rate_hz:g} Hz needs about "
+            f"{need / 2**30:.1f} GiB of memory (budget {MEMORY_BUDGET / 2**30:g} GiB) and files as large: export "
+            "it as crazyswarm or skyc (fitted pieces, a few kB per drone), or stream a shorter show"
+        )
+    return need
+
+
 def write_setpoints(
     choreo: ChoreographyLike,
     out_dir: str | os.PathLike[str],
@@ -172,7 +192,9 @@ def write_setpoints(
     NPZ, which it reads. ``names`` label the drones in the manifest and NPZ (default cf01, cf02,
     ...). ``unverified=True`` marks the export (manifest and NPZ flag, UNVERIFIED file, a refusal in
     stream.py). Written atomically; an existing non-empty ``out_dir`` raises OutputExistsError
-    unless ``overwrite``. ``chunk`` is the number of ticks evaluated at a time.
+    unless ``overwrite``. ``chunk`` is the number of ticks evaluated at a time. A stream that would
+    hold more than :data:`~swarmchoreo.core.types.MEMORY_BUDGET` (``SAMPLE_BYTES`` per tick and
+    drone) is refused before any work (ExportError, naming the estimate).
     """
     n, start, end = check_choreography(choreo)
     try:
@@ -187,6 +209,7 @@ def write_setpoints(
         raise ExportError(f"formats must be a non-empty subset of {list(_FORMATS)}, got {list(formats)}")
     ids = drone_names(n, names)
     dest = check_destination(out_dir, overwrite=overwrite, directory=True, marker="manifest.json")
+    check_budget(n, start, end, rate)
     t = sample_times(start, end, rate)
     n_t = t.size
     desired_source: Any = desired_motion(choreo)

@@ -35,7 +35,7 @@ from scipy.interpolate import BSpline, make_interp_spline
 from swarmchoreo.core.errors import ChoreoError, CompensationError
 from swarmchoreo.core.limits import GRAVITY, Limits
 from swarmchoreo.core.proof import ViolationKind, check_trajectory
-from swarmchoreo.core.types import FloatArray, drone_name, drone_names
+from swarmchoreo.core.types import MEMORY_BUDGET, FloatArray, drone_name, drone_names
 from swarmchoreo.primitives import MotionPrimitive
 from swarmchoreo.sync.response import AXES, FrequencyResponse, ResponseModel, TableModel, parse_axes
 from swarmchoreo.sync.response_set import ResponseSet
@@ -45,7 +45,8 @@ COMMAND_BOX_TOLERANCE = 1e-3
 """Metres a fully compensated reference may pass a box wall: the band-limited inversion rings by
 micrometres around drones at rest on the floor, which is not a flight outside the space."""
 SPLINE_DEGREE = 7
-REFERENCE_MEMORY_BUDGET = 4 * 2**30
+REFERENCE_MEMORY_BUDGET = MEMORY_BUDGET
+"""Bytes the whole-show compensation may hold (:data:`~swarmchoreo.core.types.MEMORY_BUDGET`)."""
 EVALUATE_VALUES = 2**22
 """Values (8 bytes each) of one block of the whole reference evaluated for its figures (32 MiB)."""
 GRID_TABLE_VALUES = 2**24

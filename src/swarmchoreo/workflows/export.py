@@ -16,6 +16,7 @@ from swarmchoreo.core.files import MANIFEST
 from swarmchoreo.core.text import slug
 from swarmchoreo.core.types import SyncMode, parse_enum
 from swarmchoreo.export import consumer_setpoints, write_crazyswarm, write_setpoints, write_skyc
+from swarmchoreo.export.setpoints import check_budget as check_setpoints_budget
 from swarmchoreo.io.planfile import plan_music_file, read_manifest, read_plan, recorded_flown
 from swarmchoreo.show import load_show
 from swarmchoreo.workflows.progress import Progress, Stage, claim_output, emit
@@ -162,6 +163,8 @@ def export(
         claim_output(dest, overwrite=overwrite, directory=form is not ExportFormat.SKYC, marker=MANIFEST,
                      progress=progress, source=d, inside_ok=("exports",))
     choreo = read_plan(d)
+    if form is ExportFormat.SETPOINTS:  # a stream too large to hold is refused before the proof runs
+        check_setpoints_budget(choreo.n_drones, choreo.start, choreo.end)
     emit(progress, Stage.PROVE, 0, None)
     report = choreo.verify()
     if not report.proven and not force:
