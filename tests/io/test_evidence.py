@@ -280,3 +280,19 @@ def test_a_setpoint_stream_too_large_to_hold_is_refused_with_the_estimate(cli, t
     flat = " ".join(text.split())
     assert code == 2 and "needs about 1.3 GiB" not in flat and "GiB of memory (budget 4 GiB)" in flat, text
     assert time.perf_counter() - started < 30 and not (tmp_path / "plan" / "exports").exists()
+
+
+def test_every_export_manifest_says_what_was_rederived(cli, full_plan: Path, tmp_path: Path) -> None:
+    code, text = cli("export", str(full_plan), "--format", "skyc", "-o", str(tmp_path / "a.skyc"))
+    assert code == 0, text
+    import zipfile
+
+    with zipfile.ZipFile(tmp_path / "a.skyc") as zf:
+        evidence = json.loads(zf.read("show.json"))["meta"]["evidence"]
+    assert evidence["proof"]["rederived"] is True and evidence["proof"]["proven"] is True
+    assert evidence["proof"]["command_min_separation_bound"] >= 1.0
+    assert evidence["flown"] == {**evidence["flown"], "status": "flown", "rederived": False}
+    assert evidence["flown"]["record"]["runs"] == 4 and evidence["flown"]["record"]["safe"] is True
+    code, text = cli("export", str(full_plan), "--format", "crazyswarm", "-o", str(tmp_path / "cs"))
+    assert code == 0, text
+    assert json.loads((tmp_path / "cs" / "manifest.json").read_text())["evidence"]["flown"]["status"] == "flown"

@@ -5,7 +5,9 @@ Every writer fits or samples a choreography (anything with ``n_drones``, ``start
 atomically (temporary sibling, then rename), refuses to overwrite existing output unless
 ``overwrite=True`` (OutputExistsError), and returns a result object describing what it wrote.
 ``unverified=True`` marks an export of a choreography whose safety report did not pass; the
-writers themselves do not check safety (that is ``choreo.verify()``).
+writers themselves do not check safety (that is ``choreo.verify()``). ``evidence`` (a JSON object
+from the workflow: what the verdict rests on, and what of it could not be re-derived when the export
+was written) goes into every manifest (``.skyc``: its ``meta``) as ``evidence``.
 
 Every manifest records ``compensated_for_setpoints`` (the setpoint path the command was
 compensated for: its ``setpoints`` attribute, ``"position"`` where it has none) and

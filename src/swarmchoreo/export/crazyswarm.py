@@ -59,7 +59,7 @@ from __future__ import annotations
 import itertools
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -465,6 +465,7 @@ def write_crazyswarm(
     out_dir: str | os.PathLike[str],
     *,
     unverified: bool = False,
+    evidence: Mapping[str, Any] | None = None,
     max_error: float = 1e-3,
     max_pieces: int = MAX_PIECES,
     split: bool = True,
@@ -573,6 +574,7 @@ def write_crazyswarm(
             "generator": generator(),
             "choreography": title,
             "unverified": bool(unverified),
+            "evidence": None if evidence is None else dict(evidence),
             "compensated_for_setpoints": command_setpoints(choreo),
             "consumer_setpoints": CONSUMER_SETPOINTS,
             "n_drones": n,

@@ -43,7 +43,7 @@ from __future__ import annotations
 import io
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -179,6 +179,7 @@ def write_setpoints(
     *,
     rate_hz: float = 100.0,
     unverified: bool = False,
+    evidence: Mapping[str, Any] | None = None,
     formats: Sequence[str] = _FORMATS,
     names: Sequence[str] | None = None,
     overwrite: bool = False,
@@ -243,6 +244,7 @@ def write_setpoints(
         "generator": generator(),
         "choreography": choreography_name(choreo),
         "unverified": bool(unverified),
+        "evidence": None if evidence is None else dict(evidence),
         "compensated_for_setpoints": command_setpoints(choreo),
         "consumer_setpoints": CONSUMER_SETPOINTS,
         "rate_hz": rate,

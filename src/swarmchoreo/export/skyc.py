@@ -63,7 +63,7 @@ import mimetypes
 import os
 import warnings
 import zipfile
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -278,6 +278,7 @@ def write_skyc(
     path: str | os.PathLike[str],
     *,
     unverified: bool = False,
+    evidence: Mapping[str, Any] | None = None,
     max_error: float = 1e-3,
     bezier_degree: int = 3,
     color: tuple[int, int, int] | None = (255, 255, 255),
@@ -382,6 +383,7 @@ def write_skyc(
         "duration": round(end - start, 3),
         "segments": _show_segments(choreo, start, end),
         "unverified": bool(unverified),
+        "evidence": None if evidence is None else dict(evidence),
         "generator": generator(),
         "bezierDegree": bezier_degree,
         "maxErrorM": measured,

@@ -10,7 +10,13 @@ from pathlib import Path
 
 from swarmchoreo.report.viewer import write_viewer
 from swarmchoreo.sim.flight import DEFAULT_RUNS
-from swarmchoreo.workflows.export import ExportFormat, ExportResult, export_choreography
+from swarmchoreo.workflows.export import (
+    ExportFormat,
+    ExportResult,
+    evidence_record,
+    export_choreography,
+    flown_evidence,
+)
 from swarmchoreo.workflows.plan import PlanResult, builtin_show_path, plan_and_prove
 from swarmchoreo.workflows.progress import Progress, Stage, emit
 
@@ -57,11 +63,13 @@ def demo(
         if planned.safe:
             (tmp / "exports").mkdir()
             formats = list(ExportFormat)
+            rep = planned.report
+            evidence = evidence_record(rep, flown_evidence(rep.flown, accepted=rep.flown_accepted), at_export=False)
             for k, fmt in enumerate(formats):
                 emit(progress, Stage.EXPORT, k, len(formats), fmt.value)
                 name = fmt.default_name(choreo.name)
                 done = export_choreography(choreo, fmt, tmp / "exports" / name,
-                                           unverified=not planned.report.verified)
+                                           unverified=not planned.report.verified, evidence=evidence)
                 exports.append(dataclasses.replace(done, path=dest / "exports" / name))
             emit(progress, Stage.EXPORT, len(formats), len(formats))
         write_viewer(choreo, tmp / "viewer.html", report=planned.report)

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from swarmchoreo.choreography import Choreography
+from swarmchoreo.choreography.flown import FlownCheck
 from swarmchoreo.choreography.proof import SafetyReport
 from swarmchoreo.core.errors import ExportError
 from swarmchoreo.core.files import MANIFEST
@@ -83,11 +84,12 @@ def export_choreography(
     overwrite: bool = False,
     bezier_degree: int = 3,
     music: Any = None,
+    evidence: dict[str, Any] | None = None,
 ) -> ExportResult:
     """Write ``choreo``'s command (``choreo.command()``: exactly what the simulator flies) as ``fmt``
     to ``dest``. ``unverified`` stamps the export as not proven safe; ``bezier_degree`` (2, 3 or 7) is
     the ``.skyc`` curves' degree; ``music`` (a show's :class:`~swarmchoreo.show.music.ShowMusic`) goes
-    into the ``.skyc`` media.
+    into the ``.skyc`` media; ``evidence`` (:func:`evidence_record`) into the manifest.
 
     A compensated command is compensated for one setpoint path (``choreo.setpoints``); every format's
     consumer flies through :func:`~swarmchoreo.export.consumer_setpoints`, and a command made for
@@ -103,12 +105,13 @@ def export_choreography(
     target: Any = choreo.command()  # read through the exporters' ChoreographyLike protocol
     path = Path(dest)
     if form is ExportFormat.CRAZYSWARM:
-        cs = write_crazyswarm(target, path, unverified=unverified, overwrite=overwrite)
+        cs = write_crazyswarm(target, path, unverified=unverified, overwrite=overwrite, evidence=evidence)
         return ExportResult(form, path, unverified, len(cs.drones), float(cs.max_error))
     if form is ExportFormat.SETPOINTS:
-        sp = write_setpoints(target, path, unverified=unverified, overwrite=overwrite)
+        sp = write_setpoints(target, path, unverified=unverified, overwrite=overwrite, evidence=evidence)
         return ExportResult(form, path, unverified, sp.n_drones, None)
     sk = write_skyc(target, path, unverified=unverified, overwrite=overwrite, bezier_degree=bezier_degree,
+                    evidence=evidence,
                     music=None if music is None else music.path, music_offset=0.0 if music is None else music.offset)
     return ExportResult(form, path, unverified, choreo.n_drones, float(sk.max_error))
 
@@ -120,15 +123,37 @@ def export_destination(plan_dir: str | Path, fmt: ExportFormat | str, out: str |
     return Path(plan_dir) / "exports" / ExportFormat.parse(fmt).default_name(str(read_manifest(plan_dir).get("name")))
 
 
-def flown_evidence(plan_dir: str | Path) -> FlownEvidence:
-    """What the flown record of ``plan_dir`` says (:func:`~swarmchoreo.io.planfile.recorded_flown`,
-    which refuses a record that flew another command)."""
-    flown = recorded_flown(plan_dir)
+def evidence_record(report: SafetyReport, flown: FlownEvidence, *, at_export: bool) -> dict[str, Any]:
+    """What an export's verdict rests on, for its manifest: the proof (``at_export``: run again on the
+    plan files when the export was written, else the proof of the choreography just planned) and the
+    flown runs, which are never re-derived by an export (they are measured on simulated flights at
+    planning, bound to the command by its sha256; re-flying them means planning again)."""
+    check = report.flown
+    runs = None if check is None else {
+        "runs": len(check.runs), "seed": check.seed, "variation": check.variation,
+        "delay_range_s": list(check.delay_range), "setpoints": check.setpoints,
+        "min_separation": check.min_separation, "safe": check.safe,
+    }
+    return {
+        "proof": {"proven": report.proven, "rederived": True,
+                  "source": "proven again from the plan files when this export was written" if at_export
+                  else "proven when the plan was made, in the same run as this export",
+                  "desired_min_separation_bound": report.min_separation,
+                  "command_min_separation_bound": None if report.command is None else report.command.min_separation},
+        "flown": {"status": flown.value, "rederived": False,
+                  "source": "measured on simulated flights when the plan was made (not re-derived by the export; "
+                            "recorded in the plan's safety.json, bound to its command by sha256)",
+                  "record": runs},
+    }
+
+
+def flown_evidence(flown: FlownCheck | None, *, accepted: bool = False) -> FlownEvidence:
+    """What a flown record says (``None``: not flown; ``accepted``: a shortfall accepted at planning)."""
     if flown is None:
         return FlownEvidence.NOT_FLOWN
-    if flown[0].safe:
+    if flown.safe:
         return FlownEvidence.FLOWN
-    return FlownEvidence.ACCEPTED if flown[1] else FlownEvidence.SHORTFALL
+    return FlownEvidence.ACCEPTED if accepted else FlownEvidence.SHORTFALL
 
 
 def export(
@@ -171,7 +196,10 @@ def export(
         return ExportResult(form, None, True, choreo.n_drones, None, refused=True, flown=FlownEvidence.NOT_FLOWN,
                             proven=False, report=report)
     proven = report.proven
-    evidence = flown_evidence(d)
+    recorded = recorded_flown(d)  # refuses a record that flew another command
+    if recorded is not None:
+        report = report.with_flown(recorded[0], accepted=recorded[1])
+    evidence = flown_evidence(report.flown, accepted=report.flown_accepted)
     if evidence is FlownEvidence.SHORTFALL and not force:
         return ExportResult(form, None, True, choreo.n_drones, None, refused=True, flown=evidence, report=report)
     unverified = not (proven and evidence is FlownEvidence.FLOWN)
@@ -182,7 +210,8 @@ def export(
         if made is not None:
             made.mkdir()
         result = export_choreography(choreo, form, dest, unverified=unverified, overwrite=overwrite,
-                                     bezier_degree=bezier_degree, music=music)
+                                     bezier_degree=bezier_degree, music=music,
+                                     evidence=evidence_record(report, evidence, at_export=True))
     except BaseException:
         if made is not None:
             with contextlib.suppress(OSError):

@@ -16,7 +16,13 @@ from swarmchoreo.report.rehearsal import write_rehearsal_report
 from swarmchoreo.show import load_show
 from swarmchoreo.sim.flight import DEFAULT_RUNS
 from swarmchoreo.sync import read_flight_log
-from swarmchoreo.workflows.export import ExportFormat, ExportResult, export_choreography
+from swarmchoreo.workflows.export import (
+    ExportFormat,
+    ExportResult,
+    evidence_record,
+    export_choreography,
+    flown_evidence,
+)
 from swarmchoreo.workflows.plan import prove_and_fly
 from swarmchoreo.workflows.progress import Progress, Stage, claim_output, emit
 
@@ -77,10 +83,12 @@ def rehearse(
         if not safe:
             return
         (tmp / "exports").mkdir(exist_ok=True)
+        evidence = evidence_record(report, flown_evidence(report.flown, accepted=report.flown_accepted),
+                                   at_export=False)
         for fmt in formats:
             emit(progress, Stage.EXPORT, len(exports), len(formats), fmt.value)
             result = export_choreography(new, fmt, tmp / "exports" / fmt.default_name(new.name),
-                                         unverified=not report.verified, music=music)
+                                         unverified=not report.verified, music=music, evidence=evidence)
             exports.append(ExportResult(fmt, dest / "exports" / fmt.default_name(new.name), result.unverified,
                                         result.n_drones, result.max_error))
 
