@@ -1,7 +1,8 @@
 """Reading songs and compressing them for the viewer (``soundfile``: WAV, FLAC, OGG and MP3).
 
-Every problem with a song raises :class:`AudioError` naming the file: unreadable or not audio,
-empty, or silent. Samples are mono float32 in [-1, 1] (channels averaged), at the file's rate.
+Every problem with a song raises :class:`AudioError` naming the file: not a regular file (a FIFO,
+a device, a directory), larger than :data:`~swarmchoreo.core.inputs.MAX_SONG_BYTES`, unreadable or
+not audio, empty, or silent. Samples are mono float32 in [-1, 1] (channels averaged), at the file's rate.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from swarmchoreo.core.errors import ChoreoError
+from swarmchoreo.core.inputs import MAX_SONG_BYTES, InputFile, open_input
 
 __all__ = ["AUDIO_SUFFIXES", "Audio", "AudioError", "ViewerAudio", "read_audio", "viewer_audio"]
 
@@ -69,24 +71,39 @@ def audio_module(name: str, file: str | Path) -> Any:
 
 
 def read_audio(path: str | Path) -> Audio:
-    """Decode the song at ``path`` (mono float32); :class:`AudioError` if it is not usable audio."""
+    """Decode the song at ``path`` (mono float32); :class:`AudioError` if it is not usable audio.
+
+    The file is opened by :func:`swarmchoreo.core.inputs.open_input` before the decoder sees it:
+    anything but a regular file (a FIFO, a device, a directory) is refused at once, as is a file
+    larger than :data:`~swarmchoreo.core.inputs.MAX_SONG_BYTES`; the decoder reads the opened file,
+    never the path."""
     source = Path(path)
     sf = audio_module("soundfile", source)
-    if source.suffix.lower() not in AUDIO_SUFFIXES:
-        raise AudioError(f"not a song file ({source.suffix or 'no suffix'}); use one of "
-                         f"{', '.join(AUDIO_SUFFIXES)}", file=source)
-    if not source.is_file():
-        raise AudioError("no such file" if not source.exists() else "not a regular file", file=source)
     try:
-        info = sf.info(str(source))
-        if info.frames / max(info.samplerate, 1) > MAX_SONG_SECONDS:
-            raise AudioError(f"longer than {MAX_SONG_SECONDS / 3600:g} h", file=source)
-        data, rate = sf.read(str(source), dtype="float32", always_2d=True)
-    except AudioError:
-        raise
-    except (RuntimeError, sf.LibsndfileError, OSError, ValueError) as exc:
-        detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise AudioError(f"cannot be read as audio ({detail})", file=source) from None
+        handle = open_input(source, what="song", max_bytes=MAX_SONG_BYTES,
+                            error=lambda message: AudioError(message.removeprefix(f"{source}: "), file=source))
+    except FileNotFoundError:
+        raise AudioError("no such file", file=source) from None
+    except OSError as exc:
+        raise AudioError(f"cannot be read ({exc.strerror or exc})", file=source) from None
+    with handle:
+        if source.suffix.lower() not in AUDIO_SUFFIXES:
+            raise AudioError(f"not a song file ({source.suffix or 'no suffix'}); use one of "
+                             f"{', '.join(AUDIO_SUFFIXES)}", file=source)
+        song = _DecoderFile(handle)
+        try:
+            with sf.SoundFile(song) as decoder:
+                if decoder.frames / max(decoder.samplerate, 1) > MAX_SONG_SECONDS:
+                    raise AudioError(f"longer than {MAX_SONG_SECONDS / 3600:g} h", file=source)
+                rate = decoder.samplerate
+                data = decoder.read(dtype="float32", always_2d=True)
+        except AudioError:
+            raise
+        except (RuntimeError, sf.LibsndfileError, OSError, ValueError) as exc:
+            song.raise_refusal()
+            detail = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            raise AudioError(f"cannot be read as audio ({detail})", file=source) from None
+        song.raise_refusal()
     if data.size == 0 or rate <= 0:
         raise AudioError("has no audio samples", file=source)
     mono = np.ascontiguousarray(data.mean(axis=1), dtype=np.float32)
@@ -96,6 +113,50 @@ def read_audio(path: str | Path) -> Audio:
     if rms < SILENCE_RMS:
         raise AudioError(f"is silent (RMS level {rms:.1e}, {mono.size / rate:.1f} s)", file=source)
     return Audio(samples=mono, rate=int(rate), path=source)
+
+
+class _DecoderFile:
+    """The opened song as libsndfile reads it (through soundfile's virtual I/O callbacks). An
+    exception raised inside a callback would only be printed, so a refusal of the guarded file (it
+    grew past its cap while read) ends the data here and is raised afterwards by
+    :meth:`raise_refusal`."""
+
+    def __init__(self, handle: InputFile) -> None:
+        self._handle = handle
+        self.name = handle.path  # what soundfile calls the file
+        self.refusal: AudioError | None = None
+
+    def __repr__(self) -> str:  # soundfile's messages name the file by repr
+        return repr(self.name)
+
+    def readinto(self, buffer: Any) -> int:
+        if self.refusal is not None:
+            return 0
+        try:
+            return self._handle.readinto(buffer)
+        except AudioError as exc:
+            self.refusal = exc
+            return 0
+
+    def read(self, size: int = -1) -> bytes:
+        if self.refusal is not None:
+            return b""
+        try:
+            return self._handle.read(size)
+        except AudioError as exc:
+            self.refusal = exc
+            return b""
+
+    def seek(self, offset: int, whence: int = 0) -> int:
+        return self._handle.seek(offset, whence)
+
+    def tell(self) -> int:
+        return self._handle.tell()
+
+    def raise_refusal(self) -> None:
+        """Raise the refusal met while decoding, if any."""
+        if self.refusal is not None:
+            raise self.refusal
 
 
 @dataclass(frozen=True)

@@ -15,8 +15,6 @@ are refused, duplicate keys are an error, and the file must be a single document
 
 from __future__ import annotations
 
-import os
-import stat
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
@@ -24,9 +22,10 @@ from typing import Any
 import yaml
 
 from swarmchoreo.core.errors import ShowFileError
+from swarmchoreo.core.inputs import MAX_SHOW_BYTES, read_input
 
-MAX_FILE_BYTES = 8 * 1024 * 1024
-"""Largest show file accepted, bytes."""
+MAX_FILE_BYTES = MAX_SHOW_BYTES
+"""Largest show file accepted, bytes (:data:`swarmchoreo.core.inputs.MAX_SHOW_BYTES`)."""
 
 MAX_NODES = 1_000_000
 """Largest number of YAML nodes after expanding every alias."""
@@ -95,11 +94,6 @@ def _line_of(text: str, position: int) -> int:
 
 
 def _decode(data: bytes, file: str) -> str:
-    if len(data) > MAX_FILE_BYTES:
-        raise ShowFileError(
-            f"file is larger than the {MAX_FILE_BYTES} bytes a show file may have",
-            file=file, line=1, hint="a show file describes primitives with a few parameters each; it should be small",
-        )
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
@@ -300,36 +294,18 @@ def parse_yaml(text: str, *, file: str = "<show>") -> tuple[Any, LineMap]:
 def read_yaml(path: str | Path) -> tuple[Any, LineMap, str]:
     """Read and parse the YAML file at ``path``; returns (data, line map, decoded text).
 
-    Raises OSError when the file cannot be read and ShowFileError when it is not acceptable YAML.
+    The file is read by :func:`swarmchoreo.core.inputs.read_input`: anything but a regular file (a
+    FIFO, a device, a directory) is refused at once and a file larger than :data:`MAX_FILE_BYTES`
+    before it is read, both as ShowFileError. Raises OSError when the file cannot be opened (missing,
+    no permission) and ShowFileError when it is not acceptable YAML.
     """
     file = str(path)
-    data = _read_regular_file(Path(path), file)
+
+    def refuse(message: str) -> ShowFileError:
+        return ShowFileError(message.removeprefix(f"{file}: "), file=file,
+                             hint="give the path of a YAML show file: a small regular text file")
+
+    data = read_input(file, what="show file", max_bytes=MAX_FILE_BYTES, error=refuse)
     text = _decode(data, file)
     parsed, lines = parse_yaml(text, file=file)
     return parsed, lines, text
-
-
-def _read_regular_file(path: Path, file: str) -> bytes:
-    """The first ``MAX_FILE_BYTES + 1`` bytes of ``path``, refusing anything but a regular file.
-
-    The file is opened without blocking and checked on its descriptor before reading, so a FIFO
-    without a writer, a device or a directory is refused at once (reading one would block forever,
-    never end, or fail) and nothing can be swapped in between the check and the read."""
-    flags = os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_BINARY", 0)
-    fd = os.open(path, flags)
-    try:
-        mode = os.fstat(fd).st_mode
-        if not stat.S_ISREG(mode):
-            kind = ("a directory" if stat.S_ISDIR(mode) else "a FIFO (named pipe)" if stat.S_ISFIFO(mode)
-                    else "a device" if stat.S_ISCHR(mode) or stat.S_ISBLK(mode) else "a socket"
-                    if stat.S_ISSOCK(mode) else "not a regular file")
-            raise ShowFileError(f"{kind}, not a show file: only regular files are read", file=file,
-                                hint="give the path of a YAML file")
-        if hasattr(os, "set_blocking"):
-            os.set_blocking(fd, True)
-        with os.fdopen(fd, "rb", closefd=True) as handle:
-            fd = -1
-            return handle.read(MAX_FILE_BYTES + 1)
-    finally:
-        if fd >= 0:
-            os.close(fd)

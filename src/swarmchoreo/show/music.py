@@ -5,9 +5,10 @@ time ``t`` is song time ``t + offset``): an entry given in ``duration_beats`` (w
 ``duration_bars`` (``meter`` beats each) ends that many beats after the beat its start is on; one
 given in seconds (takeoff and landing too) ends on the beat nearest to that many seconds later.
 Where the tempo drifts the detected beats are used as they are. Frequencies in ``beats`` follow the
-song's tempo within their segment (beats in the segment over its duration). Bad audio -- unreadable,
-silent, no beat, or a song that ends before the show -- is a :class:`~swarmchoreo.core.errors.ShowFileError`
-naming the song.
+song's tempo within their segment (beats in the segment over its duration). The song must be in the
+show file's folder or below it (:func:`song_path`). Bad audio -- unreadable, silent, no beat, or a
+song that ends before the show -- is a :class:`~swarmchoreo.core.errors.ShowFileError` naming the
+song.
 """
 
 from __future__ import annotations
@@ -24,7 +25,7 @@ from swarmchoreo.music import AudioError, BeatGrid, beat_grid
 from swarmchoreo.show.loader import PathKey
 from swarmchoreo.show.model import MusicSpec
 
-__all__ = ["ShowMusic", "resolve_music"]
+__all__ = ["ShowMusic", "resolve_music", "song_path"]
 
 Fail = Callable[[PathKey, str, str | None], ShowFileError]
 
@@ -80,15 +81,41 @@ class ShowMusic:
         return float(grid[k]) - self.offset
 
 
+def song_path(spec: MusicSpec, *, source: Path | None, fail: Fail) -> Path:
+    """The path of the song a show file names: ``music.file`` relative to the folder of the show file
+    ``source`` (the current directory for a show given as text), confined to that folder.
+
+    A show file is data from anywhere, and its song is read, copied into the plan directory and
+    embedded in the viewer and the ``.skyc``: so an absolute path (or ``~``) and a path that leaves
+    the folder -- through ``..`` or a symbolic link, resolved -- are refused (ShowFileError at
+    ``music.file``); a subfolder is fine."""
+    named = spec.file
+    base = source.parent if source is not None else Path.cwd()
+    hint = "copy the song next to the show file (or into a subfolder) and name it relative to the show file"
+    if Path(named).is_absolute() or named.startswith("~") or Path(named).drive:
+        raise fail(("music", "file"), f"the song {named!r} is an absolute path: a show's song must be in the show "
+                   "file's folder, named relative to it", hint)
+    path = base / named
+    try:
+        folder = base.resolve(strict=False)
+        target = path.resolve(strict=False)
+    except (OSError, RuntimeError) as exc:  # a symlink loop
+        raise fail(("music", "file"), f"the song {named!r} cannot be resolved: {exc}", hint) from None
+    if not target.is_relative_to(folder):
+        raise fail(("music", "file"), f"the song {named!r} resolves to {target}, outside the show file's folder "
+                   f"{folder}: a show's song must be in that folder or below it", hint)
+    return path
+
+
 def resolve_music(spec: MusicSpec, *, source: Path | None, music_file: Path | None, fail: Fail) -> ShowMusic:
     """Find and analyse the show's song (``music_file`` replaces the file the show names, e.g. a plan
-    directory's copy); a ShowFileError at ``music.file`` naming the song for any audio problem."""
+    directory's copy or the song given to ``swarmchoreo beats``: the caller's choice, not confined);
+    the song the show file names must be in the show file's folder (:func:`song_path`). A
+    ShowFileError at ``music.file`` naming the song for any problem."""
     if music_file is not None:
         path = Path(music_file)
     else:
-        named = Path(spec.file).expanduser()
-        base = source.parent if source is not None else Path.cwd()
-        path = named if named.is_absolute() else base / named
+        path = song_path(spec, source=source, fail=fail)
     try:
         grid = beat_grid(path, bpm=spec.bpm, first_beat=spec.first_beat or 0.0, meter=spec.meter)
     except AudioError as exc:

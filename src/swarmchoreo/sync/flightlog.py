@@ -15,6 +15,11 @@ Rows of different drones may be interleaved; each drone's rows must be in strict
 and regularly sampled (every step within 10 % of the median step, none longer than 3 times the
 median). :func:`read_flight_log` refuses anything else naming the file and line;
 :func:`write_flight_log` writes the layout.
+
+A log is a regular file of at most :data:`~swarmchoreo.core.inputs.MAX_FLIGHT_LOG_BYTES` (UTF-8, a
+byte-order mark accepted), read line by line into arrays (about 140 bytes of memory per row); one
+whose rows would need more than :data:`~swarmchoreo.core.inputs.FLIGHT_LOG_MEMORY_BUDGET` is refused,
+with the estimate, while it is read.
 """
 
 from __future__ import annotations
@@ -27,11 +32,17 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from swarmchoreo.core.errors import LogFormatError
+from swarmchoreo.core.inputs import FLIGHT_LOG_MEMORY_BUDGET, MAX_FLIGHT_LOG_BYTES
 from swarmchoreo.core.types import FloatArray
 from swarmchoreo.sync._table import read_table
 
 LOG_COLUMNS: tuple[str, ...] = ("t", "drone", "x_d", "y_d", "z_d", "x", "y", "z")
 """Required columns of a flight-log CSV."""
+
+_RECORD_BYTES_PER_ROW = 8 + 6 * 8 + 8 + 8
+"""Memory a row takes in the records besides the table it is read into (bytes): time, six
+positions, line number, and its place in the sort by drone; the log's budget is
+:data:`~swarmchoreo.core.inputs.FLIGHT_LOG_MEMORY_BUDGET`."""
 
 
 @dataclass(frozen=True)
@@ -65,57 +76,75 @@ def read_flight_log(
     """Parse and validate a flight-log CSV (layout in the module docstring).
 
     Raises :class:`LogFormatError` naming the file, the line and the problem for: a missing file,
-    missing columns, a wrong number of fields, a non-numeric or non-finite (NaN, inf) value, time that
-    does not strictly increase per drone, a step longer than ``max_gap`` times the median step (a gap),
-    a step deviating from the median by more than ``max_jitter`` times it (irregular sampling) and a
+    anything but a regular file (a FIFO, a device, a directory), a file larger than
+    :data:`~swarmchoreo.core.inputs.MAX_FLIGHT_LOG_BYTES` or needing more memory than
+    :data:`~swarmchoreo.core.inputs.FLIGHT_LOG_MEMORY_BUDGET`, text that is not UTF-8, missing
+    columns, a wrong number of fields, a non-numeric or non-finite (NaN, inf) value, time that does
+    not strictly increase per drone, a step longer than ``max_gap`` times the median step (a gap), a
+    step deviating from the median by more than ``max_jitter`` times it (irregular sampling) and a
     drone with fewer than ``min_samples`` samples.
     """
     p = Path(path)
     numeric = [c for c in LOG_COLUMNS if c != "drone"]
-    table, _ = read_table(p, LOG_COLUMNS, numeric=numeric, what="flight log")
-    rows: dict[str, list[tuple[int, list[float]]]] = {}
-    for lineno, texts, values in table:
-        rows.setdefault(texts["drone"], []).append((lineno, [values[c] for c in numeric]))
+    table = read_table(p, LOG_COLUMNS, numeric=numeric, what="flight log", max_bytes=MAX_FLIGHT_LOG_BYTES,
+                       memory_budget=FLIGHT_LOG_MEMORY_BUDGET, extra_bytes_per_row=_RECORD_BYTES_PER_ROW)
+    # Group the rows by drone (a stable sort keeps each drone's rows in file order), one column at a
+    # time so that at most one column of the table is held twice.
+    drone = table.texts["drone"]
+    order = np.argsort(drone.codes, kind="stable")
+    counts = np.bincount(drone.codes, minlength=len(drone.levels))
+    bounds = np.concatenate([[0], np.cumsum(counts)])
+    t_all = table.numbers["t"][order]
+    commanded = np.empty((order.size, 3), dtype=float)
+    measured = np.empty((order.size, 3), dtype=float)
+    for j in range(3):
+        commanded[:, j] = table.numbers[numeric[1 + j]][order]
+        measured[:, j] = table.numbers[numeric[4 + j]][order]
+    lines_all = table.lines[order].astype(np.intp, copy=False)
+    del table, order
 
-    records = []
-    for drone, samples in rows.items():
-        lines = np.array([s[0] for s in samples], dtype=np.intp)
-        data = np.array([s[1] for s in samples], dtype=float)
-        t = data[:, 0]
-        dt = np.diff(t)
-        back = np.nonzero(dt <= 0)[0]
-        if back.size:
-            k = int(back[0])
-            raise LogFormatError(
-                f"{p}:{lines[k + 1]}: time is not increasing for drone {drone}: t={t[k + 1]:g} s after "
-                f"t={t[k]:g} s on line {lines[k]}"
-            )
-        if t.size < min_samples:
-            raise LogFormatError(
-                f"{p}:{lines[0]}-{lines[-1]}: drone {drone} has only {t.size} samples (need >= {min_samples})"
-            )
-        med = float(np.median(dt))
-        gaps = np.nonzero(dt > max_gap * med)[0]
-        if gaps.size:
-            k = int(gaps[0])
-            raise LogFormatError(
-                f"{p}:{lines[k + 1]}: gap in the record of drone {drone}: {dt[k]:.6g} s between t={t[k]:g} s "
-                f"(line {lines[k]}) and t={t[k + 1]:g} s, more than {max_gap:g} x the median step {med:.6g} s"
-            )
-        jitter = np.nonzero(np.abs(dt - med) > max_jitter * med)[0]
-        if jitter.size:
-            k = int(jitter[0])
-            raise LogFormatError(
-                f"{p}:{lines[k + 1]}: irregular sampling for drone {drone}: step {dt[k]:.6g} s from line "
-                f"{lines[k]} differs from the median step {med:.6g} s by more than {100 * max_jitter:g} %"
-            )
-        commanded = data[:, 1:4].copy()
-        measured = data[:, 4:7].copy()
-        t = t.copy()
-        for arr in (t, lines, commanded, measured):
-            arr.setflags(write=False)
-        records.append(DroneRecord(drone=drone, t=t, commanded=commanded, measured=measured, lines=lines))
+    records = []  # each record's arrays are contiguous slices of the sorted ones
+    for code, drone_name in enumerate(drone.levels):
+        s, e = int(bounds[code]), int(bounds[code + 1])
+        records.append(_record(p, drone_name, t_all[s:e], commanded[s:e], measured[s:e], lines_all[s:e],
+                               max_jitter=max_jitter, max_gap=max_gap, min_samples=min_samples))
     return FlightLog(path=str(p), records=tuple(records))
+
+
+def _record(p: Path, drone: str, t: FloatArray, commanded: FloatArray, measured: FloatArray,
+            lines: NDArray[np.intp], *, max_jitter: float, max_gap: float, min_samples: int) -> DroneRecord:
+    """The validated record of one drone: times ``t`` (K,), ``commanded`` and ``measured`` (K, 3),
+    file ``lines`` (K,)."""
+    dt = np.diff(t)
+    back = np.nonzero(dt <= 0)[0]
+    if back.size:
+        k = int(back[0])
+        raise LogFormatError(
+            f"{p}:{lines[k + 1]}: time is not increasing for drone {drone}: t={t[k + 1]:g} s after "
+            f"t={t[k]:g} s on line {lines[k]}"
+        )
+    if t.size < min_samples:
+        raise LogFormatError(
+            f"{p}:{lines[0]}-{lines[-1]}: drone {drone} has only {t.size} samples (need >= {min_samples})"
+        )
+    med = float(np.median(dt))
+    gaps = np.nonzero(dt > max_gap * med)[0]
+    if gaps.size:
+        k = int(gaps[0])
+        raise LogFormatError(
+            f"{p}:{lines[k + 1]}: gap in the record of drone {drone}: {dt[k]:.6g} s between t={t[k]:g} s "
+            f"(line {lines[k]}) and t={t[k + 1]:g} s, more than {max_gap:g} x the median step {med:.6g} s"
+        )
+    jitter = np.nonzero(np.abs(dt - med) > max_jitter * med)[0]
+    if jitter.size:
+        k = int(jitter[0])
+        raise LogFormatError(
+            f"{p}:{lines[k + 1]}: irregular sampling for drone {drone}: step {dt[k]:.6g} s from line "
+            f"{lines[k]} differs from the median step {med:.6g} s by more than {100 * max_jitter:g} %"
+        )
+    for arr in (t, lines, commanded, measured):
+        arr.setflags(write=False)
+    return DroneRecord(drone=drone, t=t, commanded=commanded, measured=measured, lines=lines)
 
 
 def write_flight_log(

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -32,8 +32,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from swarmchoreo.core.errors import CompensationError, LogFormatError
+from swarmchoreo.core.inputs import MAX_RESPONSE_BYTES
 from swarmchoreo.core.types import FloatArray
-from swarmchoreo.sync._table import read_table
+from swarmchoreo.sync._table import Row, read_table
 from swarmchoreo.sync.model import AXES, MODEL_KINDS, ResponseModel, axis_index, fit_axis
 
 ComplexArray = NDArray[np.complex128]
@@ -307,20 +308,23 @@ class FrequencyResponse:
     def from_csv(cls, path: str | Path) -> FrequencyResponse:
         """Read a CSV written by :meth:`to_csv` (or by hand, same layout).
 
-        Raises :class:`LogFormatError` naming the file and line for a missing file, a missing or
+        Raises :class:`LogFormatError` naming the file and line for a missing file, anything but a
+        regular file, a file larger than :data:`~swarmchoreo.core.inputs.MAX_RESPONSE_BYTES`, a missing or
         unknown column, a non-numeric, non-finite, negative or duplicate value; and for an empty table.
         A file with per-drone rows (a ``drone`` column naming drones) is a response set: read it with
         :meth:`swarmchoreo.sync.ResponseSet.from_csv`.
         """
         p = Path(path)
-        table, comments = read_table(p, CSV_COLUMNS, numeric=CSV_COLUMNS[1:], what="frequency response file",
-                                     optional=("drone",))
-        per_drone = [(lineno, texts["drone"]) for lineno, texts, _ in table if (texts.get("drone") or FLEET) != FLEET]
-        if per_drone:
-            lineno, name = per_drone[0]
-            raise LogFormatError(f"{p}:{lineno}: a row for drone {name!r}: this is a per-drone response set, not "
-                                 "one response (read it with ResponseSet.from_csv)")
-        return response_from_rows(p, table, comments)
+        table = read_table(p, CSV_COLUMNS, numeric=CSV_COLUMNS[1:], what="frequency response file",
+                           max_bytes=MAX_RESPONSE_BYTES, optional=("drone",))
+        drone = table.texts.get("drone")
+        if drone is not None:
+            per_drone = [k for k, name in enumerate(drone.levels) if (name or FLEET) != FLEET]
+            if per_drone:
+                row = int(np.flatnonzero(np.isin(drone.codes, per_drone))[0])
+                raise LogFormatError(f"{p}:{table.lines[row]}: a row for drone {drone[row]!r}: this is a per-drone "
+                                     "response set, not one response (read it with ResponseSet.from_csv)")
+        return response_from_rows(p, table.rows(), table.comments)
 
 
 @contextmanager
@@ -338,11 +342,15 @@ def csv_writer(path: str | Path, title: str, columns_doc: str, source: str, head
         yield writer
 
 
-def response_from_rows(p: Path, table: list[Any], comments: list[str]) -> FrequencyResponse:
-    """The :class:`FrequencyResponse` of CSV rows read by ``read_table`` from ``p`` (one response's rows)."""
+def response_from_rows(p: Path, table: Iterable[Row], comments: Sequence[str]) -> FrequencyResponse:
+    """The :class:`FrequencyResponse` of CSV rows read by ``read_table`` from ``p`` (one response's
+    rows, as :meth:`~swarmchoreo.sync._table.Table.rows` gives them, one at a time)."""
     source = next((c[len("source:"):].strip() for c in comments if c.startswith("source:")), "")
     points: dict[int, dict[float, tuple[float, float, int]]] = {0: {}, 1: {}, 2: {}}
+    first: int | None = None
     for lineno, texts, values in table:
+        if first is None:
+            first = lineno
         name = texts["axis"].lower()
         if name not in AXES:
             raise LogFormatError(f"{p}:{lineno}: axis must be x, y or z, got {texts['axis']!r}")
@@ -365,11 +373,10 @@ def response_from_rows(p: Path, table: list[Any], comments: list[str]) -> Freque
             k = int(np.searchsorted(grid, f))
             gain[i, k] = g
             phase[i, k] = ph
-    first = table[0][0] if table else 0
     try:
         return FrequencyResponse(grid, gain, phase, source=source or str(p))
     except CompensationError as exc:
-        raise LogFormatError(f"{p}:{first}: {exc}") from None
+        raise LogFormatError(f"{p}:{first or 0}: {exc}") from None
 
 
 def _rebuild_response(f: FloatArray, gain: FloatArray, phase: FloatArray, model: ResponseModel | None,

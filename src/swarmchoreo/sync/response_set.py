@@ -23,9 +23,9 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 from swarmchoreo.core.errors import CompensationError, LogFormatError
+from swarmchoreo.core.inputs import MAX_RESPONSE_BYTES
 from swarmchoreo.core.types import drone_names
 from swarmchoreo.sync._table import read_table
 from swarmchoreo.sync.response import AXES, CSV_COLUMNS, FLEET, FrequencyResponse, csv_writer, response_from_rows
@@ -120,17 +120,18 @@ class ResponseSet:
     def from_csv(cls, path: str | Path) -> ResponseSet:
         """Read a set written by :meth:`to_csv`, or a single-response file (the fleet's). Problems
         raise :class:`LogFormatError` naming the file and line (as
-        :meth:`FrequencyResponse.from_csv` does), and a set without fleet rows."""
+        :meth:`FrequencyResponse.from_csv` does: regular files of at most
+        :data:`~swarmchoreo.core.inputs.MAX_RESPONSE_BYTES` only), and a set without fleet rows."""
         p = Path(path)
-        table, comments = read_table(p, CSV_COLUMNS, numeric=CSV_COLUMNS[1:], what="frequency response file",
-                                     optional=("drone", "offset_m"))
-        groups: dict[str, list[Any]] = {}
+        table = read_table(p, CSV_COLUMNS, numeric=CSV_COLUMNS[1:], what="frequency response file",
+                           max_bytes=MAX_RESPONSE_BYTES, optional=("drone", "offset_m"))
+        comments = list(table.comments)
+        groups: dict[str, list[int]] = {}  # row indices per drone (rows are built one at a time)
         offsets: dict[str, list[float]] = {}
-        for row in table:
-            lineno, texts, values = row
+        for k, (lineno, texts, values) in enumerate(table.rows()):
             name = texts.get("drone") or FLEET
             if values["frequency_hz"] != 0:
-                groups.setdefault(name, []).append(row)
+                groups.setdefault(name, []).append(k)
                 continue
             axis = _axis(p, lineno, texts["axis"])
             offsets.setdefault(name, [0.0, 0.0, 0.0])[axis] = _offset(p, lineno, texts, values)
@@ -138,8 +139,9 @@ class ResponseSet:
             raise LogFormatError(f"{p}: the response set has no fleet rows (drone column 'fleet' or empty), "
                                  "the response of drones without their own")
         source = next((c[len("source:"):].strip() for c in comments if c.startswith("source:")), "") or str(p)
-        fleet = response_from_rows(p, groups.pop(FLEET), comments)
-        drones = {name: response_from_rows(p, rows, [f"source: {source} ({name})"]) for name, rows in groups.items()}
+        fleet = response_from_rows(p, table.rows(groups.pop(FLEET)), comments)
+        drones = {name: response_from_rows(p, table.rows(rows), [f"source: {source} ({name})"])
+                  for name, rows in groups.items()}
         return cls(fleet=fleet, drones=drones, source=source,
                    offsets={name: (v[0], v[1], v[2]) for name, v in offsets.items()})
 
