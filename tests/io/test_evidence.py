@@ -296,3 +296,16 @@ def test_every_export_manifest_says_what_was_rederived(cli, full_plan: Path, tmp
     code, text = cli("export", str(full_plan), "--format", "crazyswarm", "-o", str(tmp_path / "cs"))
     assert code == 0, text
     assert json.loads((tmp_path / "cs" / "manifest.json").read_text())["evidence"]["flown"]["status"] == "flown"
+
+
+@pytest.mark.parametrize("name", ["safety.json", "plan.npz", "manifest.json", "response.csv"])
+def test_a_fifo_in_a_plan_directory_is_refused_at_once(cli, full_plan: Path, tmp_path: Path, name: str) -> None:
+    import os
+
+    d = copy_plan(full_plan, tmp_path / "plan")
+    (d / name).unlink()
+    os.mkfifo(d / name)  # nothing ever writes to it: reading it would block forever
+    started = time.perf_counter()
+    code, text = cli("export", str(d), "--format", "setpoints")
+    assert code == 2 and "FIFO" in text and name in text, text
+    assert time.perf_counter() - started < 10

@@ -72,6 +72,7 @@ import numpy as np
 
 from swarmchoreo.core.errors import ExportError
 from swarmchoreo.core.files import atomic_file, check_destination
+from swarmchoreo.core.inputs import MAX_SONG_BYTES, read_input
 from swarmchoreo.core.jsonio import dumps
 from swarmchoreo.core.text import slug
 from swarmchoreo.export._common import (
@@ -411,8 +412,9 @@ def write_skyc(
     with atomic_file(dest, overwrite=overwrite) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
         zf.writestr(zipfile.ZipInfo("show.json", date_time=_ZIP_TIME), text, compress_type=zipfile.ZIP_DEFLATED)
         if music_path is not None:
-            zf.writestr(zipfile.ZipInfo(f"media/{media_name(music_path)}", date_time=_ZIP_TIME),
-                        music_path.read_bytes(), compress_type=zipfile.ZIP_STORED)
+            song = read_input(music_path, what="song", max_bytes=MAX_SONG_BYTES, error=ExportError)
+            zf.writestr(zipfile.ZipInfo(f"media/{media_name(music_path)}", date_time=_ZIP_TIME), song,
+                        compress_type=zipfile.ZIP_STORED)
         if unverified:
             zf.writestr(zipfile.ZipInfo("UNVERIFIED.txt", date_time=_ZIP_TIME), UNVERIFIED_TEXT,
                         compress_type=zipfile.ZIP_DEFLATED)

@@ -60,6 +60,14 @@ from swarmchoreo.choreography import Choreography, PlannedSegment, with_full_syn
 from swarmchoreo.choreography.flown import FlownCheck
 from swarmchoreo.core.errors import ChoreoError, PlanFileError, PlanMismatchError
 from swarmchoreo.core.files import MANIFEST, PRODUCER, atomic_directory, is_temporary
+from swarmchoreo.core.inputs import (
+    MAX_PLAN_ARRAYS_BYTES,
+    MAX_PLAN_TEXT_BYTES,
+    MAX_RESPONSE_BYTES,
+    MAX_SHOW_BYTES,
+    MAX_SONG_BYTES,
+    read_input,
+)
 from swarmchoreo.core.jsonio import dumps
 from swarmchoreo.core.limits import Ellipsoid, Limits
 from swarmchoreo.core.types import SetpointPath, SyncMode
@@ -358,10 +366,7 @@ def recorded_flown(directory: str | Path) -> tuple[FlownCheck, bool] | None:
     flying again; the exports say so in their manifests."""
     d = Path(directory)
     path = d / "safety.json"
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise PlanFileError(f"{path}: unreadable ({exc})") from None
+    doc = _read_json(path, "the safety report with the flown runs")
     flown = doc.get("flown") if isinstance(doc, dict) else None
     if flown is None:
         return None
@@ -385,12 +390,9 @@ def read_manifest(directory: str | Path) -> dict[str, Any]:
     d = Path(directory)
     _check_directory(d)
     path = d / MANIFEST
-    if not path.is_file():
+    if not path.exists():
         raise PlanFileError(f"{d}: not a plan directory ({MANIFEST} is missing; write one with `swarmchoreo plan`)")
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise PlanFileError(f"{path}: unreadable ({exc})") from None
+    doc = _read_json(path, "the plan's manifest")
     if not isinstance(doc, dict) or doc.get("format") != FORMAT or doc.get("producer") != PRODUCER:
         raise PlanFileError(f"{path}: not the manifest of a swarmchoreo plan")
     if doc.get("version") != VERSION:
@@ -411,13 +413,27 @@ def _check_directory(d: Path) -> None:
         raise PlanFileError(f"{d}: no such plan directory (write one with `swarmchoreo plan SHOW -o {d}`)")
 
 
+_CAPS = {"plan.npz": MAX_PLAN_ARRAYS_BYTES, "response.csv": MAX_RESPONSE_BYTES, "show.yaml": MAX_SHOW_BYTES}
+
+
 def _read_bytes(path: Path, what: str) -> bytes:
-    if not path.is_file():
+    """A plan file, through the one guarded reader (:func:`~swarmchoreo.core.inputs.read_input`: regular
+    files only, a FIFO or device refused at once, each kind of file within its cap)."""
+    if not path.exists():
         raise PlanFileError(f"{path}: missing ({what}; plan the show again with `swarmchoreo plan`)")
+    cap = MAX_SONG_BYTES if path.parent.name == "music" else _CAPS.get(path.name, MAX_PLAN_TEXT_BYTES)
     try:
-        return path.read_bytes()
+        return read_input(path, what=f"plan file ({what})", max_bytes=cap,
+                          error=lambda text: PlanFileError(f"{text} (plan the show again with `swarmchoreo plan`)"))
     except OSError as exc:
         raise PlanFileError(f"{path}: unreadable ({exc.strerror or exc})") from None
+
+
+def _read_json(path: Path, what: str) -> Any:
+    try:
+        return json.loads(_read_bytes(path, what).decode("utf-8"))
+    except ValueError as exc:
+        raise PlanFileError(f"{path}: unreadable ({exc})") from None
 
 
 # -- reading: files that do not belong together are PlanMismatchError (exit 3) ---------------------------
@@ -614,13 +630,13 @@ def write_plan(
         (tmp / "plan.npz").write_bytes(plan_arrays(choreo))
         files = ["plan.npz", "safety.json", "safety.md"]
         if show_source is not None:
-            (tmp / "show.yaml").write_bytes(Path(show_source).read_bytes())
+            (tmp / "show.yaml").write_bytes(_read_bytes(Path(show_source), "the show file"))
             files.append("show.yaml")
         songs: list[str] = []
         if music is not None:
             song = Path(music)
             (tmp / "music").mkdir()
-            (tmp / "music" / song.name).write_bytes(song.read_bytes())
+            (tmp / "music" / song.name).write_bytes(_read_bytes(song, "the show's song"))
             songs.append(f"music/{song.name}")
             files.extend(songs)
         if response is not None:
