@@ -40,6 +40,7 @@ from swarmchoreo.show.model import (
     GridLayout,
     HelixOnConeLayout,
     HelixOnCylinderLayout,
+    PhaseSpec,
     PointsLayout,
     RadialLayout,
     RingLayout,
@@ -218,15 +219,16 @@ class _Builder:
                             "that every boundary falls on a beat", hint=f"use {max(1, round(beats))}")
         return self.music.end_after(start, beats=round(beats), fail=fail)
 
-    def phase_end(self, start: float, seconds: float, key: str) -> float:
-        """End of takeoff or landing (``key``), on a beat with music."""
-        if self.music is None:
-            return start + seconds
-
-        def fail(message: str, hint: str | None) -> ShowFileError:
-            return self.fail((key,), message, hint)
-
-        return self.music.end_after(start, seconds=seconds, fail=fail)
+    def phase_end(self, start: float, key: Literal["takeoff", "landing"], default: float) -> float:
+        """End of takeoff or landing (``key``) starting at ``start``: given, it ends as a sequence entry
+        does (:meth:`end_of`; on a beat with music); left out, after ``default`` seconds (the beat
+        nearest it with music)."""
+        phase = getattr(self.spec, key)
+        end = self.end_of(start, PhaseSpec(duration=default) if phase is None else phase, (key,))
+        if end > MAX_SHOW_SECONDS:
+            raise self.fail((key,), f"the show would last more than {MAX_SHOW_SECONDS / 3600:g} h",
+                            hint="shorten the durations")
+        return end
 
     def beats_to_seconds(self, beats: float, path: PathKey) -> float:
         if self.spec.tempo is None:
@@ -509,8 +511,7 @@ class _Builder:
         primitives: list[MotionPrimitive] = []
         t = 0.0
         if home is not None:
-            d = self.phase_end(0.0, DEFAULT_TAKEOFF_SECONDS if spec.takeoff is None else float(spec.takeoff.duration),
-                               "takeoff")
+            d = self.phase_end(0.0, "takeoff", DEFAULT_TAKEOFF_SECONDS)
             segments.append(Segment("takeoff", "takeoff", 0.0, d, "takeoff",
                                     self.lines.exact(("takeoff",)) or self.lines.exact(("home",))))
             t = d
@@ -558,10 +559,7 @@ class _Builder:
             previous = "primitive" if is_prim else "transition"
             t = end
         if home is not None:
-            d = DEFAULT_LANDING_SECONDS if spec.landing is None else float(spec.landing.duration)
-            if t + d > MAX_SHOW_SECONDS:
-                raise self.fail(("landing",), f"the show would last more than {MAX_SHOW_SECONDS / 3600:g} h")
-            landed = self.phase_end(t, d, "landing")
+            landed = self.phase_end(t, "landing", DEFAULT_LANDING_SECONDS)
             segments.append(Segment("landing", "landing", t, landed, "landing",
                                     self.lines.exact(("landing",)) or self.lines.exact(("home",))))
         name = spec.name if spec.name is not None else (source.stem if source is not None else "show")

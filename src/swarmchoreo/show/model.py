@@ -182,10 +182,11 @@ LAYOUT_TYPES = ("grid", "radial", "ring", "disc", "helix_on_cone", "helix_on_cyl
 
 
 # -- sequence entries -------------------------------------------------------------------------------
-class _Timed(_Spec):
-    """Shared by every sequence entry: an optional name and a duration in seconds or in beats."""
+class _Lasting(_Spec):
+    """A duration in seconds, beats or bars: exactly one of ``duration``, ``duration_beats`` (needs
+    ``tempo`` or ``music``) or ``duration_bars`` (needs ``music``). Shared by every sequence entry
+    and by takeoff and landing; :meth:`swarmchoreo.show.build._Builder.end_of` turns it into show time."""
 
-    name: Name | None = None
     duration: Duration | None = None
     duration_beats: Annotated[float, Field(gt=0, le=1e7)] | None = None
     duration_bars: Annotated[int, Field(ge=1, le=1_000_000)] | None = None
@@ -202,6 +203,12 @@ class _Timed(_Spec):
                 key="duration",
             )
         return self
+
+
+class _Timed(_Lasting):
+    """Shared by every sequence entry: an optional name and a duration in seconds, beats or bars."""
+
+    name: Name | None = None
 
 
 class SurfaceSpec(_Spec):
@@ -347,10 +354,10 @@ class LimitsSpec(_Spec):
     max_thrust: Annotated[float, Field(gt=0, le=1e5)] | None = None
 
 
-class PhaseSpec(_Spec):
-    """Takeoff or landing: its duration in seconds."""
-
-    duration: Duration
+class PhaseSpec(_Lasting):
+    """Takeoff or landing: its duration in seconds, beats or bars, exactly like a sequence entry's
+    (with music a takeoff in beats ends on that beat counted from show time 0; a landing lasts that
+    many beats from the end of the last segment)."""
 
 
 class SyncSpec(_Spec):
