@@ -115,6 +115,36 @@ def test_a_command_outside_the_envelope_is_not_proven_and_names_the_segment() ->
     assert json.loads(report.to_json())["command"]["safe"] is False
 
 
+def test_a_command_that_would_leave_the_envelope_keeps_the_part_of_the_correction_that_is_proven(
+    tmp_path: Path,
+) -> None:
+    from swarmchoreo.io.planfile import read_plan, write_plan
+    from swarmchoreo.sync import default_response
+
+    show = loads_show(SHOW, file="lift.yaml")
+    # 1.18 g: the desired motion fits (the wave needs 1.17 g), the fully compensated takeoff does not
+    tight = show.limits.command_envelope(thrust_to_weight=1.18)
+    choreo = sc.plan_show(show, executor=ThreadPoolExecutor(2), command_limits=tight)
+    full = sc.choreography.with_full_sync(choreo.desired_only(), default_response())
+    refuted = check_trajectory(full.reference.over(full.segments[0].start, full.segments[0].end),
+                               limits=tight, collision=None)
+    assert ViolationKind.THRUST in refuted.failed()  # the full correction leaves the envelope at takeoff
+    report = choreo.verify()
+    assert report.proven and report.command is not None and report.command.safe
+    given = {g.segment: g for g in report.command.given_up}
+    assert set(given) == {"takeoff"} and 0.0 < given["takeoff"].kept < 1.0 and given["takeoff"].limits == ("thrust",)
+    assert 0.0 < given["takeoff"].predicted_error < 0.05
+    assert report.command.peak_thrust <= tight.max_thrust
+    assert "correction kept" in report.to_markdown() and json.loads(report.to_json())["command"]["worst_kept"] < 1
+    # the plan directory keeps the profile: read back, the command is the same and proven again
+    (tmp_path / "lift.yaml").write_text(SHOW)
+    write_plan(choreo, tmp_path / "plan", report=report, show_source=tmp_path / "lift.yaml",
+               response=default_response())
+    again = read_plan(tmp_path / "plan", response=default_response())
+    t = np.linspace(choreo.start, choreo.end, 97)
+    assert np.array_equal(again.command().evaluate(t), choreo.command().evaluate(t))
+
+
 @pytest.mark.slow
 def test_the_flown_runs_decide_and_the_tracking_margin_keeps_the_flown_separation(tmp_path: Path) -> None:
     from swarmchoreo.io.planfile import write_plan
@@ -125,15 +155,17 @@ def test_the_flown_runs_decide_and_the_tracking_margin_keeps_the_flown_separatio
         show = load_show(path)
         source = tmp_path / "show.yaml"
         source.write_bytes(path.read_bytes())
-    # Without a tracking margin the desired motion is proven, but the command (compensated: it leads and
-    # overshoots) brings two drones closer than 1 (proven 0.80 on this show), and so do the flown runs
-    # (measured 0.86 in run 2 on this machine's simulator): the command's own proof catches it.
+    # Without a tracking margin the fully compensated command (it leads and overshoots) brings two drones
+    # closer than 1 on transition-3 (proven 0.80), so the command gives up the correction there (kept 0,
+    # bound by separation) and is proven; but the drones, lagging the desired motion there, fly closer
+    # than 1 (measured 0.85 in run 2 on this machine's simulator): the flown runs decide.
     bare = sc.plan_show(show, tracking_margin=0.0)
     report = bare.verify()
     assert not report.violations and report.min_separation >= 1.0
-    assert report.command is not None and report.command.min_separation < 1.0 and not report.proven
-    close = [v for v in report.command.violations if v.kind is ViolationKind.SEPARATION]
-    assert close and close[0].context.startswith("command, ") and "cf" in close[0].message
+    assert report.proven and report.command is not None and report.command.min_separation >= 1.0
+    given = report.command.given_up
+    assert [g.segment for g in given] == ["transition-3"] and given[0].limits == ("separation",)
+    assert given[0].kept == 0.0
     assert "minimum separation, command" in report.to_markdown()
     flown = fly_verification(bare, runs=2, seed=0)
     assert not flown.safe and flown.min_separation < 1.0

@@ -42,14 +42,22 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from swarmchoreo.choreography.proof import SafetyReport, verify_choreography
+from swarmchoreo.choreography.proof import SafetyReport, check_command_segment, verify_choreography
 from swarmchoreo.core.errors import CompensationError, PlanningError
 from swarmchoreo.core.limits import Ellipsoid, Limits
 from swarmchoreo.core.types import FloatArray, IntArray, SetpointPath, SyncMode
 from swarmchoreo.planning import TransitionPlan, plan_transition
 from swarmchoreo.primitives.motion import MotionPrimitive
 from swarmchoreo.show import Show
-from swarmchoreo.sync import FrequencyResponse, ResponseSet, compensate, compensate_reference, default_response
+from swarmchoreo.sync import (
+    CorrectionProfile,
+    FrequencyResponse,
+    ResponseSet,
+    compensate,
+    compensate_reference,
+    default_response,
+)
+from swarmchoreo.sync.compensate import CORRECTION_FADE
 
 TRACKING_MARGIN = 0.3
 """Transitions, takeoff and landing are planned with the collision ellipsoid grown by this fraction
@@ -603,7 +611,7 @@ def plan_show(
     )
     if mode is SyncMode.FULL:
         assert response is not None
-        return with_full_sync(desired, response)
+        return feasible_full_sync(desired, response)
     return desired
 
 
@@ -626,14 +634,24 @@ def _compensate_per_drone(
     return [out[i] for i in range(len(designed))]
 
 
-def with_full_sync(choreo: Choreography, response: FrequencyResponse | ResponseSet) -> Choreography:
+KEPT_LEVELS = (1.0, 0.75, 0.5, 0.25, 0.0)
+"""The fractions of the correction a segment of a whole-show command may keep, tried in turn: each
+segment whose command the proof refutes or cannot prove (envelope or separation) goes one level down,
+until every segment is proven; at 0 a segment is commanded its desired motion, which is proven."""
+
+
+def with_full_sync(
+    choreo: Choreography, response: FrequencyResponse | ResponseSet, *, correction: CorrectionProfile | None = None,
+) -> Choreography:
     """``choreo``'s desired motion with sync ``full``: the command is the band-limited inversion of
     the whole desired show through ``response`` (a response, or a :class:`~swarmchoreo.sync.ResponseSet`:
     each drone through its own; :data:`FULL_SYNC_MAX_AMPLIFICATION`, hold padding),
     faded out near the floor (:data:`~swarmchoreo.sync.compensate.FLOOR_FADE`), for the closed loop of
-    ``choreo.setpoints``; deterministic. Plans nothing; returns a new choreography. The command is
-    proven within ``choreo.command_limits`` by :meth:`Choreography.verify` (the certified engine on the
-    reference's B-spline), not here."""
+    ``choreo.setpoints``, keeping on each segment the fraction of the correction that ``correction``
+    (a :class:`~swarmchoreo.sync.CorrectionProfile` over the segments; default all) gives;
+    deterministic. Plans nothing; returns a new choreography. The command is proven within
+    ``choreo.command_limits`` by :meth:`Choreography.verify` (the certified engine on the reference's
+    B-spline), not here: :func:`feasible_full_sync` chooses the profile."""
     desired = choreo.desired_only()
     reference = compensate_reference(
         desired,
@@ -643,10 +661,69 @@ def with_full_sync(choreo: Choreography, response: FrequencyResponse | ResponseS
         pad_mode="hold",
         max_amplification=FULL_SYNC_MAX_AMPLIFICATION,
         floor=desired.limits.box_min[2],
+        profile=correction,
     )
     return Choreography(desired.segments, limits=desired.limits, collision=desired.collision, name=desired.name,
                         home=desired.home, sync=SyncMode.FULL, reference=reference,
                         command_limits=desired.command_limits, setpoints=desired.setpoints)
+
+
+def feasible_full_sync(choreo: Choreography, response: FrequencyResponse | ResponseSet) -> Choreography:
+    """:func:`with_full_sync`, keeping on every segment the largest part of the correction whose command
+    the certified engine proves (the command envelope, the separation of every pair): a command
+    feasible by construction, never refused for its compensation.
+
+    Every segment's command is proven (:func:`~swarmchoreo.choreography.proof.check_command_segment`);
+    each segment it refutes or cannot prove keeps the next smaller fraction of :data:`KEPT_LEVELS`, and
+    the segments whose command that changes (within :data:`~swarmchoreo.sync.compensate.CORRECTION_FADE`
+    and a second of spline reach) are proven again, until all are. At 0 a segment is commanded its
+    desired motion (proven within the show's limits, inside the envelope). The result's reference
+    records the profile (kept fraction, the limits that bound it, the predicted tracking error), and
+    its proof of the command is kept, so :meth:`Choreography.verify` does not prove it twice."""
+    segs = choreo.segments
+    kept = [1.0] * len(segs)
+    bound: list[set[str]] = [set() for _ in segs]
+    current = with_full_sync(choreo, response)
+    full_reference = current.reference
+    checks: dict[int, Any] = {}
+    todo = set(range(len(segs)))
+    reach = CORRECTION_FADE + 1.0
+    for _ in range(len(KEPT_LEVELS)):
+        for k in sorted(todo):
+            checks[k] = check_command_segment(current, k)
+        bad = [k for k in sorted(todo) if not checks[k].safe and kept[k] > 0.0]
+        if not bad:
+            break
+        for k in bad:
+            kept[k] = next(v for v in KEPT_LEVELS if v < kept[k])
+            bound[k] |= {v.kind.value for v in checks[k].violations}
+        starts = tuple(s.start for s in segs)
+        ends = tuple(s.end for s in segs)
+        profile = CorrectionProfile(starts, ends, tuple(kept), tuple(tuple(sorted(b)) for b in bound),
+                                    _predicted_errors(choreo, full_reference, kept))
+        current = with_full_sync(choreo, response, correction=profile)
+        todo = {j for j, s in enumerate(segs)
+                if any(s.start < segs[k].end + reach and s.end > segs[k].start - reach for k in bad)}
+    current._cache["command_checks"] = checks
+    return current
+
+
+def _predicted_errors(choreo: Choreography, reference: Any, kept: Sequence[float], rate_hz: float = 20.0) -> tuple[
+        float, ...]:
+    """Per segment, ``(1 - kept)`` times the largest full correction (m) on it, sampled at ``rate_hz``."""
+    out = []
+    for seg, k in zip(choreo.segments, kept, strict=True):
+        if k >= 1.0:
+            out.append(0.0)
+            continue
+        t = np.append(np.arange(seg.start, seg.end, 1.0 / rate_hz), seg.end)
+        worst = 0.0
+        for lo in range(0, t.size, 256):
+            tt = t[lo:lo + 256]
+            diff = np.asarray(reference.evaluate(tt)) - choreo.evaluate(tt)
+            worst = max(worst, float(np.linalg.norm(diff, axis=-1).max()))
+        out.append((1.0 - k) * worst)
+    return tuple(out)
 
 
 def _run_all(

@@ -118,6 +118,24 @@ class DroneSafety:
 
 
 @dataclass(frozen=True)
+class CorrectionGivenUp:
+    """A segment whose command keeps only part of the lag correction (sync full made feasible by
+    construction, :func:`~swarmchoreo.choreography.model.feasible_full_sync`): ``kept`` the fraction
+    of the correction commanded there (0: the desired motion itself), ``limits`` the requirements that
+    bound it (violation kinds of the command's proof at a larger fraction), ``predicted_error`` (m) the
+    tracking error giving up the rest is predicted to leave (an estimate: that fraction of the largest
+    correction on the segment, not a bound)."""
+
+    segment: str
+    kind: str
+    start: float
+    end: float
+    kept: float
+    limits: tuple[str, ...]
+    predicted_error: float
+
+
+@dataclass(frozen=True)
 class CommandSafety:
     """Certified figures of the COMMAND (what the drones are given), segment by segment over the whole
     show, proven as fully as the desired motion: a proven lower bound of the pairwise separation
@@ -141,10 +159,16 @@ class CommandSafety:
     min_separation: float = math.nan
     closest: tuple[int, int, float] | None = None
     continuity_error: float = 0.0
+    given_up: tuple[CorrectionGivenUp, ...] = ()
 
     @property
     def safe(self) -> bool:
         return not self.violations
+
+    @property
+    def worst_kept(self) -> float:
+        """The smallest fraction of the correction any segment keeps (1: all of it everywhere)."""
+        return min((g.kept for g in self.given_up), default=1.0)
 
     def _verdict(self) -> str:
         if self.safe:
@@ -183,6 +207,19 @@ class CommandSafety:
             i, j, t = self.closest
             lines += [f"Closest commanded approach: {drone_name(i, n_drones)} and {drone_name(j, n_drones)} at "
                       f"[t = {t:.3f} s]({viewer_link(t)}).", ""]
+        if self.given_up:
+            lines += [
+                "Where the full correction would leave the envelope or bring drones closer than the proof allows, "
+                "the command keeps the largest part of it that is proven (every drone alike, so the swarm stays in "
+                "sync), and the drones lag the desired motion there by about the predicted error:",
+                "",
+                "| segment | kind | start (s) | end (s) | correction kept | bound by | predicted tracking error (cm, "
+                "estimate) |",
+                "| --- | --- | --- | --- | --- | --- | --- |",
+            ]
+            lines += [f"| {markdown_text(g.segment)} | {g.kind} | {g.start:.2f} | {g.end:.2f} | {100 * g.kept:.0f} % | "
+                      f"{', '.join(g.limits) or '—'} | {100 * g.predicted_error:.1f} |" for g in self.given_up]
+            lines.append("")
         if self.violations:
             lines += [f"- **{v.kind}** ({markdown_text(v.context)}): {markdown_text(v.message)}"
                       for v in self.violations]
@@ -190,15 +227,27 @@ class CommandSafety:
         return lines
 
 
+def command_segment(choreo: Choreography, k: int) -> Any:
+    """The command of segment ``k`` of ``choreo`` in show drone order over the segment's span (a window
+    of a whole-show reference holds its own coefficients)."""
+    seg = choreo.segments[k]
+    if choreo.reference is not None:
+        return choreo.reference.over(seg.start, seg.end)
+    traj, _ = flown(in_show_order(seg.command_trajectory, seg.order), seg.start, seg.end)
+    return traj
+
+
 def command_segments(choreo: Choreography) -> Iterator[tuple[Any, Any]]:
     """``(segment, command trajectory in show drone order over the segment's span)`` per segment,
-    made one at a time (a window of a whole-show reference holds its own coefficients)."""
-    for seg in choreo.segments:
-        if choreo.reference is not None:
-            yield seg, choreo.reference.over(seg.start, seg.end)
-        else:
-            traj, _ = flown(in_show_order(seg.command_trajectory, seg.order), seg.start, seg.end)
-            yield seg, traj
+    made one at a time (:func:`command_segment`)."""
+    for k, seg in enumerate(choreo.segments):
+        yield seg, command_segment(choreo, k)
+
+
+def check_command_segment(choreo: Choreography, k: int) -> TrajectoryCheck:
+    """The certified check of segment ``k``'s command: within the command envelope, every pair
+    separated by the show's collision ellipsoid."""
+    return check_segment(command_segment(choreo, k), limits=choreo.command_limits, collision=choreo.collision)
 
 
 def _closest(res: TrajectoryCheck) -> tuple[int, int, float] | None:
@@ -222,7 +271,9 @@ def verify_command(choreo: Choreography, *, desired: TrajectoryCheck | None = No
 
     With sync ``none`` the command IS the desired motion, so its separation is the desired motion's:
     ``desired`` (the desired motion's worst segment check) gives it instead of a second identical
-    proof."""
+    proof. Segments whose command was proven while the command was made
+    (:func:`~swarmchoreo.choreography.model.feasible_full_sync` keeps them with the choreography) are
+    not proven again."""
     lim = choreo.command_limits
     same = choreo.sync is SyncMode.NONE and desired is not None
     collision = None if same else choreo.collision
@@ -230,8 +281,9 @@ def verify_command(choreo: Choreography, *, desired: TrajectoryCheck | None = No
     checks: list[TrajectoryCheck] = []
     worst_jump = 0.0
     previous: tuple[Any, Any] | None = None
-    for seg, traj in command_segments(choreo):
-        res = check_segment(traj, limits=lim, collision=collision)
+    known: dict[int, TrajectoryCheck] = {} if same else choreo._cache.get("command_checks", {})
+    for k, (seg, traj) in enumerate(command_segments(choreo)):
+        res = known[k] if k in known else check_segment(traj, limits=lim, collision=collision)
         checks.append(res)
         violations += [dataclasses.replace(v, context=f"command, {seg.name}") for v in res.violations]
         if previous is not None:
@@ -260,6 +312,20 @@ def verify_command(choreo: Choreography, *, desired: TrajectoryCheck | None = No
         min_separation=best.min_separation,
         closest=_closest(best),
         continuity_error=worst_jump,
+        given_up=_given_up(choreo),
+    )
+
+
+def _given_up(choreo: Choreography) -> tuple[CorrectionGivenUp, ...]:
+    """The segments whose command keeps less than all of the correction (from the reference's profile)."""
+    profile = getattr(choreo.reference, "correction", None)
+    if profile is None or profile.full:
+        return ()
+    limits = profile.limits or ((),) * len(choreo.segments)
+    errors = profile.predicted_error or (math.nan,) * len(choreo.segments)
+    return tuple(
+        CorrectionGivenUp(seg.name, seg.kind, seg.start, seg.end, float(k), tuple(lim), float(err))
+        for seg, k, lim, err in zip(choreo.segments, profile.kept, limits, errors, strict=True) if k < 1.0
     )
 
 
@@ -341,6 +407,7 @@ class SafetyReport:
             doc["command"]["violations"] = [v.to_dict() for v in self.command.violations]
             doc["command"]["safe"] = self.command.safe
             doc["command"]["closest"] = _closest_dict(self.command.closest, n)
+            doc["command"]["worst_kept"] = self.command.worst_kept
         doc["flown"] = None if self.flown is None else self.flown.to_dict()
         doc["proven"] = self.proven
         doc["verdict"] = self.verdict()
@@ -589,6 +656,7 @@ def verify_choreography(choreo: Choreography) -> SafetyReport:
 __all__ = [
     "CONTINUITY_TOLERANCE",
     "CommandSafety",
+    "CorrectionGivenUp",
     "DroneSafety",
     "SafetyReport",
     "SegmentSafety",

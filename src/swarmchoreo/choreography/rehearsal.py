@@ -27,7 +27,7 @@ import numpy as np
 from scipy.fft import irfft, next_fast_len, rfft
 from scipy.optimize import minimize_scalar
 
-from swarmchoreo.choreography.model import Choreography, with_full_sync
+from swarmchoreo.choreography.model import Choreography, feasible_full_sync
 from swarmchoreo.core.errors import CompensationError, LogFormatError
 from swarmchoreo.core.types import FloatArray, SyncMode, drone_names
 from swarmchoreo.sync import (
@@ -185,7 +185,7 @@ def rehearse(choreo: Choreography, log: FlightLog | str | Path, *, gain: float =
     plant = identify_drones(log, grid_hz=grid, drones=names)
     measured = identify_drones(log, grid_hz=grid, drones=names, against=desired)
     step = learn(current, plant, measured, gain=gain, steady=steady, source=f"rehearsal {log.path}")
-    new = with_full_sync(choreo, step.responses)
+    new = feasible_full_sync(choreo, step.responses)
     return Rehearsal(choreography=new, step=step, previous=current, identified=plant, offset=offset,
                      tracking=tuple(tracking), log=log.path)
 

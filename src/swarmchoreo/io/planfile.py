@@ -75,6 +75,7 @@ from swarmchoreo.planning.outcome import FailureReason
 from swarmchoreo.planning.plan import TransitionPlan, TransitionReport
 from swarmchoreo.planning.trajectory import BernsteinTrajectory
 from swarmchoreo.primitives.motion import MotionPrimitive
+from swarmchoreo.sync.compensate import CorrectionProfile
 
 __all__ = [
     "FORMAT",
@@ -144,6 +145,10 @@ def plan_arrays(choreo: Choreography) -> bytes:
         if seg.command_plan is not None:
             entry["command_plan"] = _plan_entry(seg.command_plan)
         meta["segments"].append(entry)
+    profile = getattr(choreo.reference, "correction", None)
+    if profile is not None and not profile.full:  # sync full keeping part of the correction: rebuilt on reading
+        meta["correction"] = {"kept": list(profile.kept), "limits": [list(v) for v in profile.limits],
+                              "predicted_error": list(profile.predicted_error), "fade": profile.fade}
     arrays["meta"] = np.frombuffer(dumps(meta, indent=None, sort_keys=True).encode(), dtype=np.uint8)
     buf = io.BytesIO()
     np.savez(buf, **arrays)  # type: ignore[arg-type]
@@ -531,8 +536,33 @@ def read_plan(directory: str | Path, *, response: Any = None) -> Choreography:
         from swarmchoreo.sync import ResponseSet
 
         resp = response if response is not None else ResponseSet.from_csv(d / "response.csv")
-        choreo = with_full_sync(choreo, resp)
+        choreo = with_full_sync(choreo, resp, correction=_correction(data, segments))
     return choreo
+
+
+def _correction(data: _PlanData, segments: list[PlannedSegment]) -> CorrectionProfile | None:
+    """The part of the correction a sync-full plan keeps per segment (``meta.correction``), or ``None``."""
+    info = data.meta.get("correction")
+    if info is None:
+        return None
+    where = "meta.correction"
+    if not isinstance(info, dict):
+        raise data.error(f"{where}: expected an object")
+    kept = data.field(info, "kept", list, where)
+    limits = data.field(info, "limits", list, where)
+    errors = data.field(info, "predicted_error", list, where)
+    fade = data.number(info, "fade", where)
+    numbers = [*kept, *errors]
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in numbers):
+        raise data.error(f"{where}: kept and predicted_error must be finite numbers")
+    if not (len(kept) == len(limits) == len(errors) == len(segments)) or not all(0.0 <= v <= 1.0 for v in kept):
+        raise data.error(f"{where}: needs one kept fraction in [0, 1] per segment ({len(segments)})")
+    if not (0.0 < fade <= MAX_MAGNITUDE) or not all(isinstance(v, list) and all(isinstance(x, str) for x in v)
+                                                   for v in limits):
+        raise data.error(f"{where}: malformed fade or limits")
+    return CorrectionProfile(tuple(s.start for s in segments), tuple(s.end for s in segments),
+                             tuple(float(v) for v in kept), tuple(tuple(v) for v in limits),
+                             tuple(float(v) for v in errors), float(fade))
 
 
 def _limit_differences(stored: Limits, shown: Limits) -> list[str]:

@@ -20,6 +20,7 @@ from swarmchoreo.core.errors import CompensationError
 from swarmchoreo.core.types import SetpointPath
 from swarmchoreo.sync.compensate import (
     CompensatedReference,
+    CorrectionProfile,
     compensate,
     compensate_reference,
     compensation_factors,
@@ -73,6 +74,7 @@ __all__ = [
     "AxisModel",
     "BandUpdate",
     "CompensatedReference",
+    "CorrectionProfile",
     "DroneEstimate",
     "DroneRecord",
     "DroneUpdate",

@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
@@ -226,6 +227,46 @@ def _smooth_step(u: FloatArray) -> FloatArray:
     return np.asarray(a / (a + b))
 
 
+CORRECTION_FADE = 2.0
+"""Seconds over which a whole-show command's kept fraction of the correction changes between a span
+that keeps less and its neighbours (a C-infinity blend outside the span, so the span itself keeps
+exactly its fraction and the command stays as smooth as the reference)."""
+
+
+@dataclass(frozen=True)
+class CorrectionProfile:
+    """How much of the full correction a whole-show command keeps, span by span: on span ``k``
+    (``starts[k]``..``ends[k]``, s) the command is ``desired + kept[k] (compensated - desired)``, and
+    outside a span that keeps less the weight rises back to 1 over :data:`CORRECTION_FADE` s.
+    ``limits[k]`` names the requirements that bound span ``k`` (violation kinds of the command's proof,
+    e.g. ``"thrust"``, ``"separation"``; empty where it keeps all), and ``predicted_error[k]`` (m) the
+    tracking error that giving up ``1 - kept[k]`` of the correction is predicted to leave there: that
+    fraction of the largest correction on the span (an estimate, not a bound)."""
+
+    starts: tuple[float, ...]
+    ends: tuple[float, ...]
+    kept: tuple[float, ...]
+    limits: tuple[tuple[str, ...], ...] = ()
+    predicted_error: tuple[float, ...] = ()
+    fade: float = CORRECTION_FADE
+
+    @property
+    def full(self) -> bool:
+        """Every span keeps all of the correction."""
+        return all(k >= 1.0 for k in self.kept)
+
+    def weight(self, t: ArrayLike) -> FloatArray:
+        """The kept fraction at show times ``t`` (T,), in [0, 1]."""
+        tt = np.asarray(t, dtype=float)
+        w = np.ones(tt.shape)
+        for a, b, k in zip(self.starts, self.ends, self.kept, strict=True):
+            if k >= 1.0:
+                continue
+            outside = np.maximum(np.maximum(a - tt, tt - b), 0.0)
+            np.minimum(w, k + (1.0 - k) * _smooth_step(outside / self.fade), out=w)
+        return w
+
+
 def inverse_filter(
     model: ResponseModel | TableModel, f_hz: FloatArray, *, axis: int, bandwidth_hz: float, rolloff_hz: float
 ) -> NDArray[np.complex128]:
@@ -255,7 +296,8 @@ class CompensatedReference:
     :class:`~swarmchoreo.sync.ResponseSet` inverted, ``None`` for a ``model``), ``axes`` (compensated axis indices),
     ``n_drones``, and over the
     samples in ``[t_start, t_end]``: ``peak_speed`` and ``peak_acceleration`` (N,) (m/s, m/s^2) and
-    ``max_correction`` (N,), the largest distance between compensated and original position (m).
+    ``max_correction`` (N,), the largest distance between compensated and original position (m);
+    ``correction`` the :class:`CorrectionProfile` of the part of the correction it keeps (``None``: all).
     """
 
     representation = "degree-7 interpolating B-spline (scipy.interpolate.make_interp_spline) on the rate_hz grid"
@@ -277,9 +319,11 @@ class CompensatedReference:
         peak_acceleration: FloatArray,
         max_correction: FloatArray,
         responses: ResponseSet | None = None,
+        correction: CorrectionProfile | None = None,
     ) -> None:
         self._spline = spline
         self.responses = responses
+        self.correction = correction
         self.t_start = float(t_start)
         self.t_end = float(t_end)
         self.span = (float(span[0]), float(span[1]))
@@ -577,6 +621,7 @@ def compensate_reference(
     max_amplification: float = 10.0,
     chunk: int = 64,
     floor: float | None = None,
+    profile: CorrectionProfile | None = None,
 ) -> CompensatedReference:
     """Compensate a whole reference (primitives and transitions) by band-limited model inversion.
 
@@ -603,7 +648,10 @@ def compensate_reference(
     :class:`CompensationError` names the earliest offending time, the drone and the limit
     (attributes ``time``, ``drone``, ``limit``). With ``floor`` (m, the height of the floor) the
     correction fades out near it (:data:`FLOOR_FADE`): takeoff, landing and drones resting on the
-    floor are commanded their desired motion there.
+    floor are commanded their desired motion there. With ``profile`` (a :class:`CorrectionProfile`)
+    only its kept fraction of the correction is commanded, span by span (the command is
+    ``desired + weight(t) (compensated - desired)``, for every drone alike, so the drones stay in sync
+    with each other where the correction is given up); the reference records it (``correction``).
     """
     t_start, t_end = float(t_start), float(t_end)
     if not (math.isfinite(t_start) and math.isfinite(t_end)) or t_end <= t_start:
@@ -723,10 +771,13 @@ def compensate_reference(
         raise CompensationError("the compensated reference is not finite (model response too small in band?)")
     if model is None and responses.offsets:  # each drone's steady offset, countered
         y -= np.array([responses.offset(name) for name in drone_names(n_drones)])[None, :, :]
-    if floor is not None:  # y <- x + weight (y - x), in place
-        low, high = FLOOR_FADE
+    if floor is not None or (profile is not None and not profile.full):  # y <- x + weight (y - x)
         y -= x
-        y *= _smooth_step((x[..., 2] - float(floor) - low) / (high - low))[..., None]
+        if floor is not None:
+            low, high = FLOOR_FADE
+            y *= _smooth_step((x[..., 2] - float(floor) - low) / (high - low))[..., None]
+        if profile is not None and not profile.full:
+            y *= profile.weight(ts)[:, None, None]
         y += x
     del x
 
@@ -763,7 +814,7 @@ def compensate_reference(
         spline=spline, t_start=t_start, t_end=t_end, span=(float(grid[0]), float(grid[-1])), rate_hz=rate_hz,
         bandwidth_hz=bw, rolloff_hz=rolloff_hz, model=models[0], axes=ax, n_drones=n_drones,
         peak_speed=peak_speed, peak_acceleration=peak_acc, max_correction=correction,
-        responses=responses if model is None else None,
+        responses=responses if model is None else None, correction=profile,
     )
 
 

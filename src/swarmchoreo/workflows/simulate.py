@@ -7,7 +7,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from swarmchoreo.choreography import Choreography, plan_show, with_full_sync
+from swarmchoreo.choreography import Choreography, feasible_full_sync, plan_show
 from swarmchoreo.core.errors import SimulationError
 from swarmchoreo.core.types import SyncMode
 from swarmchoreo.io.planfile import read_plan
@@ -52,7 +52,7 @@ def choreography_for(
     if mode is SyncMode.NONE:
         return plan.desired_only()
     if mode is SyncMode.FULL:
-        return with_full_sync(plan, response)
+        return feasible_full_sync(plan, response)
     if show_file is None or not show_file.is_file():
         raise FileNotFoundError(2, "the show file is needed to plan sync primitives", str(show_file))
     show = dataclasses.replace(load_show(show_file), sync_mode=mode.value)
