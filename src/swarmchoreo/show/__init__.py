@@ -16,7 +16,7 @@ Format, version 1 (full reference: ``docs/show-format.md``)::
     collision: {radii: [0.14, 0.14, 0.35]}                       # ellipsoid radii, m
     limits: {max_velocity: 3.0, max_acceleration: 12.0, max_tilt_deg: 35}  # + optional mass, max_thrust
     home: {type: grid, rows: 5, cols: 5, size: [4, 4], center: [0, 0, 0]}  # optional ground layout
-    takeoff: {duration: 4}          # optional, needs home (default 4 s with home)
+    takeoff: {duration: 4}          # optional, needs home (default 4 s with home); `auto`: the planner chooses
     landing: {duration: 4}          # optional, needs home (default 4 s with home)
     sync: {mode: full}              # full (default) | primitives | none: what is compensated for lag
     sequence:                       # primitive, transition, primitive, ..., primitive
@@ -27,7 +27,7 @@ Format, version 1 (full reference: ``docs/show-format.md``)::
           surface: {size: [4, 4], origin: [-2, -2]}     # optional: default the layout's bounding box
           modes:                    # 1..64 modes; frequency per mode, or `speed:` (m/s) for all
             - {mu: [1, 2], sin: [0, 0, 0.3], cos: [0, 0, 0], frequency: {hz: 0.5}}
-      - transition: {duration: 4}
+      - transition: {duration: 4}   # or {duration: auto} (duration_beats: auto, duration_bars: auto)
       - rotation:
           duration: 8
           layout: {type: disc, radius: 1.6, center: [0, 0, 0]}   # body frame (e.g. helix_on_cone)
@@ -46,15 +46,30 @@ with_center, twist_deg), ring / disc / sphere (n, radius, center), helix_on_cone
 height, turns, center, apex_up), helix_on_cylinder (n, radius, height, turns, center), points
 (points: list of [x, y, z]). ``n`` defaults to ``drones``; every layout must have exactly
 ``drones`` points.
+
+A transition, takeoff or landing may give its duration as ``auto`` (``duration: auto``,
+``duration_beats: auto`` or ``duration_bars: auto``): the planner chooses the shortest duration that
+plans, proves and flies safely. The timeline starts from a guess and marks those segments
+(:attr:`Segment.auto`, :attr:`Segment.unit`, :meth:`Show.auto_paths`); :meth:`Show.with_durations`
+re-times them (by :attr:`Segment.path`) without reading the file or the song again.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from swarmchoreo.show.build import DEFAULT_LANDING_SECONDS, DEFAULT_TAKEOFF_SECONDS, Segment, Show, build_show
+from swarmchoreo.show.build import (
+    AUTO_BARS,
+    AUTO_BEATS,
+    AUTO_TRANSITION_SECONDS,
+    DEFAULT_LANDING_SECONDS,
+    DEFAULT_TAKEOFF_SECONDS,
+    Segment,
+    Show,
+    build_show,
+)
 from swarmchoreo.show.loader import LineMap, format_path, parse_yaml, read_yaml
-from swarmchoreo.show.model import MAX_DRONES, MAX_SHOW_SECONDS, SHOW_VERSION, ShowSpec
+from swarmchoreo.show.model import MAX_DRONES, MAX_SHOW_SECONDS, SHOW_VERSION, DurationUnit, ShowSpec
 from swarmchoreo.show.music import ShowMusic
 from swarmchoreo.show.validate import validate_spec
 
@@ -82,11 +97,15 @@ def loads_show(text: str, *, file: str = "<show>") -> Show:
 
 
 __all__ = [
+    "AUTO_BARS",
+    "AUTO_BEATS",
+    "AUTO_TRANSITION_SECONDS",
     "DEFAULT_LANDING_SECONDS",
     "DEFAULT_TAKEOFF_SECONDS",
     "MAX_DRONES",
     "MAX_SHOW_SECONDS",
     "SHOW_VERSION",
+    "DurationUnit",
     "LineMap",
     "Segment",
     "Show",

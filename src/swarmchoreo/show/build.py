@@ -10,12 +10,19 @@ lie on the wave's surface;
 home positions must lie in the flight space and be separated; the whole show lasts at most 24 h.
 Errors raised by the primitive constructors (``PrimitiveError``, ``LimitsError``) are converted
 into ``ShowFileError`` at the offending entry.
+
+A transition, takeoff or landing whose duration is ``auto`` (the planner chooses it) starts from a
+guess: :data:`AUTO_TRANSITION_SECONDS` for a transition's ``duration: auto``, the default takeoff or
+landing duration for theirs, :data:`AUTO_BEATS` beats for ``duration_beats: auto`` and
+:data:`AUTO_BARS` bar for ``duration_bars: auto``. :meth:`Show.with_durations` rebuilds the timeline
+with some of those entries lasting given seconds instead, through the same builder.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+import numbers
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
@@ -35,6 +42,7 @@ from swarmchoreo.show.model import (
     MAX_SHOW_SECONDS,
     PRIMITIVE_KINDS,
     DiscLayout,
+    DurationUnit,
     FourierSpec,
     FrequencySpec,
     GridLayout,
@@ -60,6 +68,19 @@ DEFAULT_TAKEOFF_SECONDS = 4.0
 DEFAULT_LANDING_SECONDS = 4.0
 """Landing duration when ``home`` is given without ``landing``, seconds."""
 
+AUTO_TRANSITION_SECONDS = 3.0
+"""The starting guess for a transition with ``duration: auto``, seconds (takeoff and landing start
+from :data:`DEFAULT_TAKEOFF_SECONDS` and :data:`DEFAULT_LANDING_SECONDS`)."""
+
+AUTO_BEATS = 4
+"""The starting guess for ``duration_beats: auto``, beats."""
+
+AUTO_BARS = 1
+"""The starting guess for ``duration_bars: auto``, bars."""
+
+RETIMED_KINDS = ("transition", "takeoff", "landing")
+"""The kinds of segment whose duration may be ``auto`` and :meth:`Show.with_durations` may change."""
+
 SegmentKind = Literal["primitive", "transition", "takeoff", "landing"]
 
 
@@ -68,8 +89,17 @@ class Segment:
     """One stretch of the show timeline, absolute show time in seconds.
 
     ``kind`` is ``"primitive"``, ``"transition"``, ``"takeoff"`` or ``"landing"``; ``primitive`` is
-    ``"wave"``, ``"rotation"`` or ``"fourier"`` for primitives (else ``None``); ``field`` is the
-    entry's field path in the file (``"sequence[2]"``, ``"takeoff"``) and ``line`` its line.
+    ``"wave"``, ``"rotation"`` or ``"fourier"`` for primitives (else ``None``); ``field`` (also
+    :attr:`path`) is the entry's field path in the file (``"sequence[2]"``, ``"takeoff"``) and
+    ``line`` its line.
+
+    ``auto`` says the file leaves the duration to the planner (``duration: auto``, transitions,
+    takeoff and landing only: the span is then a starting guess or the duration given to
+    :meth:`Show.with_durations`); ``unit`` is the unit the file gives the duration in, ``"s"``,
+    ``"beats"`` or ``"bars"`` (how to step through candidate durations and report them);
+    ``beat_seconds`` and ``bar_seconds`` the length of one beat and one bar at the segment's start:
+    ``60 / tempo`` per beat with a tempo (no bars without music), from the song's beat grid with
+    music (the beat and the bar starting at the beat nearest ``start``), ``None`` without either.
     """
 
     name: str
@@ -79,10 +109,20 @@ class Segment:
     field: str
     line: int | None = None
     primitive: str | None = None
+    auto: bool = False
+    unit: DurationUnit = "s"
+    beat_seconds: float | None = None
+    bar_seconds: float | None = None
 
     @property
     def duration(self) -> float:
         return self.end - self.start
+
+    @property
+    def path(self) -> str:
+        """The entry's field path in the file (``"sequence[2]"``, ``"takeoff"``, ``"landing"``): the key
+        :meth:`Show.with_durations` takes."""
+        return self.field
 
 
 @dataclass(frozen=True, eq=False)
@@ -96,6 +136,10 @@ class Show:
     (:class:`~swarmchoreo.show.music.ShowMusic`: ``path``, ``offset``, beats) or ``None``, and then
     ``tempo`` is the song's. Drone ``n`` is row ``n`` of the first primitive's points (and of
     :meth:`home_points`).
+
+    Durations left to the planner (``duration: auto``) are listed by :meth:`auto_paths`;
+    :meth:`with_durations` gives the show with some transitions, takeoff or landing lasting other
+    seconds (:attr:`overrides` records them).
     """
 
     name: str
@@ -111,6 +155,8 @@ class Show:
     _home: FloatArray | None = field(repr=False)
     _lines: LineMap = field(repr=False)
     music: ShowMusic | None = None
+    _file: str = field(default="<show>", repr=False)
+    _overrides: Mapping[str, float] = field(default_factory=dict, repr=False)
 
     def primitives(self) -> list[MotionPrimitive]:
         """The motion primitives in show order, with absolute ``start``/``end`` and their names."""
@@ -171,6 +217,52 @@ class Show:
                              field=None if segment is None else segment.field,
                              line=None if segment is None else segment.line, hint=hint)
 
+    def auto_paths(self) -> list[str]:
+        """The paths (:attr:`Segment.path`) of the entries whose duration is ``auto``, in time order."""
+        return [s.path for s in self._segments if s.auto]
+
+    @property
+    def overrides(self) -> dict[str, float]:
+        """The durations (seconds, by path) this show was given by :meth:`with_durations` (empty for a
+        show as its file describes it)."""
+        return dict(self._overrides)
+
+    def with_durations(self, durations: Mapping[str, float]) -> Show:
+        """A new show (this one is unchanged) in which the transitions, takeoff and landing named by
+        their path (``"sequence[3]"``, ``"takeoff"``, ``"landing"``: :attr:`Segment.path`) last the
+        given seconds instead, exactly as if the show file said ``duration: <seconds>`` for each (with
+        music the entry ends on the beat nearest that; every later segment moves with it and keeps its
+        own duration). Durations given to this show before are kept unless named again.
+
+        Raises :class:`ShowFileError` naming the entry for a path that is not a transition, takeoff or
+        landing of this show, a duration that is not a positive number, or a timeline that cannot be
+        built (longer than 24 h, beyond the end of the song). The song is not analysed again.
+        """
+        by_path = {s.path: s for s in self._segments}
+        merged = dict(self._overrides)
+        for path, seconds in durations.items():
+            seg = by_path.get(path) if isinstance(path, str) else None
+            if seg is None or seg.kind not in RETIMED_KINDS:
+                retimable = [s.path for s in self._segments if s.kind in RETIMED_KINDS]
+                what = (f"is a {seg.primitive} primitive, whose duration is part of the choreography"
+                        if seg is not None else "is not an entry of this show's timeline")
+                raise ShowFileError(f"cannot set the duration of {path!r}: it {what}; only transitions, takeoff "
+                                    "and landing can be given another duration",
+                                    file=self._file, field=path if seg is not None else None,
+                                    line=None if seg is None else seg.line,
+                                    hint=f"name one of {', '.join(retimable)}" if retimable else
+                                    "this show has no transition, takeoff or landing")
+            if isinstance(seconds, bool) or not isinstance(seconds, numbers.Real) \
+                    or not math.isfinite(float(seconds)) or float(seconds) <= 0:
+                raise ShowFileError(f"the duration of {seg.name} must be a positive number of seconds, got "
+                                    f"{seconds!r}", file=self._file, field=path, line=seg.line)
+            if float(seconds) > MAX_SHOW_SECONDS:
+                raise ShowFileError(f"{seg.name} would last {float(seconds):g} s: the show would last more than "
+                                    f"{MAX_SHOW_SECONDS / 3600:g} h", file=self._file, field=path, line=seg.line,
+                                    hint="shorten the durations")
+            merged[path] = float(seconds)
+        return _Builder(self.spec, self._lines, self._file, overrides=merged).build(self.source, prior=self)
+
     def check(self) -> list[PrimitiveCheck]:
         """:func:`~swarmchoreo.primitives.checks.check_primitive` of every primitive."""
         from swarmchoreo.primitives.checks import check_primitive
@@ -180,10 +272,12 @@ class Show:
 
 # -- building ---------------------------------------------------------------------------------------
 class _Builder:
-    def __init__(self, spec: ShowSpec, lines: LineMap, file: str) -> None:
+    def __init__(self, spec: ShowSpec, lines: LineMap, file: str, *,
+                 overrides: Mapping[str, float] | None = None) -> None:
         self.spec = spec
         self.lines = lines
         self.file = file
+        self.overrides = dict(overrides or {})  # seconds by entry path (Show.with_durations)
         self.n = spec.drones
         self.music: ShowMusic | None = None
         self.tempo_now: float | None = spec.tempo  # the tempo frequencies in beats follow (per segment with music)
@@ -219,12 +313,42 @@ class _Builder:
                             "that every boundary falls on a beat", hint=f"use {max(1, round(beats))}")
         return self.music.end_after(start, beats=round(beats), fail=fail)
 
+    def lasting(self, body: Any, entry: PathKey, default: float) -> Any:
+        """The duration an entry lasts (a spec with one of ``duration``, ``duration_beats`` or
+        ``duration_bars``): the seconds given to :meth:`Show.with_durations` for its path, else the
+        starting guess of an ``auto`` duration (``default`` seconds, :data:`AUTO_BEATS` beats or
+        :data:`AUTO_BARS` bars), else the body itself (``None``: ``default`` seconds)."""
+        override = self.overrides.get(format_path(entry))
+        if override is not None:
+            return PhaseSpec(duration=override)
+        if body is None:
+            return PhaseSpec(duration=default)
+        unit = body.auto_unit
+        if unit is None:
+            return body
+        return PhaseSpec(duration=default) if unit == "s" else \
+            PhaseSpec(duration_beats=AUTO_BEATS) if unit == "beats" else PhaseSpec(duration_bars=AUTO_BARS)
+
+    def segment(self, name: str, kind: SegmentKind, start: float, end: float, entry: PathKey, line: int | None,
+                body: Any, primitive: str | None = None) -> Segment:
+        """The timeline segment of an entry (``body`` its spec, ``None`` for a default takeoff or landing)."""
+        beat = bar = None
+        if self.music is not None:
+            grid, meter = self.music.grid.beats, self.music.meter
+            k = min(self.music.grid.index_at(start + self.music.offset), grid.size - 2)
+            beat = float(grid[k + 1] - grid[k]) if k >= 0 else 60.0 / self.music.tempo  # a grid of one beat
+            bar = float(grid[k + meter] - grid[k]) if 0 <= k and k + meter < grid.size else meter * beat
+        elif self.spec.tempo is not None:
+            beat = 60.0 / float(self.spec.tempo)
+        return Segment(name, kind, start, end, format_path(entry), line, primitive,
+                       auto=body is not None and body.auto_unit is not None,
+                       unit="s" if body is None else body.unit, beat_seconds=beat, bar_seconds=bar)
+
     def phase_end(self, start: float, key: Literal["takeoff", "landing"], default: float) -> float:
         """End of takeoff or landing (``key``) starting at ``start``: given, it ends as a sequence entry
         does (:meth:`end_of`; on a beat with music); left out, after ``default`` seconds (the beat
         nearest it with music)."""
-        phase = getattr(self.spec, key)
-        end = self.end_of(start, PhaseSpec(duration=default) if phase is None else phase, (key,))
+        end = self.end_of(start, self.lasting(getattr(self.spec, key), (key,), default), (key,))
         if end > MAX_SHOW_SECONDS:
             raise self.fail((key,), f"the show would last more than {MAX_SHOW_SECONDS / 3600:g} h",
                             hint="shorten the durations")
@@ -497,23 +621,29 @@ class _Builder:
         size = (max(step_x * (cols - 1), 1e-9), max(step_y * (rows - 1), 1e-9))  # a single row/column is a line
         return np.asarray(layouts.grid(rows, cols, size=size, center=center)[: self.n])
 
-    def build(self, source: Path | None, music_file: Path | None = None) -> Show:
+    def build(self, source: Path | None, music_file: Path | None = None, *, prior: Show | None = None) -> Show:
+        """The show; ``prior`` (the same spec, built before) lends its song, limits and home positions,
+        so that :meth:`Show.with_durations` rebuilds only the timeline and the primitives."""
         spec = self.spec
         if spec.music is not None:
             if spec.tempo is not None:
                 raise self.fail(("tempo",), "give `tempo` or `music`, not both: the song sets the tempo",
                                 hint="remove `tempo`; for a click-perfect track give `music: {file: ..., bpm: ...}`")
-            self.music = resolve_music(spec.music, source=source, music_file=music_file,
-                                       fail=lambda path, message, hint: self.fail(path, message, hint))
-        limits, collision = self.limits()
-        home = self.home(limits, collision)
+            self.music = prior.music if prior is not None else resolve_music(
+                spec.music, source=source, music_file=music_file,
+                fail=lambda path, message, hint: self.fail(path, message, hint))
+        if prior is not None:
+            limits, collision, home = prior.limits, prior.collision, prior._home
+        else:
+            limits, collision = self.limits()
+            home = self.home(limits, collision)
         segments: list[Segment] = []
         primitives: list[MotionPrimitive] = []
         t = 0.0
         if home is not None:
             d = self.phase_end(0.0, "takeoff", DEFAULT_TAKEOFF_SECONDS)
-            segments.append(Segment("takeoff", "takeoff", 0.0, d, "takeoff",
-                                    self.lines.exact(("takeoff",)) or self.lines.exact(("home",))))
+            segments.append(self.segment("takeoff", "takeoff", 0.0, d, ("takeoff",),
+                                         self.lines.exact(("takeoff",)) or self.lines.exact(("home",)), spec.takeoff))
             t = d
         names: dict[str, int] = {}
         counters: dict[str, int] = {}
@@ -537,7 +667,8 @@ class _Builder:
                 if i == last:
                     raise self.fail(("sequence", i), "the sequence ends with a transition",
                                     hint="a transition sits between two primitives; end with a primitive")
-            end = self.end_of(t, body, path)
+            end = self.end_of(t, body if is_prim else self.lasting(body, ("sequence", i), AUTO_TRANSITION_SECONDS),
+                              path)
             if end > MAX_SHOW_SECONDS:
                 raise self.fail((*path, "duration"), f"the show would last more than {MAX_SHOW_SECONDS / 3600:g} h",
                                 hint="shorten the durations")
@@ -554,19 +685,20 @@ class _Builder:
             if is_prim:
                 builder = {"wave": self.wave, "rotation": self.rotation, "fourier": self.fourier}[kind]
                 primitives.append(builder(body, path, start, end, name))  # type: ignore[operator]
-            segments.append(Segment(name, "primitive" if is_prim else "transition", start, end, format_path(
-                ("sequence", i)), self.lines.line(("sequence", i)), kind if is_prim else None))
+            segments.append(self.segment(name, "primitive" if is_prim else "transition", start, end, ("sequence", i),
+                                         self.lines.line(("sequence", i)), body, kind if is_prim else None))
             previous = "primitive" if is_prim else "transition"
             t = end
         if home is not None:
             landed = self.phase_end(t, "landing", DEFAULT_LANDING_SECONDS)
-            segments.append(Segment("landing", "landing", t, landed, "landing",
-                                    self.lines.exact(("landing",)) or self.lines.exact(("home",))))
+            segments.append(self.segment("landing", "landing", t, landed, ("landing",),
+                                         self.lines.exact(("landing",)) or self.lines.exact(("home",)), spec.landing))
         name = spec.name if spec.name is not None else (source.stem if source is not None else "show")
         tempo = self.music.tempo if self.music is not None else spec.tempo
         return Show(name=name, n_drones=self.n, tempo=tempo, limits=limits, collision=collision,
                     sync_mode=spec.sync.mode, source=source, spec=spec, _segments=tuple(segments),
-                    _primitives=tuple(primitives), _home=home, _lines=self.lines, music=self.music)
+                    _primitives=tuple(primitives), _home=home, _lines=self.lines, music=self.music, _file=self.file,
+                    _overrides=dict(self.overrides))
 
 
 def _t2(v: Any) -> tuple[float, float]:

@@ -9,9 +9,18 @@ a tempo, points on the wave surface, total duration) are checked when the show i
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, ClassVar, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    ValidationInfo,
+    ValidatorFunctionWrapHandler,
+    field_validator,
+    model_validator,
+)
 
 SHOW_VERSION = 1
 """The show-file format version this module reads."""
@@ -182,18 +191,51 @@ LAYOUT_TYPES = ("grid", "radial", "ring", "disc", "helix_on_cone", "helix_on_cyl
 
 
 # -- sequence entries -------------------------------------------------------------------------------
+AUTO = "auto"
+"""The value of ``duration``, ``duration_beats`` or ``duration_bars`` that lets the planner choose the
+duration (transitions, takeoff and landing only)."""
+
+DurationUnit = Literal["s", "beats", "bars"]
+"""The unit an entry's duration is given in: ``duration`` (seconds), ``duration_beats``, ``duration_bars``."""
+
+DURATION_UNITS: dict[str, DurationUnit] = {"duration": "s", "duration_beats": "beats", "duration_bars": "bars"}
+"""The duration keys and their units."""
+
+
 class _Lasting(_Spec):
     """A duration in seconds, beats or bars: exactly one of ``duration``, ``duration_beats`` (needs
     ``tempo`` or ``music``) or ``duration_bars`` (needs ``music``). Shared by every sequence entry
-    and by takeoff and landing; :meth:`swarmchoreo.show.build._Builder.end_of` turns it into show time."""
+    and by takeoff and landing; :meth:`swarmchoreo.show.build._Builder.end_of` turns it into show time.
+
+    Transitions, takeoff and landing may give the value ``auto`` (the planner chooses the duration):
+    the three numbers are then ``None`` and :attr:`auto_unit` says which key was ``auto``; the
+    timeline starts from a guess (:mod:`swarmchoreo.show.build`)."""
+
+    _AUTO_ALLOWED: ClassVar[bool] = False
+    _auto: str | None = PrivateAttr(default=None)
 
     duration: Duration | None = None
     duration_beats: Annotated[float, Field(gt=0, le=1e7)] | None = None
     duration_bars: Annotated[int, Field(ge=1, le=1_000_000)] | None = None
 
+    @field_validator("duration", "duration_beats", "duration_bars", mode="wrap")
+    @classmethod
+    def _auto_value(cls, value: Any, handler: ValidatorFunctionWrapHandler, info: ValidationInfo) -> Any:
+        if not (isinstance(value, str) and value == AUTO):
+            return handler(value)
+        if not cls._AUTO_ALLOWED:
+            kind = cls.__name__.removesuffix("Spec").lower()
+            raise SpecError(
+                f"`{info.field_name}: auto` is for transitions, takeoff and landing only: a {kind}'s duration is "
+                "part of the choreography",
+                hint=f"give the {kind} its duration, e.g. `duration: 8` (seconds), `duration_beats: 16` or "
+                "`duration_bars: 4`; the planner chooses the duration of a transition with `duration: auto`",
+            )
+        return AUTO  # replaced by None in _one_duration, which records the key
+
     @model_validator(mode="after")
     def _one_duration(self) -> Any:
-        given = [k for k in ("duration", "duration_beats", "duration_bars") if getattr(self, k) is not None]
+        given = [k for k in DURATION_UNITS if getattr(self, k) is not None]
         if len(given) != 1:
             raise SpecError(
                 f"give exactly one of duration (seconds), duration_beats or duration_bars (got {', '.join(given)})"
@@ -202,7 +244,25 @@ class _Lasting(_Spec):
                 "`duration_bars: 4` (needs `music`)",
                 key="duration",
             )
+        key = given[0]
+        if getattr(self, key) == AUTO:
+            chosen = self.model_copy(update={key: None})
+            chosen._auto = key
+            return chosen
         return self
+
+    @property
+    def auto_unit(self) -> DurationUnit | None:
+        """The unit of the duration given as ``auto`` (``"s"``, ``"beats"``, ``"bars"``), or ``None``
+        when the duration is given."""
+        return None if self._auto is None else DURATION_UNITS[self._auto]
+
+    @property
+    def unit(self) -> DurationUnit:
+        """The unit the duration is given in (``"s"``, ``"beats"`` or ``"bars"``), ``auto`` or not."""
+        if self._auto is not None:
+            return DURATION_UNITS[self._auto]
+        return next(u for k, u in DURATION_UNITS.items() if getattr(self, k) is not None)
 
 
 class _Timed(_Lasting):
@@ -285,7 +345,10 @@ class FourierSpec(_Timed):
 
 
 class TransitionSpec(_Timed):
-    """The gap between two primitives, filled later by the transition planner."""
+    """The gap between two primitives, filled later by the transition planner (its duration may be
+    ``auto``: the planner chooses it)."""
+
+    _AUTO_ALLOWED: ClassVar[bool] = True
 
 
 PRIMITIVE_KINDS = ("wave", "rotation", "fourier")
@@ -357,7 +420,9 @@ class LimitsSpec(_Spec):
 class PhaseSpec(_Lasting):
     """Takeoff or landing: its duration in seconds, beats or bars, exactly like a sequence entry's
     (with music a takeoff in beats ends on that beat counted from show time 0; a landing lasts that
-    many beats from the end of the last segment)."""
+    many beats from the end of the last segment). The duration may be ``auto``: the planner chooses it."""
+
+    _AUTO_ALLOWED: ClassVar[bool] = True
 
 
 class SyncSpec(_Spec):
