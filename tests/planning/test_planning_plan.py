@@ -353,19 +353,15 @@ def test_a_collision_hidden_between_samples_is_resolved_while_a_pinned_pair_stay
     assert sep[(i == 1) & (j == 12)][0] < 1.01 and sep[(i == 5) & (j == 23)][0] >= 1.0
 
 
-def test_a_repair_after_a_thrust_failure_starts_from_the_candidates() -> None:
-    """Two drones rise 2 m in 2 s under a thrust bound that the QPs do not hold and only the verification
-    checks: the degree-14 curve needs 0.465 N, the degree-18 candidate 0.4644 N. Started from the failed
-    attempt's own curves, as a collision repair does, the degree + 4 repair would keep the fault."""
+def test_a_thrust_bound_is_held_by_the_qps_not_only_checked_by_the_verification() -> None:
+    """Two drones rise 2 m in 2 s under a tight thrust bound: the degree-14 min-snap curve needs 0.465 N
+    and used to fail the verification (the QPs held no thrust ceiling, so only a degree-18 repair
+    passed). The QPs now hold the ceiling, so the first attempt at degree 14 is planned within it."""
     lim = sc.Limits(box_min=(-5, -5, 0), box_max=(5, 5, 4), max_velocity=3.0, max_acceleration=12.0, mass=0.034,
                     max_thrust=0.4645)
     low, high = np.array([[0.0, 0.0, 0.3], [3.0, 0.0, 0.3]]), np.array([[0.0, 0.0, 2.3], [3.0, 0.0, 2.3]])
     mp1, mp2 = _static(low, 0.0, 1.0), _static(high, 3.0, 4.0)
     args = dict(start=1.0, end=3.0, limits=lim, collision=sc.Ellipsoid((0.28, 0.28, 0.85)))
     first = sc.plan_transition(mp1, mp2, repair=False, **args)  # type: ignore[arg-type]
-    assert not first.success and first.report.failure is FailureReason.VERIFICATION_FAILED
-    assert "thrust" in (first.report.reason or "")
-    plan = sc.plan_transition(mp1, mp2, **args)  # type: ignore[arg-type]
-    assert plan.success and plan.degree == 18
-    assert [r.split(":")[0] for r in plan.report.repairs] == ["degree 18"]
-    assert plan.report.check is not None and plan.report.check.peak_thrust <= 0.4645
+    assert first.success and first.degree == 14 and not first.report.repairs
+    assert first.report.check is not None and first.report.check.peak_thrust <= 0.4645

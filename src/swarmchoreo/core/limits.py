@@ -76,6 +76,9 @@ class Limits:
     optionally bounds the angle between ``a + g e_z`` and vertical that a quadrotor needs to follow
     the trajectory. ``mass`` (kg) and ``max_thrust`` (N, the whole vehicle) optionally bound the
     collective thrust ``m ||a + g e_z||``; by default they describe a Crazyflie 2.x class vehicle.
+    Without ``max_thrust`` these limits bound no thrust (what :func:`~swarmchoreo.core.proof.check_trajectory`
+    is given is what it certifies), but the vehicle still has one: a show's motion is planned and its
+    primitives checked within :attr:`thrust_ceiling`, through :meth:`with_thrust_ceiling`.
     """
 
     box_min: tuple[float, float, float]
@@ -131,6 +134,40 @@ class Limits:
             "max_thrust": self.max_thrust,
         }
 
+    def vehicle_thrust(self, thrust_to_weight: float = THRUST_TO_WEIGHT) -> float:
+        """The vehicle's collective thrust (N): ``thrust_to_weight`` times the weight ``mass * g``
+        (default :data:`THRUST_TO_WEIGHT`, the weakest drone of the fleet). The thrust of
+        :meth:`command_envelope` when the show names no higher ``max_thrust``."""
+        ratio = float(thrust_to_weight)
+        if not math.isfinite(ratio) or ratio <= 1:
+            raise LimitsError(f"thrust_to_weight must be above 1 (the vehicle must hover), got {thrust_to_weight!r}")
+        return ratio * self.mass * GRAVITY
+
+    @property
+    def thrust_ceiling(self) -> float:
+        """The collective thrust (N) a motion planned or checked against these limits may ask for: the
+        show's ``max_thrust`` where it names one, else the vehicle's (:meth:`vehicle_thrust`, the thrust
+        of :meth:`command_envelope`: near the floor the command is the desired motion, so a motion
+        beyond it can never be flown). The one definition: the planner, the primitive check and the
+        proof all see it as ``max_thrust`` of :meth:`with_thrust_ceiling`."""
+        return self.max_thrust if self.max_thrust is not None else self.vehicle_thrust()
+
+    def with_thrust_ceiling(self) -> Limits:
+        """These limits with ``max_thrust`` set to :attr:`thrust_ceiling` (``self`` when it is set
+        already): the limits a show's motion is planned and its primitives checked by, so that what
+        the planner keeps, what ``check`` passes and what the proof certifies cannot disagree.
+        (``Limits`` itself keeps ``max_thrust=None`` meaning "no thrust bound", e.g. for the
+        benchmark's paper limits.)"""
+        if self.max_thrust is not None:
+            return self
+        return Limits(self.box_min, self.box_max, self.max_velocity, self.max_acceleration, self.max_tilt_deg,
+                      self.mass, self.thrust_ceiling)
+
+    @property
+    def thrust_per_kg(self) -> float | None:
+        """``max_thrust / mass`` (m/s^2): the bound on ``||a + g e_z||``, or None without ``max_thrust``."""
+        return None if self.max_thrust is None else self.max_thrust / self.mass
+
     def command_envelope(
         self,
         *,
@@ -164,10 +201,7 @@ class Limits:
         lo = np.asarray(self.box_min) - pad
         lo[2] = self.box_min[2]
         tilt = max(float(max_tilt_deg), self.max_tilt_deg or 0.0)
-        ratio = float(thrust_to_weight)
-        if not math.isfinite(ratio) or ratio <= 1:
-            raise LimitsError(f"thrust_to_weight must be above 1 (the vehicle must hover), got {thrust_to_weight!r}")
-        thrust = max(ratio * self.mass * GRAVITY, self.max_thrust or 0.0)
+        thrust = max(self.vehicle_thrust(thrust_to_weight), self.max_thrust or 0.0)
         return Limits(
             lo,
             np.asarray(self.box_max) + pad,

@@ -14,17 +14,26 @@ convex hulls of the control points of sub-curves (de Casteljau, breakpoints ``BO
   ``max_acceleration`` above ``g - THRUST_FLOOR`` can reach it;
 * tilt: the thrust direction ``a + g e_z`` of a quadrotor is within ``max_tilt_deg`` of vertical iff
   ``||a_xy|| <= tan(theta) (g + a_z)``, a convex cone in the acceleration: every acceleration bound
-  point inside it  =>  the tilt stays within the limit for all t.
+  point inside it  =>  the tilt stays within the limit for all t;
+* thrust ceiling: the thrust per kg ``||a + g e_z||`` at most ``max_thrust / mass`` (when the limits set
+  ``max_thrust``; a show's planner limits always do:
+  :meth:`~swarmchoreo.core.limits.Limits.with_thrust_ceiling`), a ball centred at ``-g e_z``: every
+  acceleration bound point inside it  =>  the collective thrust stays within ``max_thrust`` for all t.
 
 Checks use the exact norms. The QPs use linear constraints (the tilt cone is replaced by an inscribed
-``TILT_FACETS``-sided pyramid, again an inner approximation): the box is exact, and the norm balls are
-replaced by an inscribed polytope (convex hull of a geodesic icosphere with 642 vertices on the sphere,
-1280 facets, every facet at >= 0.9955 of the radius: :func:`ball_polytope`), an *inner* approximation, so
-QP-feasible points satisfy the exact limits. Rows are added lazily (cutting planes): only for bound points
-whose exact norm is violated, and only the facets that point violates, which keeps the QPs small. A fine
-polytope matters: near the ends the bound points are pinned by the boundary states, and a coarse polytope
-(the cube, ``v_max / sqrt(3)`` per axis, or 80 facets at 0.934) would reject primitives that fly near the
-speed limit.
+``TILT_FACETS``-sided pyramid, again an inner approximation): the box is exact, and the norm balls (the
+thrust ball too, shifted to its centre ``-g e_z``) are replaced by an inscribed polytope (convex hull of a
+geodesic icosphere with 642 vertices on the sphere, 1280 facets, every facet at >= 0.9955 of the radius:
+:func:`ball_polytope`), an *inner* approximation, so QP-feasible points satisfy the exact limits. Rows
+are added lazily (cutting planes): only for bound points whose exact norm is violated, and only the facets
+that point violates, which keeps the QPs small. A fine polytope matters: near the ends the bound points
+are pinned by the boundary states, and a coarse polytope (the cube, ``v_max / sqrt(3)`` per axis, or 80
+facets at 0.934) would reject primitives that fly near the speed limit. The thrust ball's polytope is
+the same icosphere (:data:`THRUST_POLYTOPE_LEVEL`): it has a vertex straight up, so a vertical thrust
+(takeoffs, landings) may use the whole ceiling, and every direction at least 0.9955 of it. (A single
+plane along the tilt cone, ``a_z + g <= cos(theta) max_thrust / mass``, is inside the ball too, but it
+gives up ``1 - cos(theta)`` of the ceiling straight up: at 35 degrees and 0.40 N that leaves 0.328 N,
+less than a 34 g drone's weight.)
 """
 
 from __future__ import annotations
@@ -43,6 +52,7 @@ from swarmchoreo.core.types import FloatArray
 from swarmchoreo.planning.basis import _frozen, basis_data, derivative_matrix, subdivision_matrices
 
 Pieces = int | tuple[float, ...]
+_GVEC = np.array([0.0, 0.0, GRAVITY])
 
 BOUND_PIECES: Pieces = (0.0, 0.01, 0.04, 0.15, 0.5, 0.85, 0.96, 0.99, 1.0)
 """Breakpoints (tau) of the sub-curves used for every hull bound: short pieces at both ends, where the
@@ -55,6 +65,12 @@ TILT_FACETS = 64
 THRUST_FLOOR = 2.0 * MIN_THRUST
 """The planner keeps ``g + a_z`` (m/s^2) at least this at every acceleration bound point: twice the
 proof's :data:`~swarmchoreo.core.proof.MIN_THRUST`, so the proof's certified minimum clears it."""
+THRUST_POLYTOPE_LEVEL = 3
+"""Subdivisions of the icosphere inscribed in the thrust ball (:func:`ball_polytope`): 1280 facets at >= 0.9955
+of the radius, a vertex straight up. Level 4 (5120 facets at >= 0.9989) measured hardly closer and slower:
+a 36-drone transition held to 0.40 N was proven at 0.3980 N (level 4: 0.3986 N) in 21 ms (34 ms), a
+25-drone landing held to 0.4169 N at 0.4163 N (0.4164 N) in 75 ms (150 ms): what is left is mostly the
+hull's control points lying outside the curve, not the polytope."""
 _MARGIN = 1e-7  # QP rows are tightened by this much so solver tolerances never break the exact checks
 
 
@@ -123,6 +139,15 @@ def tilt_excess(acc: FloatArray, limits: Limits) -> FloatArray:
     return np.asarray(np.hypot(acc[..., 0], acc[..., 1]) - t * (GRAVITY + acc[..., 2]))
 
 
+def thrust_excess(acc: FloatArray, limits: Limits) -> FloatArray:
+    """``||a + g e_z|| - max_thrust / mass`` of acceleration points (..., 3), m/s^2 (> 0: more thrust than
+    ``max_thrust``; ``-inf`` without a thrust limit)."""
+    ceiling = limits.thrust_per_kg
+    if ceiling is None:
+        return np.full(acc.shape[:-1], -np.inf)
+    return np.asarray(np.linalg.norm(acc + _GVEC, axis=-1) - ceiling)
+
+
 def thrust_deficit(acc: FloatArray) -> FloatArray:
     """``THRUST_FLOOR - (g + a_z)`` of acceleration points (..., 3), m/s^2 (> 0: below the thrust floor)."""
     return np.asarray(THRUST_FLOOR - GRAVITY - acc[..., 2])
@@ -171,7 +196,19 @@ def violations(
     bad |= hb.acceleration > limits.max_acceleration * (1 + _TOL)
     bad |= np.any(tilt_excess(hb.acceleration_points, limits) > _TOL, axis=1)
     bad |= np.any(thrust_deficit(hb.acceleration_points) > _TOL, axis=1)
+    bad |= np.any(_over_ceiling(hb.acceleration_points, limits), axis=1)
     return np.asarray(bad)
+
+
+def _over_ceiling(acc: FloatArray, limits: Limits) -> NDArray[np.bool_]:
+    """Acceleration points (..., 3) whose thrust per kg exceeds the ceiling (relative tolerance, as the
+    norms; the same test, in the same floating-point order, as :func:`_above_ceiling`); all False without
+    a thrust limit."""
+    ceiling = limits.thrust_per_kg
+    if ceiling is None:
+        return np.zeros(acc.shape[:-1], dtype=bool)
+    wz = acc[..., 2] + GRAVITY
+    return np.asarray(np.sqrt(acc[..., 0] * acc[..., 0] + acc[..., 1] * acc[..., 1] + wz * wz) > ceiling * (1 + _TOL))
 
 
 class LinearBounds:
@@ -191,10 +228,12 @@ class LinearBounds:
         self.lin = [self.scale[k] * self.maps.A[k] for k in range(3)]  # (R_k, nf)
         self.normals, self.offsets = ball_polytope(3)
         self._tan_tilt = -1.0 if limits.max_tilt_deg is None else float(np.tan(np.radians(limits.max_tilt_deg)))
+        ceiling = limits.thrust_per_kg
+        self._ceiling = -1.0 if ceiling is None else float(ceiling)  # m/s^2 per kg, negative: no thrust limit
         n_pts = [self.base[k].shape[0] for k in range(3)]
-        # Active rows as masks: box rows per bound point, norm-ball facets and tilt-pyramid facets per
-        # (bound point, facet) with the points that have any (``*_points``), thrust-floor rows per
-        # acceleration bound point. A row is never dropped.
+        # Active rows as masks: box rows per bound point, norm-ball facets, tilt-pyramid facets and
+        # thrust-ball facets per (bound point, facet) with the points that have any (``*_points``),
+        # thrust-floor rows per acceleration bound point. A row is never dropped.
         self.box = np.zeros(n_pts[0], dtype=bool)
         self.facets = [np.zeros((0, 0), dtype=bool)] + [
             np.zeros((n_pts[k], self.normals.shape[0]), dtype=bool) for k in (1, 2)]
@@ -202,9 +241,13 @@ class LinearBounds:
         self.tilt = np.zeros((n_pts[2], TILT_FACETS), dtype=bool)
         self.tilt_points = np.zeros(n_pts[2], dtype=bool)
         self.floor = np.zeros(n_pts[2], dtype=bool)
+        self.thrust_normals, self.thrust_offsets = ball_polytope(THRUST_POLYTOPE_LEVEL)
+        n_thrust = self.thrust_normals.shape[0] if ceiling is not None else 0  # no masks without a limit
+        self.thrust = np.zeros((n_pts[2], n_thrust), dtype=bool)
+        self.thrust_points = np.zeros(n_pts[2], dtype=bool)
         self._rows: tuple[FloatArray, FloatArray, FloatArray] | None = None  # rows() until update() adds one
         self._unit: tuple[int, tuple[FloatArray, FloatArray, FloatArray]] | None = None  # unit_rows(), likewise
-        # The rows per kind (box, velocity facets, acceleration facets, tilt, floor), each built again only
+        # The rows per kind (box, velocity facets, acceleration facets, tilt, floor, thrust), each built again only
         # after update() added one of its kind; and the bound points of the last x.
         self._blocks: dict[str, tuple[FloatArray, FloatArray, FloatArray] | None] = dict.fromkeys(_KINDS)
         self._points: tuple[bytes, list[FloatArray]] | None = None
@@ -234,12 +277,16 @@ class LinearBounds:
             return "boundary acceleration needs more tilt than max_tilt_deg"
         if a.size and np.max(thrust_deficit(a)) > _TOL:
             return f"boundary acceleration nears free fall (thrust below {THRUST_FLOOR:.2f} m/s^2 per kg)"
+        if a.size and np.any(_over_ceiling(a, lim)):
+            need = lim.mass * float(np.linalg.norm(a + _GVEC, axis=1).max())
+            return f"boundary acceleration needs more thrust than max_thrust ({need:.3f} > {lim.max_thrust:.3f} N)"
         return None
 
     def update(self, x: FloatArray) -> bool:
         """Activate rows for every bound point violated at ``x``; True if any new row was added. Bound points
         pinned by the boundary states are checked exactly by the caller: nothing to constrain there.
-        A norm or tilt violation activates the (up to 6, resp. 4) facets that the point violates most."""
+        A norm, thrust or tilt violation activates the (up to 6, 6, resp. 4) facets that the point violates
+        most."""
         lim = self.limits
         pts = self.points(x)
         box_bad, v_bad, a_bad, tilt_bad, low = _violated(
@@ -260,6 +307,13 @@ class LinearBounds:
                 new["tilt"] = _activate(self.tilt, self.tilt_points, bad, pts[2][bad] @ rows.T - h * (1 - _MARGIN), 4)
         new["floor"] = bool(np.any(low & ~self.floor))
         self.floor |= low
+        if self._ceiling >= 0:
+            bad = np.flatnonzero(_above_ceiling(pts[2], self._ceiling * (1 + _TOL), self.movable[2]))
+        else:
+            bad = np.zeros(0, dtype=np.intp)
+        if bad.size:
+            excess = (pts[2][bad] + _GVEC) @ self.thrust_normals.T - self.thrust_offsets * self._ceiling * (1 - _MARGIN)
+            new["thrust"] = _activate(self.thrust, self.thrust_points, bad, excess, 6)
         for kind, changed in new.items():
             if changed:
                 self._blocks[kind] = None
@@ -278,12 +332,14 @@ class LinearBounds:
             and np.linalg.norm(pts[2], axis=1).max() <= lim.max_acceleration * (1 + _TOL)
             and np.max(tilt_excess(pts[2], lim)) <= _TOL
             and np.max(thrust_deficit(pts[2])) <= _TOL
+            and not np.any(_over_ceiling(pts[2], lim))
         )
 
     def rows(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Active constraint rows ``(G, lo, hi)`` with ``lo <= G x <= hi``: box rows (bound point, then
         axis), then velocity and acceleration facets (bound point, then facet), then tilt facets, then
-        thrust-floor rows (``a_z >= THRUST_FLOOR - g``, bound point order). Built
+        thrust-floor rows (``a_z >= THRUST_FLOOR - g``, bound point order), then thrust-ball facets
+        (``n_f . (a + g e_z) <= h_f max_thrust / mass``, bound point, then facet). Built
         again only after :meth:`update` added a row."""
         if self._rows is None:
             self._rows = self._build_rows()
@@ -328,12 +384,19 @@ class LinearBounds:
                 return empty
             return (np.concatenate([np.zeros((floor.size, 2 * nf)), self.lin[2][floor]], axis=1),
                     THRUST_FLOOR - GRAVITY + _MARGIN - self.base[2][floor, 2], np.full(floor.size, np.inf))
+        shift = None  # the ball's centre, where it is not the origin (the thrust ball: -g e_z)
         if kind == "tilt":
             if lim.max_tilt_deg is None:
                 return empty
             k, on, points = 2, self.tilt, self.tilt_points
             normals, h0 = tilt_pyramid(lim.max_tilt_deg)
             h = np.full(normals.shape[0], h0 * (1 - _MARGIN))
+        elif kind == "thrust":
+            if self._ceiling < 0:
+                return empty
+            k, on, points, normals = 2, self.thrust, self.thrust_points, self.thrust_normals
+            h = self.thrust_offsets * self._ceiling * (1 - _MARGIN)
+            shift = _GVEC
         else:
             k = 1 if kind == "velocity" else 2
             on, points, normals = self.facets[k], self.facet_points[k], self.normals
@@ -343,9 +406,10 @@ class LinearBounds:
             return empty
         r_sub, f_idx = np.nonzero(on[have])  # bound point, then facet
         r_idx = have[r_sub]
+        base = self.base[k][r_idx] if shift is None else self.base[k][r_idx] + shift
         return (np.einsum("ca,cf->caf", normals[f_idx], self.lin[k][r_idx]).reshape(-1, 3 * nf),
                 np.full(r_idx.size, -np.inf),
-                h[f_idx] - np.einsum("ca,ca->c", normals[f_idx], self.base[k][r_idx]))
+                h[f_idx] - np.einsum("ca,ca->c", normals[f_idx], base))
 
 
 def unit_rows(g: FloatArray, lo: FloatArray, hi: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
@@ -355,7 +419,7 @@ def unit_rows(g: FloatArray, lo: FloatArray, hi: FloatArray) -> tuple[FloatArray
     return g / nrm[:, None], lo / nrm, hi / nrm
 
 
-_KINDS = ("box", "velocity", "acceleration", "tilt", "floor")
+_KINDS = ("box", "velocity", "acceleration", "tilt", "floor", "thrust")
 """The kinds of limit rows, in the order of :meth:`LinearBounds.rows`."""
 
 
@@ -367,7 +431,8 @@ def _violated(
     """The movable bound points that :meth:`LinearBounds.update` constrains: outside the box (position),
     above ``vmax`` / ``amax`` in norm (already widened by the tolerance), beyond the tilt (``tilt`` =
     tan(max tilt), negative without a limit: no point) and below the thrust floor (acceleration), as
-    masks; the same tests, in the same floating-point order, as :func:`tilt_excess` etc."""
+    masks; the same tests, in the same floating-point order, as :func:`tilt_excess` etc. (The thrust
+    ceiling: :func:`_above_ceiling`.)"""
     box = np.zeros(pos.shape[0], dtype=np.bool_)
     for r in range(pos.shape[0]):
         if mov_p[r]:
@@ -389,6 +454,19 @@ def _violated(
             tilt_bad[r] = np.hypot(acc[r, 0], acc[r, 1]) - tilt * (GRAVITY + acc[r, 2]) > _TOL
         low[r] = THRUST_FLOOR - GRAVITY - acc[r, 2] > _TOL
     return box, v_bad, a_bad, tilt_bad, low
+
+
+@njit(cache=True)
+def _above_ceiling(acc: FloatArray, ceiling: float, mov_a: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """The movable acceleration bound points (R, 3) whose thrust per kg ``||a + g e_z||`` exceeds
+    ``ceiling`` (m/s^2, already widened by the tolerance), as a mask: the points :meth:`LinearBounds.update`
+    gives thrust-ball facets."""
+    high = np.zeros(acc.shape[0], dtype=np.bool_)
+    for r in range(acc.shape[0]):
+        if mov_a[r]:
+            wz = acc[r, 2] + GRAVITY
+            high[r] = np.sqrt(acc[r, 0] * acc[r, 0] + acc[r, 1] * acc[r, 1] + wz * wz) > ceiling
+    return high
 
 
 def _activate(

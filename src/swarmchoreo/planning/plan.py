@@ -202,8 +202,14 @@ def plan_transition(
     """Plan a smooth, collision-free transition from ``mp1`` (left at ``start``) to ``mp2`` (joined at ``end``).
 
     Times in seconds (absolute show time). ``limits``: flight box (m), max speed (m/s) and acceleration
-    (m/s^2), enforced for all t. ``collision``: ellipsoid radii (m). ``weights``: diagonal of W in the
-    deviation cost (larger x/y weights move avoidance into z). ``degree``: polynomial degree (>= 9) of the
+    (m/s^2), the tilt (``max_tilt_deg``), a thrust floor (:data:`~swarmchoreo.planning.bounds.THRUST_FLOOR`)
+    and, when ``limits.max_thrust`` is set, the thrust ceiling ``m ||a + g e_z|| <= max_thrust``, all
+    enforced for all t by the candidates' and the resolution's QPs and certified by the verification.
+    Without ``max_thrust`` no thrust ceiling is enforced: a show plans with
+    ``show.limits.with_thrust_ceiling()`` (:meth:`~swarmchoreo.core.limits.Limits.with_thrust_ceiling`: the
+    show's ``max_thrust``, else the vehicle's thrust of the command envelope). ``collision``: ellipsoid
+    radii (m). ``weights``: diagonal of W in the deviation cost (larger x/y weights move avoidance into z).
+    ``degree``: polynomial degree (>= 9) of the
     single piece per axis; ``samples``: initial K (doubled when a collision hides between samples).
     ``backend``: ``"scp"``, ``"ipopt"`` or ``"auto"``. ``assignment``: ``"min-snap"``, ``"euclidean"`` or
     an (N,) permutation. ``seed`` drives the only random choice (drone-order shuffles in repairs).
@@ -327,7 +333,7 @@ def plan_transition(
     # collision-aware re-assignment, tried first, had failed in 13 after 3-27 s each (bench/README.md).
     # It starts from the last attempt's resolved trajectories (raised to the higher degree: the same curves,
     # within the limits) when that attempt, with these pairings, failed only for collisions left: curves
-    # that the verification refuted otherwise (a thrust bound that the QPs do not hold, say) would keep
+    # that the verification refuted otherwise (a figure the QPs' hull rows do not bound) would keep
     # their fault where the resolution does not touch them.
     resolved = last.report.failure is FailureReason.COLLISION_UNRESOLVED and np.array_equal(last.assignment, base)
     warm = last if resolved else None

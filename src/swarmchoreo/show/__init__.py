@@ -26,7 +26,7 @@ Format, version 1 (full reference: ``docs/show-format.md``)::
           layout: {type: grid, rows: 5, cols: 5, size: [4, 4], center: [0, 0, 1.2]}
           surface: {size: [4, 4], origin: [-2, -2]}     # optional: default the layout's bounding box
           modes:                    # 1..64 modes; frequency per mode, or `speed:` (m/s) for all
-            - {mu: [1, 2], sin: [0, 0, 0.3], cos: [0, 0, 0], frequency: {hz: 0.5}}
+            - {mu: [1, 2], sin: [0, 0, 0.2], cos: [0, 0, 0], frequency: {hz: 0.5}}
       - transition: {duration: 4}   # or {duration: auto} (duration_beats: auto, duration_bars: auto)
       - rotation:
           duration: 8
@@ -39,7 +39,7 @@ Format, version 1 (full reference: ``docs/show-format.md``)::
           duration: 8
           layout: {type: ring, radius: 1.5, center: [0, 0, 1.2]}   # points r^n; C defaults to them
           modes:
-            - {frequency: {hz: 0.5}, sin: [0, 0, 0.3], phase_step_deg: 30}
+            - {frequency: {hz: 0.5}, sin: [0, 0, 0.2], phase_step_deg: 30}
 
 Layouts (``type``): grid (rows, cols, size, center), radial (rings, per_ring, radius, center,
 with_center, twist_deg), ring / disc / sphere (n, radius, center), helix_on_cone (n, base_radius,

@@ -264,10 +264,11 @@ class Show:
         return _Builder(self.spec, self._lines, self._file, overrides=merged).build(self.source, prior=self)
 
     def check(self) -> list[PrimitiveCheck]:
-        """:func:`~swarmchoreo.primitives.checks.check_primitive` of every primitive."""
-        from swarmchoreo.primitives.checks import check_primitive
+        """:func:`~swarmchoreo.primitives.checks.check_primitives` of every primitive: the show's limits
+        held to the thrust ceiling (``max_thrust``, else the vehicle's), as the planner holds them."""
+        from swarmchoreo.primitives.checks import check_primitives
 
-        return [check_primitive(mp, limits=self.limits, collision=self.collision) for mp in self._primitives]
+        return check_primitives(self._primitives, limits=self.limits, collision=self.collision)
 
 
 # -- building ---------------------------------------------------------------------------------------
