@@ -20,6 +20,7 @@ inside it, so ``swarmchoreo --help`` stays fast) and returns an :class:`ExitCode
 
 from __future__ import annotations
 
+import math
 import os
 import sys
 import traceback
@@ -204,14 +205,17 @@ def _fmt(value: float | None, digits: int = 2) -> str:
     return f"{value:.{digits}f}"
 
 
-def _check_table(show: Show, checks: Sequence[PrimitiveCheck]) -> Any:
+def _check_table(show: Show, checks: Sequence[PrimitiveCheck], limits: Any = None) -> Any:
+    """One row per primitive; ``limits`` (a :class:`~swarmchoreo.core.limits.Limits`): what the checks
+    were held to (default the show's, with its thrust ceiling:
+    :meth:`~swarmchoreo.core.limits.Limits.with_thrust_ceiling`)."""
     from rich.markup import escape
     from rich.table import Table
 
     from swarmchoreo.primitives import checks as checks_module
 
     cap = getattr(checks_module, "SEPARATION_REPORT_CAP", None)  # separations are reported up to this value
-    lim = show.limits
+    lim = show.limits.with_thrust_ceiling() if limits is None else limits
     table = Table(title=escape(f"{show.name}: {show.n_drones} drones, {show.duration:g} s"), title_justify="left")
     for header, justify in (
         ("#", "right"),
@@ -223,6 +227,7 @@ def _check_table(show: Show, checks: Sequence[PrimitiveCheck]) -> Any:
         ("speed m/s", "right"),
         ("acc m/s2", "right"),
         ("tilt deg", "right"),
+        ("thrust N", "right"),
         ("min sep", "right"),
         ("box m", "right"),
         ("verdict", "left"),
@@ -235,6 +240,7 @@ def _check_table(show: Show, checks: Sequence[PrimitiveCheck]) -> Any:
     kinds = [seg.primitive or "" for seg in show.timeline() if seg.kind == "primitive"]
     for k, (c, kind) in enumerate(zip(checks, kinds, strict=True), start=1):
         tilt_bad = lim.max_tilt_deg is not None and c.peak_tilt_deg > lim.max_tilt_deg
+        thrust_bad = lim.max_thrust is not None and c.peak_thrust > lim.max_thrust
         table.add_row(
             str(k),
             escape(c.name),
@@ -245,6 +251,7 @@ def _check_table(show: Show, checks: Sequence[PrimitiveCheck]) -> Any:
             mark(_fmt(c.peak_speed), c.peak_speed > lim.max_velocity),
             mark(_fmt(c.peak_acceleration), c.peak_acceleration > lim.max_acceleration),
             mark(_fmt(c.peak_tilt_deg, 1), tilt_bad),
+            mark(_fmt(c.peak_thrust, 3), thrust_bad),
             mark(
                 (">=" if cap is not None and c.min_separation >= cap else "") + _fmt(c.min_separation),
                 c.min_separation < 1.0,
@@ -255,9 +262,13 @@ def _check_table(show: Show, checks: Sequence[PrimitiveCheck]) -> Any:
     return table
 
 
-def _check_json(path: Path, show: Show, checks: Sequence[PrimitiveCheck]) -> str:
+def _check_json(path: Path, show: Show, checks: Sequence[PrimitiveCheck], fits: Sequence[Any] | None = None) -> str:
+    """The checks as JSON; ``fits`` (one :class:`~swarmchoreo.primitives.checks.PrimitiveFit` or None per
+    check) say what amplitude or frequency would make an unsafe primitive fit its dynamic limits."""
+    fitted = list(fits) if fits is not None else [None] * len(checks)
+    lim = show.limits.with_thrust_ceiling()
     rows = []
-    for c in checks:
+    for c, fit in zip(checks, fitted, strict=True):
         rows.append(
             {
                 "name": c.name,
@@ -273,8 +284,17 @@ def _check_json(path: Path, show: Show, checks: Sequence[PrimitiveCheck]) -> str
                 "peak_speed": c.peak_speed,
                 "peak_acceleration": c.peak_acceleration,
                 "peak_tilt_deg": c.peak_tilt_deg,
+                "peak_thrust": c.peak_thrust,
                 "box_margin": c.box_margin,
                 "violations": [v.to_dict() for v in c.violations],
+                "fit": None if fit is None else {
+                    "amplitude_scale": fit.amplitude_scale,
+                    "amplitudes": None if fit.fitted_amplitudes is None else list(fit.fitted_amplitudes),
+                    "frequency_scale": fit.frequency_scale,
+                    "frequencies_hz": None if fit.fitted_frequencies_hz is None else list(fit.fitted_frequencies_hz),
+                    "needed_thrust": fit.needed_thrust,
+                    "message": fit.message,
+                },
                 "safe": c.safe,
             }
         )
@@ -285,6 +305,8 @@ def _check_json(path: Path, show: Show, checks: Sequence[PrimitiveCheck]) -> str
         "drones": show.n_drones,
         "duration": show.duration,
         "safe": all(c.safe for c in checks),
+        "thrust_ceiling": lim.thrust_ceiling,
+        "thrust_ceiling_source": "max_thrust" if show.limits.max_thrust is not None else "vehicle",
         "timeline": timeline,
         "primitives": rows,
     }
@@ -296,24 +318,38 @@ def _check_json(path: Path, show: Show, checks: Sequence[PrimitiveCheck]) -> str
 def _do_check(path: Path, as_json: bool) -> ExitCode:
     from rich.console import Console
 
+    from swarmchoreo.primitives.checks import fit_primitive
     from swarmchoreo.show import load_show
 
     show = load_show(path)
+    # The limits plan holds a show to: its max_thrust, else the vehicle's (the command envelope's).
+    limits = show.limits.with_thrust_ceiling()
+    primitives = show.primitives()
     checks = show.check()
+    fits = [None if c.safe else fit_primitive(mp, limits=show.limits, collision=show.collision, check=c)
+            for mp, c in zip(primitives, checks, strict=True)]
     unsafe = [c for c in checks if not c.safe]
     if as_json:
-        typer.echo(_check_json(path, show, checks))
+        typer.echo(_check_json(path, show, checks, fits))
     else:
         console = Console(highlight=False, soft_wrap=False)
         if not console.is_terminal:
-            console = Console(highlight=False, width=150)
-        console.print(_check_table(show, checks))
-        for c in unsafe:
+            console = Console(highlight=False, width=160)
+        console.print(_check_table(show, checks, limits))
+        for c, fit in zip(checks, fits, strict=True):
+            if c.safe:
+                continue
             for v in c.violations:
                 console.print(f"  {c.name}: {v.message}", markup=False)
+            if fit is not None:
+                console.print(f"  {fit.message}", markup=False)
     if unsafe:
         names = ", ".join(c.name for c in unsafe)
         message(f"{path}: valid but UNSAFE: {len(unsafe)} of {len(checks)} primitive(s) violate limits ({names})")
+        if as_json:  # the table's lines say it otherwise
+            for fit in fits:
+                if fit is not None:
+                    message(f"  {fit.message}")
         return ExitCode.UNSAFE
     message(f"{path}: valid; all {len(checks)} primitive(s) are safe")
     return ExitCode.OK
@@ -326,7 +362,10 @@ def check(
 ) -> None:
     """Validate a show file and check the safety of every primitive.
 
-    One row per primitive: drones, frequencies, peak speed/acceleration/tilt, min separation, box margin.
+    One row per primitive: drones, frequencies, peak speed/acceleration/tilt/thrust, min separation, box
+    margin. The thrust is held to the show's max_thrust, else to the vehicle's (the command envelope's,
+    what plan holds the show to); a primitive that needs more speed, acceleration, tilt or thrust is
+    given the amplitude or the frequency at which it would fit (verified by the same check).
 
     Exit 0 if valid and safe, 2 if the file is invalid, 3 if valid but unsafe."""
     run(lambda: _do_check(show, as_json))
@@ -500,11 +539,11 @@ def _flown_lines(report: Any) -> list[str]:
     return [line]
 
 
-def _verdict(path: Path, out: Path, report: Any) -> ExitCode:
-    """Print the verdict of a planned show and return its exit code (3 unless safe)."""
+def _verdict(path: Path, out: Path, report: Any, made: str = "planned") -> ExitCode:
+    """Print the verdict of a planned (or ``made``) show and return its exit code (3 unless safe)."""
     if not report.proven:
         message(
-            f"{path}: planned but UNSAFE ({len(report.violations) + len(report.command.violations)} violation(s)); "
+            f"{path}: {made} but UNSAFE ({len(report.violations) + len(report.command.violations)} violation(s)); "
             f"report in {out / 'safety.md'}; no flight files written"
         )
         _print_violations(report)
@@ -562,8 +601,18 @@ def _do_plan(
             setpoints=setpoints,
         )
     report = result.report
+    for choice in result.durations:
+        message(choice.describe())
+    for r in result.replans:
+        message(f"{r.segment}: flown separation {r.flown_separation:.3f} (measured); planned again for the flight "
+                f"with its collision radii grown {100 * r.margin:.0f} %")
     code = _verdict(path, out, report)
     if code is not ExitCode.OK:
+        if result.way_out is not None:
+            w = result.way_out
+            message(f"way out: {w.describe()}: give {w.path} `duration: {w.seconds:.3g}`"
+                    + ("" if w.unit == "s" else f" (`duration_{w.unit}: {math.ceil(w.in_units - 1e-9)}`)")
+                    + ", or `duration: auto` to let the planner choose")
         return code
     message(f"{path}: planned and proven safe: {_summary(report)}")
     message(f"wrote {out} (export with `swarmchoreo export {out} --format crazyswarm|setpoints|skyc`)")
@@ -970,7 +1019,7 @@ def _do_rehearse(plan_dir: Path, log: Path, out: Path, overwrite: bool, gain: fl
             f"(flown, measured) {100 * min(rms):.1f}-{100 * max(rms):.1f} cm; worst amplitude / phase error "
             f"{100 * worst_before:.2f} % / {worst_phase:.2f} deg (measured), learned per drone "
             f"(report in {out / 'rehearsal.md'})")
-    code = _verdict(plan_dir, out, result.report)
+    code = _verdict(out, out, result.report, made="rehearsed")
     if code is not ExitCode.OK:
         return code
     message(f"rehearsed plan proven safe: {_summary(result.report)}")

@@ -145,6 +145,27 @@ def test_a_command_that_would_leave_the_envelope_keeps_the_part_of_the_correctio
     assert np.array_equal(again.command().evaluate(t), choreo.command().evaluate(t))
 
 
+def test_sync_primitives_keeps_the_part_of_each_primitives_correction_that_fits(tmp_path: Path) -> None:
+    from swarmchoreo.io.planfile import read_plan, write_plan
+    from swarmchoreo.sync import default_response
+
+    text = SHOW.replace("frequency: {hz: 0.6}", "frequency: {hz: 0.75}").replace("version: 1", "version: 1\nsync: "
+                                                                                  "{mode: primitives}")
+    show = loads_show(text, file="lift.yaml")
+    slow = default_response(setpoints="position")  # gain 0.67 at 0.75 Hz: the correction amplifies the wave
+    tight = show.limits.command_envelope(thrust_to_weight=1.3)
+    choreo = sc.plan_show(show, executor=ThreadPoolExecutor(2), command_limits=tight, sync_response=slow,
+                          setpoints="position")
+    report = choreo.verify()
+    assert report.proven, [v.message for v in report.command.violations]
+    assert [(g.segment, g.limits) for g in report.command.given_up] == [("bob", ("thrust",))]
+    assert 0.0 < report.command.given_up[0].kept < 1.0
+    (tmp_path / "lift.yaml").write_text(text)
+    write_plan(choreo, tmp_path / "plan", report=report, show_source=tmp_path / "lift.yaml", response=slow)
+    again = read_plan(tmp_path / "plan")
+    assert [s.kept for s in again.segments] == [s.kept for s in choreo.segments]
+
+
 @pytest.mark.slow
 def test_the_flown_runs_decide_and_the_tracking_margin_keeps_the_flown_separation(tmp_path: Path) -> None:
     from swarmchoreo.io.planfile import write_plan

@@ -447,3 +447,13 @@ def test_positions_closest_pair_and_drawing(fakes, browser_context, tmp_path):
         assert _pixels_near(strip, _rgb(colour), 12) > 200, "the timeline strip shows every segment"
     assert problems == []
     page.close()
+
+
+def test_segments_whose_command_keeps_part_of_the_correction_are_marked(choreo) -> None:
+    from swarmchoreo.choreography.proof import CorrectionGivenUp
+
+    first = choreo.segments[0]
+    given = CorrectionGivenUp(first.name, first.kind, first.start, first.end, 0.5, ("thrust",), 0.02)
+    report = SimpleNamespace(command=SimpleNamespace(given_up=(given,)), min_separation=2.0, closest=None, flown=None)
+    segments = viewer_data(choreo, report=report).payload["segments"]
+    assert segments[0]["kept"] == 0.5 and all(s["kept"] == 1.0 for s in segments[1:])

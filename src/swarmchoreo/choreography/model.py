@@ -34,7 +34,7 @@ from __future__ import annotations
 import itertools
 import math
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, replace
 from typing import Any
@@ -53,11 +53,10 @@ from swarmchoreo.sync import (
     CorrectionProfile,
     FrequencyResponse,
     ResponseSet,
-    compensate,
     compensate_reference,
     default_response,
 )
-from swarmchoreo.sync.compensate import CORRECTION_FADE
+from swarmchoreo.sync.compensate import CORRECTION_FADE, KEPT_LEVELS, feasible_compensation
 
 TRACKING_MARGIN = 0.3
 """Transitions, takeoff and landing are planned with the collision ellipsoid grown by this fraction
@@ -84,7 +83,9 @@ class PlannedSegment:
     sync ``primitives``: ``command`` (the compensated primitive, or the transition planned between
     compensated primitives with the same assignment; same ``order``) and ``command_plan``; ``None``
     when the command over this segment is the desired motion (or, with sync ``full``, a whole-show
-    reference held by the :class:`Choreography`).
+    reference held by the :class:`Choreography`). ``kept`` is the fraction of the correction a
+    compensated primitive keeps (less than 1 where all of it would leave the command envelope) and
+    ``kept_limits`` the requirements that bound it.
     """
 
     name: str
@@ -97,6 +98,8 @@ class PlannedSegment:
     command: Any = None
     command_plan: TransitionPlan | None = None
     margin: float = 0.0
+    kept: float = 1.0
+    kept_limits: tuple[str, ...] = ()
 
     @property
     def duration(self) -> float:
@@ -426,6 +429,7 @@ def plan_show(
     command_limits: Limits | None = None,
     setpoints: SetpointPath | str = SetpointPath.FULL,
     tracking_margin: float = TRACKING_MARGIN,
+    segment_margins: Mapping[str, float] | None = None,
     **planner_options: Any,
 ) -> Choreography:
     """Plan every transition (and takeoff/landing) of ``show`` and assemble the :class:`Choreography`:
@@ -436,7 +440,9 @@ def plan_show(
     ``progress(done, total)`` is called as plans finish (desired and command plans together).
     ``planner_options`` go to :func:`~swarmchoreo.planning.plan_transition` (e.g. ``backend``,
     ``degree``). Every planned segment is planned with the collision radii grown by
-    ``tracking_margin`` (or half of it, or none; :data:`TRACKING_MARGIN`). The result is deterministic:
+    ``tracking_margin`` (or half of it, or none; :data:`TRACKING_MARGIN`); ``segment_margins`` gives
+    named segments a larger margin of their own (tried first, then the default ones: a re-plan for the
+    flight, :func:`~swarmchoreo.workflows.plan.plan_and_prove`). The result is deterministic:
     the same show and options give the same plans, whatever
     the executor.
 
@@ -449,10 +455,12 @@ def plan_show(
     built-in response of the simulated
     Crazyflie for that path) and holds the command to ``command_limits`` (default
     ``show.limits.command_envelope()``). The desired motion is the same whatever the mode.
-    Compensation that takes a command outside the envelope raises
-    :class:`~swarmchoreo.CompensationError` naming the primitive (or time), frequency and axis, as
-    does a command transition (sync ``primitives``) that cannot be planned within the envelope while
-    its desired transition can (when the desired one fails too, the show is unsafe anyway).
+    Where the full correction would take the command outside the envelope, the command keeps the
+    largest part of it that is proven (:func:`feasible_full_sync`; with sync ``primitives`` per
+    primitive, :func:`~swarmchoreo.sync.compensate.feasible_compensation`), never refused for it. A
+    command transition (sync ``primitives``) that cannot be planned within the envelope while its
+    desired transition can raises :class:`~swarmchoreo.CompensationError` (when the desired one fails
+    too, the show is unsafe anyway).
     """
     mode = SyncMode.parse(show.sync_mode)
     path = SetpointPath.parse(setpoints)
@@ -460,7 +468,17 @@ def plan_show(
     if not (math.isfinite(margin) and margin >= 0):
         raise PlanningError(f"tracking_margin must be >= 0, got {tracking_margin!r}")
     margins = (margin, margin / 2, 0.0) if margin > 0 else (0.0,)
+    grown = dict(segment_margins or {})
+    if not all(math.isfinite(float(m)) and float(m) >= 0 for m in grown.values()):
+        raise PlanningError(f"segment_margins must be >= 0, got {grown!r}")
+
+    def margins_of(name: str) -> tuple[float, ...]:
+        own = float(grown.get(name, 0.0))
+        return (own, *margins) if own > margin else margins
     envelope = show.limits.command_envelope() if command_limits is None else command_limits
+    # the planner holds every limit the proof checks, the thrust ceiling included (the vehicle's when
+    # the show names none: near the floor the command is the desired motion)
+    planner_limits = show.limits.with_thrust_ceiling()
     response = None
     if mode is not SyncMode.NONE:
         response = sync_response if sync_response is not None else default_response(setpoints=path)
@@ -469,10 +487,13 @@ def plan_show(
     home = show.home_points()
     options = tuple(sorted(planner_options.items()))
     compensated: list[MotionPrimitive] | None = None
+    kept_of: list[tuple[float, tuple[str, ...]]] | None = None  # per primitive: fraction kept, what bound it
     responses = None if response is None else ResponseSet.of(response)
     if mode is SyncMode.PRIMITIVES and responses is not None and not responses.drones:
-        # one response for all: compensate now, so an infeasible primitive fails before planning
-        compensated = [compensate(mp, responses.fleet, limits=envelope) for mp in designed]
+        # one response for all: compensate now, as much as the envelope lets each primitive keep
+        made = [feasible_compensation(mp, responses.fleet, limits=envelope) for mp in designed]
+        compensated = [c for c, _, _ in made]
+        kept_of = [(k, why) for _, k, why in made]
 
     # The sequence of motions to connect: home (static), primitives..., home (static).
     prims_iter = iter(range(len(designed)))
@@ -500,8 +521,8 @@ def plan_show(
                     raise PlanningError("a transition must follow a primitive or takeoff")
                 gap = timeline[pending]
                 (d1, c1), (d2, c2) = ends(current, static), ends(i, None)
-                jobs.append(_Job(d1, d2, gap.start, gap.end, show.limits, show.collision, seed + pending, options,
-                                 margins=margins))
+                jobs.append(_Job(d1, d2, gap.start, gap.end, planner_limits, show.collision, seed + pending,
+                                 options, margins=margins_of(gap.name)))
                 command_ends.append((c1, c2))
                 plan_slots.append(pending)
                 pending = None
@@ -519,8 +540,8 @@ def plan_show(
                 raise PlanningError("landing needs home positions and a primitive before it")
             ground = static_primitive(home, start=seg.end, end=seg.end + 1.0, name="home")
             d1, c1 = ends(current, static)
-            jobs.append(_Job(d1, ground, seg.start, seg.end, show.limits, show.collision, seed + k, options,
-                             margins=margins))
+            jobs.append(_Job(d1, ground, seg.start, seg.end, planner_limits, show.collision, seed + k, options,
+                             margins=margins_of(seg.name)))
             command_ends.append((c1, ground))
             plan_slots.append(k)
             current, static = -1, ground
@@ -539,8 +560,8 @@ def plan_show(
             if compensated is None:  # each drone's own response: who flies which point is known now
                 assert responses is not None
                 by_slot = dict(zip(plan_slots, plans, strict=True))
-                compensated = _compensate_per_drone(designed, timeline, motions, by_slot, responses, show.n_drones,
-                                                    envelope)
+                compensated, kept_of = _compensate_per_drone(designed, timeline, motions, by_slot, responses,
+                                                             show.n_drones, envelope)
             done = compensated
 
             def end(c: MotionPrimitive | int) -> MotionPrimitive:
@@ -595,8 +616,10 @@ def plan_show(
         if seg.kind == "primitive":
             i = motions[k]
             command = compensated[i] if compensated is not None and mode is SyncMode.PRIMITIVES else None
+            kept, why = (1.0, ()) if command is None or kept_of is None else kept_of[i]
             segments.append(
-                PlannedSegment(seg.name, "primitive", seg.start, seg.end, designed[i], sigma.copy(), command=command)
+                PlannedSegment(seg.name, "primitive", seg.start, seg.end, designed[i], sigma.copy(), command=command,
+                               kept=kept, kept_limits=why)
             )
             continue
         plan = by_slot[k]
@@ -618,26 +641,22 @@ def plan_show(
 def _compensate_per_drone(
     designed: list[MotionPrimitive], timeline: Sequence[Any], motions: dict[int, int], plans: dict[int, TransitionPlan],
     responses: ResponseSet, n_drones: int, envelope: Limits,
-) -> list[MotionPrimitive]:
+) -> tuple[list[MotionPrimitive], list[tuple[float, tuple[str, ...]]]]:
     """Each primitive compensated point by point through the response of the drone that flies the
-    point (drone ``n`` is point ``n`` of the first primitive; each transition's assignment relabels)."""
+    point (drone ``n`` is point ``n`` of the first primitive; each transition's assignment relabels),
+    as much as the envelope lets it keep (:func:`~swarmchoreo.sync.compensate.feasible_compensation`)."""
     own = responses.in_drone_order(n_drones)
     sigma = np.arange(n_drones, dtype=np.intp)  # sigma[n]: the point drone n flies
-    out: dict[int, MotionPrimitive] = {}
+    out: dict[int, tuple[MotionPrimitive, float, tuple[str, ...]]] = {}
     for k, seg in enumerate(timeline):
         if seg.kind == "primitive":
             i = motions[k]
             flies = np.argsort(sigma)  # flies[p]: the drone at point p
-            out[i] = compensate(designed[i], [own[d] for d in flies], limits=envelope)
+            out[i] = feasible_compensation(designed[i], [own[d] for d in flies], limits=envelope)
         elif seg.kind != "takeoff" and k in plans:
             sigma = plans[k].assignment[sigma]
-    return [out[i] for i in range(len(designed))]
-
-
-KEPT_LEVELS = (1.0, 0.75, 0.5, 0.25, 0.0)
-"""The fractions of the correction a segment of a whole-show command may keep, tried in turn: each
-segment whose command the proof refutes or cannot prove (envelope or separation) goes one level down,
-until every segment is proven; at 0 a segment is commanded its desired motion, which is proven."""
+    done = [out[i] for i in range(len(designed))]
+    return [c for c, _, _ in done], [(kept, why) for _, kept, why in done]
 
 
 def with_full_sync(
@@ -688,10 +707,10 @@ def feasible_full_sync(choreo: Choreography, response: FrequencyResponse | Respo
     checks: dict[int, Any] = {}
     todo = set(range(len(segs)))
     reach = CORRECTION_FADE + 1.0
-    for _ in range(len(KEPT_LEVELS)):
+    while True:  # each round lowers some segment's fraction one level: at most len(KEPT_LEVELS) per segment
         for k in sorted(todo):
             checks[k] = check_command_segment(current, k)
-        bad = [k for k in sorted(todo) if not checks[k].safe and kept[k] > 0.0]
+        bad = [k for k in range(len(segs)) if not checks[k].safe and kept[k] > 0.0]
         if not bad:
             break
         for k in bad:

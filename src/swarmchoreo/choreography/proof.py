@@ -319,8 +319,9 @@ def verify_command(choreo: Choreography, *, desired: TrajectoryCheck | None = No
 def _given_up(choreo: Choreography) -> tuple[CorrectionGivenUp, ...]:
     """The segments whose command keeps less than all of the correction (from the reference's profile)."""
     profile = getattr(choreo.reference, "correction", None)
-    if profile is None or profile.full:
-        return ()
+    if profile is None or profile.full:  # sync primitives: each compensated primitive's own fraction
+        return tuple(CorrectionGivenUp(seg.name, seg.kind, seg.start, seg.end, seg.kept, seg.kept_limits, math.nan)
+                     for seg in choreo.segments if seg.kept < 1.0)
     limits = profile.limits or ((),) * len(choreo.segments)
     errors = profile.predicted_error or (math.nan,) * len(choreo.segments)
     return tuple(

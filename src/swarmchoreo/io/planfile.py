@@ -117,8 +117,10 @@ def sha256(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def plan_arrays(choreo: Choreography) -> bytes:
-    """The ``plan.npz`` bytes of ``choreo`` (deterministic: same plan, same bytes)."""
+def plan_arrays(choreo: Choreography, durations: dict[str, float] | None = None) -> bytes:
+    """The ``plan.npz`` bytes of ``choreo`` (deterministic: same plan, same bytes). ``durations`` (s, by
+    entry path) are the durations the planner chose for the show's entries (``duration: auto``):
+    :func:`read_plan` applies them to ``show.yaml`` (:meth:`~swarmchoreo.show.Show.with_durations`)."""
     arrays: dict[str, np.ndarray] = {}
     lim = choreo.limits
     meta: dict[str, Any] = {
@@ -131,6 +133,8 @@ def plan_arrays(choreo: Choreography) -> bytes:
         "collision": list(choreo.collision.radii),
         "segments": [],
     }
+    if durations:
+        meta["durations"] = {str(k): float(v) for k, v in sorted(durations.items())}
     if choreo.home is not None:
         arrays["home"] = choreo.home
     for k, seg in enumerate(choreo.segments):
@@ -142,6 +146,8 @@ def plan_arrays(choreo: Choreography) -> bytes:
             arrays[f"s{k}_assignment"] = seg.plan.assignment
         if seg.command is not None:  # sync primitives: the command over this segment
             entry["command"] = _store_trajectory(seg.command, f"s{k}_command_", arrays)
+            if seg.kept < 1.0:  # the part of the correction it keeps
+                entry["command"].update(kept=seg.kept, kept_limits=list(seg.kept_limits))
         if seg.command_plan is not None:
             entry["command_plan"] = _plan_entry(seg.command_plan)
         meta["segments"].append(entry)
@@ -340,14 +346,22 @@ def _segments(data: _PlanData) -> list[PlannedSegment]:
         assignment = data.permutation(f"s{k}_assignment", n) if "plan" in entry else None
         plan = None if assignment is None else _plan(data, entry, "plan", traj, assignment, where)
         command = command_plan = None
+        kept_info: tuple[float, tuple[str, ...]] = (1.0, ())
         if "command" in entry:  # sync primitives: the command over this segment
-            command = _trajectory(data, data.field(entry, "command", dict, where), f"s{k}_command_", n,
-                                  f"{where}.command")
+            info = data.field(entry, "command", dict, where)
+            command = _trajectory(data, info, f"s{k}_command_", n, f"{where}.command")
+            if "kept" in info:
+                kept = data.number(info, "kept", f"{where}.command")
+                why = data.field(info, "kept_limits", list, f"{where}.command")
+                if not 0.0 <= kept <= 1.0 or not all(isinstance(v, str) for v in why):
+                    raise data.error(f"{where}.command: kept must be in [0, 1] and kept_limits a list of names")
+                kept_info = (kept, tuple(why))
         if "command_plan" in entry:  # the command keeps the desired motion's assignment
             if command is None or assignment is None:
                 raise data.error(f"{where}.command_plan: needs a command and a plan")
             command_plan = _plan(data, entry, "command_plan", command, assignment, where)
-        segments.append(PlannedSegment(name, kind, start, end, traj, order, plan, command, command_plan))
+        segments.append(PlannedSegment(name, kind, start, end, traj, order, plan, command, command_plan,
+                                       kept=kept_info[0], kept_limits=kept_info[1]))
     return segments
 
 
@@ -483,6 +497,16 @@ def read_plan(directory: str | Path, *, response: Any = None) -> Choreography:
     blobs["show.yaml"] = _read_bytes(show_path, "the show file the plan was made from")
     song = plan_music_file(d)
     show = load_show(show_path, music_file=song)
+    chosen = meta.get("durations")
+    if chosen is not None:  # durations the planner chose (duration: auto), part of the plan
+        numbers = isinstance(chosen, dict) and all(
+            isinstance(k, str) and isinstance(v, (int, float)) and not isinstance(v, bool) for k, v in chosen.items())
+        if not numbers:
+            raise data.error("meta.durations: expected an object of entry paths and seconds")
+        try:
+            show = show.with_durations({k: float(v) for k, v in chosen.items()})
+        except ChoreoError as exc:
+            raise data.error(f"meta.durations: {exc}") from None
     if song is not None:
         blobs[f"music/{song.name}"] = _read_bytes(song, "the show's song")
     if (d / "response.csv").is_file() or "response.csv" in manifest["sha256"]:
@@ -644,6 +668,7 @@ def write_plan(
     overwrite: bool = False,
     extra: Callable[[Path], None] | None = None,
     music: str | Path | None = None,
+    durations: dict[str, float] | None = None,
 ) -> Path:
     """Write a plan directory (module docstring) atomically: everything appears at once, or nothing.
 
@@ -653,11 +678,11 @@ def write_plan(
     draws the figures into ``figures/`` and returns {caption: path relative to the plan} (e.g.
     :func:`swarmchoreo.report.figures.write_figures`; none without it). ``extra(tmp_dir)`` may add
     more files (exports, a viewer) before the directory appears; ``music`` the show's song, copied as
-    ``music/<its name>``. An existing ``out_dir`` is replaced only with
-    ``overwrite`` and only if it is an earlier swarmchoreo output (its ``manifest.json`` carries the
-    ``producer`` marker)."""
+    ``music/<its name>``; ``durations`` the durations the planner chose (:func:`plan_arrays`). An
+    existing ``out_dir`` is replaced only with ``overwrite`` and only if it is an earlier swarmchoreo
+    output (its ``manifest.json`` carries the ``producer`` marker)."""
     with atomic_directory(out_dir, overwrite=overwrite) as tmp:
-        (tmp / "plan.npz").write_bytes(plan_arrays(choreo))
+        (tmp / "plan.npz").write_bytes(plan_arrays(choreo, durations))
         files = ["plan.npz", "safety.json", "safety.md"]
         if show_source is not None:
             (tmp / "show.yaml").write_bytes(_read_bytes(Path(show_source), "the show file"))

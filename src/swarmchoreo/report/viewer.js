@@ -22,6 +22,10 @@
   var PAIR = new Int32Array(b64(D.pair));             // (S, 2)
   var INV = [1 / D.radii[0], 1 / D.radii[1], 1 / D.radii[2]];
   var segs = D.segments, marks = D.marks;
+  // where a segment's command keeps only part of the lag correction, say how much
+  function keptText(s) {
+    return (s.kept !== undefined && s.kept < 1) ? '  (sync ' + Math.round(100 * s.kept) + ' % of the correction)' : '';
+  }
 
   // -- motion: cubic Hermite between samples (positions and velocities) --------------------------
   function locate(t) {
@@ -82,7 +86,7 @@
   scrub.min = T0; scrub.max = T1; scrub.step = 0.01; scrub.value = T0;
   segs.forEach(function (s, k) {
     var o = document.createElement('option');
-    o.value = k; o.textContent = s.name + ' (' + s.start.toFixed(1) + '-' + s.end.toFixed(1) + ' s)';
+    o.value = k; o.textContent = s.name + ' (' + s.start.toFixed(1) + '-' + s.end.toFixed(1) + ' s)' + keptText(s);
     segSel.appendChild(o);
   });
   var marksList = $('marks');
@@ -342,7 +346,7 @@
     } else {
       hoverTip.style.display = 'none';
     }
-    info.textContent = segs[k].name;
+    info.textContent = segs[k].name + keptText(segs[k]);
     info.style.borderColor = segColour;
     pairInfo.textContent = pair ? ('closest ' + pair.names[0] + '-' + pair.names[1] + '  ' +
       pair.separation.toFixed(2)) : '';

@@ -254,6 +254,9 @@ def viewer_data(
             raise ExportError(f"close mark at t = {m.time:g} s names {', '.join(unknown)}, not a drone of this "
                               f"show (cf01..{names[-1]})")
     all_marks = tuple(sorted(report_marks(report, names) + given, key=lambda m: m.time))
+    # the fraction of the lag correction each segment's command keeps (marked where below 1)
+    command = getattr(report, "command", None)
+    kept = {str(g.segment): float(g.kept) for g in getattr(command, "given_up", ())}
     colours = segment_colors(len(segments))
     index = {name: k for k, name in enumerate(names)}
     home = getattr(choreo, "home", None)
@@ -271,7 +274,7 @@ def viewer_data(
         "pair": base64.b64encode(pairs.astype("<i4").tobytes()).decode("ascii"),
         "radii": [float(r) for r in radii],
         "segments": [{"name": str(s.name), "kind": str(s.kind), "start": float(s.start), "end": float(s.end),
-                      "color": c} for s, c in zip(segments, colours, strict=True)],
+                      "color": c, "kept": kept.get(str(s.name), 1.0)} for s, c in zip(segments, colours, strict=True)],
         "marks": [{"time": m.time, "drones": list(m.drones), "indices": [index[m.drones[0]], index[m.drones[1]]],
                    "separation": m.separation, "source": m.source} for m in all_marks],
         "box": None if lim is None else {"min": [float(v) for v in lim.lower], "max": [float(v) for v in lim.upper]},

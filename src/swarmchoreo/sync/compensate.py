@@ -83,11 +83,13 @@ def compensation_factors(
     """``kappa = 1 / |H_i(j w_m)|`` and ``phi = -arg H_i(j w_m)`` (rad) per mode and axis, each (M, 3).
 
     ``H`` comes from ``response.at`` (linear interpolation of the look-up table, or the fitted model
-    with ``model=True``) at ``|w_m| / 2 pi`` Hz; for a negative ``w_m`` the phase changes sign (``H`` of
+    with ``model=True``) at ``|w_m| / 2 pi`` Hz, below the lowest measured frequency from the table's
+    interpolation towards ``H(0) = 1`` (:class:`~swarmchoreo.sync.response.TableModel`, what the
+    whole-show inversion uses); for a negative ``w_m`` the phase changes sign (``H`` of
     a real system is conjugate-symmetric). A mode/axis with zero amplitude for every drone, and a
     mode with ``w_m = 0`` (a constant offset; a position controller has unit DC gain), keep
     ``kappa = 1, phi = 0``. Raises :class:`CompensationError` naming the primitive, the frequency and
-    the axis when the response cannot be evaluated there (outside the measured range, axis not
+    the axis when the response cannot be evaluated there (above the measured range, axis not
     measured, zero gain).
     """
     m_count = primitive.n_modes
@@ -103,7 +105,12 @@ def compensation_factors(
             if not np.any(mag[m, :, i] > 0):
                 continue
             try:
-                gain, phase = response.gain_phase(f_hz, axis=i, model=model)
+                if not model and i in response.measured_axes and f_hz < response.frequency_range(axis=i)[0]:
+                    # below the lowest measurement: the table towards H(0) = 1, as the whole-show inversion
+                    h = complex(TableModel(response).response(np.array([f_hz]), axis=i)[0])
+                    gain, phase = abs(h), math.atan2(h.imag, h.real)
+                else:
+                    gain, phase = response.gain_phase(f_hz, axis=i, model=model)
             except CompensationError as exc:
                 raise _error(
                     f"cannot compensate primitive {primitive.name!r}: mode {m} at {f_hz:.4g} Hz "
@@ -169,6 +176,45 @@ def compensate(
     return out
 
 
+KEPT_LEVELS = (1.0, 0.75, 0.5, 0.25, 0.0)
+"""The fractions of the correction a command may keep where all of it cannot be proven, tried in turn
+(at 0 the command is the desired motion itself)."""
+
+
+def blend_primitive(primitive: MotionPrimitive, compensated: MotionPrimitive, kept: float) -> MotionPrimitive:
+    """``primitive + kept (compensated - primitive)``: the part ``kept`` of the correction (a primitive
+    again: the amplitudes are linear, centres and frequencies shared)."""
+    k = float(kept)
+    return compensated.replace(
+        sin_amplitudes=primitive.sin_amplitudes + k * (compensated.sin_amplitudes - primitive.sin_amplitudes),
+        cos_amplitudes=primitive.cos_amplitudes + k * (compensated.cos_amplitudes - primitive.cos_amplitudes),
+    )
+
+
+def feasible_compensation(
+    primitive: MotionPrimitive,
+    response: FrequencyResponse | Sequence[FrequencyResponse],
+    *,
+    limits: Limits,
+    model: bool = False,
+) -> tuple[MotionPrimitive, float, tuple[str, ...]]:
+    """:func:`compensate` keeping the largest fraction of :data:`KEPT_LEVELS` of the correction whose
+    primitive the certified engine proves within ``limits``: (command, fraction kept, the violation
+    kinds that bound it). Never raises for feasibility: at 0 the command is ``primitive`` itself (whose
+    own figures the show's proof judges)."""
+    full = compensate(primitive, response, model=model)
+    bound: set[str] = set()
+    for kept in KEPT_LEVELS:
+        command = full if kept == 1.0 else blend_primitive(primitive, full, kept)
+        if kept == 0.0:
+            return command, kept, tuple(sorted(bound))
+        found = check_trajectory(command, limits=limits, collision=None).violations
+        if not found:
+            return command, kept, tuple(sorted(bound))
+        bound |= {v.kind.value for v in found}
+    raise AssertionError("KEPT_LEVELS ends at 0")  # pragma: no cover
+
+
 def _blame(
     primitive: MotionPrimitive, kappa: FloatArray, drone: int, order: int, axes: tuple[int, ...]
 ) -> tuple[int, int]:
@@ -227,7 +273,7 @@ def _smooth_step(u: FloatArray) -> FloatArray:
     return np.asarray(a / (a + b))
 
 
-CORRECTION_FADE = 2.0
+CORRECTION_FADE = 3.0
 """Seconds over which a whole-show command's kept fraction of the correction changes between a span
 that keeps less and its neighbours (a C-infinity blend outside the span, so the span itself keeps
 exactly its fraction and the command stays as smooth as the reference)."""

@@ -14,6 +14,7 @@ from importlib.resources.abc import Traversable
 from pathlib import Path
 
 from swarmchoreo.choreography import Choreography, plan_show
+from swarmchoreo.choreography.model import TRACKING_MARGIN
 from swarmchoreo.choreography.proof import SafetyReport
 from swarmchoreo.core.errors import PlanningError
 from swarmchoreo.core.files import MANIFEST
@@ -24,6 +25,15 @@ from swarmchoreo.show import Show, load_show
 from swarmchoreo.sim.flight import DEFAULT_RUNS, fly_verification
 from swarmchoreo.sync import FrequencyResponse, ResponseSet, default_response
 from swarmchoreo.workflows.progress import Progress, Stage, claim_output, emit
+from swarmchoreo.workflows.retime import (
+    LONGEST_FACTOR,
+    STEP,
+    DurationChoice,
+    Trial,
+    segment_proven,
+    settle_auto,
+    shortest_duration,
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -37,10 +47,73 @@ class PlanResult:
     report: SafetyReport
     response: FrequencyResponse | ResponseSet | None
     out: Path | None
+    replans: tuple[Replan, ...] = ()
+    durations: tuple[DurationChoice, ...] = ()
+    way_out: DurationChoice | None = None
 
     @property
     def safe(self) -> bool:
         return bool(self.report.safe)
+
+
+REPLAN_ROUNDS = 2
+"""Most rounds in which :func:`plan_and_prove` plans again, for the flight, the planned segments whose
+flown runs came closer than 1."""
+
+REPLAN_EXTRA = 0.05
+"""Fraction added on top of what a re-planned segment's radii lacked in flight."""
+
+
+@dataclass(frozen=True)
+class Replan:
+    """A planned segment (takeoff, transition, landing) planned again because a flown run brought two
+    drones closer than 1 in it (``flown_separation``, measured): its collision radii grown by
+    ``margin`` (a fraction) for the planner, what the pair lacked plus :data:`REPLAN_EXTRA`."""
+
+    segment: str
+    margin: float
+    flown_separation: float
+
+
+def _way_out(show: Show, choreo: Choreography, report: SafetyReport, trial: Trial,
+             flies: Callable[[Show, Choreography, SafetyReport], bool]) -> DurationChoice | None:
+    """The shortest duration with which the first failing takeoff, transition or landing (its proof,
+    or a flown run closest in it) plans, proves and flies, searched from its own duration up to
+    :data:`~swarmchoreo.workflows.retime.LONGEST_FACTOR` times it; ``None`` when the show fails
+    elsewhere (a primitive: its own design) or no duration in that range works."""
+    flown_in = set() if report.flown is None else {r.segment for r in report.flown.runs if r.min_separation < 1.0}
+    paths = {s.name: s.path for s in show.timeline()}
+    for seg in choreo.segments:
+        if seg.plan is None or seg.name not in paths:
+            continue
+        if segment_proven(report, seg.name) and seg.plan.success and seg.name not in flown_in:
+            continue
+        found = shortest_duration(show, paths[seg.name], trial, start=seg.duration * STEP,
+                                  longest=seg.duration * LONGEST_FACTOR, auto=False, accept=flies)
+        return None if found is None else found[0]
+    return None
+
+
+def _flown_in(report: SafetyReport, segment: str) -> float:
+    runs = [] if report.flown is None else [r.min_separation for r in report.flown.runs if r.segment == segment]
+    return min(runs, default=float("nan"))
+
+
+def _flight_margins(choreo: Choreography, report: SafetyReport) -> dict[str, float]:
+    """The planned segments whose flown runs came closer than 1, with the tracking margin that gives
+    their radii what the closest pair lacked (the flown separation scales with the radii the planner
+    kept). A primitive's own spacing stays the designer's: it is not re-planned."""
+    if not report.proven or report.flown is None or report.flown.safe:
+        return {}
+    planned = {s.name: s for s in choreo.segments if s.plan is not None}
+    out: dict[str, float] = {}
+    for run in report.flown.runs:
+        seg = planned.get(run.segment)
+        if seg is None or run.min_separation >= 1.0:
+            continue
+        need = (1.0 + seg.margin) / max(run.min_separation, 1e-3) * (1.0 + REPLAN_EXTRA) - 1.0
+        out[seg.name] = max(out.get(seg.name, 0.0), need)
+    return out
 
 
 def builtin_show_path() -> Traversable:
@@ -187,6 +260,7 @@ def plan_and_prove(
     accept_flown: bool = False,
     setpoints: SetpointPath | str = SetpointPath.FULL,
     seed: int = 0,
+    tracking_margin: float = TRACKING_MARGIN,
 ) -> PlanResult:
     """Plan ``show`` (a show file or a loaded :class:`~swarmchoreo.show.Show`) with
     :func:`~swarmchoreo.plan_show`, prove it (:meth:`~swarmchoreo.Choreography.verify`) and, with
@@ -208,6 +282,11 @@ def plan_and_prove(
     (:func:`~swarmchoreo.sim.flight.fly_verification`: +-10 % drones, 10-40 ms delays, seeded by
     ``seed``; 0 skips it) and is safe only when every run keeps separation, unless ``accept_flown``
     (recorded in the report). ``setpoints`` is the setpoint path the command is compensated for.
+    A takeoff, transition or landing whose flown runs come closer than 1 is planned again for the
+    flight with its collision radii grown by what the closest pair lacked (``tracking_margin`` is
+    every planned segment's margin to begin with), then proven and flown again, in at most
+    :data:`REPLAN_ROUNDS` rounds (``replans`` of the result lists them); a primitive's own spacing
+    stays the designer's (the report names the primitive and the spacing it lacks).
     """
     if out is not None:
         claim_output(out, overwrite=overwrite, directory=True, marker=MANIFEST, progress=progress)
@@ -228,17 +307,49 @@ def plan_and_prove(
     def tick(done: int, total: int) -> None:
         emit(progress, Stage.PLAN, done, total)
 
+    def plan_fly(
+        shown: Show, ex: Executor | None, fly_on: Executor | None,
+    ) -> tuple[Choreography, SafetyReport, tuple[Replan, ...]]:
+        grown: dict[str, float] = {}
+        rounds: list[Replan] = []
+        while True:
+            again = f"re-planning {', '.join(sorted(grown))} for the flight" if grown else ""
+            emit(progress, Stage.PLAN, 0, None, again)
+            choreo = plan_show(shown, executor=ex, progress=tick, sync_response=resp, setpoints=path,
+                               tracking_margin=tracking_margin, segment_margins=grown)
+            report = prove_and_fly(choreo, flown=flown, accept_flown=accept_flown, seed=seed, progress=progress,
+                                   fly_on=fly_on)
+            more = _flight_margins(choreo, report) if len(rounds) < REPLAN_ROUNDS else {}
+            if not more:
+                return choreo, report, tuple(rounds)
+            rounds += [Replan(name, margin, _flown_in(report, name)) for name, margin in sorted(more.items())]
+            grown.update(more)
+
+    def run(ex: Executor | None, fly_on: Executor | None) -> PlanResult:
+        def trial(candidate: Show) -> tuple[Choreography, SafetyReport]:
+            emit(progress, Stage.PLAN, 0, None, "trying durations")
+            planned = plan_show(candidate, executor=ex, sync_response=resp, setpoints=path,
+                                tracking_margin=tracking_margin)
+            return planned, planned.verify()
+
+        def flies(_: Show, planned: Choreography, proof: SafetyReport) -> bool:
+            return not flown or prove_and_fly(planned, flown=flown, seed=seed, fly_on=fly_on).safe
+
+        shown, chosen = settle_auto(loaded, trial) if loaded.auto_paths() else (loaded, ())
+        choreo, report, replans = plan_fly(shown, ex, fly_on)
+        way_out = None
+        if not report.safe:
+            way_out = _way_out(shown, choreo, report, trial, flies)
+        return PlanResult(show=shown, choreography=choreo, report=report, response=resp, out=None,
+                          replans=replans, durations=chosen, way_out=way_out)
+
     emit(progress, Stage.PLAN, 0, None)
     if executor is not None:
-        choreo = plan_show(loaded, executor=executor, progress=tick, sync_response=resp, setpoints=path)
-        report = prove_and_fly(choreo, flown=flown, accept_flown=accept_flown, seed=seed, progress=progress,
-                               fly_on=executor)
+        result = run(executor, executor)
     else:
         with planning_executor(scheduler=scheduler, workers=workers) as ex:
-            choreo = plan_show(loaded, executor=ex, progress=tick, sync_response=resp, setpoints=path)
-            report = prove_and_fly(choreo, flown=flown, accept_flown=accept_flown, seed=seed, progress=progress,
-                                   fly_on=ex if scheduler else None)
-    result = PlanResult(show=loaded, choreography=choreo, report=report, response=resp, out=None)
+            result = run(ex, ex if scheduler else None)
+    choreo, report, loaded = result.choreography, result.report, result.show
     if out is None:
         return result
     emit(progress, Stage.WRITE, 0, None)
@@ -247,6 +358,7 @@ def plan_and_prove(
         choreo,
         out,
         report=report,
+        durations=loaded.overrides,
         show_source=source if source is not None and source.is_file() else None,
         response=resp,
         figures=write_figures,
