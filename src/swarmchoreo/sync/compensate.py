@@ -637,8 +637,13 @@ class ReferenceWindow:
     ) -> FloatArray:
         c = self.coefficients(derivative) if derivative < SPLINE_DEGREE else np.zeros((1, self.n_drones, 3))
         s = np.ones(3) if scale is None else np.asarray(scale, dtype=float)
-        d = (c[:, np.asarray(i, dtype=np.intp)] - c[:, np.asarray(j, dtype=np.intp)]) * s
-        return np.asarray(np.linalg.norm(d, axis=-1).max(axis=0))
+        ii, jj = np.asarray(i, dtype=np.intp), np.asarray(j, dtype=np.intp)
+        out = np.empty(ii.shape[0])
+        step = max(1, EVALUATE_VALUES // (3 * c.shape[0]))  # pairs at a time: memory bounded whatever the count
+        for lo in range(0, ii.shape[0], step):
+            d = (c[:, ii[lo:lo + step]] - c[:, jj[lo:lo + step]]) * s
+            out[lo:lo + step] = np.sqrt(np.einsum("mpd,mpd->mp", d, d).max(axis=0))
+        return out
 
     def suggested_samples(self) -> int:
         """Uniform samples that resolve the reference's band over the window: 16 per period of its
