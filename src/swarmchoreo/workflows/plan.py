@@ -28,6 +28,7 @@ from swarmchoreo.workflows.progress import Progress, Stage, claim_output, emit
 from swarmchoreo.workflows.retime import (
     LONGEST_FACTOR,
     STEP,
+    WAY_OUT_BUDGET,
     DurationChoice,
     Trial,
     segment_proven,
@@ -79,8 +80,9 @@ def _way_out(show: Show, choreo: Choreography, report: SafetyReport, trial: Tria
              flies: Callable[[Show, Choreography, SafetyReport], bool]) -> DurationChoice | None:
     """The shortest duration with which the first failing takeoff, transition or landing (its proof,
     or a flown run closest in it) plans, proves and flies, searched from its own duration up to
-    :data:`~swarmchoreo.workflows.retime.LONGEST_FACTOR` times it; ``None`` when the show fails
-    elsewhere (a primitive: its own design) or no duration in that range works."""
+    :data:`~swarmchoreo.workflows.retime.LONGEST_FACTOR` times it within
+    :data:`~swarmchoreo.workflows.retime.WAY_OUT_BUDGET` s; ``None`` when the show fails elsewhere (a
+    primitive: its own design) or no duration in that range (or budget) works."""
     flown_in = set() if report.flown is None else {r.segment for r in report.flown.runs if r.min_separation < 1.0}
     paths = {s.name: s.path for s in show.timeline()}
     for seg in choreo.segments:
@@ -89,7 +91,8 @@ def _way_out(show: Show, choreo: Choreography, report: SafetyReport, trial: Tria
         if segment_proven(report, seg.name) and seg.plan.success and seg.name not in flown_in:
             continue
         found = shortest_duration(show, paths[seg.name], trial, start=seg.duration * STEP,
-                                  longest=seg.duration * LONGEST_FACTOR, auto=False, accept=flies)
+                                  longest=seg.duration * LONGEST_FACTOR, auto=False, accept=flies,
+                                  budget=WAY_OUT_BUDGET)
         return None if found is None else found[0]
     return None
 

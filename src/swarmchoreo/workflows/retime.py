@@ -16,6 +16,7 @@ costs a plan and a proof per candidate: a few seconds for the shows a person wri
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -34,6 +35,10 @@ LONGEST_FACTOR = 4.0
 
 AUTO_LONGEST = 30.0
 """Longest duration (s) an ``auto`` entry is tried at."""
+
+WAY_OUT_BUDGET = 300.0
+"""Seconds (wall clock) the search for a refused show's way out may take: each candidate plans the
+whole show again, which for a thousand drones takes minutes; past the budget the refusal says no more."""
 
 
 @dataclass(frozen=True)
@@ -94,14 +99,17 @@ def candidates(start: float, longest: float, grid: float) -> list[float]:
 
 def shortest_duration(
     show: Show, path: str, trial: Trial, *, start: float, longest: float, auto: bool,
-    accept: Callable[[Show, Choreography, SafetyReport], bool] | None = None,
+    accept: Callable[[Show, Choreography, SafetyReport], bool] | None = None, budget: float | None = None,
 ) -> tuple[DurationChoice, Show] | None:
     """The shortest candidate duration (:func:`candidates`) of the entry at ``path`` whose segment
     ``trial`` plans and proves (and ``accept`` takes, e.g. after flying it), with the re-timed show;
-    ``None`` when none up to ``longest`` does."""
+    ``None`` when none up to ``longest`` does, or when ``budget`` seconds (wall clock) ran out first."""
     seg = next(s for s in show.timeline() if s.path == path)
     unit, grid = _unit_seconds(show, path)
+    stop = None if budget is None else time.monotonic() + budget
     for seconds in candidates(start, longest, grid):
+        if stop is not None and time.monotonic() > stop:
+            return None
         retimed = show.with_durations({path: seconds})
         choreo, report = trial(retimed)
         got = next(s for s in retimed.timeline() if s.path == path)
