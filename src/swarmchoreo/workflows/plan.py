@@ -338,7 +338,7 @@ def plan_and_prove(
         def flies(_: Show, planned: Choreography, proof: SafetyReport) -> bool:
             return not flown or prove_and_fly(planned, flown=flown, seed=seed, fly_on=fly_on).safe
 
-        shown, chosen = settle_auto(loaded, trial) if loaded.auto_paths() else (loaded, ())
+        shown, chosen = settle_auto(loaded, trial, flies) if loaded.auto_paths() else (loaded, ())
         choreo, report, replans = plan_fly(shown, ex, fly_on)
         way_out = None
         if not report.safe:

@@ -5,7 +5,8 @@ A show's ``duration: auto`` entries (``duration_beats: auto``, ``duration_bars: 
 time order before the show is planned as a whole: each is tried at growing durations (from
 :data:`SHORTEST` s, or one beat or bar, by :data:`STEP`, on the beat grid of a tempo or a song) with
 the entries before it settled and those after it at their guesses, and keeps the first one whose
-segment the planner plans and the proof proves. A show refused for a planned segment is searched the
+segment the planner plans and the proof proves and whose show then flies safely (when the workflow
+flies shows). A show refused for a planned segment is searched the
 same way from that segment's own duration up, so the refusal can say what works:
 ``transition-2 needs at least 6.4 s (2.6 bars); it has 5.0 s``.
 
@@ -60,8 +61,8 @@ class DurationChoice:
         """``transition-2 needs at least 6.4 s (2.6 bars); it has 5.0 s`` (or, for auto, what was chosen)."""
         units = "" if self.unit == "s" else f" ({self.in_units:.3g} {self.unit})"
         if self.auto:
-            return (f"{self.segment}: duration auto chose {self.seconds:.3g} s{units}, the shortest that plans and "
-                    "proves")
+            return (f"{self.segment}: duration auto chose {self.seconds:.3g} s{units}, the shortest that plans, "
+                    "proves and flies")
         return f"{self.segment} needs at least {self.seconds:.3g} s{units}; it has {self.was:.3g} s"
 
 
@@ -121,14 +122,18 @@ def shortest_duration(
     return None
 
 
-def settle_auto(show: Show, trial: Trial) -> tuple[Show, tuple[DurationChoice, ...]]:
-    """``show`` with every ``auto`` entry at the shortest duration that plans and proves, in time order
-    (each with the ones before it settled); an entry for which none does up to :data:`AUTO_LONGEST` s
-    keeps its guess (the plan then says what is wrong there)."""
+def settle_auto(
+    show: Show, trial: Trial, accept: Callable[[Show, Choreography, SafetyReport], bool] | None = None,
+) -> tuple[Show, tuple[DurationChoice, ...]]:
+    """``show`` with every ``auto`` entry at the shortest duration that plans and proves (and that
+    ``accept`` takes: the workflow flies it), in time order (each with the ones before it settled); an
+    entry for which none does up to :data:`AUTO_LONGEST` s keeps its guess (the plan then says what is
+    wrong there)."""
     chosen: list[DurationChoice] = []
     for path in show.auto_paths():
         _, grid = _unit_seconds(show, path)
-        found = shortest_duration(show, path, trial, start=grid or SHORTEST, longest=AUTO_LONGEST, auto=True)
+        found = shortest_duration(show, path, trial, start=grid or SHORTEST, longest=AUTO_LONGEST, auto=True,
+                                  accept=accept)
         if found is not None:
             choice, show = found
             chosen.append(choice)
