@@ -958,6 +958,19 @@ def way_out(text: str) -> bool:
     return WAY_OUT.search(text) is not None
 
 
+VERDICT = re.compile(r"UNSAFE|NOT SAFE|^error:")
+CHOSE = re.compile(r"duration auto chose (\d+(?:\.\d+)?) s")
+
+
+def headline(lines: list[str], extra: int = 2) -> list[str]:
+    """The lines worth printing of a message: its verdict and the ``extra`` lines after it (the first
+    violations), and every line that offers a way out; the first lines when there is no verdict."""
+    at = next((k for k, ln in enumerate(lines) if VERDICT.search(ln)), None)
+    picked = list(range(min(3, len(lines)))) if at is None else list(range(at, min(at + 1 + extra, len(lines))))
+    picked += [k for k, ln in enumerate(lines) if ln.lstrip().lower().startswith("way out") and k not in picked]
+    return [lines[k] for k in sorted(picked)]
+
+
 def sync_kept(safety: Any) -> float | None:
     """The smallest share of the sync correction kept that ``safety.json`` records (a numeric field
     whose key speaks of keeping, under a key about sync, correction, compensation or the command:
@@ -997,6 +1010,7 @@ class Row:
     seconds: float | None = None
     message: list[str] = field(default_factory=list)
     way_out: bool | None = None
+    auto_chosen: list[float] = field(default_factory=list)  # seconds `duration: auto` chose, as printed
     sync_kept: float | None = None
     min_separation: float | None = None
     flown_min_separation: float | None = None
@@ -1050,7 +1064,8 @@ def plan_show_cli(gen: GeneratedShow, plans: Path, timeout: float, row: Row) -> 
         stage = last_stage(err)
         lines = lines[-6:] + ([f"timeout after {timeout:g} s" + (f", in `{stage}`" if stage else "")]
                               if code is None else [f"exit {code}"])
-    row.message = lines[:8]
+    row.auto_chosen = [float(m.group(1)) for ln in lines for m in [CHOSE.search(ln)] if m]
+    row.message = lines[:16]
     safety = out / "safety.json"
     if code is not None and safety.is_file():
         try:
@@ -1108,6 +1123,7 @@ def summarize(rows: list[Row]) -> dict[str, Any]:
         "sync_kept_median": percentile(kept_sync, 50) if kept_sync else None,
         "sync_kept_worst": min(kept_sync) if kept_sync else None,
         "sync_kept_shows": len(kept_sync),
+        "auto_chosen_s": sorted(v for r in kept for v in r.auto_chosen),
         "sync_given_up_shows": sum(v < 1.0 for v in kept_sync),
         "sync_kept_safe_median": percentile(safe_sync, 50) if safe_sync else None,
         "sync_kept_safe_worst": min(safe_sync) if safe_sync else None,
@@ -1136,6 +1152,11 @@ def report(rows: list[Row], config: dict[str, Any], verbose: bool) -> str:
                    + (f"; safe plans median {safe_med:.1f} s" if safe_med is not None else ""))
     else:
         out.append("planning time (wall): n/a (nothing planned)")
+    if s["auto_chosen_s"]:
+        chosen = s["auto_chosen_s"]
+        out.append(f"durations `auto` chose ({len(chosen)}, as printed): median {percentile(chosen, 50):.2f} s, "
+                   f"shortest {chosen[0]:.2f} s, longest {chosen[-1]:.2f} s; "
+                   f"{sum(v < 3.0 for v in chosen)} below the 3 s a user would write")
     if s["sync_kept_median"] is not None:
         out.append(f"sync given up (share of the correction kept, safety.json): median {s['sync_kept_median']:.3f}, "
                    f"worst {s['sync_kept_worst']:.3f} over {s['sync_kept_shows']} plan(s); below 1 in "
@@ -1152,8 +1173,7 @@ def report(rows: list[Row], config: dict[str, Any], verbose: bool) -> str:
                 lines = r.message or r.check_message
                 tag = "" if r.way_out is None else (" [way out]" if r.way_out else " [no way out named]")
                 out.append(f"  {r.label} ({r.drones} drones, {'+'.join(r.kinds)}){tag}:")
-                shown = lines[:3] + [ln for ln in lines[3:] if ln.lstrip().lower().startswith("way out")]
-                out.extend(f"      {ln[:220]}" for ln in shown)
+                out.extend(f"      {ln[:220]}" for ln in (lines[-4:] if pick == "other" else headline(lines)))
     if verbose:
         out.append("discarded by the check:" if s["discarded"] else "")
         for r in rows:
