@@ -145,14 +145,29 @@ def test_a_command_that_would_leave_the_envelope_keeps_the_part_of_the_correctio
     assert np.array_equal(again.command().evaluate(t), choreo.command().evaluate(t))
 
 
+def test_the_desired_motion_is_proven_within_the_vehicles_thrust_when_the_show_names_none() -> None:
+    # 0.12 m at 0.75 Hz needs 1.27 g; the show names no max_thrust, the vehicle has 1.25 g. With sync
+    # none the command is the desired motion, so only the desired proof can refuse it.
+    text = SHOW.replace("frequency: {hz: 0.6}", "frequency: {hz: 0.75}").replace("version: 1",
+                                                                                  "version: 1\nsync: {mode: none}")
+    show = loads_show(text, file="lift.yaml")
+    assert show.limits.max_thrust is None
+    report = sc.plan_show(show, executor=ThreadPoolExecutor(2)).verify()
+    assert not report.proven
+    thrust = [v for v in report.violations if v.kind is ViolationKind.THRUST]
+    # the wave, and the landing where it meets the wave (same acceleration at the boundary)
+    assert thrust and "bob" in {v.context for v in thrust} and len(thrust) == len(report.violations)
+    assert report.limits["max_thrust"] == pytest.approx(show.limits.vehicle_thrust())
+
+
 def test_sync_primitives_keeps_the_part_of_each_primitives_correction_that_fits(tmp_path: Path) -> None:
     from swarmchoreo.io.planfile import read_plan, write_plan
     from swarmchoreo.sync import default_response
 
-    text = SHOW.replace("frequency: {hz: 0.6}", "frequency: {hz: 0.75}").replace("version: 1", "version: 1\nsync: "
+    text = SHOW.replace("frequency: {hz: 0.6}", "frequency: {hz: 0.7}").replace("version: 1", "version: 1\nsync: "
                                                                                   "{mode: primitives}")
     show = loads_show(text, file="lift.yaml")
-    slow = default_response(setpoints="position")  # gain 0.67 at 0.75 Hz: the correction amplifies the wave
+    slow = default_response(setpoints="position")  # gain < 1 at 0.7 Hz: the correction amplifies the wave (the desired one needs 1.24 g, the vehicle has 1.25 g)
     tight = show.limits.command_envelope(thrust_to_weight=1.3)
     choreo = sc.plan_show(show, executor=ThreadPoolExecutor(2), command_limits=tight, sync_response=slow,
                           setpoints="position")

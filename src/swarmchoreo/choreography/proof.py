@@ -589,13 +589,18 @@ def per_drone_figures(choreo: Choreography, rate_hz: float = PER_DRONE_RATE_HZ) 
 
 
 def verify_choreography(choreo: Choreography) -> SafetyReport:
-    """Prove ``choreo`` safe segment by segment and check continuity at every boundary."""
+    """Prove ``choreo`` safe segment by segment and check continuity at every boundary. The desired
+    motion is proven within ``choreo.limits.with_thrust_ceiling()``: where the show names no
+    ``max_thrust``, the vehicle's thrust (the limits the planner and ``check`` hold), so a motion the
+    vehicle cannot fly is never proven, whatever the sync mode."""
     violations: list[Violation] = []
     per: list[SegmentSafety] = []
     checks: list[TrajectoryCheck] = []
+    # the thrust ceiling the planner and `check` hold (the vehicle's where the show names none)
+    lim = choreo.limits.with_thrust_ceiling()
     for seg in choreo.segments:
         traj, span = flown(in_show_order(seg.trajectory, seg.order), seg.start, seg.end)
-        res = check_segment(traj, limits=choreo.limits, collision=choreo.collision)
+        res = check_segment(traj, limits=lim, collision=choreo.collision)
         if span is not None:
             res = dataclasses.replace(res, violations=(*res.violations, span))
         checks.append(res)
@@ -630,7 +635,6 @@ def verify_choreography(choreo: Choreography) -> SafetyReport:
     command = verify_command(choreo, desired=min(checks, key=lambda c: c.min_separation))
     best = min(per, key=lambda s: s.min_separation)
     sampled = min(c.min_separation_sampled for c in checks)
-    lim = choreo.limits
     return SafetyReport(
         name=choreo.name,
         n_drones=choreo.n_drones,
