@@ -17,10 +17,10 @@ from swarmchoreo.choreography import Choreography
 from swarmchoreo.core.limits import THRUST_TO_WEIGHT
 from swarmchoreo.core.proof import ViolationKind, check_trajectory
 from swarmchoreo.core.types import SetpointPath, SyncMode
-from swarmchoreo.planning import BernsteinTrajectory
+from swarmchoreo.planning import BernsteinTrajectory, TransitionPlan
 from swarmchoreo.show import load_show, loads_show
 from swarmchoreo.sim.flight import fly_verification
-from swarmchoreo.sync.compensate import FLOOR_FADE
+from swarmchoreo.sync.compensate import FLOOR_FADE, compensate
 from swarmchoreo.workflows.plan import builtin_show_path
 
 # Nine drones take off from a tight home grid, wave, and land: the show every new user writes.
@@ -179,6 +179,45 @@ def test_sync_primitives_keeps_the_part_of_each_primitives_correction_that_fits(
     write_plan(choreo, tmp_path / "plan", report=report, show_source=tmp_path / "lift.yaml", response=slow)
     again = read_plan(tmp_path / "plan")
     assert [s.kept for s in again.segments] == [s.kept for s in choreo.segments]
+
+
+def test_a_command_transition_that_cannot_be_planned_lowers_its_neighbours_correction(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import swarmchoreo.choreography.model as model
+    from swarmchoreo.sync import default_response
+
+    text = SHOW.replace("version: 1", "version: 1\nsync: {mode: primitives}")
+    show = loads_show(text, file="lift.yaml")
+    envelope = show.limits.command_envelope()
+    wave = show.primitives()[0]
+    response = default_response(setpoints="position")
+    correction = float(np.abs(compensate(wave, response).sin_amplitudes - wave.sin_amplitudes).max())
+    real = model.plan_transition
+    asked: list[float] = []
+
+    def planner(mp1, mp2, **kw):  # type: ignore[no-untyped-def]
+        # the command's transitions fail while the wave keeps more than 60 % of its correction
+        plan = real(mp1, mp2, **kw)
+        if kw["limits"] is not envelope:
+            return plan
+        kept = max(float(np.abs(mp.sin_amplitudes - wave.sin_amplitudes).max()) for mp in (mp1, mp2) if mp.n_modes)
+        asked.append(kept / correction)
+        if kept <= 0.6 * correction:
+            return plan
+        return TransitionPlan(plan.trajectory, assignment=plan.assignment, success=False, report=plan.report)
+
+    monkeypatch.setattr(model, "plan_transition", planner)
+    choreo = sc.plan_show(show, executor=ThreadPoolExecutor(2), command_limits=envelope, sync_response=response,
+                          setpoints="position")
+    bob = next(s for s in choreo.segments if s.name == "bob")
+    assert bob.kept == 0.5 and "transition" in bob.kept_limits
+    # tried first at what the envelope let the wave keep, then lowered a level at a time to 0.5
+    levels = sorted({round(k, 6) for k in asked}, reverse=True)
+    assert levels[0] > 0.6 and levels[-1] == 0.5 and all(a - b == pytest.approx(0.25) for a, b in zip(levels, levels[1:]))
+    report = choreo.verify()
+    assert report.proven, [v.message for v in (*report.violations, *report.command.violations)]
+    assert any(g.segment == "bob" and "transition" in g.limits for g in report.command.given_up)
 
 
 @pytest.mark.slow

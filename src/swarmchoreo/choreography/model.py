@@ -43,7 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from swarmchoreo.choreography.proof import SafetyReport, check_command_segment, verify_choreography
-from swarmchoreo.core.errors import CompensationError, PlanningError
+from swarmchoreo.core.errors import PlanningError
 from swarmchoreo.core.limits import Ellipsoid, Limits
 from swarmchoreo.core.types import FloatArray, IntArray, SetpointPath, SyncMode
 from swarmchoreo.planning import TransitionPlan, plan_transition
@@ -459,8 +459,8 @@ def plan_show(
     largest part of it that is proven (:func:`feasible_full_sync`; with sync ``primitives`` per
     primitive, :func:`~swarmchoreo.sync.compensate.feasible_compensation`), never refused for it. A
     command transition (sync ``primitives``) that cannot be planned within the envelope while its
-    desired transition can raises :class:`~swarmchoreo.CompensationError` (when the desired one fails
-    too, the show is unsafe anyway).
+    desired transition can lowers the fraction its neighbours keep (reported as bound by
+    ``transition``) until it can: with both at 0 it is the desired transition.
     """
     mode = SyncMode.parse(show.sync_mode)
     path = SetpointPath.parse(setpoints)
@@ -487,13 +487,18 @@ def plan_show(
     home = show.home_points()
     options = tuple(sorted(planner_options.items()))
     compensated: list[MotionPrimitive] | None = None
-    kept_of: list[tuple[float, tuple[str, ...]]] | None = None  # per primitive: fraction kept, what bound it
+    kept_of: list[_Kept] = []  # per primitive (sync primitives): fraction kept, what bound it
     responses = None if response is None else ResponseSet.of(response)
-    if mode is SyncMode.PRIMITIVES and responses is not None and not responses.drones:
-        # one response for all: compensate now, as much as the envelope lets each primitive keep
-        made = [feasible_compensation(mp, responses.fleet, limits=envelope) for mp in designed]
-        compensated = [c for c, _, _ in made]
-        kept_of = [(k, why) for _, k, why in made]
+    shared = mode is SyncMode.PRIMITIVES and responses is not None and not responses.drones
+    caps: dict[int, float] = {}  # primitive index: the largest fraction of its correction it may keep
+
+    def compensate_all(plans: dict[int, TransitionPlan]) -> tuple[list[MotionPrimitive], list[_Kept]]:
+        assert responses is not None
+        if shared:  # one response for all: as much as the envelope lets each primitive keep
+            made = [feasible_compensation(mp, responses.fleet, limits=envelope, **_capped(caps, i))
+                    for i, mp in enumerate(designed)]
+            return [c for c, _, _ in made], [(k, why) for _, k, why in made]
+        return _compensate_per_drone(designed, timeline, motions, plans, responses, show.n_drones, envelope, caps)
 
     # The sequence of motions to connect: home (static), primitives..., home (static).
     prims_iter = iter(range(len(designed)))
@@ -557,35 +562,39 @@ def plan_show(
         plans = [p for p, _ in planned]
         command_plans: list[TransitionPlan] = []
         if n_command:
-            if compensated is None:  # each drone's own response: who flies which point is known now
-                assert responses is not None
-                by_slot = dict(zip(plan_slots, plans, strict=True))
-                compensated, kept_of = _compensate_per_drone(designed, timeline, motions, by_slot, responses,
-                                                             show.n_drones, envelope)
-            done = compensated
-
-            def end(c: MotionPrimitive | int) -> MotionPrimitive:
-                return done[c] if isinstance(c, int) else c
-
-            # The command between compensated primitives keeps the desired motion's assignments.
-            cjobs = [
-                replace(job, mp1=end(c1), mp2=end(c2), limits=envelope, assignment=plan.assignment, margins=(used,))
-                for job, (c1, c2), (plan, used) in zip(jobs, command_ends, planned, strict=True)
-            ]
-            command_plans = [p for p, _ in _run_all(cjobs, executor, progress, offset=len(jobs), total=total)]
+            by_slot = dict(zip(plan_slots, plans, strict=True))
+            compensated, kept_of = compensate_all(by_slot)
+            redo = list(range(len(jobs)))
+            command_plans = list(plans)
+            # A command transition that cannot be planned within the envelope while its desired one is:
+            # its compensated neighbours keep the next smaller fraction of their correction, and the
+            # command transitions they touch are planned again. With both ends at 0 the command
+            # transition is the desired one, so this ends within len(KEPT_LEVELS) rounds.
+            while redo:
+                ends_of = [tuple(c if not isinstance(c, int) else (compensated[c], kept_of[c][0]) for c in pair)
+                           for pair in command_ends]
+                ask = [j for j in redo if any(isinstance(c, tuple) and c[1] > 0 for c in ends_of[j])]
+                for j in redo:
+                    command_plans[j] = plans[j]  # both ends uncorrected: the command is the desired motion
+                # The command between compensated primitives keeps the desired motion's assignments.
+                cjobs = [replace(jobs[j], mp1=_motion(ends_of[j][0]), mp2=_motion(ends_of[j][1]), limits=envelope,
+                                 assignment=plans[j].assignment, margins=(planned[j][1],)) for j in ask]
+                for j, (cp, _) in zip(ask, _run_all(cjobs, executor, progress, offset=len(jobs), total=total),
+                                      strict=True):
+                    command_plans[j] = cp
+                failed = [j for j in ask if not command_plans[j].success and plans[j].success]
+                lowered = {c for j in failed for c in command_ends[j] if isinstance(c, int) and kept_of[c][0] > 0}
+                for c in lowered:
+                    caps[c] = next(v for v in KEPT_LEVELS if v < kept_of[c][0])
+                if lowered:
+                    compensated, kept_of = compensate_all(by_slot)
+                redo = [j for j, ends_j in enumerate(command_ends) if any(c in lowered for c in ends_j)]
     finally:
         if own is not None:
             own.shutdown(cancel_futures=True)
     by_slot = dict(zip(plan_slots, plans, strict=True))
     margin_by_slot = {slot: used for slot, (_, used) in zip(plan_slots, planned, strict=True)}
     command_by_slot = dict(zip(plan_slots, command_plans, strict=False))
-    for slot, cp in command_by_slot.items():
-        if not cp.success and by_slot[slot].success:
-            # A command the drones cannot be given is a compensation problem, not an unsafe show.
-            raise CompensationError(
-                f"sync primitives: the command's {timeline[slot].name} ({timeline[slot].kind}) between the "
-                f"compensated primitives cannot be planned within the command envelope: {cp.report.reason}"
-            )
 
     # Compose drone identities: sigma[n] = index of drone n in the current primitive's points.
     n = show.n_drones
@@ -616,7 +625,7 @@ def plan_show(
         if seg.kind == "primitive":
             i = motions[k]
             command = compensated[i] if compensated is not None and mode is SyncMode.PRIMITIVES else None
-            kept, why = (1.0, ()) if command is None or kept_of is None else kept_of[i]
+            kept, why = (1.0, ()) if command is None or not kept_of else kept_of[i]
             segments.append(
                 PlannedSegment(seg.name, "primitive", seg.start, seg.end, designed[i], sigma.copy(), command=command,
                                kept=kept, kept_limits=why)
@@ -638,13 +647,27 @@ def plan_show(
     return desired
 
 
+_Kept = tuple[float, tuple[str, ...]]  # a primitive's fraction of its correction kept, and what bound it
+
+
+def _motion(end: MotionPrimitive | tuple[MotionPrimitive, float]) -> MotionPrimitive:
+    return end[0] if isinstance(end, tuple) else end
+
+
+def _capped(caps: Mapping[int, float], i: int) -> dict[str, Any]:
+    """:func:`~swarmchoreo.sync.compensate.feasible_compensation`'s cap for primitive ``i``: lowered
+    because a command transition next to it could not be planned within the envelope."""
+    return {"at_most": caps[i], "bound_by": ("transition",)} if i in caps else {}
+
+
 def _compensate_per_drone(
     designed: list[MotionPrimitive], timeline: Sequence[Any], motions: dict[int, int], plans: dict[int, TransitionPlan],
-    responses: ResponseSet, n_drones: int, envelope: Limits,
+    responses: ResponseSet, n_drones: int, envelope: Limits, caps: Mapping[int, float],
 ) -> tuple[list[MotionPrimitive], list[tuple[float, tuple[str, ...]]]]:
     """Each primitive compensated point by point through the response of the drone that flies the
     point (drone ``n`` is point ``n`` of the first primitive; each transition's assignment relabels),
-    as much as the envelope lets it keep (:func:`~swarmchoreo.sync.compensate.feasible_compensation`)."""
+    as much as the envelope lets it keep (:func:`~swarmchoreo.sync.compensate.feasible_compensation`),
+    and at most its fraction in ``caps``."""
     own = responses.in_drone_order(n_drones)
     sigma = np.arange(n_drones, dtype=np.intp)  # sigma[n]: the point drone n flies
     out: dict[int, tuple[MotionPrimitive, float, tuple[str, ...]]] = {}
@@ -652,7 +675,7 @@ def _compensate_per_drone(
         if seg.kind == "primitive":
             i = motions[k]
             flies = np.argsort(sigma)  # flies[p]: the drone at point p
-            out[i] = feasible_compensation(designed[i], [own[d] for d in flies], limits=envelope)
+            out[i] = feasible_compensation(designed[i], [own[d] for d in flies], limits=envelope, **_capped(caps, i))
         elif seg.kind != "takeoff" and k in plans:
             sigma = plans[k].assignment[sigma]
     done = [out[i] for i in range(len(designed))]

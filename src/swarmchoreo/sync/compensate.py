@@ -197,14 +197,17 @@ def feasible_compensation(
     *,
     limits: Limits,
     model: bool = False,
+    at_most: float = 1.0,
+    bound_by: tuple[str, ...] = (),
 ) -> tuple[MotionPrimitive, float, tuple[str, ...]]:
-    """:func:`compensate` keeping the largest fraction of :data:`KEPT_LEVELS` of the correction whose
-    primitive the certified engine proves within ``limits``: (command, fraction kept, the violation
-    kinds that bound it). Never raises for feasibility: at 0 the command is ``primitive`` itself (whose
-    own figures the show's proof judges)."""
+    """:func:`compensate` keeping the largest fraction of :data:`KEPT_LEVELS`, at most ``at_most``, of
+    the correction whose primitive the certified engine proves within ``limits``: (command, fraction
+    kept, the violation kinds that bound it, with ``bound_by`` when a caller capped it). Never raises
+    for feasibility: at 0 the command is ``primitive`` itself (whose own figures the show's proof
+    judges)."""
     full = compensate(primitive, response, model=model)
-    bound: set[str] = set()
-    for kept in KEPT_LEVELS:
+    bound: set[str] = set(bound_by)
+    for kept in (v for v in KEPT_LEVELS if v <= at_most):
         command = full if kept == 1.0 else blend_primitive(primitive, full, kept)
         if kept == 0.0:
             return command, kept, tuple(sorted(bound))
