@@ -4,6 +4,7 @@ tracking margin and the flown verification that decides whether a show is called
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 from concurrent.futures import ThreadPoolExecutor
 from importlib import resources
@@ -167,7 +168,8 @@ def test_sync_primitives_keeps_the_part_of_each_primitives_correction_that_fits(
     text = SHOW.replace("frequency: {hz: 0.6}", "frequency: {hz: 0.7}").replace("version: 1", "version: 1\nsync: "
                                                                                   "{mode: primitives}")
     show = loads_show(text, file="lift.yaml")
-    slow = default_response(setpoints="position")  # gain < 1 at 0.7 Hz: the correction amplifies the wave (the desired one needs 1.24 g, the vehicle has 1.25 g)
+    # gain < 1 at 0.7 Hz: the correction amplifies the wave (the desired one needs 1.24 g, the vehicle 1.25 g)
+    slow = default_response(setpoints="position")
     tight = show.limits.command_envelope(thrust_to_weight=1.3)
     choreo = sc.plan_show(show, executor=ThreadPoolExecutor(2), command_limits=tight, sync_response=slow,
                           setpoints="position")
@@ -214,7 +216,8 @@ def test_a_command_transition_that_cannot_be_planned_lowers_its_neighbours_corre
     assert bob.kept == 0.5 and "transition" in bob.kept_limits
     # tried first at what the envelope let the wave keep, then lowered a level at a time to 0.5
     levels = sorted({round(k, 6) for k in asked}, reverse=True)
-    assert levels[0] > 0.6 and levels[-1] == 0.5 and all(a - b == pytest.approx(0.25) for a, b in zip(levels, levels[1:]))
+    assert levels[0] > 0.6 and levels[-1] == 0.5
+    assert all(a - b == pytest.approx(0.25) for a, b in itertools.pairwise(levels))
     report = choreo.verify()
     assert report.proven, [v.message for v in (*report.violations, *report.command.violations)]
     assert any(g.segment == "bob" and "transition" in g.limits for g in report.command.given_up)
