@@ -213,14 +213,14 @@ def test_a_command_transition_that_cannot_be_planned_lowers_its_neighbours_corre
     choreo = sc.plan_show(show, executor=ThreadPoolExecutor(2), command_limits=envelope, sync_response=response,
                           setpoints="position")
     bob = next(s for s in choreo.segments if s.name == "bob")
-    assert bob.kept == 0.5 and "transition" in bob.kept_limits
+    assert bob.kept == 0.5 and "command transition" in bob.kept_limits
     # tried first at what the envelope let the wave keep, then lowered a level at a time to 0.5
     levels = sorted({round(k, 6) for k in asked}, reverse=True)
     assert levels[0] > 0.6 and levels[-1] == 0.5
     assert all(a - b == pytest.approx(0.25) for a, b in itertools.pairwise(levels))
     report = choreo.verify()
     assert report.proven, [v.message for v in (*report.violations, *report.command.violations)]
-    assert any(g.segment == "bob" and "transition" in g.limits for g in report.command.given_up)
+    assert any(g.segment == "bob" and "command transition" in g.limits for g in report.command.given_up)
 
 
 @pytest.mark.slow

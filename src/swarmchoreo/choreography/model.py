@@ -460,7 +460,7 @@ def plan_show(
     primitive, :func:`~swarmchoreo.sync.compensate.feasible_compensation`), never refused for it. A
     command transition (sync ``primitives``) that cannot be planned within the envelope while its
     desired transition can lowers the fraction its neighbours keep (reported as bound by
-    ``transition``) until it can: with both at 0 it is the desired transition.
+    ``command transition``) until it can: with both at 0 it is the desired transition.
     """
     mode = SyncMode.parse(show.sync_mode)
     path = SetpointPath.parse(setpoints)
@@ -657,7 +657,7 @@ def _motion(end: MotionPrimitive | tuple[MotionPrimitive, float]) -> MotionPrimi
 def _capped(caps: Mapping[int, float], i: int) -> dict[str, Any]:
     """:func:`~swarmchoreo.sync.compensate.feasible_compensation`'s cap for primitive ``i``: lowered
     because a command transition next to it could not be planned within the envelope."""
-    return {"at_most": caps[i], "bound_by": ("transition",)} if i in caps else {}
+    return {"at_most": caps[i], "bound_by": ("command transition",)} if i in caps else {}
 
 
 def _compensate_per_drone(
