@@ -1,8 +1,11 @@
-"""Crazyswarm2 export: round trip through an independent uav_trajectories reader, splitting of long
-shows, the flight script against a fake crazyflie_py, golden files, atomic writing."""
+"""Crazyswarm2 export: round trip through an independent uav_trajectories reader and through
+Crazyswarm2's own (``tests/third_party/crazyswarm2/uav_trajectory.py``, commit named there),
+splitting of long shows, the flight script against a fake crazyflie_py over a model of the firmware's
+planner, golden files, atomic writing."""
 
 from __future__ import annotations
 
+import importlib.util
 import itertools
 import json
 import math
@@ -20,6 +23,11 @@ from swarmchoreo.core.errors import ExportError, OutputExistsError
 from swarmchoreo.export import write_crazyswarm
 
 GOLDEN = Path(__file__).parents[1] / "data" / "golden" / "crazyswarm_line"
+_UPSTREAM = Path(__file__).parents[1] / "third_party" / "crazyswarm2" / "uav_trajectory.py"
+_spec = importlib.util.spec_from_file_location("upstream_uav_trajectory", _UPSTREAM)
+assert _spec is not None and _spec.loader is not None
+upstream = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(upstream)
 HEADER = ["duration"] + [f"{axis}^{j}" for axis in ("x", "y", "z", "yaw") for j in range(8)]
 
 
@@ -27,7 +35,8 @@ HEADER = ["duration"] + [f"{axis}^{j}" for axis in ("x", "y", "z", "yaw") for j 
 
 
 class CsvTrajectory:
-    """A uav_trajectories CSV: ``durations`` (P,), ``coeffs`` (P, 4, 8) lowest power first."""
+    """A uav_trajectories CSV: ``durations`` (P,), ``coeffs`` (P, 4, 8) lowest power first. Every file
+    is also loaded by upstream ``Trajectory.loadcsv``, which must read the same pieces."""
 
     def __init__(self, path: Path) -> None:
         lines = path.read_text().splitlines()
@@ -36,6 +45,12 @@ class CsvTrajectory:
         assert rows.shape[1] == 33
         self.durations = rows[:, 0]
         self.coeffs = rows[:, 1:].reshape(-1, 4, 8)
+        theirs = upstream.Trajectory()
+        theirs.loadcsv(str(path))  # a one-row file fails here, as it does in fly.py on Crazyswarm2
+        np.testing.assert_array_equal([p.duration for p in theirs.polynomials], self.durations)
+        np.testing.assert_array_equal([[p.px.p, p.py.p, p.pz.p, p.pyaw.p] for p in theirs.polynomials], self.coeffs)
+        assert theirs.duration == pytest.approx(self.duration, abs=1e-12)
+        self.upstream = theirs
 
     @property
     def duration(self) -> float:
@@ -65,11 +80,16 @@ class CsvTrajectory:
 
 
 def load_export(out: Path):
-    """(manifest, {name: [CsvTrajectory per part]}); each part's file begins with its hold piece."""
+    """(manifest, {name: [CsvTrajectory per part]}); every CSV, the home holds too, read by both readers."""
     manifest = json.loads((out / "manifest.json").read_text())
     trajs = {}
     for drone in manifest["drones"]:
         trajs[drone["name"]] = [CsvTrajectory(out / f) for f in drone["files"]]
+        hold = CsvTrajectory(out / drone["home_hold_file"])
+        assert len(hold.durations) == manifest["memory"]["home_hold"]["pieces"] == 2
+        assert np.all(hold.coeffs[:, :, 1:] == 0.0) and np.all(hold.coeffs[:, 3] == 0.0)
+        np.testing.assert_array_equal(hold.coeffs[:, :3, 0], np.broadcast_to(trajs[drone["name"]][0].coeffs[0, :3, 0],
+                                                                              (2, 3)))
     return manifest, trajs
 
 
@@ -83,7 +103,7 @@ def evaluate_export(manifest, trajs, t: np.ndarray, derivative: int = 0) -> np.n
         for k, part in enumerate(parts):
             sel = which == k
             if sel.any():
-                out[sel, d] = trajs[name][k].eval(t[sel] - part["start"] + part["hold_s"], derivative)
+                out[sel, d] = trajs[name][k].eval(t[sel] - part["start"], derivative)
     return out
 
 
@@ -111,16 +131,12 @@ def test_roundtrip_wave_within_1mm_and_continuous(fakes, wave_export):
     assert manifest["max_error_m"] == pytest.approx(result.max_error)
     for name, parts in trajs.items():
         for traj in parts:
-            assert len(traj.durations) <= 30  # the last piece of memory holds the start position
+            assert 2 <= len(traj.durations) <= 29  # the last two pieces of memory hold the start position
             assert np.all(traj.durations > 0)
-            # the leading hold is constant at the plan's first position of the part
-            assert np.all(traj.coeffs[0, :, 1:] == 0.0) and traj.durations[0] == manifest["parts"][0]["hold_s"]
-            np.testing.assert_array_equal(traj.coeffs[0, :3, 0], traj.coeffs[1, :3, 0])
             scale = [1.0, 1.0, 10.0, 100.0]
             for k in range(4):  # position, velocity, acceleration, jerk
-                assert traj.joint_jumps(k)[1:].max(initial=0.0) <= 1e-7 * scale[k], (name, k)
-            assert traj.joint_jumps(0)[0].max() == 0.0  # the hold ends where the plan starts
-    total = sum(traj.duration - manifest["parts"][0]["hold_s"] for traj in trajs["cf07"])
+                assert traj.joint_jumps(k).max(initial=0.0) <= 1e-7 * scale[k], (name, k)
+    total = sum(traj.duration for traj in trajs["cf07"])
     assert total == pytest.approx(choreo.end - choreo.start, abs=1e-9)
     assert manifest["max_error_after_rounding_m"] <= 1e-3
 
@@ -133,7 +149,7 @@ def test_single_precision_evaluation_stays_within_1mm(fakes, wave_export):
     ref = choreo.evaluate(t)
     for d, name in enumerate(trajs):
         traj = trajs[name][0]
-        local = t - choreo.start + traj.durations[0]  # file time: the leading hold comes first
+        local = t - choreo.start
         dur = traj.durations.astype(np.float32)
         ends = np.cumsum(traj.durations)
         idx = np.minimum(np.searchsorted(ends, local, side="right"), len(ends) - 1)
@@ -153,8 +169,7 @@ def test_manifest_reports_pieces_and_errors(fakes, wave_export):
     assert manifest["unverified"] is False
     assert not (out / "UNVERIFIED").exists()
     for entry, drone in zip(manifest["drones"], result.drones, strict=True):
-        # plan pieces: every file's first piece is its hold
-        assert entry["pieces"] == sum(len(tr.durations) - 1 for tr in trajs[entry["name"]]) == drone.pieces
+        assert entry["pieces"] == sum(len(tr.durations) for tr in trajs[entry["name"]]) == drone.pieces
         assert 0.0 <= entry["max_error_m"] <= 1e-3
         assert 0.0 <= entry["max_error_float32_m"] <= 1e-3
     # Moving drones need more pieces than the drones on the wave's fixed edge.
@@ -238,7 +253,7 @@ def test_the_launch_reader_rejects_the_old_motion_capture_key(fakes, wave_export
 def test_segment_boundaries_are_piece_breaks(fakes, wave_export):
     choreo, out, _ = wave_export
     _manifest, trajs = load_export(out)
-    breaks = np.concatenate([[0.0], np.cumsum(trajs["cf07"][0].durations[1:])])
+    breaks = np.concatenate([[0.0], np.cumsum(trajs["cf07"][0].durations)])
     for seg in choreo.segments:
         assert np.min(np.abs(breaks - seg.start)) < 1e-9
 
@@ -267,8 +282,8 @@ def test_long_show_is_split_into_uploads_that_fit(fakes, long_export):
         assert len(files) == len(parts)
         for k, traj in enumerate(files):
             n = len(traj.durations)
-            assert parts[k]["piece_offset"] + n <= 30, (name, k)  # piece 30 holds the start position
-            assert traj.duration == pytest.approx(parts[k]["end"] - parts[k]["start"] + parts[k]["hold_s"], abs=1e-9)
+            assert 2 <= n and parts[k]["piece_offset"] + n <= 29, (name, k)  # pieces 29, 30 hold the start position
+            assert traj.duration == pytest.approx(parts[k]["end"] - parts[k]["start"], abs=1e-9)
         for k in range(len(parts) - 1):
             lo = (parts[k]["piece_offset"], parts[k]["piece_offset"] + len(files[k].durations))
             hi = (parts[k + 1]["piece_offset"], parts[k + 1]["piece_offset"] + len(files[k + 1].durations))
@@ -277,16 +292,12 @@ def test_long_show_is_split_into_uploads_that_fit(fakes, long_export):
     t = np.linspace(choreo.start, choreo.end, 90001)
     got = evaluate_export(manifest, trajs, t)
     assert np.linalg.norm(got - choreo.evaluate(t), axis=-1).max() <= 1e-3
-    # continuity across the part boundaries: end of part k, the hold of part k + 1, its first piece
+    # continuity across the part boundaries (derivatives 0..3): part k + 1 continues part k's motion
     for k in range(len(parts) - 1):
         for name, files in trajs.items():
-            left = files[k].eval(np.array([files[k].duration]))
-            hold = files[k + 1].eval(np.array([0.0]))
-            np.testing.assert_array_equal(files[k + 1].coeffs[0, :3, 0], files[k + 1].coeffs[1, :3, 0])
-            assert np.abs(left - hold).max() <= 1e-7, (name, k)
-            for der in range(1, 3):
+            for der in range(4):
                 left = files[k].eval(np.array([files[k].duration]), der)
-                right = files[k + 1].eval(np.array([parts[k + 1]["hold_s"]]), der)
+                right = files[k + 1].eval(np.array([0.0]), der)
                 assert np.abs(left - right).max() <= 1e-7 * 10**der, (name, k, der)
 
 
@@ -394,25 +405,27 @@ class FirmwareDrone:
 
 
 def _fake_crazyswarm(clock, events, positions, *, backend="cpp", upload_seconds=0.01, num_repeats=15,
-                     latencies=(0.0,)):
-    """crazyflie_py's Crazyswarm over the firmware model, with each backend's start semantics:
-    cpp broadcasts always start relative (crazyflie_cpp ``CrazyflieBroadcaster::startTrajectory``
-    has no relative argument) and repeat ``num_repeats`` times 1.5 ms apart (crazyflie_server.cpp
-    ``start_trajectory`` for ``all``); cflib's broadcast is one unicast per link, 2 ms apart, with
-    relative passed on (crazyflie_server_py ``_start_trajectory_callback``); sim passes relative on to
-    every drone at once; every backend's unicast service passes relative on. The cflib backend
-    writes every upload at the start of memory and defines it at ``piece_offset`` bytes
-    (crazyflie_server_py ``_upload_trajectory_callback``). Poses: cpp and cflib
-    publish /cfXX/pose (firmware pose logging is on in the export's crazyflies.yaml); sim none,
-    and then ``get_position()`` is crazyflie_py's initial [0, 0, 0]. Broadcast k reaches the drones
-    ``latencies[k % len(latencies)]`` s after it is sent."""
+                     repeat_period=0.0011, latencies=(0.0,)):
+    """crazyflie_py's Crazyswarm over the firmware model, with each backend's start semantics: cpp broadcasts
+    always start relative (crazyflie_cpp ``CrazyflieBroadcaster::startTrajectory`` has no relative argument) and
+    repeat ``num_repeats`` times ``repeat_period`` apart (crazyflie_server.cpp ``start_trajectory`` for ``all``:
+    1 ms of sleep and the send); cflib's broadcast is one unicast per link, 2 ms apart, with relative passed on
+    (crazyflie_server_py ``_start_trajectory_callback``); sim passes relative on to every drone at once; every
+    backend's unicast service passes relative on. The cflib backend writes every upload at the start of memory
+    and defines it at ``piece_offset`` bytes (crazyflie_server_py ``_upload_trajectory_callback``). Poses: cpp
+    and cflib publish /cfXX/pose (firmware pose logging is on in the export's crazyflies.yaml); sim none, and
+    then ``get_position()`` is crazyflie_py's initial [0, 0, 0]. Broadcast k reaches the drones ``latencies[k %
+    len(latencies)]`` s after it is sent."""
     drones = {n: FirmwareDrone(n, p) for n, p in positions.items()}
 
-    class Trajectory:
-        def loadcsv(self, path):
-            self.csv = CsvTrajectory(Path(path))
-            self.polynomials = list(range(len(self.csv.durations)))
-            self.duration = self.csv.duration
+    class Trajectory(upstream.Trajectory):
+        """Crazyswarm2's own reader; the firmware model is given what it parsed."""
+
+        def loadcsv(self, filename):
+            super().loadcsv(filename)
+            self.csv = types.SimpleNamespace(
+                durations=np.array([p.duration for p in self.polynomials]),
+                coeffs=np.array([[p.px.p, p.py.p, p.pz.p, p.pyaw.p] for p in self.polynomials]))
 
     class FakeCf:
         def __init__(self, name):
@@ -453,7 +466,7 @@ def _fake_crazyswarm(clock, events, positions, *, backend="cpp", upload_seconds=
             if backend == "cpp":
                 for j in range(num_repeats):
                     for d in drones.values():
-                        d.start(trajectoryId, True, arrival + 0.0015 * j)
+                        d.start(trajectoryId, True, arrival + repeat_period * j)
             elif backend == "cflib":
                 for i, d in enumerate(drones.values()):
                     d.start(trajectoryId, relative, arrival + 0.002 * i)
@@ -474,13 +487,15 @@ def _fake_crazyswarm(clock, events, positions, *, backend="cpp", upload_seconds=
     return Crazyswarm, Trajectory, drones
 
 
-def _run_fly(out: Path, monkeypatch, argv=(), positions=None, upload_seconds=0.01, backend="cpp", latencies=(0.0,)):
+def _run_fly(out: Path, monkeypatch, argv=(), positions=None, upload_seconds=0.01, backend="cpp", latencies=(0.0,),
+             repeat_period=0.0011):
     clock = _Clock()
     events: list[tuple] = []
     cfg = yaml.safe_load((out / "crazyflies.yaml").read_text())
     positions = positions or {n: r["initial_position"] for n, r in cfg["robots"].items()}
     crazyswarm, trajectory, drones = _fake_crazyswarm(clock, events, positions, backend=backend,
-                                                      upload_seconds=upload_seconds, latencies=latencies)
+                                                      upload_seconds=upload_seconds, latencies=latencies,
+                                                      repeat_period=repeat_period)
     pkg = types.ModuleType("crazyflie_py")
     pkg.Crazyswarm = crazyswarm
     sub = types.ModuleType("crazyflie_py.uav_trajectory")
@@ -494,56 +509,67 @@ def _run_fly(out: Path, monkeypatch, argv=(), positions=None, upload_seconds=0.0
     return rc, events
 
 
-def _check_flight(manifest, events, drones, choreo, tol=1e-3, host_timing=True):
-    """The commanded positions every drone flew, through the firmware model, are the plan's at one
-    common plan time per instant (within ``tol``), whatever the backend's relative handling: the home
-    hold at the start position, each part after its hold, and the pause at every boundary."""
+def _stated_tolerance(manifest, backend, timing_ms=None):
+    """What the manifest says a drone may be off the plan on ``backend`` of the fake: the fit's 1 mm,
+    plus the stated error per ms of timing error times the backend's timing error (``timing_ms``, by
+    default the fake's: cpp's last repeat lands 14 x 0.1 ms late, cflib's links start 2 ms apart,
+    sim on time), plus on cpp the first start's shift (the repeats from the hold: 0 from rest)."""
+    scheme = manifest["start_scheme"]
+    if timing_ms is None:
+        timing_ms = {"cpp": 14 * 0.1, "cflib": 2.0 * (len(manifest["drones"]) - 1), "sim": 0.0}[backend]
+    first = scheme["first_start_shift_m"] * 1.1 if backend == "cpp" else 0.0
+    return 1e-3 + scheme["jump_per_ms_of_timing_error_m"] * timing_ms + first
+
+
+def _check_flight(manifest, events, drones, choreo, tol=1e-3, backend="cpp"):
+    """What every drone is commanded through the firmware model, at every wall time, is the plan at
+    show time = wall time since the first part's start (the landing of its last repeat), within
+    ``tol``: the home hold at the start position first (cpp, sim), then the parts handed over in
+    flight (no hold, no pause). Every start is sent on that one clock (no drift), and the land
+    command at ``land_at`` by it. Returns the worst error (m)."""
     parts = manifest["parts"]
+    lead = manifest["start_scheme"]["start_lead_s"] if backend == "cpp" else 0.0  # cpp: the repeats' span
     starts = [e for e in events if e[0] == "start"]
     land_at = manifest["landing"]["land_at"]
     landing_part = next(k for k, p in enumerate(parts) if land_at <= p["end"] or k == len(parts) - 1)
     # parts are started in order up to the one in which the land command takes over, none after it
     assert [e[2] for e in starts] == [p["trajectory_id"] for p in parts[: landing_part + 1]]
-    assert all(e[3] is True for e in starts)  # every broadcast is relative: what the C++ backend does anyway
+    # relative from the exact hold (cflib: no hold, absolute), relative at every handover
+    assert [e[3] for e in starts] == [backend != "cflib"] + [True] * (len(starts) - 1)
     unicast = [e for e in events if e[0] == "unicast-start"]
-    assert sorted(e[2] for e in unicast) == sorted(d["name"] for d in manifest["drones"])
-    assert all(e[3] == manifest["memory"]["home_hold"]["trajectory_id"] and e[4] is False for e in unicast)
-    assert max(e[1] for e in unicast) < starts[0][1]
+    if backend == "cflib":
+        assert unicast == []
+    else:
+        assert sorted(e[2] for e in unicast) == sorted(d["name"] for d in manifest["drones"])
+        assert all(e[3] == manifest["memory"]["home_hold"]["trajectory_id"] and e[4] is False for e in unicast)
+        assert max(e[1] for e in unicast) < starts[0][1]
+    t0 = starts[0][1] + lead
+    show0 = parts[0]["start"]
+    # one clock: each start is sent lead before its part's show time, the land at land_at
+    for e, part in zip(starts, parts, strict=False):
+        assert e[1] == pytest.approx(t0 - lead + part["start"] - show0, abs=1e-9)
+    lands = [e for e in events if e[0] == "land"]
+    assert lands and lands[0][1] == pytest.approx(t0 + land_at - show0, abs=1e-9)
+    assert events[-1][0] == "land"
     home = choreo.evaluate(np.array([choreo.start]))[0]
-    by_id = {}
-    for p in parts:
-        by_id.setdefault(p["trajectory_id"], []).append(p)
+    worst = 0.0
     for d, entry in enumerate(manifest["drones"]):
         drone = drones[entry["name"]]
         records = drone.flown
-        assert records[0][0] == manifest["memory"]["home_hold"]["trajectory_id"]
-        np.testing.assert_allclose(records[0][3], np.broadcast_to(home[d], records[0][3].shape), rtol=0, atol=1e-12)
-        k = -1
-        prev = None
-        for tid, t_begin, times, pos in records[1:]:
-            if tid != prev:
-                k += 1
-                prev = tid
-            part = parts[k]
-            assert tid == part["trajectory_id"]
-            tau = np.clip(part["start"] + (times - t_begin - part["hold_s"]), part["start"], part["end"])
-            want = choreo.sample(tau, np.full(tau.size, d))
-            err = np.linalg.norm(pos - want, axis=1).max()
-            assert err <= tol, (entry["name"], k, err)
-        assert k == landing_part
+        if backend != "cflib":
+            assert records[0][0] == manifest["memory"]["home_hold"]["trajectory_id"]
+            np.testing.assert_allclose(records[0][3], np.broadcast_to(home[d], records[0][3].shape), rtol=0,
+                                       atol=1e-12)
+            records = records[1:]
+        assert [r[0] for r in records][-1] == parts[landing_part]["trajectory_id"]
+        for _tid, _t_begin, times, pos in records:
+            tau = np.clip(show0 + (times - t0), choreo.start, choreo.end)
+            err = float(np.linalg.norm(pos - choreo.sample(tau, np.full(tau.size, d)), axis=1).max())
+            worst = max(worst, err)
+            assert err <= tol, (entry["name"], err, tol)
         assert drone.landed_at is not None
         assert drone.landed_at[1] == pytest.approx(manifest["landing"]["heights_m"][d], abs=1e-4)
-    if not host_timing:
-        return
-    # every next start reaches the drones after the current part ended on them (never early)
-    for j in range(1, len(starts)):
-        last_copy = starts[j - 1][1] + (0.0015 * 14)
-        assert starts[j][1] >= last_copy + parts[j - 1]["hold_s"] + parts[j - 1]["duration"] - 1e-9
-    lands = [e for e in events if e[0] == "land"]
-    assert len(lands) >= 1
-    expected = starts[-1][1] + parts[landing_part]["hold_s"] + land_at - parts[landing_part]["start"]
-    assert lands[0][1] == pytest.approx(expected, abs=1e-6)
-    assert events[-1][0] == "land"
+    return worst
 
 
 @pytest.mark.parametrize("backend", ["cpp", "cflib", "sim"])
@@ -553,7 +579,8 @@ def test_fly_script_flies_the_plan_on_every_backend(fakes, wave_export, monkeypa
     rc, events = _run_fly(out, monkeypatch, backend=backend)
     assert rc == 0
     assert len(manifest["parts"]) == 1
-    _check_flight(manifest, events, _run_fly.drones, choreo)  # type: ignore[attr-defined]
+    _check_flight(manifest, events, _run_fly.drones, choreo, tol=_stated_tolerance(manifest, backend),  # type: ignore[attr-defined]
+                  backend=backend)
 
 
 def test_a_drone_standing_off_its_pad_flies_the_plan_not_an_offset_copy(fakes, wave_export, monkeypatch):
@@ -565,7 +592,7 @@ def test_a_drone_standing_off_its_pad_flies_the_plan_not_an_offset_copy(fakes, w
     manifest = json.loads((out / "manifest.json").read_text())
     rc, events = _run_fly(out, monkeypatch, positions=positions, backend="cpp")
     assert rc == 0
-    _check_flight(manifest, events, _run_fly.drones, choreo)  # type: ignore[attr-defined]
+    _check_flight(manifest, events, _run_fly.drones, choreo, tol=_stated_tolerance(manifest, "cpp"))  # type: ignore[attr-defined]
 
 
 def test_the_firmware_model_shifts_a_relative_start(fakes, wave_export):
@@ -592,7 +619,8 @@ def test_fly_script_flies_a_split_show(fakes, long_export, monkeypatch, backend)
     rc, events = _run_fly(out, monkeypatch, backend=backend)
     assert rc == 0
     # (an upload over the part in flight would change what the firmware model flies: caught here)
-    _check_flight(manifest, events, _run_fly.drones, choreo)  # type: ignore[attr-defined]
+    _check_flight(manifest, events, _run_fly.drones, choreo, tol=_stated_tolerance(manifest, backend),  # type: ignore[attr-defined]
+                  backend=backend)
 
 
 def test_cflib_refuses_a_split_show_and_flies_one_upload_at_offset_0(fakes, long_export, wave_export,
@@ -605,20 +633,41 @@ def test_cflib_refuses_a_split_show_and_flies_one_upload_at_offset_0(fakes, long
     manifest = json.loads((out / "manifest.json").read_text())
     rc, events = _run_fly(out, monkeypatch, backend="cflib")
     assert rc == 0 and all(e[4] == 0 for e in events if e[0] == "upload")
-    # cflib's broadcast starts one drone after the other, 2 ms apart: a time offset bounded by speed x skew
-    skew = 0.002 * (len(manifest["drones"]) - 1)
-    speed = np.linalg.norm(choreo.evaluate(np.linspace(choreo.start, choreo.end, 2001), 1), axis=-1).max()
-    _check_flight(manifest, events, _run_fly.drones, choreo, tol=1e-3 + speed * skew)  # type: ignore[attr-defined]
+    # cflib's broadcast starts one drone after the other, 2 ms apart: bounded by the stated error per ms
+    _check_flight(manifest, events, _run_fly.drones, choreo, tol=_stated_tolerance(manifest, "cflib"),  # type: ignore[attr-defined]
+                  backend="cflib")
 
 
-def test_starts_50ms_early_or_late_keep_the_plan(fakes, long_export, monkeypatch):
-    """Item 4: a broadcast that reaches the drones 50 ms late makes the next one 50 ms early
-    relative to the drones' part end; both keep every drone on the plan (a pause, no offset)."""
+@pytest.mark.parametrize("backend", ["cpp", "sim"])
+@pytest.mark.parametrize("late", [-0.005, 0.005])
+def test_starts_5ms_early_or_late_stay_within_the_stated_jump(fakes, long_export, monkeypatch, backend, late):
+    """Every broadcast reaches the drones 5 ms early or late: every drone stays within the stated
+    error per ms of timing error times 5 ms (plus the fit's 1 mm) of the plan at wall time, with no
+    pause and no drift (the land command comes at land_at by the show clock)."""
     choreo, out, _ = long_export
     manifest = json.loads((out / "manifest.json").read_text())
-    rc, events = _run_fly(out, monkeypatch, backend="cpp", latencies=(0.05, 0.0))
+    assert len(manifest["parts"]) >= 5
+    rc, events = _run_fly(out, monkeypatch, backend=backend, latencies=(late,))
     assert rc == 0
-    _check_flight(manifest, events, _run_fly.drones, choreo, host_timing=False)  # type: ignore[attr-defined]
+    timing_ms = abs(late) * 1e3 + (14 * 0.1 if backend == "cpp" else 0.0)
+    tol = _stated_tolerance(manifest, backend, timing_ms)
+    scheme = manifest["start_scheme"]
+    assert scheme["pauses"] == 0 and scheme["drift_s"] == 0.0
+    assert scheme["error_at_timing_error_m"] == pytest.approx(scheme["jump_per_ms_of_timing_error_m"] * 5)
+    worst = _check_flight(manifest, events, _run_fly.drones, choreo, tol=tol, backend=backend)  # type: ignore[attr-defined]
+    assert worst > 1e-3  # the timing error shows (the check would catch a larger one)
+
+
+def test_a_stop_at_each_boundary_is_caught(fakes, long_export, monkeypatch):
+    """A consumer that holds 0.15 s at every boundary (the previous scheme) is off the plan by far more
+    than the stated tolerance: the check does not pass it."""
+    choreo, out, _ = long_export
+    manifest = json.loads((out / "manifest.json").read_text())
+    rc, events = _run_fly(out, monkeypatch, backend="sim", latencies=(0.15,))
+    assert rc == 0
+    with pytest.raises(AssertionError):
+        _check_flight(manifest, events, _run_fly.drones, choreo, tol=_stated_tolerance(manifest, "sim", 5.0),  # type: ignore[attr-defined]
+                      backend="sim")
 
 
 def test_fly_script_lands_when_uploads_are_too_slow(fakes, long_export, monkeypatch):
@@ -668,7 +717,7 @@ def test_fly_script_dry_run_prints_the_service_calls(fakes, long_export):
     names = [d["name"] for d in manifest["drones"]]
     home = manifest["memory"]["home_hold"]
     assert calls[:n] == [f"{nm}/upload_trajectory(trajectory_id={home['trajectory_id']}, piece_offset="
-                         f"{home['piece_offset']}, pieces=1)  # {nm}_home.csv" for nm in names]
+                         f"{home['piece_offset']}, pieces=2)  # {nm}_home.csv" for nm in names]
     unicast = [c for c in calls if "/start_trajectory" in c and not c.startswith("all/")]
     assert unicast == [f"{nm}/start_trajectory(trajectory_id={home['trajectory_id']}, timescale=1.0, "
                        "reversed=False, relative=False, group_mask=0)" for nm in names]
@@ -699,13 +748,17 @@ def test_part_boundaries_fall_where_the_swarm_is_slow(fakes, long_export):
     assert scheme["worst_boundary_speed_m_s"] == pytest.approx(
         max(p["start_speed_m_s"] for p in manifest["parts"][1:]))
     assert result.worst_boundary_speed == scheme["worst_boundary_speed_m_s"]
-    assert scheme["first_start_shift_m"] == 0.0 and scheme["max_boundary_shift_m"] < 1e-5
-    # what a start skew costs: the fastest drone's speed in each part, per millisecond of skew
+    assert scheme["max_boundary_shift_m"] < 1e-5
+    # what a start error costs: each drone's largest change of velocity since its part's start
     for part in manifest["parts"]:
         tt = np.linspace(part["start"], part["end"], 2001)
-        v = np.linalg.norm(choreo.evaluate(tt, derivative=1), axis=-1).max()
-        assert part["max_speed_m_s"] == pytest.approx(v, rel=1e-3)
-        assert part["error_per_ms_of_start_skew_m"] == pytest.approx(part["max_speed_m_s"] * 1e-3)
+        v = choreo.evaluate(tt, derivative=1)
+        assert part["max_speed_m_s"] == pytest.approx(np.linalg.norm(v, axis=-1).max(), rel=1e-3)
+        change = np.linalg.norm(v - v[0], axis=-1).max()
+        assert part["velocity_change_m_s"] == pytest.approx(change, rel=1e-3)
+        assert part["error_per_ms_of_start_error_m"] == pytest.approx(part["velocity_change_m_s"] * 1e-3)
+    assert scheme["jump_per_ms_of_timing_error_m"] == pytest.approx(
+        max(p["velocity_change_m_s"] for p in manifest["parts"]) * 1e-3)
 
 
 # -- unverified exports, golden files, overwrite and atomicity -----------------------------------------
@@ -732,20 +785,40 @@ def test_golden_line_case(fakes, tmp_path):
         assert got_lines[0] == want_lines[0]
         got = np.array([[float(v) for v in line.split(",")] for line in got_lines[1:]])
         want = np.array([[float(v) for v in line.split(",")] for line in want_lines[1:]])
-        # the leading hold: 50 ms at the first piece's start, nothing else; then the golden pieces
-        hold = np.zeros(33)
-        hold[0] = 0.05
-        hold[[1, 9, 17]] = want[0, [1, 9, 17]]
-        np.testing.assert_array_equal(got[0], hold)
-        np.testing.assert_allclose(got[1:], want, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)  # the pieces, no leading hold
+        # the home hold: two constant pieces of 0.5 s at the first piece's start, nothing else
         home = (out / f"{name}_home.csv").read_text().splitlines()
-        assert home[0] == want_lines[0] and len(home) == 2
-        assert [float(v) for v in home[1].split(",")][1:] == list(got[0, 1:])
+        assert home[0] == want_lines[0] and len(home) == 3
+        hold = np.zeros(33)
+        hold[0] = 0.5
+        hold[[1, 9, 17]] = want[0, [1, 9, 17]]
+        for row in home[1:]:
+            np.testing.assert_array_equal([float(v) for v in row.split(",")], hold)
     got_cfg = yaml.safe_load((out / "crazyflies.yaml").read_text())
     want_cfg = yaml.safe_load((GOLDEN / "crazyflies.yaml").read_text())
     assert got_cfg["fileversion"] == want_cfg["fileversion"]
     assert got_cfg["robots"] == want_cfg["robots"]
     assert result.max_error < 1e-12
+
+
+def test_a_part_of_one_piece_is_written_as_its_two_halves(fakes, tmp_path):
+    """Upstream loadcsv reads a one-row file as a 1-D array and fails: every file has two rows, and
+    the halves are the same polynomial."""
+    coeffs = np.zeros((1, 4, 3))
+    coeffs[0, 0] = (0.0, 0.0, 1.0)
+    coeffs[0, 1] = (0.5, 0.2, 0.0)
+    coeffs[0, 3] = (0.0, 0.0, 0.1)
+    choreo = fakes.PolyChoreo(coeffs, (fakes.Segment("a", "primitive", 0.0, 1.0),), name="one")
+    out = tmp_path / "one"
+    write_crazyswarm(choreo, out)
+    traj = CsvTrajectory(out / "cf01.csv")  # upstream's reader too
+    assert len(traj.durations) == 2 and traj.durations.tolist() == [0.5, 0.5]
+    t = np.linspace(0.0, 1.0, 101)
+    want = choreo.evaluate(t)[:, 0]
+    got = np.array([traj.upstream.eval(float(v)).pos for v in t])
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    for der in range(4):
+        assert traj.joint_jumps(der).max() <= 1e-12
 
 
 def test_unverified_export_is_marked_and_script_refuses(fakes, tmp_path, monkeypatch):

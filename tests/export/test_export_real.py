@@ -9,7 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from test_export_crazyswarm import _check_flight, _run_fly, evaluate_export, launch_rigid_bodies, load_export
+from test_export_crazyswarm import (
+    _check_flight,
+    _run_fly,
+    _stated_tolerance,
+    evaluate_export,
+    launch_rigid_bodies,
+    load_export,
+)
 from test_export_skyc import check_roundtrip
 
 import swarmchoreo as sc
@@ -29,7 +36,7 @@ def test_exports_of_the_planned_paper_show(tmp_path, monkeypatch):
     manifest, trajs = load_export(tmp_path / "cs")
     err = np.linalg.norm(evaluate_export(manifest, trajs, t) - ref, axis=-1)
     assert err.max() <= 1e-3 and manifest["max_error_after_rounding_m"] <= 1e-3
-    assert all(len(tr.durations) + p["piece_offset"] <= 30
+    assert all(len(tr.durations) + p["piece_offset"] <= 29
                for files in trajs.values() for tr, p in zip(files, manifest["parts"], strict=True))
     # the manifest states the fastest drone's planned speed at the worst part boundary truthfully
     starts = np.array([p.start for p in cs.parts[1:]])
@@ -43,7 +50,8 @@ def test_exports_of_the_planned_paper_show(tmp_path, monkeypatch):
     for backend in ("cpp", "sim"):
         rc, events = _run_fly(tmp_path / "cs", monkeypatch, backend=backend)
         assert rc == 0
-        _check_flight(manifest, events, _run_fly.drones, command)  # type: ignore[attr-defined]
+        _check_flight(manifest, events, _run_fly.drones, command, tol=_stated_tolerance(manifest, backend),  # type: ignore[attr-defined]
+                      backend=backend)
     assert manifest["compensated_for_setpoints"] == str(getattr(command, "setpoints", "position"))
 
     sk = write_skyc(command, tmp_path / "show.skyc")

@@ -143,26 +143,28 @@ The sequence of service calls (every start of every backend flies the plan in ab
  1. position check (cpp, cflib): wait until every /cfXX/pose has arrived (published by the firmware
     pose log that crazyflies.yaml enables), refuse if a drone stands more than MAX_START_OFFSET from
     its start. The sim backend publishes no pose; its drones start at crazyflies.yaml's positions.
- 2. cfXX/upload_trajectory: the hold at the start position (trajectory HOME_HOLD_ID, last piece of
-    memory) and the first one or two parts, per drone.
+ 2. cfXX/upload_trajectory: the hold at the start position (trajectory HOME_HOLD_ID, last two
+    pieces of memory) and the first one or two parts, per drone.
  3. cfXX/start_trajectory(HOME_HOLD_ID, relative=False), per drone (unicast honours relative on all
     backends): every planner's last setpoint becomes exactly its trajectory's start. (cflib writes
-    every upload at the start of memory, so there every piece offset is 0, the hold starts before
-    part 0 is written over it, which leaves it holding the same point, and a show of several
-    uploads is refused.)
+    every upload at the start of memory, over whatever is there, so it gets no hold: its part 0 is
+    started with relative=False, which the cflib backend passes on, and a show of several uploads
+    is refused.)
  4. all/start_trajectory(part 0, relative=True), one broadcast: the C++ backend always starts a
-    broadcast relative and repeats it; the relative shift is exactly zero (the planner holds the
-    start) and every repeat restarts the part's leading hold.
+    broadcast relative and repeats it (crazyflies.yaml: all.broadcasts); the relative shift is
+    exactly zero (the planner holds the start). Show time is wall time since this start.
  5. for each next part: upload it while the current part flies (cfXX/upload_trajectory, other
-    memory region), then all/start_trajectory(next part, relative=True) START_MARGIN after the
-    current part ends: never early, so the planner holds the finished part's end, which is the next
-    part's start; every boundary adds a common pause of START_MARGIN + the part's hold.
+    memory region), then all/start_trajectory(next part, relative=True) at its show time by that
+    one clock (never a sum of sleeps; on cpp START_LEAD before it, so the last repeat lands on the
+    boundary): the
+    next part continues the motion in flight (no hold, no pause, no drift), and each repeat's
+    relative start takes the drone on from where its setpoint is.
  6. all/land (or cfXX/land if the heights differ) to LAND_CLEARANCE above each drone's final
     height, when the planned descent reaches that height; the motors stop when it is done.
 If an upload is not done UPLOAD_MARGIN before it is needed, all drones land at once instead.
 Options: --backend cpp|cflib|sim (default cpp), --dry-run, --skip-position-check, --unverified-ok,
 --log LOG.csv (record each drone's commanded and measured position at LOG_RATE_HZ while the show
-flies, for `swarmchoreo rehearse`; part boundaries' pauses are left out, so t is show time).
+flies, for `swarmchoreo rehearse`; t is show time).
 """
 
 import sys
@@ -180,13 +182,13 @@ START_POSITIONS = {
 LAND_HEIGHTS = {
 @LAND_HEIGHTS@
 }
-# One upload per part: (CSV suffix, show start s, show end s, trajectory id, piece offset, leading hold s)
+# One upload per part: (CSV suffix, show start s, show end s, trajectory id, piece offset)
 PARTS = [
 @PARTS@
 ]
 HOME_HOLD_ID = @HOME_HOLD_ID@  # trajectory id of the hold at the start position
-HOME_HOLD_OFFSET = @HOME_HOLD_OFFSET@  # its piece offset (the last piece of trajectory memory)
-START_MARGIN = @START_MARGIN@  # s: each next part starts this long after the current one ends
+HOME_HOLD_OFFSET = @HOME_HOLD_OFFSET@  # its piece offset (the last two pieces of trajectory memory)
+START_LEAD = @START_LEAD@  # s: the C++ server's broadcast repeats span this (crazyflies.yaml all.broadcasts)
 LAND_AT = @LAND_AT@  # show time (s) at which the land command takes over the descent
 LAND_CLEARANCE = @LAND_CLEARANCE@  # m above the final height
 LAND_DURATION = 1.0  # s
@@ -271,18 +273,18 @@ def evaluate(pieces, tau):
     return [0.0, 0.0, 0.0]
 
 
-def wait(time_helper, until, log=None, k=None, t_k=None):
-    """Sleep until ``until``; with a log, sample it meanwhile at its show times while part ``k``
-    (started at ``t_k``) flies (its leading hold and the pause after it are not show time)."""
+def wait(time_helper, until, log=None, k=None, t0=None):
+    """Sleep until wall time ``until``; with a log, sample it meanwhile at its show times while part
+    ``k`` flies (show time ``t`` is wall time ``t0 + t - PARTS[0][1]``)."""
     while log is not None and k is not None:
-        _suffix, start, end, _tid, _offset, hold = PARTS[k]
+        _suffix, start, end, _tid, _offset = PARTS[k]
         show_t = start if log.next_t is None else max(log.next_t, start)
-        wall = t_k + hold + (show_t - start)
+        wall = t0 + (show_t - PARTS[0][1])
         if show_t > end or wall > until:
             break
         time_helper.sleep(max(0.0, wall - time_helper.time()))
         log.due(show_t)
-        log.sample(show_t, [evaluate(log.pieces[name][k], show_t - start + hold) for name in log.names])
+        log.sample(show_t, [evaluate(log.pieces[name][k], show_t - start) for name in log.names])
     time_helper.sleep(max(0.0, until - time_helper.time()))
 
 
@@ -309,7 +311,7 @@ def memory_offset(offset, backend):
 
 
 def upload(allcfs, trajectories, k, backend):
-    _suffix, _start, _end, tid, offset, _hold = PARTS[k]
+    _suffix, _start, _end, tid, offset = PARTS[k]
     for name in START_POSITIONS:
         allcfs.crazyfliesByName[name].uploadTrajectory(tid, memory_offset(offset, backend), trajectories[name][1][k])
 
@@ -341,21 +343,17 @@ def land(allcfs):
         rc = check_positions(allcfs, time_helper, opts["backend"])
         if rc:
             return rc
-    for name in START_POSITIONS:
-        allcfs.crazyfliesByName[name].uploadTrajectory(HOME_HOLD_ID, memory_offset(HOME_HOLD_OFFSET, opts["backend"]),
-                                                       trajectories[name][0])
-    if opts["backend"] == "cflib":
-        # Start the hold now: part 0 is then written over it, and its first piece is the same
-        # constant at the same position, so the running hold does not notice.
+    cflib = opts["backend"] == "cflib"
+    if not cflib:
         for name in START_POSITIONS:
-            allcfs.crazyfliesByName[name].startTrajectory(HOME_HOLD_ID, timescale=1.0, reverse=False, relative=False)
+            allcfs.crazyfliesByName[name].uploadTrajectory(HOME_HOLD_ID, HOME_HOLD_OFFSET, trajectories[name][0])
     # Parts 0 and 1 use different memory regions, so both fit before the start.
-    for k in range(1 if opts["backend"] == "cflib" else min(2, len(PARTS))):
+    for k in range(1 if cflib else min(2, len(PARTS))):
         upload(allcfs, trajectories, k, opts["backend"])
-    if opts["backend"] != "cflib":
+    if not cflib:
         for name in START_POSITIONS:
             allcfs.crazyfliesByName[name].startTrajectory(HOME_HOLD_ID, timescale=1.0, reverse=False, relative=False)
-    time_helper.sleep(SETTLE)
+        time_helper.sleep(SETTLE)
 
     log = None
     if opts["log"] is not None:
@@ -370,30 +368,42 @@ def land(allcfs):
 
 
 def fly_parts(time_helper, allcfs, trajectories, opts, log):
-    t_k = time_helper.time()
-    allcfs.startTrajectory(PARTS[0][3], timescale=1.0, reverse=False, relative=True)
+    # One clock: show time PARTS[0][1] is wall time t0, when the last repeat of part 0's start lands.
+    # Each broadcast is sent `lead` before its show time: on cpp the last repeat lands on it.
+    lead = START_LEAD if opts["backend"] == "cpp" else 0.0
+    # relative from the exact hold (a shift of zero); cflib has no hold and starts absolute
+    allcfs.startTrajectory(PARTS[0][3], timescale=1.0, reverse=False, relative=opts["backend"] != "cflib")
+    t0 = time_helper.time() + lead
+    show_start = PARTS[0][1]
+    print(f"show time 0 at wall clock {wall_clock(time_helper, t0)}", file=sys.stderr)
     for k in range(len(PARTS)):
-        _suffix, start, end, _tid, _offset, hold = PARTS[k]
+        _suffix, start, end, _tid, _offset = PARTS[k]
         if LAND_AT <= end or k + 1 == len(PARTS):
             # the land command takes over within this part: later parts are never started
-            wait(time_helper, t_k + hold + (LAND_AT - start), log, k, t_k)
+            wait(time_helper, t0 + (LAND_AT - show_start), log, k, t0)
             land(allcfs)
             break
-        else:
-            part_end = t_k + hold + (end - start)
-            if k >= 1:
-                # Part k flies from the other region; part k + 1 replaces part k - 1.
-                upload(allcfs, trajectories, k + 1, opts["backend"])
-            if time_helper.time() > part_end - UPLOAD_MARGIN:
-                print(f"upload of part {k + 1} finished too late; landing now", file=sys.stderr)
-                land(allcfs)
-                time_helper.sleep(LAND_DURATION + 0.5)
-                return 1
-            wait(time_helper, part_end + START_MARGIN, log, k, t_k)
-            t_k = time_helper.time()
-            allcfs.startTrajectory(PARTS[k + 1][3], timescale=1.0, reverse=False, relative=True)
+        part_end = t0 + (end - show_start)
+        if k >= 1:
+            # Part k flies from the other region; part k + 1 replaces part k - 1.
+            upload(allcfs, trajectories, k + 1, opts["backend"])
+        if time_helper.time() > part_end - lead - UPLOAD_MARGIN:
+            print(f"upload of part {k + 1} finished too late; landing now", file=sys.stderr)
+            land(allcfs)
+            time_helper.sleep(LAND_DURATION + 0.5)
+            return 1
+        wait(time_helper, part_end - lead, log, k, t0)
+        allcfs.startTrajectory(PARTS[k + 1][3], timescale=1.0, reverse=False, relative=True)
     time_helper.sleep(LAND_DURATION + 0.5)
     return 0
+
+
+def wall_clock(time_helper, t):
+    """``t`` of the time helper as a UTC clock time (the helper's clock is the ROS clock, in seconds
+    since the epoch on every backend; a dry run's starts at 0)."""
+    import datetime
+
+    return datetime.datetime.fromtimestamp(t, datetime.timezone.utc).strftime("%H:%M:%S.%f")[:-3] + " UTC"
 
 
 def main():

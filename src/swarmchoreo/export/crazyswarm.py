@@ -4,7 +4,7 @@ Output directory layout::
 
     cf01.csv ... cfNN.csv           one trajectory per drone (a single upload), or
     cf01_part0.csv, cf01_part1.csv  one file per drone and upload when the show is split
-    cf01_home.csv ...               one constant piece per drone: the hold at its start position
+    cf01_home.csv ...               two constant pieces per drone: the hold at its start position
     crazyflies.yaml                 Crazyswarm2 configuration (fileversion 3) for the cpp, cflib and sim backends
     fly.py                          flight script for Crazyswarm2's Python API (crazyflie_py); ``--dry-run``
     manifest.json                   pieces, errors, uploads, start scheme, boundary speeds; ``unverified`` flag
@@ -13,7 +13,10 @@ Output directory layout::
 CSV format (Crazyswarm2 ``crazyflie_py/uav_trajectory.py``): a header line
 ``duration,x^0,...,x^7,y^0,...,y^7,z^0,...,z^7,yaw^0,...,yaw^7``, then one row per piece: its
 duration (s) and 4 x 8 polynomial coefficients, lowest power first, in local time ``s`` in
-``[0, duration]`` seconds since the start of the piece; positions in metres, yaw 0 rad.
+``[0, duration]`` seconds since the start of the piece; positions in metres, yaw 0 rad. Every file
+has at least two rows: upstream ``Trajectory.loadcsv`` reads with ``np.loadtxt`` without
+``ndmin=2``, so a one-row file would load as a 1-D array and fail (a single piece is written as its
+two halves, the same polynomial).
 
 Pieces are fitted by Hermite interpolation (derivatives 0..3 of the command at both ends), so
 consecutive pieces join with continuous position, velocity, acceleration and jerk. The Crazyflie
@@ -22,31 +25,32 @@ the firmware's own rounding stores and evaluates the coefficients in float32 as 
 
 Start scheme (why): Crazyswarm2's C++ backend sends every broadcast ``start_trajectory`` as a
 relative start (crazyflie_cpp ``CrazyflieBroadcaster::startTrajectory`` has no ``relative``
-argument) and repeats it ``all.broadcasts.num_repeats`` times; the firmware
+argument) and repeats it ``all.broadcasts.num_repeats`` times ``delay_between_repeats_ms`` apart
+(the export writes both: :data:`BROADCAST_REPEATS`, :data:`BROADCAST_DELAY_MS`); the firmware
 (``planner.c: plan_start_trajectory``) shifts a relative trajectory by (last setpoint - trajectory
 start), and while the high-level commander is idle the last setpoint is the state estimate
 (``crtp_commander_high_level.c: crtpCommanderHighLevelGetSetpoint``). So fly.py
 
-1. starts a one-piece hold at each drone's exact start position by UNICAST ``start_trajectory``
+1. starts a two-piece hold at each drone's exact start position by UNICAST ``start_trajectory``
    with ``relative=False`` (honoured by every backend's unicast service): every planner's last
-   setpoint becomes exactly (in float32) the first coefficient of its part-0 trajectory;
+   setpoint becomes exactly (in float32) the first coefficient of its part-0 trajectory, so part
+   0's relative start shifts by exactly zero;
 2. starts each part by one BROADCAST with ``relative=True`` (what the C++ backend does anyway, so
-   all backends behave alike): the shift is exactly zero at the show start, and at a part
-   boundary it is the float32 difference between the end of the finished part and the start of
-   the next (reported, sub-micrometre), because the start is sent ``START_MARGIN`` after the part
-   ends, never before: the planner then holds the finished part's final setpoint;
-3. begins every part with a constant piece of ``PART_HOLD`` s at its first position, so every
-   repeated copy of a broadcast restarts a hold and adds no shift.
+   all backends behave alike), scheduled against one clock: show time is wall time since the first
+   part's start, and each broadcast is sent :data:`START_LEAD` (the repeats' span) before its part's
+   show time, so the last repeat lands on the boundary. Parts hand over in flight: the next part
+   continues the previous one's motion (the fit is C3 across the boundary; no leading hold), and
+   each repeat restarts it from where the drone's setpoint is, so the shifts of the repeats cancel
+   to first order and what is left is the part's timing error times the change of velocity since
+   the boundary (``jump_per_ms_of_timing_error_m``), never accumulated: every start is timed on the
+   show clock, never by a sum of sleeps;
+3. boundaries go where the fastest drone is slowest (the manifest states that worst speed).
 
 Every drone of a radio starts on the same broadcast packet, so the start skew between drones is
 that of the backend's broadcast (zero on one radio; the cflib backend sends one unicast per link
-instead, a few milliseconds apart). The price is a common pause of ``START_MARGIN + PART_HOLD``
-at each part boundary: the whole swarm holds the configuration of one plan instant, so the
-commanded formation is always one the plan proves, but the feed-forward velocity steps to zero
-there; part boundaries are therefore placed where the fastest drone is slowest (the manifest
-states that worst speed). A show that needs more pieces than one upload is split into uploads
-that alternate between two memory regions (trajectory ids 1 and 2 at piece offsets 0 and
-``(max_pieces - 1) // 2``; the home hold is trajectory 3 in the last piece). With
+instead, a few milliseconds apart). A show that needs more pieces than one upload is split into
+uploads that alternate between two memory regions (trajectory ids 1 and 2 at piece offsets 0 and
+``(max_pieces - 2) // 2``; the home hold is trajectory 3 in the last two pieces). With
 ``split=False`` such a show is refused with ExportError; nothing is ever truncated.
 
 Landing: upstream's ``land()`` advises a target a few centimetres above the floor, so fly.py hands
@@ -98,19 +102,21 @@ HOME_HOLD_ID = 3
 #: uploaded polynomials and feeds position, velocity, acceleration and body rates forward.
 CONSUMER_SETPOINTS = "full"
 
-PART_HOLD = 0.05
-"""Constant piece at the start of every part, s: repeated broadcast copies restart a hold, not motion."""
 HOME_HOLD = 1.0
 """Duration of the hold at the start position, s (the planner keeps holding after it ends)."""
-START_MARGIN = 0.1
-"""fly.py sends each next start this long after the part ends by its clock, s: 50 ms for a start
-that comes 50 ms early plus 50 ms for the C++ server's broadcast repeats (each copy restarts the
-part; 15 copies 1 ms apart plus their send times), so a part never starts before the previous
-one has ended on the drones."""
+HOME_HOLD_PIECES = 2
+"""Pieces of the home hold (two, so that upstream's CSV reader can load it), in the last pieces of memory."""
+BROADCAST_REPEATS = 15
+BROADCAST_DELAY_MS = 1
+"""``all.broadcasts`` of crazyflies.yaml (Crazyswarm2's defaults): the C++ server sends every
+broadcast this many times, this many milliseconds apart."""
+START_LEAD = (BROADCAST_REPEATS - 1) * BROADCAST_DELAY_MS * 1e-3
+"""fly.py sends each part's broadcast this long before its show time, s: the last repeat lands on it."""
 LAND_CLEARANCE = 0.05
 """Land command target above each drone's final planned height, m (upstream examples: 0.03-0.06 m)."""
-TIMING_ERROR = 0.05
-"""Start timing error the manifest evaluates (early or late), s."""
+TIMING_ERROR = 0.005
+"""Start timing error the manifest evaluates (early or late), s: a few milliseconds, what a host's
+sleep and a radio's send add."""
 
 MIN_PIECE_SECONDS = 1e-3
 """Shortest trajectory piece the fit produces (its time resolution), s: a shorter show cannot be written."""
@@ -119,18 +125,18 @@ MIN_PIECE_SECONDS = 1e-3
 @dataclass(frozen=True)
 class UploadPart:
     """One trajectory upload: show times ``[start, end]`` (s), its trajectory id and piece offset,
-    the leading hold (s), the fastest drone's planned speed at ``start`` and over the part (m/s,
-    sampled every 10 ms): a drone whose start comes ``d`` ms after the others' flies the part up to
-    ``max_speed * d`` mm from them."""
+    the fastest drone's planned speed at ``start`` and over the part (m/s, sampled every 10 ms) and
+    the largest change of a drone's velocity from ``start`` over the part (m/s): a relative start
+    ``d`` ms off its show time leaves the drone up to ``velocity_change * d`` mm off the plan."""
 
     index: int
     start: float
     end: float
     trajectory_id: int
     piece_offset: int
-    hold: float = PART_HOLD
     start_speed: float = 0.0
     max_speed: float = 0.0
+    velocity_change: float = 0.0
 
     @property
     def duration(self) -> float:
@@ -138,15 +144,16 @@ class UploadPart:
 
     def to_dict(self) -> dict[str, Any]:
         return {"index": self.index, "start": self.start, "end": self.end, "duration": self.duration,
-                "trajectory_id": self.trajectory_id, "piece_offset": self.piece_offset, "hold_s": self.hold,
+                "trajectory_id": self.trajectory_id, "piece_offset": self.piece_offset,
                 "start_speed_m_s": self.start_speed, "max_speed_m_s": self.max_speed,
-                "error_per_ms_of_start_skew_m": self.max_speed * 1e-3}
+                "velocity_change_m_s": self.velocity_change,
+                "error_per_ms_of_start_error_m": self.velocity_change * 1e-3}
 
 
 @dataclass(frozen=True)
 class CrazyswarmDrone:
-    """Per drone: name, radio uri, initial position (m), total plan pieces, pieces per upload (hold
-    piece included), maximum sampled position error (m; float64 and after float32 storage) and the
+    """Per drone: name, radio uri, initial position (m), total plan pieces, pieces per upload,
+    maximum sampled position error (m; float64 and after float32 storage) and the
     CSV files (one per upload, then the home hold; paths inside the output dir)."""
 
     name: str
@@ -211,6 +218,14 @@ def _max_speed(choreo: ChoreographyLike, t: np.ndarray, chunk: int = 256) -> np.
     return np.concatenate(out) if out else np.zeros(0)
 
 
+def _velocity_change(choreo: ChoreographyLike, a: float, b: float, chunk: int = 256) -> float:
+    """max over drones and t in [a, b] (every 10 ms) of ``|v(t) - v(a)|`` (m/s)."""
+    t = np.append(np.arange(a, b, 0.01), b)
+    v0 = np.asarray(choreo.evaluate(np.array([a]), derivative=1))[0]
+    return max(float(np.linalg.norm(np.asarray(choreo.evaluate(t[i:i + chunk], derivative=1)) - v0, axis=-1).max())
+               for i in range(0, t.size, chunk))
+
+
 def _choose_part_bounds(choreo: ChoreographyLike, fits: Sequence[DroneFit], budget: int) -> list[float]:
     """Common upload boundaries (start, ..., end) so that no drone has more than ``budget`` pieces of
     ``fits`` (counting a piece cut by a boundary in both parts) in any part. Each boundary is where
@@ -251,25 +266,25 @@ def _fit_with_parts(
 ) -> tuple[list[DroneFit], list[float], int]:
     """Fit all drones and plan uploads; returns (fits, part boundaries, memory region size in pieces).
 
-    The last piece of memory holds the hold at the start position and every part begins with its
-    own hold piece, so one upload carries ``max_pieces - 2`` plan pieces and a split show's two
-    regions of ``(max_pieces - 1) // 2`` pieces carry one fewer each."""
+    The last :data:`HOME_HOLD_PIECES` pieces of memory hold the hold at the start position, so one
+    upload carries ``max_pieces - 2`` plan pieces and a split show's two regions
+    ``(max_pieces - 2) // 2`` each."""
     base = initial_breaks(choreo)
     cache: dict[Any, Any] = {}
     fits = fit_pieces(choreo, base, max_error=max_error, sample_step=sample_step, drone_names=names, cache=cache)
     worst = max(range(len(fits)), key=lambda d: fits[d].n_pieces)
-    single = max_pieces - 2
+    single = max_pieces - HOME_HOLD_PIECES
     if fits[worst].n_pieces <= single:
-        return fits, [float(choreo.start), float(choreo.end)], max_pieces - 1
+        return fits, [float(choreo.start), float(choreo.end)], single
     if not split:
         raise ExportError(
             f"{names[worst]} needs {fits[worst].n_pieces} trajectory pieces for a {max_error * 1e3:g} mm fit, but a "
             f"Crazyflie holds {single} per upload ({TRAJECTORY_MEMORY_BYTES} bytes, {PIECE_BYTES} per piece, two "
-            "of them for the holds that make the starts exact). Allow splitting into several uploads (split=True), "
-            "loosen max_error, or stream setpoints instead."
+            "of them for the hold that makes the first start exact). Allow splitting into several uploads "
+            "(split=True), loosen max_error, or stream setpoints instead."
         )
-    region = (max_pieces - 1) // 2
-    capacity = region - 1
+    region = (max_pieces - HOME_HOLD_PIECES) // 2
+    capacity = region
     if capacity < 2:
         raise ExportError(f"max_pieces={max_pieces} leaves fewer than 2 pieces per memory region; cannot split")
     for budget in range(capacity, 0, -1):
@@ -350,16 +365,26 @@ def _part_pieces(fit: DroneFit, lo: float, hi: float) -> np.ndarray:
     return np.asarray(np.flatnonzero((mids > lo) & (mids < hi)))
 
 
-def _csv_text(fit: DroneFit, lo: float, hi: float, hold: float) -> tuple[str, int]:
-    """CSV for one upload: a constant hold of ``hold`` s at the first position of its first piece
-    (bit for bit, so a relative start from the hold shifts by exactly zero), then the pieces of
-    ``fit`` inside [lo, hi]; returns (text, plan piece count)."""
+def _halves(local: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """One local-time piece (3, 8) on ``[0, h]`` as two on ``[0, h/2]``: the same polynomial, the second
+    half Taylor-shifted by ``h/2`` (``q_j = sum_i p_i C(i, j) (h/2)^(i-j)``)."""
+    u = 0.5 * h
+    shift = np.array([[math.comb(i, j) * u ** (i - j) if i >= j else 0.0 for j in range(8)] for i in range(8)])
+    return local, local @ shift
+
+
+def _csv_text(fit: DroneFit, lo: float, hi: float) -> tuple[str, int]:
+    """CSV for one upload: the pieces of ``fit`` inside [lo, hi] (a single piece as its two halves, so
+    that every file has two rows); returns (text, piece count)."""
     sel = _part_pieces(fit, lo, hi)
     h = fit.durations[sel]
     local = tau_to_local_time(fit.coeffs[sel], h)  # (P, 3, 8)
-    lines = [CSV_HEADER, _row(hold, None, local[0, :, 0])]
-    lines.extend(_row(float(h[p]), local[p]) for p in range(sel.size))
-    return "\n".join(lines) + "\n", int(sel.size)
+    if sel.size == 1:
+        first, second = _halves(local[0], float(h[0]))
+        rows = [_row(0.5 * float(h[0]), first), _row(0.5 * float(h[0]), second)]
+    else:
+        rows = [_row(float(h[p]), local[p]) for p in range(sel.size)]
+    return "\n".join([CSV_HEADER, *rows]) + "\n", len(rows)
 
 
 def default_uri(index: int) -> str:
@@ -401,7 +426,7 @@ def config_document(names: Sequence[str], uris: Sequence[str], home: np.ndarray,
                 "locSrv": {"extPosStdDev": 1e-3, "extQuatStdDev": 0.05},
             },
             "reference_frame": "world",
-            "broadcasts": {"num_repeats": 15, "delay_between_repeats_ms": 1},
+            "broadcasts": {"num_repeats": BROADCAST_REPEATS, "delay_between_repeats_ms": BROADCAST_DELAY_MS},
         },
     }
 
@@ -442,7 +467,7 @@ def _script_text(
     )
     heights = "\n".join(f"    {name!r}: {round(float(land_heights[i]), 4)!r}," for i, name in enumerate(names))
     part_lines = "\n".join(
-        f"    ({suffixes[p.index]!r}, {p.start!r}, {p.end!r}, {p.trajectory_id}, {p.piece_offset}, {p.hold!r}),"
+        f"    ({suffixes[p.index]!r}, {p.start!r}, {p.end!r}, {p.trajectory_id}, {p.piece_offset}),"
         for p in parts
     )
     values = {
@@ -451,7 +476,7 @@ def _script_text(
         "@RUN_FLAG@": " --unverified-ok" if unverified else "", "@UNVERIFIED@": repr(bool(unverified)),
         "@START_POSITIONS@": starts, "@LAND_HEIGHTS@": heights, "@PARTS@": part_lines,
         "@HOME_HOLD_ID@": str(HOME_HOLD_ID), "@HOME_HOLD_OFFSET@": str(home_offset),
-        "@START_MARGIN@": repr(START_MARGIN), "@LAND_AT@": repr(float(land_at)),
+        "@START_LEAD@": repr(START_LEAD), "@LAND_AT@": repr(float(land_at)),
         "@LAND_CLEARANCE@": repr(LAND_CLEARANCE),
     }
     return render(FLY_SCRIPT, values)
@@ -480,14 +505,14 @@ def write_crazyswarm(
 
     ``max_error`` (m) bounds each drone's position error against ``choreo.evaluate``, sampled every
     ``sample_step`` s (at least 33 samples per piece); the manifest also states the error after
-    float32 storage. ``max_pieces`` is the Crazyflie's piece capacity (31): the last piece holds
-    the start position, every upload begins with a hold piece, and a show that needs more than
-    ``max_pieces - 2`` pieces is split into uploads of ``(max_pieces - 1) // 2 - 1`` plan pieces
-    when ``split`` (else ExportError). ``names`` (default cf01, cf02, ...) and ``uris`` (default
-    :func:`default_uri`) go to crazyflies.yaml with ``robot_type``. ``unverified=True`` marks the
-    export (manifest flag, UNVERIFIED file, banner and refusal to run in fly.py). The directory is
-    written atomically; an existing non-empty ``out_dir`` raises OutputExistsError unless
-    ``overwrite``. This function does not check safety: that is ``choreo.verify()``'s job.
+    float32 storage. ``max_pieces`` is the Crazyflie's piece capacity (31): the last two pieces
+    hold the start position, and a show that needs more than ``max_pieces - 2`` pieces is split
+    into uploads of ``(max_pieces - 2) // 2`` pieces when ``split`` (else ExportError). ``names``
+    (default cf01, cf02, ...) and ``uris`` (default :func:`default_uri`) go to crazyflies.yaml
+    with ``robot_type``. ``unverified=True`` marks the export (manifest flag, UNVERIFIED file,
+    banner and refusal to run in fly.py). The directory is written atomically; an existing
+    non-empty ``out_dir`` raises OutputExistsError unless ``overwrite``. This function does not
+    check safety: that is ``choreo.verify()``'s job.
     """
     n, start, end = check_choreography(choreo)
     if end - start < MIN_PIECE_SECONDS:
@@ -497,8 +522,8 @@ def write_crazyswarm(
         )
     if not (np.isfinite(max_error) and max_error > 0):
         raise ExportError(f"max_error must be a positive number of metres, got {max_error!r}")
-    if max_pieces < 3:
-        raise ExportError(f"max_pieces must be >= 3 (two hold pieces and one of the show), got {max_pieces}")
+    if max_pieces < HOME_HOLD_PIECES + 2:
+        raise ExportError(f"max_pieces must be >= 4 (two hold pieces and two of the show), got {max_pieces}")
     drone_ids = drone_names(n, names)
     radio = [default_uri(i) for i in range(n)] if uris is None else [str(u) for u in uris]
     if len(radio) != n:
@@ -509,17 +534,18 @@ def write_crazyswarm(
         choreo, max_error=max_error, max_pieces=max_pieces, split=split, names=drone_ids, sample_step=sample_step
     )
     multi = len(bounds) > 2
-    capacity = region - 1  # plan pieces per upload, after its hold piece
+    capacity = region  # pieces per upload
     bound_arr = np.asarray(bounds, dtype=float)
     at_bounds = np.asarray(choreo.evaluate(bound_arr, derivative=0), dtype=float)  # (B, N, 3)
     speeds = _max_speed(choreo, bound_arr)
     parts = tuple(
         UploadPart(index=k, start=float(a), end=float(b), trajectory_id=TRAJECTORY_IDS[k % 2] if multi else 1,
-                   piece_offset=(k % 2) * region if multi else 0, hold=PART_HOLD, start_speed=float(speeds[k]),
-                   max_speed=float(_max_speed(choreo, np.append(np.arange(a, b, 0.01), b)).max()))
+                   piece_offset=(k % 2) * region if multi else 0, start_speed=float(speeds[k]),
+                   max_speed=float(_max_speed(choreo, np.append(np.arange(a, b, 0.01), b)).max()),
+                   velocity_change=_velocity_change(choreo, float(a), float(b)))
         for k, (a, b) in enumerate(itertools.pairwise(bounds))
     )
-    home_offset = max_pieces - 1
+    home_offset = max_pieces - HOME_HOLD_PIECES
     suffixes = [f"_part{k}" if multi else "" for k in range(len(parts))]
     home = at_bounds[0]
     home_end = at_bounds[-1]
@@ -529,13 +555,9 @@ def write_crazyswarm(
     shifts = [_boundary_shift(fits[d], fits[d].coeffs[_part_pieces(fits[d], parts[k + 1].start,
                                                                    parts[k + 1].end)[0], :, 0], parts[k].end)
               for k in range(len(parts) - 1) for d in range(n)]
-    # What a start 50 ms early would cost at the worst boundary (fly.py's margin prevents it): the
-    # relative shift of the part's end position 50 ms before the end.
-    early = 0.0
-    for part in parts[1:]:
-        tt = np.array([part.start - TIMING_ERROR, part.start])
-        pp = np.asarray(choreo.evaluate(np.clip(tt, start, end)), dtype=float)
-        early = max(early, float(np.linalg.norm(pp[1] - pp[0], axis=-1).max()))
+    # A relative start t_e early or late leaves the part shifted by about v(boundary) t_e while it runs
+    # t_e off the clock: the commanded position is off by (v(t) - v(boundary)) t_e.
+    jump_per_ms = max(p.velocity_change for p in parts) * 1e-3
 
     drones: list[CrazyswarmDrone] = []
     with atomic_directory(dest, overwrite=overwrite) as tmp:
@@ -543,16 +565,17 @@ def write_crazyswarm(
             files: list[Path] = []
             counts: list[int] = []
             for part, suffix in zip(parts, suffixes, strict=True):
-                text, count = _csv_text(fit, part.start, part.end, part.hold)
+                text, count = _csv_text(fit, part.start, part.end)
                 if count > capacity:
                     raise ExportError(f"internal: {drone_ids[d]} part {part.index} has {count} pieces")
                 fname = f"{drone_ids[d]}{suffix}.csv"
                 (tmp / fname).write_text(text, encoding="utf-8")
                 files.append(dest / fname)
-                counts.append(count + 1)
+                counts.append(count)
             hold_name = f"{drone_ids[d]}_home.csv"
             first = fit.coeffs[0, :, 0]  # the part-0 trajectory's start, bit for bit
-            (tmp / hold_name).write_text(CSV_HEADER + "\n" + _row(HOME_HOLD, None, first) + "\n", encoding="utf-8")
+            hold = [_row(HOME_HOLD / HOME_HOLD_PIECES, None, first)] * HOME_HOLD_PIECES
+            (tmp / hold_name).write_text("\n".join([CSV_HEADER, *hold]) + "\n", encoding="utf-8")
             files.append(dest / hold_name)
             drones.append(CrazyswarmDrone(
                 name=drone_ids[d], uri=radio[d], initial_position=tuple(float(v) for v in home[d]),  # type: ignore[arg-type]
@@ -589,29 +612,38 @@ def write_crazyswarm(
             "rounding": "float32 coefficients evaluated in float32, as the Crazyflie firmware stores them",
             "error_sample_step_s": sample_step,
             "max_pieces_per_upload": max_pieces,
-            "memory": {"home_hold": {"trajectory_id": HOME_HOLD_ID, "piece_offset": home_offset, "pieces": 1,
+            "memory": {"home_hold": {"trajectory_id": HOME_HOLD_ID, "piece_offset": home_offset,
+                                     "pieces": HOME_HOLD_PIECES,
                                      "duration_s": HOME_HOLD},
                        "region_pieces": region, "plan_pieces_per_upload": capacity},
             "split": multi,
             "parts": [p.to_dict() for p in parts],
             "start_scheme": {
                 "home_hold": "unicast start_trajectory(home hold, relative=False) per drone",
-                "parts": "one broadcast start_trajectory(part, relative=True) per part",
-                "first_start_shift_m": 0.0,
+                "parts": "one broadcast start_trajectory(part, relative=True) per part at its show time (cpp: "
+                         "start_lead_s before it, so that the last of the C++ server's repeats lands on it); show "
+                         "time is wall time since the first part's start, and every start is timed on that clock",
+                "broadcasts": {"num_repeats": BROADCAST_REPEATS, "delay_between_repeats_ms": BROADCAST_DELAY_MS},
+                "start_lead_s": START_LEAD,
+                "handover": "in flight: each part continues the previous one's motion (C3 across the boundary), "
+                            "no hold, no pause",
+                # the repeats of the first start restart it from the hold: a shift of the start speed
+                # times their span (zero for a show that starts at rest, as a takeoff does)
+                "first_start_shift_m": parts[0].start_speed * START_LEAD,
                 "max_boundary_shift_m": max(shifts, default=0.0),
-                "start_margin_s": START_MARGIN,
-                "pause_per_boundary_s": START_MARGIN + PART_HOLD,
-                "total_pause_s": (len(parts) - 1) * (START_MARGIN + PART_HOLD),
+                "pauses": 0,
+                "drift_s": 0.0,
                 "worst_boundary_speed_m_s": worst_boundary,
-                "shift_if_started_50ms_early_m": early,
+                "jump_per_ms_of_timing_error_m": jump_per_ms,
+                "timing_error_s": TIMING_ERROR,
+                "error_at_timing_error_m": jump_per_ms * TIMING_ERROR * 1e3,
                 "start_skew": {
                     "cpp": "one broadcast packet per radio: no skew between the drones of a radio; radios are "
                            "sent to one after the other",
                     "cflib": "one unicast per link in turn: a few ms between consecutive drones",
                     "sim": "none",
-                    "error_per_ms_of_skew_m": max(p.max_speed for p in parts) * 1e-3,
-                    "first_start": "every drone holds its start position until the broadcast; the show begins "
-                                   "at rest, after the part's hold",
+                    "error_per_ms_of_skew_m": jump_per_ms,
+                    "first_start": "every drone holds its start position until the first broadcast",
                 },
             },
             "landing": {"land_at": land_at, "heights_m": [float(h) for h in land_heights],
