@@ -756,9 +756,11 @@ def test_part_boundaries_fall_where_the_swarm_is_slow(fakes, long_export):
         assert part["max_speed_m_s"] == pytest.approx(np.linalg.norm(v, axis=-1).max(), rel=1e-3)
         change = np.linalg.norm(v - v[0], axis=-1).max()
         assert part["velocity_change_m_s"] == pytest.approx(change, rel=1e-3)
-        assert part["error_per_ms_of_start_error_m"] == pytest.approx(part["velocity_change_m_s"] * 1e-3)
+        # early: off by the velocity change since the start; late: by the speed (a lag)
+        assert part["error_per_ms_of_start_error_m"] == pytest.approx(
+            max(part["velocity_change_m_s"], part["max_speed_m_s"]) * 1e-3)
     assert scheme["jump_per_ms_of_timing_error_m"] == pytest.approx(
-        max(p["velocity_change_m_s"] for p in manifest["parts"]) * 1e-3)
+        max(p["error_per_ms_of_start_error_m"] for p in manifest["parts"]))
 
 
 # -- unverified exports, golden files, overwrite and atomicity -----------------------------------------

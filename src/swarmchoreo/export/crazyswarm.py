@@ -127,7 +127,8 @@ class UploadPart:
     """One trajectory upload: show times ``[start, end]`` (s), its trajectory id and piece offset,
     the fastest drone's planned speed at ``start`` and over the part (m/s, sampled every 10 ms) and
     the largest change of a drone's velocity from ``start`` over the part (m/s): a relative start
-    ``d`` ms off its show time leaves the drone up to ``velocity_change * d`` mm off the plan."""
+    ``d`` ms early leaves the drone up to ``velocity_change * d`` mm off the plan, one ``d`` ms late
+    up to ``max_speed * d`` mm."""
 
     index: int
     start: float
@@ -147,7 +148,7 @@ class UploadPart:
                 "trajectory_id": self.trajectory_id, "piece_offset": self.piece_offset,
                 "start_speed_m_s": self.start_speed, "max_speed_m_s": self.max_speed,
                 "velocity_change_m_s": self.velocity_change,
-                "error_per_ms_of_start_error_m": self.velocity_change * 1e-3}
+                "error_per_ms_of_start_error_m": max(self.velocity_change, self.max_speed) * 1e-3}
 
 
 @dataclass(frozen=True)
@@ -555,9 +556,10 @@ def write_crazyswarm(
     shifts = [_boundary_shift(fits[d], fits[d].coeffs[_part_pieces(fits[d], parts[k + 1].start,
                                                                    parts[k + 1].end)[0], :, 0], parts[k].end)
               for k in range(len(parts) - 1) for d in range(n)]
-    # A relative start t_e early or late leaves the part shifted by about v(boundary) t_e while it runs
-    # t_e off the clock: the commanded position is off by (v(t) - v(boundary)) t_e.
-    jump_per_ms = max(p.velocity_change for p in parts) * 1e-3
+    # A relative start t_e early leaves the part shifted by v(boundary) t_e while it runs t_e ahead of
+    # the clock, off by (v(t) - v(boundary)) t_e; one t_e late holds the boundary for t_e and runs
+    # t_e behind, off by v(t) t_e. Both until the next start, which is on the clock again.
+    jump_per_ms = max(max(p.velocity_change, p.max_speed) for p in parts) * 1e-3
 
     drones: list[CrazyswarmDrone] = []
     with atomic_directory(dest, overwrite=overwrite) as tmp:
