@@ -13,6 +13,7 @@ Time is absolute show time in seconds; positions are metres.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -26,6 +27,10 @@ from swarmchoreo.core.types import FloatArray, IntArray, drone_name
 
 DEGREE = 7
 N_COEFFS = DEGREE + 1
+MS_GRID = 1e-3
+"""Keyframe time resolution of the Bezier formats (Skybrush, the Crazyflie's compressed trajectories), s."""
+MILLIMETRE = 1e-3
+"""Coordinate grid of the Bezier formats' encoders (whole millimetres), m."""
 
 
 class ChoreographyLike(Protocol):
@@ -398,3 +403,83 @@ def bezier_to_tau(ctrl: FloatArray) -> FloatArray:
         for i in range(j + 1):
             conv[j, i] = math.comb(deg, j) * math.comb(j, i) * (-1) ** (j - i)
     return np.asarray(np.einsum("ji,pid->pdj", conv, ctrl))
+
+
+# -- shared by the exporters: uploads split where the swarm is slow, the millimetre grid -----------
+
+
+def max_speed(choreo: ChoreographyLike, t: np.ndarray, chunk: int = 256) -> np.ndarray:
+    """The fastest drone's planned speed at each time ``t`` (K,), m/s (evaluated ``chunk`` times at once)."""
+    out = [np.linalg.norm(np.asarray(choreo.evaluate(t[i:i + chunk], derivative=1)), axis=-1).max(axis=1)
+           for i in range(0, t.size, chunk)]
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+def velocity_change(choreo: ChoreographyLike, a: float, b: float, chunk: int = 256) -> float:
+    """max over drones and t in [a, b] (every 10 ms) of ``|v(t) - v(a)|`` (m/s)."""
+    t = np.append(np.arange(a, b, 0.01), b)
+    v0 = np.asarray(choreo.evaluate(np.array([a]), derivative=1))[0]
+    return max(float(np.linalg.norm(np.asarray(choreo.evaluate(t[i:i + chunk], derivative=1)) - v0, axis=-1).max())
+               for i in range(0, t.size, chunk))
+
+
+def choose_part_bounds(choreo: ChoreographyLike, fits: Sequence[DroneFit], budget: int) -> list[float]:
+    """Common upload boundaries (start, ..., end) so that no drone has more than ``budget`` pieces of
+    ``fits`` (counting a piece cut by a boundary in both parts) in any part. Each boundary is where
+    the fastest drone is slowest, searched on a 10 ms grid over the last three quarters of the
+    window the budget allows (the latest time within 0.02 m/s of that minimum: fewer parts)."""
+    start, end = float(choreo.start), float(choreo.end)
+    breaks = [f.breaks[1:-1] for f in fits]
+    bounds = [start]
+    t_lo = start
+    while True:
+        t_max = end
+        for br in breaks:
+            after = br[br > t_lo + 1e-9]
+            if after.size >= budget:
+                t_max = min(t_max, float(after[budget - 1]))
+        if t_max >= end:
+            bounds.append(end)
+            return bounds
+        window_lo = t_lo + 0.25 * (t_max - t_lo)
+        cands = np.unique(np.concatenate([start + 0.01 * np.arange(math.ceil((window_lo - start) / 0.01),
+                                                                   math.floor((t_max - start) / 0.01) + 1),
+                                          [t_max]]))
+        cands = cands[(cands > t_lo + 1e-6) & (cands <= t_max)]
+        speed = max_speed(choreo, cands)
+        t_b = round(float(cands[np.flatnonzero(speed <= float(speed.min()) + 0.02)[-1]]), 9)
+        bounds.append(t_b)
+        t_lo = t_b
+
+
+def pieces_per_part(fit: DroneFit, bounds: Sequence[float]) -> list[int]:
+    mids = 0.5 * (fit.breaks[:-1] + fit.breaks[1:])
+    return [int(np.count_nonzero((mids > a) & (mids < b))) for a, b in itertools.pairwise(bounds)]
+
+
+def grid_values(mm: np.ndarray) -> np.ndarray:
+    """Doubles for whole millimetres ``mm`` (int array), each nudged by at most a few ulps so that
+    both ``int(x * 1000)`` (skybrush-server ``SegmentEncoder._scale_point``) and ``round(x * 1000)``
+    (the Crazyflie encoder) give back ``mm``."""
+    x = mm / 1000.0
+    for _ in range(4):
+        bad = np.trunc(x * 1000.0) != mm
+        if not bad.any():
+            return np.asarray(x)
+        x = np.where(bad, np.nextafter(x, np.where(mm >= 0, np.inf, -np.inf)), x)
+    raise ExportError("internal: cannot represent a millimetre coordinate exactly")  # pragma: no cover
+
+
+def grid_breaks(choreo: ChoreographyLike, max_seconds: float) -> np.ndarray:
+    """Initial keyframes: show start and end and segment boundaries on the 1 ms grid, every interval
+    longer than ``max_seconds`` cut into equal parts (on the grid, none longer)."""
+    breaks = initial_breaks(choreo, grid=MS_GRID)
+    start = float(choreo.start)
+    out = [breaks[:1]]
+    for a, b in itertools.pairwise(breaks):
+        m = max(math.ceil((b - a) / max_seconds - 1e-9), 1)
+        inner = a + (b - a) * np.arange(1, m + 1) / m
+        inner[:-1] = start + np.floor((inner[:-1] - start) / MS_GRID + 0.5) * MS_GRID
+        inner[-1] = b
+        out.append(inner)
+    return np.asarray(np.unique(np.concatenate(out)))

@@ -83,7 +83,17 @@ from swarmchoreo.export._common import (
     dumps_json,
     generator,
 )
-from swarmchoreo.export._fit import ChoreographyLike, DroneFit, fit_pieces, initial_breaks, tau_to_local_time
+from swarmchoreo.export._fit import (
+    ChoreographyLike,
+    DroneFit,
+    choose_part_bounds,
+    fit_pieces,
+    initial_breaks,
+    max_speed,
+    pieces_per_part,
+    tau_to_local_time,
+    velocity_change,
+)
 from swarmchoreo.export._scripts import FLY_SCRIPT, POSE_FREQUENCY_HZ, render
 
 __all__ = ["CONSUMER_SETPOINTS", "CSV_HEADER", "PIECE_BYTES", "TRAJECTORY_MEMORY_BYTES", "CrazyswarmDrone",
@@ -212,55 +222,6 @@ class CrazyswarmExport:
 # -- part planning ---------------------------------------------------------------------------------------
 
 
-def _max_speed(choreo: ChoreographyLike, t: np.ndarray, chunk: int = 256) -> np.ndarray:
-    """The fastest drone's planned speed at each time ``t`` (K,), m/s (evaluated ``chunk`` times at once)."""
-    out = [np.linalg.norm(np.asarray(choreo.evaluate(t[i:i + chunk], derivative=1)), axis=-1).max(axis=1)
-           for i in range(0, t.size, chunk)]
-    return np.concatenate(out) if out else np.zeros(0)
-
-
-def _velocity_change(choreo: ChoreographyLike, a: float, b: float, chunk: int = 256) -> float:
-    """max over drones and t in [a, b] (every 10 ms) of ``|v(t) - v(a)|`` (m/s)."""
-    t = np.append(np.arange(a, b, 0.01), b)
-    v0 = np.asarray(choreo.evaluate(np.array([a]), derivative=1))[0]
-    return max(float(np.linalg.norm(np.asarray(choreo.evaluate(t[i:i + chunk], derivative=1)) - v0, axis=-1).max())
-               for i in range(0, t.size, chunk))
-
-
-def _choose_part_bounds(choreo: ChoreographyLike, fits: Sequence[DroneFit], budget: int) -> list[float]:
-    """Common upload boundaries (start, ..., end) so that no drone has more than ``budget`` pieces of
-    ``fits`` (counting a piece cut by a boundary in both parts) in any part. Each boundary is where
-    the fastest drone is slowest, searched on a 10 ms grid over the last three quarters of the
-    window the budget allows (the latest time within 0.02 m/s of that minimum: fewer parts)."""
-    start, end = float(choreo.start), float(choreo.end)
-    breaks = [f.breaks[1:-1] for f in fits]
-    bounds = [start]
-    t_lo = start
-    while True:
-        t_max = end
-        for br in breaks:
-            after = br[br > t_lo + 1e-9]
-            if after.size >= budget:
-                t_max = min(t_max, float(after[budget - 1]))
-        if t_max >= end:
-            bounds.append(end)
-            return bounds
-        window_lo = t_lo + 0.25 * (t_max - t_lo)
-        cands = np.unique(np.concatenate([start + 0.01 * np.arange(math.ceil((window_lo - start) / 0.01),
-                                                                   math.floor((t_max - start) / 0.01) + 1),
-                                          [t_max]]))
-        cands = cands[(cands > t_lo + 1e-6) & (cands <= t_max)]
-        speed = _max_speed(choreo, cands)
-        t_b = round(float(cands[np.flatnonzero(speed <= float(speed.min()) + 0.02)[-1]]), 9)
-        bounds.append(t_b)
-        t_lo = t_b
-
-
-def _pieces_per_part(fit: DroneFit, bounds: Sequence[float]) -> list[int]:
-    mids = 0.5 * (fit.breaks[:-1] + fit.breaks[1:])
-    return [int(np.count_nonzero((mids > a) & (mids < b))) for a, b in itertools.pairwise(bounds)]
-
-
 def _fit_with_parts(
     choreo: ChoreographyLike, *, max_error: float, max_pieces: int, split: bool, names: Sequence[str],
     sample_step: float,
@@ -289,11 +250,11 @@ def _fit_with_parts(
     if capacity < 2:
         raise ExportError(f"max_pieces={max_pieces} leaves fewer than 2 pieces per memory region; cannot split")
     for budget in range(capacity, 0, -1):
-        bounds = _choose_part_bounds(choreo, fits, budget)
+        bounds = choose_part_bounds(choreo, fits, budget)
         merged = np.unique(np.concatenate([base, bounds]))
         refit = fit_pieces(choreo, merged, max_error=max_error, sample_step=sample_step, drone_names=names,
                            cache=cache)
-        if all(max(_pieces_per_part(f, bounds)) <= capacity for f in refit):
+        if all(max(pieces_per_part(f, bounds)) <= capacity for f in refit):
             return refit, bounds, region
     raise ExportError(f"cannot split the show into uploads of at most {capacity} pieces per drone")
 
@@ -538,12 +499,12 @@ def write_crazyswarm(
     capacity = region  # pieces per upload
     bound_arr = np.asarray(bounds, dtype=float)
     at_bounds = np.asarray(choreo.evaluate(bound_arr, derivative=0), dtype=float)  # (B, N, 3)
-    speeds = _max_speed(choreo, bound_arr)
+    speeds = max_speed(choreo, bound_arr)
     parts = tuple(
         UploadPart(index=k, start=float(a), end=float(b), trajectory_id=TRAJECTORY_IDS[k % 2] if multi else 1,
                    piece_offset=(k % 2) * region if multi else 0, start_speed=float(speeds[k]),
-                   max_speed=float(_max_speed(choreo, np.append(np.arange(a, b, 0.01), b)).max()),
-                   velocity_change=_velocity_change(choreo, float(a), float(b)))
+                   max_speed=float(max_speed(choreo, np.append(np.arange(a, b, 0.01), b)).max()),
+                   velocity_change=velocity_change(choreo, float(a), float(b)))
         for k, (a, b) in enumerate(itertools.pairwise(bounds))
     )
     home_offset = max_pieces - HOME_HOLD_PIECES

@@ -57,7 +57,6 @@ Lights: a constant colour for the whole show (bytecode ``SET_COLOR r g b <durati
 from __future__ import annotations
 
 import base64
-import itertools
 import math
 import mimetypes
 import os
@@ -84,10 +83,13 @@ from swarmchoreo.export._common import (
     generator,
 )
 from swarmchoreo.export._fit import (
+    MILLIMETRE,
+    MS_GRID,
     ChoreographyLike,
     bezier_to_tau,
     fit_pieces,
-    initial_breaks,
+    grid_breaks,
+    grid_values,
     piece_errors,
     tau_to_bezier,
 )
@@ -95,9 +97,7 @@ from swarmchoreo.export._fit import (
 __all__ = ["CONSUMER_SETPOINTS", "PLAYER_DEGREES", "SkycDrone", "SkycExport", "light_program", "media_name",
            "write_skyc"]
 
-_GRID = 1e-3  # keyframe time resolution, s
-MILLIMETRE = 1e-3
-"""Coordinate grid of Skybrush's binary encoders, m."""
+_GRID = MS_GRID  # keyframe time resolution, s
 MAX_SEGMENT_SECONDS = 1.0
 """Longest segment written, s (the .skyb encoder's duration rounding is exact up to 1 s)."""
 #: Bezier degrees Skybrush Viewer / Live (``createTrajectoryPlayer``) play.
@@ -233,34 +233,6 @@ def _validation(choreo: ChoreographyLike) -> tuple[dict[str, float], dict[str, A
     return out, record
 
 
-def _grid_values(mm: np.ndarray) -> np.ndarray:
-    """Doubles for whole millimetres ``mm`` (int array), each nudged by at most a few ulps so that
-    both ``int(x * 1000)`` (skybrush-server ``SegmentEncoder._scale_point``) and ``round(x * 1000)``
-    (the Crazyflie encoder) give back ``mm``."""
-    x = mm / 1000.0
-    for _ in range(4):
-        bad = np.trunc(x * 1000.0) != mm
-        if not bad.any():
-            return np.asarray(x)
-        x = np.where(bad, np.nextafter(x, np.where(mm >= 0, np.inf, -np.inf)), x)
-    raise ExportError("internal: cannot represent a millimetre coordinate exactly")  # pragma: no cover
-
-
-def _segment_breaks(choreo: ChoreographyLike) -> np.ndarray:
-    """Initial keyframes: show start and end and segment boundaries on the 1 ms grid, every interval
-    longer than ``MAX_SEGMENT_SECONDS`` cut into equal parts (on the grid, none longer)."""
-    breaks = initial_breaks(choreo, grid=_GRID)
-    start = float(choreo.start)
-    out = [breaks[:1]]
-    for a, b in itertools.pairwise(breaks):
-        m = max(math.ceil((b - a) / MAX_SEGMENT_SECONDS - 1e-9), 1)
-        inner = a + (b - a) * np.arange(1, m + 1) / m
-        inner[:-1] = start + np.floor((inner[:-1] - start) / _GRID + 0.5) * _GRID
-        inner[-1] = b
-        out.append(inner)
-    return np.asarray(np.unique(np.concatenate(out)))
-
-
 def _binary_errors(choreo: ChoreographyLike, drone: int, breaks: np.ndarray, ctrl_mm: np.ndarray,
                    sample_step: float) -> float:
     """Largest error (m) of quadratic segments (control points ``ctrl_mm`` (P, 3, 3), whole mm) once
@@ -332,7 +304,7 @@ def write_skyc(
                      "supported'); only skybrush-server plays this file")
         warnings.warn(notes[-1], UserWarning, stacklevel=2)
 
-    breaks = _segment_breaks(choreo)
+    breaks = grid_breaks(choreo, MAX_SEGMENT_SECONDS)
     if breaks.size < 2:
         raise ExportError("the show is shorter than the 1 ms keyframe resolution")
     fits = fit_pieces(choreo, breaks, max_error=max_error, sample_step=sample_step, grid=_GRID, drone_names=ids,
@@ -345,7 +317,7 @@ def write_skyc(
         if np.any(np.diff(ms) <= 0) or np.any(np.diff(ms) > round(MAX_SEGMENT_SECONDS / _GRID)):
             raise ExportError(f"internal: {ids[d]} keyframe times are not strictly increasing within 1 s at 1 ms")
         ctrl_mm = np.round(tau_to_bezier(fit.coeffs) / MILLIMETRE).astype(np.int64)  # (P, deg + 1, 3)
-        ctrl = _grid_values(ctrl_mm)
+        ctrl = grid_values(ctrl_mm)
         home = [float(v) for v in ctrl[0, 0]]
         points: list[list[Any]] = [[ms[0] / 1000.0, home, []]]
         for p in range(fit.n_pieces):
