@@ -615,7 +615,7 @@ def _do_plan(
                     + ", or `duration: auto` to let the planner choose")
         return code
     message(f"{path}: planned and proven safe: {_summary(report)}")
-    message(f"wrote {out} (export with `swarmchoreo export {out} --format crazyswarm|setpoints|skyc`)")
+    message(f"wrote {out} (export with `swarmchoreo export {out} --format crazyswarm|setpoints|skyc|cflib`)")
     return ExitCode.OK
 
 
@@ -701,7 +701,8 @@ def _do_export(
 @app.command()
 def export(
     plan_dir: PlanDir,
-    fmt: Annotated[str, typer.Option("--format", "-f", help="crazyswarm, setpoints or skyc.", show_default=False)],
+    fmt: Annotated[str, typer.Option("--format", "-f", help="crazyswarm, setpoints, skyc or cflib.",
+                                      show_default=False)],
     out: Annotated[
         Path | None, typer.Option("-o", "--out", help="Destination (default: DIR/exports/...).", show_default=False)
     ] = None,
@@ -712,7 +713,8 @@ def export(
                           "or 2; 7 only for players that take it (Skybrush's viewer and Live reject it).")
     ] = 3,
 ) -> None:
-    """Export a planned show for a flight stack: Crazyswarm2 trajectories, setpoint streams or a Skybrush show.
+    """Export a planned show for a flight stack: Crazyswarm2 trajectories, setpoint streams, a Skybrush show or
+    the Crazyflie's compressed trajectories with a cflib flight script.
 
     Refuses (exit 3) a plan that is not proven safe unless --force."""
     run(lambda: _do_export(plan_dir, fmt, out, force, overwrite, bezier_degree))
@@ -1135,7 +1137,7 @@ def demo(
     scheduler: SchedulerOpt = None,
 ) -> None:
     """Run the built-in show end to end: the paper's one-minute 25-drone performance, planned, proven safe,
-    flown in simulation, exported in all three formats, with report, figures and viewer."""
+    flown in simulation, exported in every format, with report, figures and viewer."""
     run(lambda: _do_demo(out, overwrite, flown, scheduler))
 
 

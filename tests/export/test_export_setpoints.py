@@ -301,7 +301,7 @@ def test_stream_dry_run(fakes, tmp_path):
 def test_every_format_names_the_setpoint_path_its_consumer_flies():
     from swarmchoreo.export import CONSUMER_SETPOINTS, consumer_setpoints
 
-    assert dict(CONSUMER_SETPOINTS) == {"crazyswarm": "full", "setpoints": "full", "skyc": "full"}
+    assert dict(CONSUMER_SETPOINTS) == {"crazyswarm": "full", "setpoints": "full", "skyc": "full", "cflib": "full"}
     assert consumer_setpoints("skyc") == "full"
     with pytest.raises(ValueError, match="unknown export format 'csv'"):
         consumer_setpoints("csv")

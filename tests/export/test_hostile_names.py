@@ -29,7 +29,7 @@ from swarmchoreo.choreography import Choreography
 from swarmchoreo.choreography.flown import FlownCheck, FlownRun, FlownSegment
 from swarmchoreo.core.text import markdown_text
 from swarmchoreo.core.types import drone_names
-from swarmchoreo.export import write_crazyswarm, write_setpoints, write_skyc
+from swarmchoreo.export import write_cflib, write_crazyswarm, write_setpoints, write_skyc
 from swarmchoreo.io.planfile import write_plan
 from swarmchoreo.report.rehearsal import rehearsal_markdown
 from swarmchoreo.report.tracking import tracking_markdown, write_tracking_report
@@ -142,13 +142,18 @@ def test_the_writers_keep_a_hostile_name_as_data(fakes, tmp_path: Path, hostile:
     cs = write_crazyswarm(choreo, out / "cs")
     sp = write_setpoints(choreo, out / "sp", rate_hz=20.0)
     sk = write_skyc(choreo, out / "show.skyc")
+    cl = write_cflib(choreo, out / "cflib")
     assert_inside(files_under(tmp_path) - before, out)
-    assert_inside({*cs.files, sp.manifest, sk.path}, out)
+    assert_inside({*cs.files, sp.manifest, sk.path, *cl.files}, out)
     assert not (tmp_path / "abs").exists() and not (tmp_path / "PWNED").exists()
 
     assert sp.script is not None
     run_dry(cs.script, tmp_path / "run-fly", tmp_path, hostile)
     run_dry(sp.script, tmp_path / "run-stream", tmp_path, hostile)
+    run_dry(cl.script, tmp_path / "run-cflib", tmp_path, hostile)
+    # fly_cflib.py reads the name from show.json, as data: it is nowhere in the script
+    assert hostile not in cl.script.read_text(encoding="utf-8")
+    assert json.loads((cl.out_dir / "show.json").read_text(encoding="utf-8"))["title"] == hostile
     check_yaml(cs.config, drone_names(4), hostile)
     assert script_title(cs.script, tmp_path / "pyc", hostile) == hostile
     assert script_title(sp.script, tmp_path / "pyc", hostile) == hostile

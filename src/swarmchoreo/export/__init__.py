@@ -1,4 +1,4 @@
-"""Exporters: Crazyswarm2 trajectories, streamed setpoints, Skybrush shows.
+"""Exporters: Crazyswarm2 trajectories, streamed setpoints, Skybrush shows, cflib compressed trajectories.
 
 Every writer fits or samples a choreography (anything with ``n_drones``, ``start``, ``end``,
 ``segments``, ``evaluate(t, derivative)`` and ``sample(t, drones, derivative)``), writes its output
@@ -17,9 +17,11 @@ latter per format name, so a workflow can compensate each export for its consume
 
 from types import MappingProxyType
 
+from swarmchoreo.export import cflib as _cflib
 from swarmchoreo.export import crazyswarm as _crazyswarm
 from swarmchoreo.export import setpoints as _setpoints
 from swarmchoreo.export import skyc as _skyc
+from swarmchoreo.export.cflib import CflibDrone, CflibExport, CflibPart, write_cflib
 from swarmchoreo.export.crazyswarm import CrazyswarmDrone, CrazyswarmExport, UploadPart, write_crazyswarm
 from swarmchoreo.export.setpoints import SetpointsExport, write_setpoints
 from swarmchoreo.export.skyc import SkycDrone, SkycExport, write_skyc
@@ -31,6 +33,7 @@ CONSUMER_SETPOINTS = MappingProxyType({
     "crazyswarm": _crazyswarm.CONSUMER_SETPOINTS,
     "setpoints": _setpoints.CONSUMER_SETPOINTS,
     "skyc": _skyc.CONSUMER_SETPOINTS,
+    "cflib": _cflib.CONSUMER_SETPOINTS,
 })
 
 
@@ -44,6 +47,9 @@ def consumer_setpoints(fmt: str) -> str:
 
 __all__ = [
     "CONSUMER_SETPOINTS",
+    "CflibDrone",
+    "CflibExport",
+    "CflibPart",
     "CrazyswarmDrone",
     "CrazyswarmExport",
     "SetpointsExport",
@@ -51,6 +57,7 @@ __all__ = [
     "SkycExport",
     "UploadPart",
     "consumer_setpoints",
+    "write_cflib",
     "write_crazyswarm",
     "write_setpoints",
     "write_skyc",

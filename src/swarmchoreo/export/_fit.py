@@ -483,3 +483,25 @@ def grid_breaks(choreo: ChoreographyLike, max_seconds: float) -> np.ndarray:
         inner[-1] = b
         out.append(inner)
     return np.asarray(np.unique(np.concatenate(out)))
+
+
+LAND_CLEARANCE = 0.05
+"""Land command target above each drone's final planned height, m (upstream examples: 0.03-0.06 m)."""
+
+
+def landing(choreo: ChoreographyLike, home_end: np.ndarray) -> tuple[float, np.ndarray]:
+    """(time the land command takes over, per-drone land heights): the earliest time after which
+    every drone of the final landing segment stays within ``LAND_CLEARANCE`` of its final height
+    (the show end if the show does not end with a landing); heights final + ``LAND_CLEARANCE``."""
+    end = float(choreo.end)
+    heights = home_end[:, 2] + LAND_CLEARANCE
+    segs = list(getattr(choreo, "segments", ()))
+    if not segs or getattr(segs[-1], "kind", None) != "landing":
+        return end, heights
+    lo = float(segs[-1].start)
+    t = np.linspace(lo, end, max(round((end - lo) / 1e-3) + 1, 2))
+    above = np.concatenate([np.any(np.asarray(choreo.evaluate(t[i:i + 256]))[:, :, 2] > heights[None, :], axis=1)
+                            for i in range(0, t.size, 256)])
+    idx = np.flatnonzero(above)
+    land_at = float(t[min(int(idx[-1]) + 1, t.size - 1)]) if idx.size else lo
+    return land_at, heights

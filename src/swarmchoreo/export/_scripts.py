@@ -616,6 +616,429 @@ if __name__ == "__main__":
 '''
 
 
+#: fly_cflib.py of the cflib export: show.json's compressed trajectories uploaded and flown with cflib.
+FLY_CFLIB_SCRIPT = r'''#!/usr/bin/env python3
+"""Fly the choreography of show.json with Bitcraze's cflib (pip install cflib), with no ROS.
+
+Files: show.json (every drone's compressed trajectories, radio uri, start position and land
+height), manifest.json. Put every drone on its start_position (show.json), then:
+    python3 fly_cflib.py --dry-run               prints every call below with its time, needs no cflib
+    python3 fly_cflib.py                          flies (edit the uris in show.json to your drones first)
+Options: --dry-run, --skip-position-check, --unverified-ok, --log LOG.csv (each drone's commanded
+and estimated position at LOG_RATE_HZ of show time, for `swarmchoreo rehearse`), --start-at
+HH:MM:SS[.sss] (local wall-clock time at which show time 0 must be; the script waits for it).
+
+The calls, every drone over its own link, the links in parallel threads (cflib has no broadcast):
+ 1. open every link (SyncCrazyflie), log stateEstimate.x, .y, .z at LOG_RATE_HZ; refuse if a drone
+    stands more than MAX_START_OFFSET from its start position (--skip-position-check skips it);
+ 2. arm (supervisor.send_arming_request(True)), as the firmware requires on some platforms;
+ 3. upload part 0 (and part 1): the trajectory memory element's trajectory = CompressedStart, the
+    segments, a 0 ms segment that ends the trajectory; write_data_sync(start_addr=offset); then
+    high_level_commander.define_trajectory(id, offset, segments, TRAJECTORY_TYPE_POLY4D_COMPRESSED);
+ 4. high_level_commander.start_trajectory(id, 1.0, relative_position=False) on every link: show
+    time 0 is the instant these starts are sent (the spread of their send times is printed);
+ 5. for each next part: upload it into the other region while the current part flies, then start
+    it on every link at its show time, by the one clock: it begins at the previous part's last
+    point, so the swarm flies on without a stop, and nothing drifts;
+ 6. at LAND_AT (the planned descent reaches land_clearance above the final height) land(height,
+    LAND_DURATION) on every link, then stop().
+If an upload is not done UPLOAD_MARGIN before it is needed, every drone lands at once instead.
+"""
+
+import datetime
+import json
+import sys
+import threading
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+SHOW = json.loads((HERE / "show.json").read_text(encoding="utf-8"))
+TITLE = SHOW["title"]  # the show's name, as its show file gives it
+UNVERIFIED = SHOW["unverified"]
+DRONES = SHOW["drones"]
+PARTS = SHOW["parts"]  # show times s, trajectory id and byte offset of each upload
+START_POSITIONS = {d["name"]: d["start_position"] for d in DRONES}
+LAND_AT = SHOW["land_at"]  # show time (s) at which the land command takes over the descent
+LAND_DURATION = 1.0  # s
+MAX_START_OFFSET = 0.10  # m: refuse to start if a drone stands farther than this from its start
+POSE_TIMEOUT = 3.0  # s to wait for every drone's first position estimate
+UPLOAD_MARGIN = 0.25  # s: the next part must be uploaded at least this long before it is needed
+
+
+def parse_args(argv):
+    opts = {"dry_run": False, "skip_position_check": False, "unverified_ok": False, "log": None, "start_at": None}
+    args = list(argv)
+    while args:
+        arg = args.pop(0)
+        if arg in ("--log", "--start-at") and args:
+            opts[arg[2:].replace("-", "_")] = args.pop(0)
+        elif arg in ("--dry-run", "--skip-position-check", "--unverified-ok"):
+            opts[arg[2:].replace("-", "_")] = True
+        else:
+            raise SystemExit(f"unknown argument {arg!r} (options: --dry-run, --skip-position-check, --unverified-ok, "
+                             "--log LOG.csv, --start-at HH:MM:SS[.sss])")
+    if opts["log"] is not None and Path(opts["log"]).exists():
+        raise SystemExit(f"--log: {opts['log']} exists; choose a new file (a flight log is never overwritten)")
+    if opts["start_at"] is not None:
+        opts["start_at"] = start_time(opts["start_at"], datetime.datetime.now())
+    return opts
+
+
+def start_time(text, now):
+    """``HH:MM:SS[.sss]`` today, local time, as seconds since the epoch; SystemExit if malformed or past."""
+    try:
+        at = datetime.datetime.strptime(text, "%H:%M:%S.%f" if "." in text else "%H:%M:%S")
+    except ValueError:
+        raise SystemExit(f"--start-at must be HH:MM:SS or HH:MM:SS.sss, got {text!r}") from None
+    when = now.replace(hour=at.hour, minute=at.minute, second=at.second, microsecond=at.microsecond)
+    if when < now:
+        raise SystemExit(f"--start-at {text} has passed")
+    return when.timestamp()
+
+
+@SHARED_LOG@class Clock:
+    """Wall-clock time (s since the epoch) and a sleep that wakes within a millisecond of its target."""
+
+    def time(self):
+        return time.time()
+
+    def sleep_until(self, t):
+        while True:
+            left = t - time.time()
+            if left <= 0:
+                return
+            time.sleep(left - 0.002 if left > 0.004 else 0.0002)
+
+
+class Cflib:
+    """The cflib names this script uses."""
+
+    def __init__(self):
+        import cflib.crtp
+        from cflib.crazyflie.high_level_commander import HighLevelCommander
+        from cflib.crazyflie.mem import MemoryElement
+        from cflib.crazyflie.mem.trajectory_memory import CompressedSegment, CompressedStart
+
+        self.crtp = cflib.crtp
+        self.CompressedStart, self.CompressedSegment = CompressedStart, CompressedSegment
+        self.TYPE_TRAJ = MemoryElement.TYPE_TRAJ
+        self.COMPRESSED = HighLevelCommander.TRAJECTORY_TYPE_POLY4D_COMPRESSED
+
+
+class Link:
+    """One drone's radio link (cflib SyncCrazyflie) and its latest position estimate."""
+
+    def __init__(self, name, uri):
+        from cflib.crazyflie import Crazyflie
+        from cflib.crazyflie.log import LogConfig
+        from cflib.crazyflie.syncCrazyflie import SyncCrazyflie
+
+        self.name, self.uri = name, uri
+        self.scf = SyncCrazyflie(uri, cf=Crazyflie(rw_cache=str(HERE / ".cflib-cache")))
+        self.scf.open_link()
+        self.cf = self.scf.cf
+        self.position = None
+        conf = LogConfig(name="position", period_in_ms=int(1000 / LOG_RATE_HZ))
+        for axis in "xyz":
+            conf.add_variable("stateEstimate." + axis, "float")
+        self.cf.log.add_config(conf)
+        conf.data_received_cb.add_callback(self._on_position)
+        conf.start()
+
+    def _on_position(self, _timestamp, data, _conf):
+        self.position = [data["stateEstimate." + axis] for axis in "xyz"]
+
+    def get_position(self):
+        return self.position
+
+    def arm(self):
+        supervisor = getattr(self.cf, "supervisor", None)
+        (supervisor or self.cf.platform).send_arming_request(True)
+
+    def close(self):
+        self.scf.close_link()
+
+
+def trajectory(lib, part):
+    """The memory element's trajectory for one upload: its start point, its segments and the 0 ms
+    segment that ends it (cflib writes no end; the firmware stops at the first 0 ms segment)."""
+    x, y, z, yaw = part["start"]
+    elements = [lib.CompressedStart(x, y, z, yaw)]
+    elements += [lib.CompressedSegment(d, px, py, pz, pyaw) for d, px, py, pz, pyaw in part["segments"]]
+    elements.append(lib.CompressedSegment(0.0, [], [], [], []))
+    return elements
+
+
+def upload(lib, link, k):
+    part, slot = link.drone["parts"][k], PARTS[k]
+    mem = link.cf.mem.get_mems(lib.TYPE_TRAJ)[0]
+    mem.trajectory = trajectory(lib, part)
+    if not mem.write_data_sync(start_addr=slot["offset"]):
+        raise RuntimeError(f"the upload of part {k} failed")
+    link.cf.high_level_commander.define_trajectory(slot["trajectory_id"], slot["offset"],
+                                                   min(len(part["segments"]), 255), type=lib.COMPRESSED)
+
+
+def in_parallel(links, action):
+    """``action(link)`` on every link at once, one thread per link; returns each link's send time
+    (a dry run, whose links print, sets EACH to :func:`in_order`)."""
+    sent, errors = {}, []
+
+    def run(link):
+        try:
+            sent[link.name] = time.time()
+            action(link)
+        except Exception as exc:  # reported after every thread has ended
+            errors.append(f"{link.name}: {exc}")
+
+    threads = [threading.Thread(target=run, args=(link,)) for link in links]
+    for thread in threads:
+        thread.start()
+    for thread in threads:
+        thread.join()
+    if errors:
+        raise RuntimeError("; ".join(sorted(errors)))
+    return sent
+
+
+def in_order(links, action):
+    """:func:`in_parallel`, one link after the other."""
+    sent = {}
+    for link in links:
+        sent[link.name] = time.time()
+        action(link)
+    return sent
+
+
+EACH = in_parallel
+
+
+def bezier(points, u):
+    """De Casteljau: the point at ``u`` in [0, 1] of a Bezier curve (one axis)."""
+    points = list(points)
+    while len(points) > 1:
+        points = [a + (b - a) * u for a, b in zip(points, points[1:])]
+    return points[0]
+
+
+def commanded(part, tau):
+    """Position of one upload at ``tau`` s after its start (held after its end)."""
+    pos = list(part["start"][:3])
+    for d, *axes in part["segments"]:
+        if tau < d:
+            return [bezier([pos[i], *axes[i]], tau / d) if axes[i] else pos[i] for i in range(3)]
+        pos = [axes[i][-1] if axes[i] else pos[i] for i in range(3)]
+        tau -= d
+    return pos
+
+
+def check_positions(links, clock):
+    waited = 0.0
+    while waited < POSE_TIMEOUT and not all(link.get_position() for link in links):
+        clock.sleep_until(clock.time() + 0.1)
+        waited += 0.1
+    silent = [link.name for link in links if not link.get_position()]
+    if silent:
+        print(f"no position estimate from {', '.join(silent)} within {POSE_TIMEOUT} s; not starting", file=sys.stderr)
+        return 1
+    for link in links:
+        measured, planned = link.get_position(), START_POSITIONS[link.name]
+        offset = sum((m - p) ** 2 for m, p in zip(measured, planned)) ** 0.5
+        if offset > MAX_START_OFFSET:
+            print(f"{link.name} stands {offset:.2f} m from its start position {planned}; not starting", file=sys.stderr)
+            return 1
+    return 0
+
+
+def wall_clock(t):
+    return datetime.datetime.fromtimestamp(t).strftime("%H:%M:%S.%f")[:-3]
+
+
+class Fleet:
+    """The links by name, as the flight log reads them."""
+
+    def __init__(self, links):
+        self.crazyfliesByName = {link.name: link for link in links}
+
+
+def fly(lib, links, clock, opts):
+    by_name = {d["name"]: d for d in DRONES}
+    for link in links:
+        link.drone = by_name[link.name]
+    if not opts["skip_position_check"] and check_positions(links, clock):
+        return 1
+    EACH(links, lambda link: link.arm())
+    for k in range(min(2, len(PARTS))):  # two regions: parts 0 and 1 fit side by side
+        EACH(links, lambda link, k=k: upload(lib, link, k))
+    if opts["start_at"] is not None:
+        clock.sleep_until(opts["start_at"])
+    log = None
+    if opts["log"] is not None:
+        log = FlightLog(opts["log"], Fleet(links), START_POSITIONS, opts["dry_run"])
+    t0 = clock.time()
+    print(f"show time 0 at {wall_clock(t0)} (local time)", file=sys.stderr)
+    if SHOW["music_offset"] is not None:
+        print(f"the song starts at show time {SHOW['music_offset']:.3f} s: at {wall_clock(t0 + SHOW['music_offset'])}",
+              file=sys.stderr)
+    try:
+        return fly_parts(lib, links, clock, t0, log)
+    finally:
+        if log is not None:
+            log.write()
+
+
+def start(links, k):
+    tid = PARTS[k]["trajectory_id"]
+    sent = EACH(links, lambda link: link.cf.high_level_commander.start_trajectory(tid, 1.0, False))
+    spread = max(sent.values()) - min(sent.values())
+    print(f"part {k} started on {len(sent)} links within {spread * 1e3:.1f} ms", file=sys.stderr)
+
+
+def land(links):
+    EACH(links, lambda link: link.cf.high_level_commander.land(link.drone["land_height"], LAND_DURATION))
+
+
+def stop(links, clock):
+    clock.sleep_until(clock.time() + LAND_DURATION + 0.5)
+    EACH(links, lambda link: link.cf.high_level_commander.stop())
+
+
+def wait(clock, until, t0, k, links, log):
+    """Sleep until wall time ``until``, sampling the log at its show times while part ``k`` flies."""
+    while log is not None:
+        show_t = PARTS[k]["start"] if log.next_t is None else max(log.next_t, PARTS[k]["start"])
+        if show_t > PARTS[k]["end"] or t0 + show_t > until:
+            break
+        clock.sleep_until(t0 + show_t)
+        log.due(show_t)
+        log.sample(show_t, [commanded(link.drone["parts"][k], show_t - PARTS[k]["start"]) for link in links])
+    clock.sleep_until(until)
+
+
+def fly_parts(lib, links, clock, t0, log):
+    start(links, 0)
+    for k, part in enumerate(PARTS):
+        if LAND_AT <= part["end"] or k + 1 == len(PARTS):
+            wait(clock, t0 + LAND_AT, t0, k, links, log)
+            land(links)
+            break
+        if k >= 1:
+            EACH(links, lambda link, k=k: upload(lib, link, k + 1))  # into the region part k - 1 used
+        if clock.time() > t0 + part["end"] - UPLOAD_MARGIN:
+            print(f"the upload of part {k + 1} finished too late; landing now", file=sys.stderr)
+            land(links)
+            stop(links, clock)
+            return 1
+        wait(clock, t0 + part["end"], t0, k, links, log)
+        start(links, k + 1)
+    stop(links, clock)
+    return 0
+
+
+class DryRun:
+    """Stands in for cflib and the links: prints every call with its show-clock time, flies nothing."""
+
+    class Clock:
+        def __init__(self):
+            self.now = 0.0
+
+        def time(self):
+            return self.now
+
+        def sleep_until(self, t):
+            self.now = max(self.now, t)
+
+    class Element:
+        def __init__(self, *args):
+            self.args = args
+
+        def size(self):
+            return 8 if len(self.args) == 4 else 3 + 2 * sum(len(a) for a in self.args[1:])
+
+    class Memory:
+        def __init__(self, say):
+            self.say, self.trajectory = say, []
+
+        def write_data_sync(self, start_addr=0):
+            size = sum(e.size() for e in self.trajectory)
+            self.say(f"write trajectory memory at byte {start_addr}: {size} bytes ({len(self.trajectory) - 2} "
+                     "segments and a 0 ms end)")
+            return True
+
+    class Commander:
+        def __init__(self, say):
+            self.say = say
+
+        def define_trajectory(self, trajectory_id, offset, n_pieces, type=0):
+            self.say(f"define_trajectory(trajectory_id={trajectory_id}, offset={offset}, n_pieces={n_pieces}, "
+                     f"type={type})")
+
+        def start_trajectory(self, trajectory_id, time_scale=1.0, relative_position=False):
+            self.say(f"start_trajectory(trajectory_id={trajectory_id}, time_scale={time_scale}, "
+                     f"relative_position={relative_position})")
+
+        def land(self, absolute_height_m, duration_s):
+            self.say(f"land(absolute_height_m={absolute_height_m}, duration_s={duration_s})")
+
+        def stop(self):
+            self.say("stop()")
+
+    class Cf:
+        def __init__(self, say):
+            self.memory = DryRun.Memory(say)
+            self.mem = self
+            self.high_level_commander = DryRun.Commander(say)
+
+        def get_mems(self, _kind):
+            return [self.memory]
+
+    class Link:
+        def __init__(self, name, clock):
+            def say(text):
+                print(f"t={clock.now:+9.3f} s  {name}: {text}")
+
+            self.name = name
+            self.cf = DryRun.Cf(say)
+            self.arm = lambda: say("supervisor.send_arming_request(True)")
+            self.get_position = lambda: START_POSITIONS[name]
+
+    def __init__(self):
+        self.clock = DryRun.Clock()
+        self.lib = type("Lib", (), {"CompressedStart": DryRun.Element, "CompressedSegment": DryRun.Element,
+                                    "TYPE_TRAJ": 0x12, "COMPRESSED": 1})()
+        self.links = [DryRun.Link(d["name"], self.clock) for d in DRONES]
+
+
+def main():
+    global EACH
+    opts = parse_args(sys.argv[1:])
+    if UNVERIFIED and not opts["unverified_ok"] and not opts["dry_run"]:
+        print("REFUSING TO FLY: this export is UNVERIFIED (its safety report did not pass).", file=sys.stderr)
+        print("Pass --unverified-ok only if you accept that separation and limits are not guaranteed.",
+              file=sys.stderr)
+        return 2
+    if opts["dry_run"]:
+        dry = DryRun()
+        EACH = in_order  # the dry run prints in order
+        return fly(dry.lib, dry.links, dry.clock, {**opts, "skip_position_check": True})
+    lib = Cflib()
+    lib.crtp.init_drivers()
+    links = []
+    try:
+        for d in DRONES:
+            links.append(Link(d["name"], d["uri"]))
+        return fly(lib, links, Clock(), opts)
+    finally:
+        for link in links:
+            link.close()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
+'''
+
+
 _TOKEN = re.compile(r"@([A-Z][A-Z0-9_]*)@")
 _SHARED = {"@SHARED_ARGS@": SHARED_ARGS, "@SHARED_CHECK@": SHARED_CHECK, "@SHARED_LOG@": SHARED_LOG}
 

@@ -84,11 +84,13 @@ from swarmchoreo.export._common import (
     generator,
 )
 from swarmchoreo.export._fit import (
+    LAND_CLEARANCE,
     ChoreographyLike,
     DroneFit,
     choose_part_bounds,
     fit_pieces,
     initial_breaks,
+    landing,
     max_speed,
     pieces_per_part,
     tau_to_local_time,
@@ -122,8 +124,6 @@ BROADCAST_DELAY_MS = 1
 broadcast this many times, this many milliseconds apart."""
 START_LEAD = (BROADCAST_REPEATS - 1) * BROADCAST_DELAY_MS * 1e-3
 """fly.py sends each part's broadcast this long before its show time, s: the last repeat lands on it."""
-LAND_CLEARANCE = 0.05
-"""Land command target above each drone's final planned height, m (upstream examples: 0.03-0.06 m)."""
 TIMING_ERROR = 0.005
 """Start timing error the manifest evaluates (early or late), s: a few milliseconds, what a host's
 sleep and a radio's send add."""
@@ -288,24 +288,6 @@ def _boundary_shift(fit: DroneFit, hold_position: np.ndarray, part_end: float) -
     for j in range(local.shape[-1] - 1, -1, -1):
         acc = acc * s + local[:, j]
     return float(np.linalg.norm(acc.astype(float) - np.asarray(hold_position, dtype=np.float32).astype(float)))
-
-
-def _landing(choreo: ChoreographyLike, home_end: np.ndarray) -> tuple[float, np.ndarray]:
-    """(time the land command takes over, per-drone land heights): the earliest time after which
-    every drone of the final landing segment stays within ``LAND_CLEARANCE`` of its final height
-    (the show end if the show does not end with a landing); heights final + ``LAND_CLEARANCE``."""
-    end = float(choreo.end)
-    heights = home_end[:, 2] + LAND_CLEARANCE
-    segs = list(getattr(choreo, "segments", ()))
-    if not segs or getattr(segs[-1], "kind", None) != "landing":
-        return end, heights
-    lo = float(segs[-1].start)
-    t = np.linspace(lo, end, max(round((end - lo) / 1e-3) + 1, 2))
-    above = np.concatenate([np.any(np.asarray(choreo.evaluate(t[i:i + 256]))[:, :, 2] > heights[None, :], axis=1)
-                            for i in range(0, t.size, 256)])
-    idx = np.flatnonzero(above)
-    land_at = float(t[min(int(idx[-1]) + 1, t.size - 1)]) if idx.size else lo
-    return land_at, heights
 
 
 # -- file contents ---------------------------------------------------------------------------------------
@@ -511,7 +493,7 @@ def write_crazyswarm(
     suffixes = [f"_part{k}" if multi else "" for k in range(len(parts))]
     home = at_bounds[0]
     home_end = at_bounds[-1]
-    land_at, land_heights = _landing(choreo, home_end)
+    land_at, land_heights = landing(choreo, home_end)
     title = choreography_name(choreo)
     worst_boundary = max((p.start_speed for p in parts[1:]), default=0.0)
     shifts = [_boundary_shift(fits[d], fits[d].coeffs[_part_pieces(fits[d], parts[k + 1].start,

@@ -16,7 +16,7 @@ from swarmchoreo.core.errors import ExportError
 from swarmchoreo.core.files import MANIFEST
 from swarmchoreo.core.text import slug
 from swarmchoreo.core.types import SyncMode, parse_enum
-from swarmchoreo.export import consumer_setpoints, write_crazyswarm, write_setpoints, write_skyc
+from swarmchoreo.export import consumer_setpoints, write_cflib, write_crazyswarm, write_setpoints, write_skyc
 from swarmchoreo.export.setpoints import check_budget as check_setpoints_budget
 from swarmchoreo.io.planfile import plan_music_file, read_manifest, read_plan, recorded_flown
 from swarmchoreo.show import load_show
@@ -24,11 +24,13 @@ from swarmchoreo.workflows.progress import Progress, Stage, claim_output, emit
 
 
 class ExportFormat(StrEnum):
-    """The flight-file formats: Crazyswarm2 trajectories, a setpoint stream, a Skybrush show."""
+    """The flight-file formats: Crazyswarm2 trajectories, a setpoint stream, a Skybrush show, and the
+    Crazyflie's compressed trajectories flown with cflib."""
 
     CRAZYSWARM = "crazyswarm"
     SETPOINTS = "setpoints"
     SKYC = "skyc"
+    CFLIB = "cflib"
 
     @classmethod
     def parse(cls, value: str | ExportFormat) -> ExportFormat:
@@ -89,7 +91,8 @@ def export_choreography(
     """Write ``choreo``'s command (``choreo.command()``: exactly what the simulator flies) as ``fmt``
     to ``dest``. ``unverified`` stamps the export as not proven safe; ``bezier_degree`` (2, 3 or 7) is
     the ``.skyc`` curves' degree; ``music`` (a show's :class:`~swarmchoreo.show.music.ShowMusic`) goes
-    into the ``.skyc`` media; ``evidence`` (:func:`evidence_record`) into the manifest.
+    into the ``.skyc`` media (and its offset into the cflib script, which says when to start it);
+    ``evidence`` (:func:`evidence_record`) into the manifest.
 
     A compensated command is compensated for one setpoint path (``choreo.setpoints``); every format's
     consumer flies through :func:`~swarmchoreo.export.consumer_setpoints`, and a command made for
@@ -110,6 +113,10 @@ def export_choreography(
     if form is ExportFormat.SETPOINTS:
         sp = write_setpoints(target, path, unverified=unverified, overwrite=overwrite, evidence=evidence)
         return ExportResult(form, path, unverified, sp.n_drones, None)
+    if form is ExportFormat.CFLIB:
+        cl = write_cflib(target, path, unverified=unverified, overwrite=overwrite, evidence=evidence,
+                         music_offset=None if music is None else music.offset)
+        return ExportResult(form, path, unverified, len(cl.drones), float(cl.max_error))
     sk = write_skyc(target, path, unverified=unverified, overwrite=overwrite, bezier_degree=bezier_degree,
                     evidence=evidence,
                     music=None if music is None else music.path, music_offset=0.0 if music is None else music.offset)
