@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from swarmchoreo.core.errors import ExportError
@@ -71,6 +71,29 @@ def command_setpoints(command: object) -> str:
     """The setpoint path the command was compensated for (``"position"`` or ``"full"``): the
     command's ``setpoints`` attribute, ``"position"`` where it has none."""
     return str(getattr(command, "setpoints", "position"))
+
+
+def manifest_head(fmt: str, choreo: ChoreographyLike, *, unverified: bool, evidence: Mapping[str, Any] | None,
+                  consumer: str) -> dict[str, Any]:
+    """The fields every export's manifest begins with: its format, who wrote it, the show's name, the
+    unverified flag, the evidence, the setpoint paths (compensated for, flown by), drones and times."""
+    from swarmchoreo.core.files import PRODUCER
+
+    n, start, end = check_choreography(choreo)
+    return {
+        "format": fmt,
+        "producer": PRODUCER,
+        "generator": generator(),
+        "choreography": choreography_name(choreo),
+        "unverified": bool(unverified),
+        "evidence": None if evidence is None else dict(evidence),
+        "compensated_for_setpoints": command_setpoints(choreo),
+        "consumer_setpoints": consumer,
+        "n_drones": n,
+        "start": start,
+        "end": end,
+        "duration": end - start,
+    }
 
 
 def desired_motion(command: object) -> object:

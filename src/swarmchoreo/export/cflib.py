@@ -56,15 +56,14 @@ from typing import Any
 import numpy as np
 
 from swarmchoreo.core.errors import ExportError
-from swarmchoreo.core.files import PRODUCER, atomic_directory, check_destination
+from swarmchoreo.core.files import atomic_directory, check_destination
 from swarmchoreo.export._common import (
     UNVERIFIED_TEXT,
     check_choreography,
     choreography_name,
-    command_setpoints,
     drone_names,
     dumps_json,
-    generator,
+    manifest_head,
 )
 from swarmchoreo.export._fit import (
     LAND_CLEARANCE,
@@ -347,18 +346,8 @@ def write_cflib(
         (tmp / "fly_cflib.py").write_text(render(FLY_CFLIB_SCRIPT, {"@POSE_FREQUENCY@": str(POSE_FREQUENCY_HZ)}),
                                           encoding="utf-8")
         manifest = {
-            "format": "cflib-compressed-trajectories",
-            "producer": PRODUCER,
-            "generator": generator(),
-            "choreography": title,
-            "unverified": bool(unverified),
-            "evidence": None if evidence is None else dict(evidence),
-            "compensated_for_setpoints": command_setpoints(choreo),
-            "consumer_setpoints": CONSUMER_SETPOINTS,
-            "n_drones": n,
-            "start": start,
-            "end": end,
-            "duration": end - start,
+            **manifest_head("cflib-compressed-trajectories", choreo, unverified=unverified, evidence=evidence,
+                            consumer=CONSUMER_SETPOINTS),
             "encoding": "crazyflie-firmware pptraj_compressed: start int16 mm x3 + yaw; segments: type byte, "
                         "uint16 ms, int16 mm control points (0, 1 or 3 per axis); a 0 ms segment ends it",
             "tolerance_m": float(max_error),

@@ -72,16 +72,16 @@ import numpy as np
 import yaml
 
 from swarmchoreo.core.errors import ExportError
-from swarmchoreo.core.files import PRODUCER, atomic_directory, check_destination
+from swarmchoreo.core.files import atomic_directory, check_destination
 from swarmchoreo.core.text import comment_text
 from swarmchoreo.export._common import (
     UNVERIFIED_TEXT,
     check_choreography,
     choreography_name,
-    command_setpoints,
     drone_names,
     dumps_json,
     generator,
+    manifest_head,
 )
 from swarmchoreo.export._fit import (
     LAND_CLEARANCE,
@@ -537,18 +537,8 @@ def write_crazyswarm(
         measured = max(d.max_error for d in drones)
         measured32 = max(d.max_error_float32 for d in drones)
         manifest = {
-            "format": "crazyswarm2-uav-trajectories",
-            "producer": PRODUCER,
-            "generator": generator(),
-            "choreography": title,
-            "unverified": bool(unverified),
-            "evidence": None if evidence is None else dict(evidence),
-            "compensated_for_setpoints": command_setpoints(choreo),
-            "consumer_setpoints": CONSUMER_SETPOINTS,
-            "n_drones": n,
-            "start": start,
-            "end": end,
-            "duration": end - start,
+            **manifest_head("crazyswarm2-uav-trajectories", choreo, unverified=unverified, evidence=evidence,
+                            consumer=CONSUMER_SETPOINTS),
             "csv_header": CSV_HEADER,
             "polynomial": {"degree": 7, "time": "local to each piece, seconds", "continuity": "C3 (Hermite)"},
             "tolerance_m": float(max_error),

@@ -51,18 +51,18 @@ from typing import Any
 import numpy as np
 
 from swarmchoreo.core.errors import ExportError
-from swarmchoreo.core.files import PRODUCER, atomic_directory, check_destination
+from swarmchoreo.core.files import atomic_directory, check_destination
 from swarmchoreo.core.jsonio import dumps
 from swarmchoreo.core.types import MEMORY_BUDGET
 from swarmchoreo.export._common import (
     UNVERIFIED_TEXT,
     check_choreography,
     choreography_name,
-    command_setpoints,
     desired_motion,
     drone_names,
     dumps_json,
     generator,
+    manifest_head,
 )
 from swarmchoreo.export._fit import ChoreographyLike
 from swarmchoreo.export._scripts import STREAM_SCRIPT, render
@@ -239,19 +239,10 @@ def write_setpoints(
     land_at, land_heights = _landing(choreo, t, pos)
 
     meta = {
-        "format": "swarmchoreo-setpoints",
-        "producer": PRODUCER,
-        "generator": generator(),
-        "choreography": choreography_name(choreo),
-        "unverified": bool(unverified),
-        "evidence": None if evidence is None else dict(evidence),
-        "compensated_for_setpoints": command_setpoints(choreo),
-        "consumer_setpoints": CONSUMER_SETPOINTS,
+        **manifest_head("swarmchoreo-setpoints", choreo, unverified=unverified, evidence=evidence,
+                        consumer=CONSUMER_SETPOINTS),
         "rate_hz": rate,
         "n_samples": int(n_t),
-        "n_drones": n,
-        "start": start,
-        "end": end,
         "time": "absolute show time, seconds; t_k = start + k / rate_hz",
         "units": {"position": "m", "velocity": "m/s", "acceleration": "m/s^2", "yaw": "rad", "omega": "rad/s",
                   "desired_position": "m"},
