@@ -6,6 +6,7 @@ link replaced, and the bytes it writes decoded and flown by a model of the firmw
 from __future__ import annotations
 
 import json
+import re
 import runpy
 import struct
 import subprocess
@@ -357,3 +358,23 @@ def test_bad_arguments(fakes, tmp_path):
     with pytest.raises(ExportError, match=r"beyond 32\.767 m"):
         write_cflib(far, tmp_path / "c")
     assert not (tmp_path / "c").exists()
+
+
+def test_both_scripts_say_when_the_song_starts(fakes, tmp_path):
+    from swarmchoreo.export import write_crazyswarm
+
+    def seconds(line: str) -> float:
+        clock = re.search(r"(\d\d):(\d\d):(\d\d\.\d\d\d)", line.split(" at ")[-1])
+        assert clock is not None, line
+        return int(clock[1]) * 3600 + int(clock[2]) * 60 + float(clock[3])
+
+    choreo = fakes.wave_show(2, 6.0)
+    write_cflib(choreo, tmp_path / "cl", music_offset=2.5)
+    write_crazyswarm(choreo, tmp_path / "cs", music_offset=2.5)
+    for script in (tmp_path / "cl" / "fly_cflib.py", tmp_path / "cs" / "fly.py"):
+        proc = subprocess.run([sys.executable, str(script), "--dry-run"], capture_output=True, text=True, check=False)
+        assert proc.returncode == 0, proc.stderr
+        lines = proc.stderr.splitlines()
+        zero = next(line for line in lines if line.startswith("show time 0 at"))
+        song = next(line for line in lines if line.startswith("the song starts at show time 2.500 s"))
+        assert (seconds(song) - seconds(zero)) % 86400 == pytest.approx(2.5, abs=1e-3)

@@ -191,6 +191,7 @@ HOME_HOLD_OFFSET = @HOME_HOLD_OFFSET@  # its piece offset (the last two pieces o
 START_LEAD = @START_LEAD@  # s: the C++ server's broadcast repeats span this (crazyflies.yaml all.broadcasts)
 LAND_AT = @LAND_AT@  # show time (s) at which the land command takes over the descent
 LAND_CLEARANCE = @LAND_CLEARANCE@  # m above the final height
+MUSIC_OFFSET = @MUSIC_OFFSET@  # show time (s) at which the song starts, None without one
 LAND_DURATION = 1.0  # s
 MAX_START_OFFSET = 0.10  # m: refuse to start if a drone stands farther than this from its start
 POSE_TIMEOUT = 3.0  # s to wait for every drone's first /cfXX/pose
@@ -376,6 +377,9 @@ def fly_parts(time_helper, allcfs, trajectories, opts, log):
     t0 = time_helper.time() + lead
     show_start = PARTS[0][1]
     print(f"show time 0 at wall clock {wall_clock(time_helper, t0)}", file=sys.stderr)
+    if MUSIC_OFFSET is not None:
+        print(f"the song starts at show time {MUSIC_OFFSET:.3f} s: at {wall_clock(time_helper, t0 + MUSIC_OFFSET)}",
+              file=sys.stderr)
     for k in range(len(PARTS)):
         _suffix, start, end, _tid, _offset = PARTS[k]
         if LAND_AT <= end or k + 1 == len(PARTS):

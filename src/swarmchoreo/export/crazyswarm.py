@@ -404,6 +404,7 @@ _BANNER = """
 def _script_text(
     *, title: str, names: Sequence[str], home: np.ndarray, parts: Sequence[UploadPart], suffixes: Sequence[str],
     duration: float, land_at: float, land_heights: np.ndarray, home_offset: int, unverified: bool,
+    music_offset: float | None,
 ) -> str:
     starts = "\n".join(
         f"    {name!r}: ({float(home[i, 0])!r}, {float(home[i, 1])!r}, {float(home[i, 2])!r}),"
@@ -422,6 +423,7 @@ def _script_text(
         "@HOME_HOLD_ID@": str(HOME_HOLD_ID), "@HOME_HOLD_OFFSET@": str(home_offset),
         "@START_LEAD@": repr(START_LEAD), "@LAND_AT@": repr(float(land_at)),
         "@LAND_CLEARANCE@": repr(LAND_CLEARANCE),
+        "@MUSIC_OFFSET@": repr(None if music_offset is None else float(music_offset)),
     }
     return render(FLY_SCRIPT, values)
 
@@ -443,6 +445,7 @@ def write_crazyswarm(
     robot_type: str = "cf21",
     overwrite: bool = False,
     sample_step: float = 0.01,
+    music_offset: float | None = None,
 ) -> CrazyswarmExport:
     """Write a Crazyswarm2 export of ``choreo`` (the command) into the directory ``out_dir`` (see the
     module doc).
@@ -455,8 +458,9 @@ def write_crazyswarm(
     (default cf01, cf02, ...) and ``uris`` (default :func:`default_uri`) go to crazyflies.yaml
     with ``robot_type``. ``unverified=True`` marks the export (manifest flag, UNVERIFIED file,
     banner and refusal to run in fly.py). The directory is written atomically; an existing
-    non-empty ``out_dir`` raises OutputExistsError unless ``overwrite``. This function does not
-    check safety: that is ``choreo.verify()``'s job.
+    non-empty ``out_dir`` raises OutputExistsError unless ``overwrite``. ``music_offset`` (s, show
+    time at which the song starts) makes fly.py print the wall-clock instant to start the song. This
+    function does not check safety: that is ``choreo.verify()``'s job.
     """
     n, start, end = check_choreography(choreo)
     if end - start < MIN_PIECE_SECONDS:
@@ -531,7 +535,7 @@ def write_crazyswarm(
         (tmp / "fly.py").write_text(
             _script_text(title=title, names=drone_ids, home=home, parts=parts, suffixes=suffixes,
                          duration=end - start, land_at=land_at, land_heights=land_heights, home_offset=home_offset,
-                         unverified=unverified),
+                         unverified=unverified, music_offset=music_offset),
             encoding="utf-8",
         )
         measured = max(d.max_error for d in drones)

@@ -108,7 +108,8 @@ def export_choreography(
     target: Any = choreo.command()  # read through the exporters' ChoreographyLike protocol
     path = Path(dest)
     if form is ExportFormat.CRAZYSWARM:
-        cs = write_crazyswarm(target, path, unverified=unverified, overwrite=overwrite, evidence=evidence)
+        cs = write_crazyswarm(target, path, unverified=unverified, overwrite=overwrite, evidence=evidence,
+                              music_offset=None if music is None else music.offset)
         return ExportResult(form, path, unverified, len(cs.drones), float(cs.max_error))
     if form is ExportFormat.SETPOINTS:
         sp = write_setpoints(target, path, unverified=unverified, overwrite=overwrite, evidence=evidence)
