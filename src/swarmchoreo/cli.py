@@ -580,7 +580,7 @@ def _do_plan(
     accept_flown: bool = False,
     setpoints: str = "full",
 ) -> ExitCode:
-    from swarmchoreo.workflows import plan_and_prove
+    from swarmchoreo.workflows import SearchEnd, plan_and_prove
 
     mode = _sync_option(sync)
     if setpoints not in ("full", "position"):
@@ -608,8 +608,10 @@ def _do_plan(
                 f"with its collision radii grown {100 * r.margin:.0f} %")
     code = _verdict(path, out, report)
     if code is not ExitCode.OK:
-        if result.way_out is not None:
-            w = result.way_out
+        w = result.way_out
+        if isinstance(w, SearchEnd):
+            message(f"no way out found: {w.describe()}")
+        elif w is not None:
             message(f"way out: {w.describe()}: give {w.path} `duration: {w.seconds:.3g}`"
                     + ("" if w.unit == "s" else f" (`duration_{w.unit}: {math.ceil(w.in_units - 1e-9)}`)")
                     + ", or `duration: auto` to let the planner choose")

@@ -60,3 +60,30 @@ def test_duration_beats_auto_chooses_whole_beats_and_the_plan_stays_evidence(cli
     code, text = cli("export", str(tmp_path / "plan"), "--format", "setpoints", "-o", str(tmp_path / "sp"))
     assert code == 0, text
     assert json.loads((tmp_path / "sp" / "manifest.json").read_text())["unverified"] is False
+
+
+def test_a_search_that_finds_nothing_says_what_it_tried() -> None:
+    from types import SimpleNamespace
+
+    from swarmchoreo.show import loads_show
+    from swarmchoreo.workflows import SearchEnd
+    from swarmchoreo.workflows.retime import AUTO_LONGEST, shortest_duration
+
+    show = loads_show(SHORT, file="short.yaml")
+    path = next(s.path for s in show.timeline() if s.name == "transition-1")
+    asked: list[float] = []
+
+    def refuses(candidate):  # type: ignore[no-untyped-def]
+        seg = next(s for s in candidate.timeline() if s.name == "transition-1")
+        asked.append(seg.end - seg.start)
+        return None, SimpleNamespace(violations=[SimpleNamespace(context="transition-1")], command=None)
+
+    end = shortest_duration(show, path, refuses, start=0.5, longest=2.0, auto=False)
+    assert isinstance(end, SearchEnd) and not end.out_of_time
+    assert end.tried == (0.5, 1.0, 1.5, 2.0) and asked == list(end.tried)  # whole beats at 120 bpm, up to 2 s
+    text = end.describe()
+    assert "transition-1: no duration tried plans, proves and flies (0.5, 1, 1.5, 2 s; up to 4 times" in text
+    assert f"`duration: auto` to search up to {AUTO_LONGEST:g} s" in text and path in text
+    late = shortest_duration(show, path, refuses, start=0.5, longest=2.0, auto=False, budget=-1.0)
+    assert isinstance(late, SearchEnd) and late.out_of_time and late.tried == ()
+    assert "ran out of time" in late.describe()

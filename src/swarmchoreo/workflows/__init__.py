@@ -29,10 +29,12 @@ from swarmchoreo.workflows.plan import (
 )
 from swarmchoreo.workflows.progress import Progress, ProgressEvent, Stage, claim_output
 from swarmchoreo.workflows.rehearse import RehearseResult, rehearse
+from swarmchoreo.workflows.retime import DurationChoice, SearchEnd
 from swarmchoreo.workflows.simulate import SimulationResult, choreography_for, default_modes, simulate
 
 __all__ = [
     "DemoResult",
+    "DurationChoice",
     "ExportFormat",
     "ExportResult",
     "FlownEvidence",
@@ -40,6 +42,7 @@ __all__ = [
     "Progress",
     "ProgressEvent",
     "RehearseResult",
+    "SearchEnd",
     "SimulationResult",
     "Stage",
     "builtin_show_path",

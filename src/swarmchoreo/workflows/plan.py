@@ -30,6 +30,7 @@ from swarmchoreo.workflows.retime import (
     STEP,
     WAY_OUT_BUDGET,
     DurationChoice,
+    SearchEnd,
     Trial,
     segment_proven,
     settle_auto,
@@ -50,7 +51,7 @@ class PlanResult:
     out: Path | None
     replans: tuple[Replan, ...] = ()
     durations: tuple[DurationChoice, ...] = ()
-    way_out: DurationChoice | None = None
+    way_out: DurationChoice | SearchEnd | None = None
 
     @property
     def safe(self) -> bool:
@@ -77,12 +78,13 @@ class Replan:
 
 
 def _way_out(show: Show, choreo: Choreography, report: SafetyReport, trial: Trial,
-             flies: Callable[[Show, Choreography, SafetyReport], bool]) -> DurationChoice | None:
+             flies: Callable[[Show, Choreography, SafetyReport], bool]) -> DurationChoice | SearchEnd | None:
     """The shortest duration with which the first failing takeoff, transition or landing (its proof,
     or a flown run closest in it) plans, proves and flies, searched from its own duration up to
     :data:`~swarmchoreo.workflows.retime.LONGEST_FACTOR` times it within
-    :data:`~swarmchoreo.workflows.retime.WAY_OUT_BUDGET` s; ``None`` when the show fails elsewhere (a
-    primitive: its own design) or no duration in that range (or budget) works."""
+    :data:`~swarmchoreo.workflows.retime.WAY_OUT_BUDGET` s; what that search tried
+    (:class:`~swarmchoreo.workflows.retime.SearchEnd`) when no duration in that range (or budget)
+    works; ``None`` when the show fails elsewhere (a primitive: its own design)."""
     flown_in = set() if report.flown is None else {r.segment for r in report.flown.runs if r.min_separation < 1.0}
     paths = {s.name: s.path for s in show.timeline()}
     for seg in choreo.segments:
@@ -93,7 +95,7 @@ def _way_out(show: Show, choreo: Choreography, report: SafetyReport, trial: Tria
         found = shortest_duration(show, paths[seg.name], trial, start=seg.duration * STEP,
                                   longest=seg.duration * LONGEST_FACTOR, auto=False, accept=flies,
                                   budget=WAY_OUT_BUDGET)
-        return None if found is None else found[0]
+        return found if isinstance(found, SearchEnd) else found[0]
     return None
 
 

@@ -66,6 +66,27 @@ class DurationChoice:
         return f"{self.segment} needs at least {self.seconds:.3g} s{units}; it has {self.was:.3g} s"
 
 
+@dataclass(frozen=True)
+class SearchEnd:
+    """A search that found no duration for the entry at ``path`` (segment ``segment``): the durations
+    it ``tried`` (s), in order, and whether it stopped because its wall-clock budget ran out
+    (``out_of_time``) rather than at its longest candidate."""
+
+    segment: str
+    path: str
+    tried: tuple[float, ...]
+    out_of_time: bool
+
+    def describe(self) -> str:
+        """What was tried, and the search that goes further: ``duration: auto`` (up to
+        :data:`AUTO_LONGEST` s, with no budget)."""
+        tried = ", ".join(f"{t:.3g}" for t in self.tried) or "none"
+        why = (f"the {WAY_OUT_BUDGET:g} s search ran out of time" if self.out_of_time
+               else f"up to {LONGEST_FACTOR:g} times its duration")
+        return (f"{self.segment}: no duration tried plans, proves and flies ({tried} s; {why}): give {self.path} "
+                f"`duration: auto` to search up to {AUTO_LONGEST:g} s with no time limit")
+
+
 Trial = Callable[[Show], tuple[Choreography, SafetyReport]]
 """Plans and proves a show: (choreography, its proof)."""
 
@@ -101,16 +122,19 @@ def candidates(start: float, longest: float, grid: float) -> list[float]:
 def shortest_duration(
     show: Show, path: str, trial: Trial, *, start: float, longest: float, auto: bool,
     accept: Callable[[Show, Choreography, SafetyReport], bool] | None = None, budget: float | None = None,
-) -> tuple[DurationChoice, Show] | None:
+) -> tuple[DurationChoice, Show] | SearchEnd:
     """The shortest candidate duration (:func:`candidates`) of the entry at ``path`` whose segment
     ``trial`` plans and proves (and ``accept`` takes, e.g. after flying it), with the re-timed show;
-    ``None`` when none up to ``longest`` does, or when ``budget`` seconds (wall clock) ran out first."""
+    a :class:`SearchEnd` (what was tried) when none up to ``longest`` does, or when ``budget``
+    seconds (wall clock) ran out first."""
     seg = next(s for s in show.timeline() if s.path == path)
     unit, grid = _unit_seconds(show, path)
     stop = None if budget is None else time.monotonic() + budget
+    tried: list[float] = []
     for seconds in candidates(start, longest, grid):
         if stop is not None and time.monotonic() > stop:
-            return None
+            return SearchEnd(seg.name, path, tuple(tried), out_of_time=True)
+        tried.append(seconds)
         retimed = show.with_durations({path: seconds})
         choreo, report = trial(retimed)
         got = next(s for s in retimed.timeline() if s.path == path)
@@ -119,7 +143,7 @@ def shortest_duration(
         length = got.end - got.start
         return DurationChoice(got.name, path, length, unit, length / grid if grid else length,
                               seg.end - seg.start, auto), retimed
-    return None
+    return SearchEnd(seg.name, path, tuple(tried), out_of_time=False)
 
 
 def settle_auto(
@@ -134,10 +158,10 @@ def settle_auto(
         _, grid = _unit_seconds(show, path)
         found = shortest_duration(show, path, trial, start=grid or SHORTEST, longest=AUTO_LONGEST, auto=True,
                                   accept=accept)
-        if found is not None:
+        if not isinstance(found, SearchEnd):
             choice, show = found
             chosen.append(choice)
     return show, tuple(chosen)
 
 
-__all__ = ["DurationChoice", "Trial", "candidates", "segment_proven", "settle_auto", "shortest_duration"]
+__all__ = ["DurationChoice", "SearchEnd", "Trial", "candidates", "segment_proven", "settle_auto", "shortest_duration"]
