@@ -366,6 +366,8 @@ def write_cflib(
                 "drift_s": 0.0,
                 "handover": "the next part starts at the previous part's last point (the same millimetre)",
                 "error_per_ms_of_start_error_m": max(p.max_speed for p in parts) * 1e-3,
+                "flown_check": "the plan's flown runs fly the continuous command: a start off the show clock "
+                               "is stated here (error_per_ms_of_start_error_m), not flown",
             },
             "landing": {"land_at": float(land_at), "heights_m": [float(h) for h in land_heights],
                         "clearance_m": LAND_CLEARANCE},

@@ -576,6 +576,8 @@ def write_crazyswarm(
                 "jump_per_ms_of_timing_error_m": jump_per_ms,
                 "timing_error_s": TIMING_ERROR,
                 "error_at_timing_error_m": jump_per_ms * TIMING_ERROR * 1e3,
+                "flown_check": "the plan's flown runs fly the continuous command: a start off the show clock "
+                               "(error_at_timing_error_m at timing_error_s) is stated here, not flown",
                 "start_skew": {
                     "cpp": "one broadcast packet per radio: no skew between the drones of a radio; radios are "
                            "sent to one after the other",
