@@ -221,7 +221,7 @@ def _check_table(show: Show, checks: Sequence[PrimitiveCheck], limits: Any = Non
         ("#", "right"),
         ("primitive", "left"),
         ("kind", "left"),
-        ("start-end s", "right"),
+        ("checked s", "right"),
         ("drones", "right"),
         ("freq Hz", "right"),
         ("speed m/s", "right"),

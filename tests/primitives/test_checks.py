@@ -254,3 +254,27 @@ def _wave() -> sc.MotionPrimitive:
     amp[0, :, 2] = np.linspace(-0.2, 0.2, 16)
     return sc.MotionPrimitive(points=pts, center=pts, sin_amplitudes=amp, cos_amplitudes=np.zeros_like(amp),
                               frequencies=[2.0], start=0.0, end=5.0)
+
+
+def test_a_pair_that_meets_just_before_the_window_dooms_the_transition_into_it() -> None:
+    """Two drones whose motion meets 0.14 s before the primitive's window and parts within it: the
+    window alone passes, but a transition into it follows that motion at its end (derivatives 0..4
+    equal), so the check covers BOUNDARY_LEAD before it and refuses, at a time before the window."""
+    from swarmchoreo.core.limits import Ellipsoid, Limits
+    from swarmchoreo.primitives.checks import BOUNDARY_LEAD, check_primitives
+    from swarmchoreo.primitives.motion import MotionPrimitive
+
+    w = math.pi  # 0.5 Hz: x1 = -0.3 cos(w t), x2 = +0.3 cos(w t): together at t = 0.5 s
+    meet = 0.5
+    start = meet + 0.14  # the gap 0.6 |cos(w t)| is 0.075 m at start - 0.1 s, 0.256 m at start (radius 0.14 m)
+    mp = MotionPrimitive(np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]]), center=np.array([[0, 0, 1.0], [0, 0, 1.0]]),
+                         sin_amplitudes=np.zeros((1, 2, 3)),
+                         cos_amplitudes=np.array([[[-0.3, 0, 0], [0.3, 0, 0]]]), frequencies=[w], start=start,
+                         end=start + 0.5, name="parting")
+    limits = Limits([-2, -2, 0], [2, 2, 2], max_velocity=3.0, max_acceleration=12.0)
+    radii = Ellipsoid((0.14, 0.14, 0.35))
+    (alone,) = check_primitives([mp], limits=limits, collision=radii)
+    assert alone.safe and alone.min_separation >= 1.0
+    (led,) = check_primitives([mp], limits=limits, collision=radii, leads=[(BOUNDARY_LEAD, 0.0)])
+    assert not led.safe and led.name == "parting" and led.min_separation < 1.0
+    assert start - BOUNDARY_LEAD <= min(v.time for v in led.violations) < start

@@ -41,8 +41,8 @@ from swarmchoreo.core.proof import (
 from swarmchoreo.core.types import FloatArray
 from swarmchoreo.primitives.motion import MotionPrimitive
 
-__all__ = ["SEPARATION_REPORT_CAP", "PrimitiveCheck", "PrimitiveFit", "check_primitive", "check_primitives",
-           "fit_primitive"]
+__all__ = ["BOUNDARY_LEAD", "SEPARATION_REPORT_CAP", "PrimitiveCheck", "PrimitiveFit", "check_primitive",
+           "check_primitives", "fit_primitive"]
 
 PrimitiveCheck = TrajectoryCheck
 """The check of a primitive is a :class:`~swarmchoreo.core.proof.TrajectoryCheck` with its ``name`` and
@@ -58,14 +58,26 @@ def check_primitive(mp: MotionPrimitive, *, limits: Limits, collision: Ellipsoid
     )
 
 
+BOUNDARY_LEAD = 0.1
+"""Seconds beyond a primitive's window, on each side a planned segment meets it, that its check
+covers: a transition meets a primitive with derivatives 0..4 equal, so its last (first) instants
+follow the primitive's own motion, and a pair that motion brings together just outside the window
+dooms every transition into (out of) it."""
+
+
 def check_primitives(
-    primitives: Sequence[MotionPrimitive], *, limits: Limits, collision: Ellipsoid
+    primitives: Sequence[MotionPrimitive], *, limits: Limits, collision: Ellipsoid,
+    leads: Sequence[tuple[float, float]] | None = None,
 ) -> list[TrajectoryCheck]:
     """:func:`check_primitive` of a show's primitives against its ``limits`` held to the thrust ceiling
     (``limits.with_thrust_ceiling()``: the show's ``max_thrust``, else the vehicle's), the limits the
-    planner plans them by and the command is proven against."""
+    planner plans them by and the command is proven against; each over its window grown by its
+    ``leads`` (s before, s after: :data:`BOUNDARY_LEAD` where a planned segment meets it)."""
     lim = limits.with_thrust_ceiling()
-    return [check_primitive(mp, limits=lim, collision=collision) for mp in primitives]
+    grown = [mp.over(mp.start - before, mp.end + after)
+             for mp, (before, after) in zip(primitives, leads or [(0.0, 0.0)] * len(primitives), strict=True)]
+    return [dataclasses.replace(check_primitive(mp, limits=lim, collision=collision), name=own.name)
+            for mp, own in zip(grown, primitives, strict=True)]
 
 
 # -- what would fit ------------------------------------------------------------------------------------

@@ -265,10 +265,20 @@ class Show:
 
     def check(self) -> list[PrimitiveCheck]:
         """:func:`~swarmchoreo.primitives.checks.check_primitives` of every primitive: the show's limits
-        held to the thrust ceiling (``max_thrust``, else the vehicle's), as the planner holds them."""
-        from swarmchoreo.primitives.checks import check_primitives
+        held to the thrust ceiling (``max_thrust``, else the vehicle's), as the planner holds them,
+        each over its window and :data:`~swarmchoreo.primitives.checks.BOUNDARY_LEAD` beyond it where a
+        takeoff, transition or landing meets it (whose end follows the primitive's motion there)."""
+        from swarmchoreo.primitives.checks import BOUNDARY_LEAD, check_primitives
 
-        return check_primitives(self._primitives, limits=self.limits, collision=self.collision)
+        segs = self._segments
+        kinds = [s.kind for s in segs]
+        leads = []
+        for k, seg in enumerate(segs):
+            if seg.kind == "primitive":
+                before = BOUNDARY_LEAD if k > 0 and kinds[k - 1] != "primitive" else 0.0
+                after = BOUNDARY_LEAD if k + 1 < len(segs) and kinds[k + 1] != "primitive" else 0.0
+                leads.append((before, after))
+        return check_primitives(self._primitives, limits=self.limits, collision=self.collision, leads=leads)
 
 
 # -- building ---------------------------------------------------------------------------------------
