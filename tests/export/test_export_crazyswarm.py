@@ -195,6 +195,61 @@ def launch_rigid_bodies(cfg: dict) -> dict:
     return bodies
 
 
+_LAUNCH = Path(__file__).parents[1] / "third_party" / "crazyswarm2" / "launch.py"
+_SHARE = Path(__file__).parents[1] / "third_party" / "crazyswarm2" / "share"
+
+
+def upstream_launch_nodes(crazyflies_yaml: Path) -> list:
+    """Crazyswarm2's own ``crazyflie/launch/launch.py: parse_yaml`` (copied unchanged, commit in
+    ``tests/third_party/README.md``) on ``crazyflies_yaml``, with stand-ins for the ROS 2 modules it
+    imports: ``LaunchConfiguration(name).perform(context)`` is ``context[name]``, package share
+    directories are the upstream files under ``tests/third_party/crazyswarm2/share``, and a ``Node``
+    keeps its arguments. Returns the nodes it would launch (motion capture, then the cflib, cpp and
+    sim servers), each a SimpleNamespace of its arguments."""
+    from types import SimpleNamespace
+
+    class LaunchConfiguration:
+        def __init__(self, name: str) -> None:
+            self.name = name
+
+        def perform(self, context: dict) -> str:
+            return context[self.name]
+
+    def module(name: str, **attrs: object) -> types.ModuleType:
+        m = types.ModuleType(name)
+        m.__dict__.update(attrs)
+        return m
+
+    def inert(*args: object, **kwargs: object) -> tuple:
+        return args
+
+    stubs = {
+        "ament_index_python": module("ament_index_python"),
+        "ament_index_python.packages": module("ament_index_python.packages",
+                                              get_package_share_directory=lambda pkg: str(_SHARE / pkg)),
+        "launch": module("launch", LaunchDescription=list),
+        "launch.actions": module("launch.actions", DeclareLaunchArgument=inert, OpaqueFunction=inert),
+        "launch.conditions": module("launch.conditions", LaunchConfigurationEquals=inert, IfCondition=inert),
+        "launch.substitutions": module("launch.substitutions", LaunchConfiguration=LaunchConfiguration,
+                                       PythonExpression=inert),
+        "launch_ros": module("launch_ros"),
+        "launch_ros.actions": module("launch_ros.actions", Node=lambda **kw: SimpleNamespace(**kw)),
+    }
+    saved = {name: sys.modules.get(name) for name in stubs}
+    sys.modules.update(stubs)
+    try:
+        ns = runpy.run_path(str(_LAUNCH), run_name="crazyswarm2_launch")
+        return ns["parse_yaml"]({"crazyflies_yaml_file": str(crazyflies_yaml),
+                                 "motion_capture_yaml_file": str(_SHARE / "crazyflie" / "config" /
+                                                                 "motion_capture.yaml")})
+    finally:
+        for name, old in saved.items():
+            if old is None:
+                sys.modules.pop(name, None)
+            else:
+                sys.modules[name] = old
+
+
 def publishes_pose(cfg: dict, name: str, backend: str) -> bool:
     """Whether a backend publishes /<name>/pose: the C++ server merges all.firmware_logging, then the
     robot type's, then the robot's, requires ``enabled`` (``log_config_map["enabled"].get<bool>()``)
@@ -230,6 +285,12 @@ def test_crazyflies_yaml_is_what_the_launch_file_parses(fakes, wave_export):
     bodies = launch_rigid_bodies(cfg)
     assert list(bodies) == list(robots)
     assert bodies["cf01"]["marker"] == "default_single_marker"
+    # Crazyswarm2's own launch file reads it the same way, for every backend's server
+    mocap, *servers = upstream_launch_nodes(out / "crazyflies.yaml")
+    assert mocap.package == "motion_capture_tracking"
+    assert mocap.parameters[0]["rigid_bodies"] == bodies
+    assert [node.package for node in servers] == ["crazyflie_server_py", "crazyflie", "crazyflie_sim"]
+    assert all(node.parameters[0] == cfg for node in servers)
     for backend in ("cpp", "cflib"):
         assert all(publishes_pose(cfg, name, backend) for name in robots)
     assert not publishes_pose(cfg, "cf01", "sim")
@@ -246,6 +307,10 @@ def test_the_launch_reader_rejects_the_old_motion_capture_key(fakes, wave_export
         rtype["motion_capture"] = {"enabled": True, "marker": "default_single_marker", "dynamics": "default"}
     with pytest.raises(KeyError, match="tracking"):
         launch_rigid_bodies(cfg)
+    old = out.parent / "old-crazyflies.yaml"
+    old.write_text(yaml.safe_dump(cfg))
+    with pytest.raises(KeyError, match="tracking"):  # and so does Crazyswarm2's own launch file
+        upstream_launch_nodes(old)
     cfg["all"]["firmware_logging"] = {"enabled": False}
     assert not publishes_pose(cfg, "cf01", "cpp")
 
