@@ -51,6 +51,22 @@ def drone_names(n: int, names: Sequence[str] | None) -> list[str]:
     return out
 
 
+def default_uri(index: int) -> str:
+    """Placeholder radio uri for drone ``index`` (0-based): address E7E7E7E7XX with XX = index + 1 in
+    hex, 15 drones per Crazyradio (radio index = index // 15), channel 80, 2M. Edit to your setup."""
+    ident = index + 1
+    address = f"E7E7E7E7{ident:02X}" if ident < 256 else f"E7E7E7{ident:04X}"
+    return f"radio://{index // 15}/80/2M/{address}"
+
+
+def radio_uris(n: int, uris: Sequence[str] | None) -> list[str]:
+    """``uris`` checked (one per drone) or the placeholders of :func:`default_uri`."""
+    radio = [default_uri(i) for i in range(n)] if uris is None else [str(u) for u in uris]
+    if len(radio) != n:
+        raise ExportError(f"need {n} uris, got {len(radio)}")
+    return radio
+
+
 def choreography_name(choreo: ChoreographyLike) -> str:
     return str(getattr(choreo, "name", "") or "swarmchoreo show")
 

@@ -64,6 +64,7 @@ from swarmchoreo.export._common import (
     drone_names,
     dumps_json,
     manifest_head,
+    radio_uris,
 )
 from swarmchoreo.export._fit import (
     LAND_CLEARANCE,
@@ -281,11 +282,9 @@ def write_cflib(
     """Write a cflib export of ``choreo`` (the command) into the directory ``out_dir`` (see the module
     doc). ``max_error`` (m) bounds each drone's position error against ``choreo.evaluate`` after the
     mm / ms rounding, sampled every ``sample_step`` s. ``names`` default to cf01, cf02, ...; ``uris``
-    to :func:`~swarmchoreo.export.crazyswarm.default_uri`. ``music_offset`` (s, show time at which
+    to :func:`~swarmchoreo.export._common.default_uri`. ``music_offset`` (s, show time at which
     the song starts) makes the script print the wall-clock instant to start the song. Written
     atomically; an existing non-empty ``out_dir`` raises OutputExistsError unless ``overwrite``."""
-    from swarmchoreo.export.crazyswarm import default_uri
-
     n, start, end = check_choreography(choreo)
     if not (np.isfinite(max_error) and max_error > 0.5 * np.sqrt(3) * MILLIMETRE):
         raise ExportError(f"max_error must exceed {0.5 * np.sqrt(3):.3f} mm (the millimetre grid alone moves a "
@@ -293,9 +292,7 @@ def write_cflib(
     if end - start < MS_GRID:
         raise ExportError(f"the show lasts {end - start:.3g} s, shorter than the format's 1 ms resolution")
     ids = drone_names(n, names)
-    radio = [default_uri(i) for i in range(n)] if uris is None else [str(u) for u in uris]
-    if len(radio) != n:
-        raise ExportError(f"need {n} uris, got {len(radio)}")
+    radio = radio_uris(n, uris)
     dest = check_destination(out_dir, overwrite=overwrite, directory=True, marker="manifest.json")
 
     stored, bounds = _fit_with_parts(choreo, max_error=max_error, names=ids, sample_step=sample_step)

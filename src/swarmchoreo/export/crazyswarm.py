@@ -82,6 +82,7 @@ from swarmchoreo.export._common import (
     dumps_json,
     generator,
     manifest_head,
+    radio_uris,
 )
 from swarmchoreo.export._fit import (
     LAND_CLEARANCE,
@@ -331,14 +332,6 @@ def _csv_text(fit: DroneFit, lo: float, hi: float) -> tuple[str, int]:
     return "\n".join([CSV_HEADER, *rows]) + "\n", len(rows)
 
 
-def default_uri(index: int) -> str:
-    """Placeholder radio uri for drone ``index`` (0-based): address E7E7E7E7XX with XX = index + 1 in
-    hex, 15 drones per Crazyradio (radio index = index // 15), channel 80, 2M. Edit to your setup."""
-    ident = index + 1
-    address = f"E7E7E7E7{ident:02X}" if ident < 256 else f"E7E7E7{ident:04X}"
-    return f"radio://{index // 15}/80/2M/{address}"
-
-
 def config_document(names: Sequence[str], uris: Sequence[str], home: np.ndarray, robot_type: str) -> dict[str, Any]:
     """The crazyflies.yaml document (Crazyswarm2 fileversion 3, as ``crazyflie/config/crazyflies.yaml``
     and ``crazyflie/launch/launch.py: parse_yaml`` read it): ``robots`` with uri, initial_position
@@ -455,8 +448,8 @@ def write_crazyswarm(
     float32 storage. ``max_pieces`` is the Crazyflie's piece capacity (31): the last two pieces
     hold the start position, and a show that needs more than ``max_pieces - 2`` pieces is split
     into uploads of ``(max_pieces - 2) // 2`` pieces when ``split`` (else ExportError). ``names``
-    (default cf01, cf02, ...) and ``uris`` (default :func:`default_uri`) go to crazyflies.yaml
-    with ``robot_type``. ``unverified=True`` marks the export (manifest flag, UNVERIFIED file,
+    (default cf01, cf02, ...) and ``uris`` (default :func:`~swarmchoreo.export._common.default_uri`)
+    go to crazyflies.yaml with ``robot_type``. ``unverified=True`` marks the export (manifest flag, UNVERIFIED file,
     banner and refusal to run in fly.py). The directory is written atomically; an existing
     non-empty ``out_dir`` raises OutputExistsError unless ``overwrite``. ``music_offset`` (s, show
     time at which the song starts) makes fly.py print the wall-clock instant to start the song. This
@@ -473,9 +466,7 @@ def write_crazyswarm(
     if max_pieces < HOME_HOLD_PIECES + 2:
         raise ExportError(f"max_pieces must be >= 4 (two hold pieces and two of the show), got {max_pieces}")
     drone_ids = drone_names(n, names)
-    radio = [default_uri(i) for i in range(n)] if uris is None else [str(u) for u in uris]
-    if len(radio) != n:
-        raise ExportError(f"need {n} uris, got {len(radio)}")
+    radio = radio_uris(n, uris)
     dest = check_destination(out_dir, overwrite=overwrite, directory=True, marker="manifest.json")
 
     fits, bounds, region = _fit_with_parts(
